@@ -1,0 +1,1 @@
+"""torchhmc's Hydra configuration, shipped inside the wheel as ``torchhmc.conf``."""

@@ -1,0 +1,74 @@
+"""Projection against OpenCV's cv2.projectPoints and kornia, distortion included."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pytest
+import torch
+
+from torchhmc.camera.calibration import load_rig
+from torchhmc.camera.rig import Rig, matrix_to_rodrigues
+
+
+def _points_in_view(rig: Rig, n: int, seed: int) -> torch.Tensor:
+    """World points in front of every camera, around the rig's working volume (metres)."""
+    gen = torch.Generator().manual_seed(seed)
+    centre = rig.centres.mean(0) * torch.tensor([1.0, 1.0, 0.0]) + torch.tensor([0.0, 0.0, 1.0])
+    return centre + torch.tensor([2.0, 1.5, 0.9]) * (
+        2 * torch.rand(n, 3, generator=gen, dtype=torch.float64) - 1
+    )
+
+
+def _opencv(rig: Rig, points: np.ndarray) -> np.ndarray:
+    rvecs = matrix_to_rodrigues(rig.R.double()).numpy()
+    out = []
+    for c in range(rig.num_cameras):
+        pixels, _ = cv2.projectPoints(
+            points,
+            rvecs[c],
+            rig.t[c].double().numpy(),
+            rig.K[c].double().numpy(),
+            rig.dist[c].double().numpy(),
+        )
+        out.append(pixels.reshape(-1, 2))
+    return np.stack(out)
+
+
+@pytest.mark.parametrize("dtype", [torch.float64, torch.float32])
+def test_fast_path_matches_opencv(rig: Rig, dtype: torch.dtype) -> None:
+    points = _points_in_view(rig, 500, seed=1)
+    expected = _opencv(rig, points.numpy())
+    pixels, depth = rig.to(dtype=dtype).project(points.to(dtype))
+    assert pixels.shape == (3, 500, 2) and depth.shape == (3, 500)
+    assert (depth > 0).all()
+    tolerance = 1e-3 if dtype == torch.float64 else 2e-3
+    np.testing.assert_allclose(pixels.double().numpy(), expected, atol=tolerance)
+
+
+def test_fast_path_matches_kornia_on_batches(rig: Rig) -> None:
+    rig64 = rig.to(dtype=torch.float64)
+    points = _points_in_view(rig, 4 * 6 * 15, seed=2).reshape(4, 6, 15, 3)
+    fast, fast_depth = rig64.project(points)
+    ref, ref_depth = rig64.project_kornia(points)
+    assert fast.shape == (4, 6, 3, 15, 2)
+    np.testing.assert_allclose(fast.numpy(), ref.numpy(), atol=1e-6)
+    np.testing.assert_allclose(fast_depth.numpy(), ref_depth.numpy(), atol=1e-9)
+
+
+def test_depth_is_distance_along_the_optical_axis(rig: Rig) -> None:
+    points = _points_in_view(rig, 20, seed=3)
+    _, depth = rig.to(dtype=torch.float64).project(points)
+    rig64 = rig.to(dtype=torch.float64)
+    along = ((points[None] - rig64.centres[:, None]) * rig64.optical_axes[:, None]).sum(-1)
+    np.testing.assert_allclose(depth.numpy(), along.numpy(), atol=1e-9)
+
+
+def test_bodytrack_projection_matches_opencv(bodytrack) -> None:
+    rig = load_rig(bodytrack / "CALIB", dtype=torch.float64)
+    # bodytrack's world is millimetres around its floor origin; ours is metres
+    points = torch.tensor(
+        [[0.0, 0.0, 0.0], [0.3, -0.2, 0.9], [-0.4, 0.5, 1.5]], dtype=torch.float64
+    )
+    pixels, _ = rig.project(points)
+    np.testing.assert_allclose(pixels.numpy(), _opencv(rig, points.numpy()), atol=1e-3)

@@ -1,0 +1,197 @@
+"""Truncated-cone geometry in the cameras: sample points on each projected limb,
+and hidden part removal in closed form.
+
+A cone's image is close to the trapezoid swept by its axis, widened by the
+radius across the viewing ray. Each segment carries the same fixed stratified
+pattern of K points in its own (along, across) coordinates; placed in a
+camera, point k sits at ``X(t_k) + s_k r(t_k) u`` where ``X(t)`` runs along the
+axis, ``r(t)`` is the radius and ``u`` is the unit vector perpendicular to both
+the axis and the ray to the camera. So every particle has the same K points
+per segment and camera, and the points cover the limb's projected area.
+
+Visibility: a sample point counts as visible in a camera when no other
+segment covers its pixel with a surface nearer the camera. Each occluder is
+tested in closed form in the image: the distance from the pixel to the
+projected axis against the projected radius there, and beyond either end the
+flat end disc (an ellipse of half-width radius × |cos(axis, ray)|), with the depth of its
+front surface ``z(t) - r(t) sqrt(1 - (d / rho(t))^2)`` compared against the
+point's own front-surface depth. Weak perspective per segment: radii scale by
+focal / depth; distortion moves the axis but not the radius.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import torch
+
+from torchhmc.body.model import BodyModel, Kinematics
+from torchhmc.camera.rig import Rig
+
+
+def stratified_pattern(
+    n_along: int,
+    n_across: int,
+    dtype: torch.dtype = torch.float32,
+    device: torch.device | str = "cpu",
+) -> torch.Tensor:
+    """(K, 2) strata centres, K = n_along × n_across: column 0 the fraction along the
+    axis in (0, 1), column 1 the signed fraction of the radius across it in (-1, 1)."""
+    if n_along < 1 or n_across < 1:
+        raise ValueError(f"pattern: n_along={n_along}, n_across={n_across}, expected both >= 1")
+    t = (torch.arange(n_along, dtype=dtype, device=device) + 0.5) / n_along
+    s = (torch.arange(n_across, dtype=dtype, device=device) + 0.5) / n_across * 2.0 - 1.0
+    grid_t, grid_s = torch.meshgrid(t, s, indexing="ij")
+    return torch.stack([grid_t.reshape(-1), grid_s.reshape(-1)], dim=-1)
+
+
+class ProjectedCones(NamedTuple):
+    """Every segment of a batch of poses seen by every camera.
+
+    sample_pixels: (..., C, S, K, 2) the pattern's points, pixels.
+    sample_depth:  (..., C, S, K) depth of the limb's front surface there, metres.
+    visible:       (..., C, S, K) bool, in front of the camera and not hidden by another segment.
+    axis_pixels:   (..., C, S, 2, 2) projected start and end of each cone axis, pixels.
+    axis_depth:    (..., C, S, 2) their depths, metres.
+    radius_pixels: (..., C, S, 2) projected radius at start and end, pixels.
+    """
+
+    sample_pixels: torch.Tensor
+    sample_depth: torch.Tensor
+    visible: torch.Tensor
+    axis_pixels: torch.Tensor
+    axis_depth: torch.Tensor
+    radius_pixels: torch.Tensor
+
+
+def silhouette_points(
+    starts: torch.Tensor,
+    ends: torch.Tensor,
+    radius_start: torch.Tensor,
+    radius_end: torch.Tensor,
+    centres: torch.Tensor,
+    pattern: torch.Tensor,
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """World points of the pattern spread across each cone as seen from each camera.
+
+    starts, ends: (..., S, 3) cone axis ends, metres; radius_start, radius_end: (S,) metres;
+    centres: (C, 3) camera centres, metres; pattern: (K, 2) from :func:`stratified_pattern`.
+    Returns points (..., C, S, K, 3), metres, and the front-surface offset (..., 1, S, K)
+    towards the camera, ``r(t) sqrt(1 - s^2)``, metres.
+    """
+    along, across = pattern[:, 0], pattern[:, 1]
+    axis = ends - starts  # (..., S, 3)
+    middle = 0.5 * (starts + ends)
+    view = middle.unsqueeze(-3) - centres[:, None, :]  # (..., C, S, 3)
+    side = torch.linalg.cross(axis.unsqueeze(-3).expand_as(view), view, dim=-1)
+    norm = side.norm(dim=-1, keepdim=True)
+    # An axis pointing at the camera has no "across": any perpendicular will do.
+    fallback = torch.linalg.cross(axis, torch.ones_like(axis), dim=-1).unsqueeze(-3).expand_as(side)
+    side = torch.where(norm > 1e-9, side, fallback)
+    side = side / side.norm(dim=-1, keepdim=True).clamp(min=1e-12)
+    radius = radius_start[:, None] + along * (radius_end - radius_start)[:, None]  # (S, K)
+    on_axis = starts.unsqueeze(-2) + along[:, None] * axis.unsqueeze(-2)  # (..., S, K, 3)
+    points = on_axis.unsqueeze(-4) + (across * radius)[..., None] * side.unsqueeze(-2)
+    front = radius * torch.sqrt((1.0 - across * across).clamp(min=0.0))  # (S, K)
+    return points, front.expand(*starts.shape[:-2], 1, *front.shape)
+
+
+def hidden_by_others(
+    pixels: torch.Tensor,
+    depth: torch.Tensor,
+    axis_pixels: torch.Tensor,
+    axis_depth: torch.Tensor,
+    radius_pixels: torch.Tensor,
+    radius_metres: torch.Tensor,
+    cap_pixels: torch.Tensor,
+    margin: float = 0.02,
+) -> torch.Tensor:
+    """Which sample points another segment's nearer surface covers.
+
+    pixels: (..., S, K, 2) and depth: (..., S, K) front-surface depth of segment
+    S's samples; axis_pixels: (..., S, 2, 2), axis_depth: (..., S, 2),
+    radius_pixels: (..., S, 2) of the occluders (the same S segments);
+    radius_metres: (S, 2); cap_pixels: (..., S, 2) the half-width of each
+    flat end disc as seen in the image, ``radius_pixels |cos(axis, ray)|``.
+    A point is hidden when an occluder's front is more than ``margin`` metres
+    nearer. Returns (..., S, K) bool.
+
+    One pass per occluder with a running OR: the full (points × occluders)
+    broadcast was 3× slower on CPU, its temporaries far outgrowing the caches.
+    """
+    qx, qy = pixels[..., 0], pixels[..., 1]  # (..., S, K)
+    ax, ay = axis_pixels[..., 0, 0], axis_pixels[..., 0, 1]  # (..., O)
+    wx, wy = axis_pixels[..., 1, 0] - ax, axis_pixels[..., 1, 1] - ay
+    inv_length_sq = 1.0 / (wx * wx + wy * wy).clamp(min=1e-9)
+    za, dz = axis_depth[..., 0], axis_depth[..., 1] - axis_depth[..., 0]
+    rho_a, drho = radius_pixels[..., 0], radius_pixels[..., 1] - radius_pixels[..., 0]
+    r_a, dr = radius_metres[:, 0], radius_metres[:, 1] - radius_metres[:, 0]
+    in_front = (axis_depth > 0).all(dim=-1)
+    threshold = depth - margin
+    hidden = torch.zeros(qx.shape, dtype=torch.bool, device=pixels.device)
+    for o in range(pixels.shape[-3]):
+
+        def of(values: torch.Tensor, o: int = o) -> torch.Tensor:
+            return values[..., o, None, None]  # occluder o's value against every point
+
+        dx, dy = qx - of(ax), qy - of(ay)
+        tau_free = (dx * of(wx) + dy * of(wy)) * of(inv_length_sq)
+        tau = tau_free.clamp(0.0, 1.0)
+        ex, ey = dx - tau * of(wx), dy - tau * of(wy)
+        dist_sq = ex * ex + ey * ey
+        # Beyond either end only the flat end disc covers, foreshortened to an ellipse.
+        cap = torch.where(tau_free < 0.5, of(cap_pixels[..., 0]), of(cap_pixels[..., 1]))
+        rho = torch.where((tau_free >= 0.0) & (tau_free <= 1.0), of(rho_a) + tau * of(drho), cap)
+        rho_sq = rho * rho
+        ratio_sq = (dist_sq / rho_sq.clamp(min=1e-12)).clamp(max=1.0)
+        front = of(za) + tau * of(dz) - (r_a[o] + tau * dr[o]) * torch.sqrt(1.0 - ratio_sq)
+        cover = (dist_sq < rho_sq) & (front < threshold) & of(in_front)
+        cover[..., o, :] = False  # a segment does not hide itself
+        hidden |= cover
+    return hidden
+
+
+def project_cones(
+    model: BodyModel, kin: Kinematics, rig: Rig, pattern: torch.Tensor, margin: float = 0.02
+) -> ProjectedCones:
+    """Project every cone of ``kin`` (leading dims ...) into every camera of ``rig``,
+    with the pattern's sample points and their visibility (see :class:`ProjectedCones`)."""
+    starts, ends = model.cone_endpoints(kin)  # (..., S, 3)
+    points, front = silhouette_points(
+        starts, ends, model.radius_start, model.radius_end, rig.centres, pattern
+    )
+    lead = points.shape[:-4]
+    C, S, K = points.shape[-4:-1]
+    # One projection call per camera block: points of camera c go only to camera c.
+    flat = points.reshape(*lead, C, S * K, 3)
+    cam = torch.einsum("cij,...cpj->...cpi", rig.R, flat) + rig.t[:, None, :]
+    z = cam[..., 2]
+    u, v = rig.distort_normalized(cam[..., 0] / z.clamp(min=1e-6), cam[..., 1] / z.clamp(min=1e-6))
+    sample_pixels = torch.stack([u, v], dim=-1).reshape(*lead, C, S, K, 2)
+    sample_depth = z.reshape(*lead, C, S, K) - front
+    ends_pixels, ends_depth = rig.project(
+        torch.stack([starts, ends], dim=-2).reshape(*lead, S * 2, 3)
+    )
+    axis_pixels = ends_pixels.reshape(*lead, C, S, 2, 2)
+    axis_depth = ends_depth.reshape(*lead, C, S, 2)
+    focal = 0.5 * (rig.K[:, 0, 0] + rig.K[:, 1, 1])  # (C,)
+    radius_metres = torch.stack([model.radius_start, model.radius_end], dim=-1)  # (S, 2)
+    radius_pixels = focal[:, None, None] * radius_metres / axis_depth.clamp(min=1e-6)
+    axis_unit = (ends - starts) / (ends - starts).norm(dim=-1, keepdim=True)
+    ray = 0.5 * (starts + ends).unsqueeze(-3) - rig.centres[:, None, :]  # (..., C, S, 3)
+    cos_view = ((axis_unit.unsqueeze(-3) * ray).sum(-1) / ray.norm(dim=-1)).abs()
+    cap_pixels = radius_pixels * cos_view[..., None]
+    hidden = hidden_by_others(
+        sample_pixels,
+        sample_depth,
+        axis_pixels,
+        axis_depth,
+        radius_pixels,
+        radius_metres,
+        cap_pixels,
+        margin,
+    )
+    visible = ~hidden & (z.reshape(*lead, C, S, K) > 0)
+    return ProjectedCones(
+        sample_pixels, sample_depth, visible, axis_pixels, axis_depth, radius_pixels
+    )

@@ -1,0 +1,384 @@
+"""The body model as data: read and check a conf/body/*.yaml file.
+
+A :class:`BodySpec` is plain Python (tuples, floats): it says what the model
+is. :class:`torchhmc.body.model.BodyModel` turns it into tensors on a device.
+Every check names the file and the field of the first problem it finds.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from torchhmc.errors import BodySpecError
+
+_AXES = {
+    "x": (1.0, 0.0, 0.0),
+    "y": (0.0, 1.0, 0.0),
+    "z": (0.0, 0.0, 1.0),
+    "-x": (-1.0, 0.0, 0.0),
+    "-y": (0.0, -1.0, 0.0),
+    "-z": (0.0, 0.0, -1.0),
+}
+
+
+@dataclass(frozen=True)
+class Dof:
+    """One degree of freedom: radians for rotations, metres for translations."""
+
+    name: str
+    kind: str  # "rotation" or "translation"
+    lower: float
+    upper: float
+
+    @property
+    def unit(self) -> str:
+        return "rad" if self.kind == "rotation" else "m"
+
+
+@dataclass(frozen=True)
+class Cone:
+    """A truncated cone along ``axis`` (a unit vector of its segment's frame), metres."""
+
+    axis: tuple[float, float, float]
+    length: float
+    radius_start: float
+    radius_end: float
+
+
+@dataclass(frozen=True)
+class Segment:
+    """A rigid segment: its frame sits at ``origin`` (metres, parent frame) and turns
+    by the ``rotation`` DOFs in order, each about a signed axis of its own frame."""
+
+    name: str
+    parent: int  # index into BodySpec.segments, -1 for the root
+    origin: tuple[float, float, float]
+    translation: tuple[int, ...]  # DOF indices for x, y, z, or () when fixed
+    rotation: tuple[tuple[int, tuple[float, float, float]], ...]  # (DOF index, axis)
+    cone: Cone
+
+
+@dataclass(frozen=True)
+class Point:
+    """A named point fixed to a segment, in that segment's frame, metres."""
+
+    name: str
+    segment: int
+    local: tuple[float, float, float]
+
+
+@dataclass(frozen=True)
+class BodySpec:
+    """A whole body model: DOFs, a segment tree in topological order, named points,
+    evaluation joints, skin points, partitions and a neutral pose."""
+
+    name: str
+    source: str
+    dofs: tuple[Dof, ...]
+    segments: tuple[Segment, ...]
+    points: tuple[Point, ...]
+    evaluation_joints: tuple[int, ...]  # indices into points
+    skin_points: tuple[int, ...]  # indices into points
+    partitions: tuple[tuple[str, tuple[int, ...]], ...]  # (name, DOF indices) in filter order
+    neutral_pose: tuple[float, ...]  # (D,) radians and metres
+
+    @property
+    def dof_names(self) -> tuple[str, ...]:
+        return tuple(d.name for d in self.dofs)
+
+    @property
+    def segment_names(self) -> tuple[str, ...]:
+        return tuple(s.name for s in self.segments)
+
+    @property
+    def point_names(self) -> tuple[str, ...]:
+        return tuple(p.name for p in self.points)
+
+    @property
+    def evaluation_joint_names(self) -> tuple[str, ...]:
+        return tuple(self.points[i].name for i in self.evaluation_joints)
+
+    def dof_index(self, name: str) -> int:
+        return self.dof_names.index(name)
+
+    def segments_placed_by(self, partition: int) -> tuple[int, ...]:
+        """Segments whose pose is fixed once partitions ``0..partition`` are drawn:
+        every DOF on the path from the segment up to the root belongs to them."""
+        owned = {i for _, dofs in self.partitions[: partition + 1] for i in dofs}
+        placed = []
+        for index in range(len(self.segments)):
+            chain, ok = index, True
+            while chain >= 0:
+                seg = self.segments[chain]
+                used = set(seg.translation) | {dof for dof, _ in seg.rotation}
+                ok = ok and used <= owned
+                chain = seg.parent
+            if ok:
+                placed.append(index)
+        return tuple(placed)
+
+    def pose_from_dict(self, values: dict[str, float], degrees: bool = True) -> list[float]:
+        """A full pose (D,) from the neutral pose with the named DOFs replaced.
+
+        Rotation values are degrees when ``degrees`` (as in config files), else radians.
+        """
+        pose = list(self.neutral_pose)
+        for name, value in values.items():
+            if name not in self.dof_names:
+                raise BodySpecError(
+                    self.source, f"pose.{name}", f"unknown DOF, expected one of {self.dof_names}"
+                )
+            dof = self.dofs[self.dof_index(name)]
+            scale = math.pi / 180.0 if degrees and dof.kind == "rotation" else 1.0
+            pose[self.dof_index(name)] = float(value) * scale
+        return pose
+
+
+def load_body_spec(path: str | Path) -> BodySpec:
+    """Read and check a body model YAML file (see conf/body/cones22.yaml)."""
+    path = Path(path)
+    try:
+        raw = yaml.safe_load(path.read_text())
+    except FileNotFoundError:
+        raise BodySpecError(path, None, "file not found") from None
+    except yaml.YAMLError as exc:
+        raise BodySpecError(path, None, f"not valid YAML ({exc})") from None
+    if not isinstance(raw, dict):
+        raise BodySpecError(path, None, "expected a mapping at the top level")
+    return parse_body_spec(raw, str(path))
+
+
+def _need(raw: dict[str, Any], key: str, source: str, where: str) -> Any:
+    if key not in raw:
+        raise BodySpecError(source, f"{where}{key}", "missing")
+    return raw[key]
+
+
+def _vector(value: Any, source: str, field: str) -> tuple[float, float, float]:
+    if not (isinstance(value, list | tuple) and len(value) == 3):
+        raise BodySpecError(source, field, f"got {value!r}, expected a list of 3 numbers")
+    try:
+        return (float(value[0]), float(value[1]), float(value[2]))
+    except (TypeError, ValueError):
+        raise BodySpecError(source, field, f"got {value!r}, expected numbers") from None
+
+
+def _axis(value: Any, source: str, field: str) -> tuple[float, float, float]:
+    if value not in _AXES:
+        raise BodySpecError(source, field, f"got {value!r}, expected one of {sorted(_AXES)}")
+    return _AXES[value]
+
+
+def _parse_dofs(raw: list[Any], source: str) -> list[Dof]:
+    dofs: list[Dof] = []
+    for i, entry in enumerate(raw):
+        where = f"dofs[{i}]."
+        if not isinstance(entry, dict):
+            raise BodySpecError(source, f"dofs[{i}]", "expected a mapping with name, kind, limits")
+        name = str(_need(entry, "name", source, where))
+        kind = _need(entry, "kind", source, where)
+        if kind not in ("rotation", "translation"):
+            raise BodySpecError(
+                source, f"{where}kind", f"got {kind!r}, expected rotation or translation"
+            )
+        key, scale = ("limits_deg", math.pi / 180.0) if kind == "rotation" else ("limits_m", 1.0)
+        limits = _need(entry, key, source, where)
+        if not (isinstance(limits, list | tuple) and len(limits) == 2):
+            raise BodySpecError(source, f"{where}{key}", "expected [lower, upper]")
+        lower, upper = float(limits[0]), float(limits[1])
+        if lower > upper:
+            raise BodySpecError(
+                source, f"{where}{key}", f"lower {lower} > upper {upper}, expected lower <= upper"
+            )
+        if name in {d.name for d in dofs}:
+            raise BodySpecError(source, f"{where}name", f"DOF {name!r} defined twice")
+        dofs.append(Dof(name, kind, lower * scale, upper * scale))
+    return dofs
+
+
+def _topological_order(raw: list[dict[str, Any]], source: str) -> list[int]:
+    """Order of the raw segments so that parents come first; rejects cycles."""
+    names = [str(s.get("name")) for s in raw]
+    parents: dict[str, str | None] = {}
+    for i, seg in enumerate(raw):
+        parent = seg.get("parent")
+        if parent is not None and parent not in names:
+            raise BodySpecError(
+                source,
+                f"segments[{i}].parent",
+                f"unknown parent {parent!r}, expected null or one of {names}",
+            )
+        parents[names[i]] = parent
+    for i, name in enumerate(names):
+        seen = [name]
+        node = parents[name]
+        while node is not None:
+            if node in seen:
+                cycle = " -> ".join([*seen, node])
+                raise BodySpecError(
+                    source, f"segments[{i}].parent", f"cycle {cycle}, expected a tree"
+                )
+            seen.append(node)
+            node = parents[node]
+    roots = [n for n, p in parents.items() if p is None]
+    if len(roots) != 1:
+        raise BodySpecError(
+            source,
+            "segments",
+            f"found {len(roots)} roots {roots}, expected exactly one parent: null",
+        )
+    order: list[int] = []
+    placed: set[str | None] = {None}
+    while len(order) < len(names):
+        for i, name in enumerate(names):
+            if i not in order and parents[name] in placed:
+                order.append(i)
+                placed.add(name)
+    return order
+
+
+def parse_body_spec(raw: dict[str, Any], source: str = "<body spec>") -> BodySpec:
+    """Check a body model given as a mapping (the parsed YAML) and build its spec."""
+    dofs = _parse_dofs(_need(raw, "dofs", source, ""), source)
+    dof_names = [d.name for d in dofs]
+
+    def dof(name: Any, field: str) -> int:
+        if name not in dof_names:
+            raise BodySpecError(source, field, f"unknown DOF {name!r}, expected one of {dof_names}")
+        return dof_names.index(name)
+
+    raw_segments = _need(raw, "segments", source, "")
+    if not isinstance(raw_segments, list) or not raw_segments:
+        raise BodySpecError(source, "segments", "expected a non-empty list")
+    for i, seg in enumerate(raw_segments):
+        if not isinstance(seg, dict):
+            raise BodySpecError(source, f"segments[{i}]", "expected a mapping")
+        _need(seg, "name", source, f"segments[{i}].")
+    order = _topological_order(raw_segments, source)
+    names = [str(raw_segments[i]["name"]) for i in order]
+    used: dict[int, str] = {}
+    segments: list[Segment] = []
+    for i in order:
+        seg = raw_segments[i]
+        where = f"segments[{i}]."
+        cone_raw = _need(seg, "cone", source, where)
+        cone = Cone(
+            axis=_axis(
+                _need(cone_raw, "axis", source, f"{where}cone."), source, f"{where}cone.axis"
+            ),
+            length=float(_need(cone_raw, "length", source, f"{where}cone.")),
+            radius_start=float(_need(cone_raw, "radius_start", source, f"{where}cone.")),
+            radius_end=float(_need(cone_raw, "radius_end", source, f"{where}cone.")),
+        )
+        for key in ("length", "radius_start", "radius_end"):
+            if not getattr(cone, key) > 0:
+                raise BodySpecError(source, f"{where}cone.{key}", "expected a positive number")
+        parent = -1 if seg.get("parent") is None else names.index(seg["parent"])
+        origin_raw = seg.get("origin", [0.0, 0.0, 0.0])
+        if origin_raw == "end":
+            if parent < 0:
+                raise BodySpecError(source, f"{where}origin", "'end' needs a parent segment")
+            pc = segments[parent].cone
+            origin = tuple(a * pc.length for a in pc.axis)
+        else:
+            origin = _vector(origin_raw, source, f"{where}origin")
+        translation = tuple(
+            dof(n, f"{where}translation[{k}]") for k, n in enumerate(seg.get("translation", []))
+        )
+        if translation and len(translation) != 3:
+            raise BodySpecError(source, f"{where}translation", "expected 3 DOF names (x, y, z)")
+        rotation = []
+        for k, item in enumerate(seg.get("rotation", [])):
+            if not (isinstance(item, list | tuple) and len(item) == 2):
+                raise BodySpecError(source, f"{where}rotation[{k}]", "expected [dof_name, axis]")
+            rotation.append(
+                (
+                    dof(item[0], f"{where}rotation[{k}]"),
+                    _axis(item[1], source, f"{where}rotation[{k}]"),
+                )
+            )
+        for index in [*translation, *(d for d, _ in rotation)]:
+            if index in used:
+                raise BodySpecError(
+                    source,
+                    where.rstrip("."),
+                    f"DOF {dof_names[index]!r} already used by {used[index]}",
+                )
+            used[index] = names[len(segments)]
+        for index in translation:
+            if dofs[index].kind != "translation":
+                raise BodySpecError(
+                    source, f"{where}translation", f"{dof_names[index]} is a rotation"
+                )
+        for index, _ in rotation:
+            if dofs[index].kind != "rotation":
+                raise BodySpecError(
+                    source, f"{where}rotation", f"{dof_names[index]} is a translation"
+                )
+        segments.append(
+            Segment(names[len(segments)], parent, origin, translation, tuple(rotation), cone)
+        )
+    unused = [n for i, n in enumerate(dof_names) if i not in used]
+    if unused:
+        raise BodySpecError(source, "dofs", f"DOFs {unused} move no segment")
+
+    points: list[Point] = []
+    for name, entry in (_need(raw, "points", source, "") or {}).items():
+        where = f"points.{name}."
+        seg_name = _need(entry, "segment", source, where)
+        if seg_name not in names:
+            raise BodySpecError(
+                source, f"{where}segment", f"unknown segment {seg_name!r}, expected one of {names}"
+            )
+        segment = segments[names.index(seg_name)]
+        along = entry.get("along", 0.0)
+        along = segment.cone.length if along == "end" else float(along)
+        offset = _vector(entry.get("offset", [0.0, 0.0, 0.0]), source, f"{where}offset")
+        local = tuple(a * along + o for a, o in zip(segment.cone.axis, offset, strict=True))
+        points.append(Point(str(name), names.index(seg_name), local))
+    point_names = [p.name for p in points]
+
+    def point_list(key: str) -> tuple[int, ...]:
+        listed = _need(raw, key, source, "")
+        for k, n in enumerate(listed):
+            if n not in point_names:
+                raise BodySpecError(
+                    source, f"{key}[{k}]", f"unknown point {n!r}, expected one of {point_names}"
+                )
+        return tuple(point_names.index(n) for n in listed)
+
+    partitions = []
+    seen_in_partitions: list[int] = []
+    for name, members in _need(raw, "partitions", source, "").items():
+        indices = tuple(dof(n, f"partitions.{name}") for n in members)
+        partitions.append((str(name), indices))
+        seen_in_partitions.extend(indices)
+    if sorted(seen_in_partitions) != list(range(len(dofs))):
+        missing = [n for i, n in enumerate(dof_names) if i not in seen_in_partitions]
+        raise BodySpecError(
+            source, "partitions", f"must hold every DOF exactly once; missing {missing} or repeated"
+        )
+
+    neutral = [0.0] * len(dofs)
+    for name, value in (raw.get("neutral_pose") or {}).items():
+        neutral[dof(name, f"neutral_pose.{name}")] = float(value)
+    spec = BodySpec(
+        name=str(raw.get("name", "body")),
+        source=source,
+        dofs=tuple(dofs),
+        segments=tuple(segments),
+        points=tuple(points),
+        evaluation_joints=point_list("evaluation_joints"),
+        skin_points=point_list("skin_points"),
+        partitions=tuple(partitions),
+        neutral_pose=tuple(neutral),
+    )
+    for i, (value, d) in enumerate(zip(spec.neutral_pose, spec.dofs, strict=True)):
+        if not d.lower <= value <= d.upper:
+            raise BodySpecError(source, f"neutral_pose.{dof_names[i]}", "outside the DOF's limits")
+    return spec

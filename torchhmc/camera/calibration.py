@@ -1,0 +1,415 @@
+"""Calibration files in and out: every format becomes a checked :class:`Rig` in metres.
+
+Formats (``format=`` names; ``None`` guesses from the path):
+
+- ``easymocap``: OpenCV FileStorage YAML, a folder with ``intri.yml`` (``names``,
+  ``K_<name>``, ``dist_<name>``, and our ``W_<name>``/``H_<name>`` image size)
+  and ``extri.yml`` (``R_<name>`` Rodrigues, ``Rot_<name>`` matrix, ``T_<name>``,
+  metres). Read and write.
+- ``toml``: anipose / Pose2Sim TOML, ``[cam_N]`` tables with ``name``, ``size``
+  ``[w, h]``, ``matrix``, ``distortions`` (4 or 5), ``rotation`` (Rodrigues),
+  ``translation``. Pose2Sim writes metres, anipose the board's unit (often mm):
+  pass ``translation_unit``. Read and write.
+- ``bouguet``: the Bouguet toolbox ``.cal`` files of PARSEC bodytrack, 25 numbers
+  each (fc, cc, alpha_c, kc(5), R row-major, T in millimetres, Rodrigues);
+  a folder of ``*.cal`` or one file. Read only.
+- ``rig``: torchhmc's own rig YAML (conf/rig/*.yaml): look-at cameras, or a
+  pointer to a calibration in one of the formats above. Read only.
+
+Millimetres are converted to metres here, at the edge; nothing inside torchhmc
+uses another unit. Writers go through a temporary file and a rename, so an
+error never leaves a half-written calibration in place of a good one.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import tempfile
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+import tomli_w
+import tomllib
+import torch
+import yaml
+
+from torchhmc.camera.rig import (
+    Rig,
+    look_at_rotation,
+    make_rig,
+    matrix_to_rodrigues,
+    rodrigues_to_matrix,
+)
+from torchhmc.errors import CalibrationError
+from torchhmc.resources import config_file
+
+UNITS = {"m": 1.0, "mm": 1e-3, "cm": 1e-2}
+FORMATS = ("easymocap", "toml", "bouguet", "rig")
+
+
+def _unit_scale(unit: str, source: Path) -> float:
+    if unit not in UNITS:
+        raise CalibrationError(
+            source, "translation_unit", f"got {unit!r}, expected one of {list(UNITS)}"
+        )
+    return UNITS[unit]
+
+
+def _atomic_write(path: Path, write: Callable[[Path], None]) -> None:
+    """Run ``write(tmp)`` then move tmp over ``path``; on failure ``path`` is untouched."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=path.suffix)
+    os.close(fd)
+    try:
+        write(Path(tmp))
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+
+
+def _matrix(value: Any, shape: tuple[int, ...], source: Path | str, field: str) -> np.ndarray:
+    try:
+        array = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise CalibrationError(source, field, f"expected numbers of shape {shape}") from None
+    if (
+        array.size == math.prod(shape)
+        and array.shape != shape
+        and array.ndim <= 2
+        and 1 in array.shape
+    ):
+        array = array.reshape(shape)  # a column or row vector written either way
+    if array.shape != shape:
+        raise CalibrationError(source, field, f"shape {array.shape}, expected {shape}")
+    return array
+
+
+def guess_format(path: Path) -> str:
+    """The calibration format of ``path`` from its name or, for a folder, its contents."""
+    if path.is_dir():
+        if (path / "intri.yml").exists() or (path / "extri.yml").exists():
+            return "easymocap"
+        if any(path.glob("*.cal")):
+            return "bouguet"
+        if (path / "CALIB").is_dir():
+            return "bouguet"
+        raise CalibrationError(path, None, "folder holds no intri.yml/extri.yml and no *.cal files")
+    if path.suffix == ".toml":
+        return "toml"
+    if path.suffix == ".cal":
+        return "bouguet"
+    if path.name in ("intri.yml", "extri.yml"):
+        return "easymocap"
+    if path.suffix in (".yaml", ".yml"):
+        return "rig"
+    raise CalibrationError(
+        path,
+        "format",
+        f"unknown calibration format {path.suffix!r}, expected one of {list(FORMATS)}",
+    )
+
+
+def load_rig(
+    path: str | Path,
+    format: str | None = None,
+    translation_unit: str = "m",
+    dtype: torch.dtype = torch.float32,
+) -> Rig:
+    """Read a calibration in any supported format; ``path`` may also be a shipped rig name."""
+    path = Path(path)
+    if not path.exists() and format in (None, "rig") and not path.suffix:
+        path = config_file("rig", str(path))
+    if not path.exists():
+        raise CalibrationError(path, None, "no such file or folder")
+    format = format or guess_format(path)
+    readers: dict[str, Callable[[Path], Rig]] = {
+        "easymocap": lambda p: read_easymocap(p, dtype),
+        "toml": lambda p: read_toml(p, translation_unit, dtype),
+        "bouguet": lambda p: read_bouguet(p, dtype),
+        "rig": lambda p: read_rig_yaml(p, dtype),
+    }
+    if format not in readers:
+        raise CalibrationError(path, "format", f"got {format!r}, expected one of {list(FORMATS)}")
+    return readers[format](path)
+
+
+def save_rig(
+    rig: Rig, path: str | Path, format: str | None = None, translation_unit: str = "m"
+) -> Path:
+    """Write ``rig`` as ``easymocap`` (a folder) or ``toml`` (a file); returns what was written."""
+    path = Path(path)
+    format = format or ("toml" if path.suffix == ".toml" else "easymocap")
+    if format == "toml":
+        write_toml(rig, path, translation_unit)
+    elif format == "easymocap":
+        write_easymocap(rig, path)
+    else:
+        raise CalibrationError(
+            path, "format", f"cannot write {format!r}, expected easymocap or toml"
+        )
+    return path
+
+
+# --- EasyMocap / OpenCV FileStorage -------------------------------------------------------
+
+
+def _open_storage(path: Path) -> cv2.FileStorage:
+    if not path.exists():
+        raise CalibrationError(path, None, "file not found")
+    try:
+        fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)
+    except (cv2.error, SystemError) as exc:
+        raise CalibrationError(path, None, f"not an OpenCV FileStorage file ({exc})") from None
+    if not fs.isOpened():
+        raise CalibrationError(path, None, "cannot be opened as OpenCV FileStorage")
+    return fs
+
+
+def _node_matrix(fs: cv2.FileStorage, key: str, shape: tuple[int, ...], source: Path) -> np.ndarray:
+    node = fs.getNode(key)
+    if node.empty():
+        raise CalibrationError(source, key, "missing")
+    value = node.mat()
+    if value is None:
+        raise CalibrationError(source, key, f"not an !!opencv-matrix, expected shape {shape}")
+    return _matrix(value, shape, source, key)
+
+
+def _names(fs: cv2.FileStorage, source: Path) -> list[str]:
+    node = fs.getNode("names")
+    if node.empty() or not node.isSeq():
+        raise CalibrationError(source, "names", "missing, expected a list of camera names")
+    return [node.at(i).string() for i in range(node.size())]
+
+
+def read_easymocap(path: Path, dtype: torch.dtype = torch.float32) -> Rig:
+    """An EasyMocap pair: ``path`` is the folder or either file of the pair."""
+    try:
+        return _read_easymocap(path, dtype)
+    except (cv2.error, SystemError) as exc:  # OpenCV's parser on a malformed file
+        raise CalibrationError(path, None, f"malformed OpenCV FileStorage YAML ({exc})") from None
+
+
+def _read_easymocap(path: Path, dtype: torch.dtype) -> Rig:
+    folder = path if path.is_dir() else path.parent
+    intri_path, extri_path = folder / "intri.yml", folder / "extri.yml"
+    intri, extri = _open_storage(intri_path), _open_storage(extri_path)
+    names = _names(intri, intri_path)
+    K, dist, R, t, sizes = [], [], [], [], []
+    for name in names:
+        K.append(_node_matrix(intri, f"K_{name}", (3, 3), intri_path))
+        d = intri.getNode(f"dist_{name}")
+        if d.empty():
+            raise CalibrationError(intri_path, f"dist_{name}", "missing")
+        coeffs = np.asarray(d.mat(), dtype=np.float64).reshape(-1)
+        if coeffs.size not in (4, 5):
+            raise CalibrationError(
+                intri_path, f"dist_{name}", f"{coeffs.size} numbers, expected 4 or 5"
+            )
+        dist.append(np.pad(coeffs, (0, 5 - coeffs.size)))
+        w, h = intri.getNode(f"W_{name}"), intri.getNode(f"H_{name}")
+        if w.empty() or h.empty():
+            # EasyMocap itself does not store the image size: assume a centred principal point.
+            sizes.append((round(2 * K[-1][0, 2] + 1), round(2 * K[-1][1, 2] + 1)))
+        else:
+            sizes.append((int(w.real()), int(h.real())))
+        rot = extri.getNode(f"Rot_{name}")
+        if not rot.empty():
+            R.append(_matrix(rot.mat(), (3, 3), extri_path, f"Rot_{name}"))
+        else:
+            rvec = _node_matrix(extri, f"R_{name}", (3, 1), extri_path)
+            R.append(rodrigues_to_matrix(torch.from_numpy(rvec.reshape(3))).numpy())
+        t.append(_node_matrix(extri, f"T_{name}", (3, 1), extri_path).reshape(3))
+    return make_rig(
+        names, np.stack(K), np.stack(dist), np.stack(R), np.stack(t), sizes, str(folder), dtype
+    )
+
+
+def write_easymocap(rig: Rig, folder: Path) -> None:
+    """Write ``folder``/intri.yml and extri.yml (EasyMocap layout, metres)."""
+    rvecs = matrix_to_rodrigues(rig.R.double()).numpy()
+
+    def intri(tmp: Path) -> None:
+        fs = cv2.FileStorage(str(tmp), cv2.FILE_STORAGE_WRITE)
+        fs.write("names", list(rig.names))
+        for i, name in enumerate(rig.names):
+            fs.write(f"K_{name}", rig.K[i].double().numpy())
+            fs.write(f"dist_{name}", rig.dist[i].double().numpy().reshape(1, 5))
+            fs.write(f"W_{name}", int(rig.image_sizes[i][0]))
+            fs.write(f"H_{name}", int(rig.image_sizes[i][1]))
+        fs.release()
+
+    def extri(tmp: Path) -> None:
+        fs = cv2.FileStorage(str(tmp), cv2.FILE_STORAGE_WRITE)
+        fs.write("names", list(rig.names))
+        for i, name in enumerate(rig.names):
+            fs.write(f"R_{name}", rvecs[i].reshape(3, 1))
+            fs.write(f"Rot_{name}", rig.R[i].double().numpy())
+            fs.write(f"T_{name}", rig.t[i].double().numpy().reshape(3, 1))
+        fs.release()
+
+    _atomic_write(folder / "intri.yml", intri)
+    _atomic_write(folder / "extri.yml", extri)
+
+
+# --- anipose / Pose2Sim TOML ---------------------------------------------------------------
+
+
+def read_toml(path: Path, translation_unit: str = "m", dtype: torch.dtype = torch.float32) -> Rig:
+    """An anipose / Pose2Sim calibration; translations are in ``translation_unit``."""
+    scale = _unit_scale(translation_unit, path)
+    try:
+        data = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as exc:
+        raise CalibrationError(path, None, f"not valid TOML ({exc})") from None
+    tables = [(k, v) for k, v in data.items() if isinstance(v, dict) and k != "metadata"]
+    if not tables:
+        raise CalibrationError(path, None, "no [cam_N] table, expected one per camera")
+    names, K, dist, R, t, sizes = [], [], [], [], [], []
+    for key, cam in tables:
+        for field in ("size", "matrix", "distortions", "rotation", "translation"):
+            if field not in cam:
+                raise CalibrationError(path, f"{key}.{field}", "missing")
+        names.append(str(cam.get("name", key)))
+        sizes.append(tuple(int(v) for v in _matrix(cam["size"], (2,), path, f"{key}.size")))
+        K.append(_matrix(cam["matrix"], (3, 3), path, f"{key}.matrix"))
+        coeffs = np.asarray(cam["distortions"], dtype=np.float64).reshape(-1)
+        if coeffs.size not in (4, 5):
+            raise CalibrationError(
+                path, f"{key}.distortions", f"{coeffs.size} numbers, expected 4 or 5"
+            )
+        dist.append(np.pad(coeffs, (0, 5 - coeffs.size)))
+        rvec = _matrix(cam["rotation"], (3,), path, f"{key}.rotation")
+        R.append(rodrigues_to_matrix(torch.from_numpy(rvec)).numpy())
+        t.append(_matrix(cam["translation"], (3,), path, f"{key}.translation") * scale)
+    return make_rig(
+        names, np.stack(K), np.stack(dist), np.stack(R), np.stack(t), sizes, str(path), dtype
+    )
+
+
+def write_toml(rig: Rig, path: Path, translation_unit: str = "m") -> None:
+    """Write an anipose / Pose2Sim calibration with translations in ``translation_unit``."""
+    scale = _unit_scale(translation_unit, path)
+    rvecs = matrix_to_rodrigues(rig.R.double())
+    data: dict[str, Any] = {}
+    for i, name in enumerate(rig.names):
+        data[f"cam_{i}"] = {
+            "name": name,
+            "size": [int(v) for v in rig.image_sizes[i]],
+            "matrix": rig.K[i].double().tolist(),
+            "distortions": rig.dist[i].double().tolist(),
+            "rotation": rvecs[i].tolist(),
+            "translation": (rig.t[i].double() / scale).tolist(),
+            "fisheye": False,
+        }
+    data["metadata"] = {"adjusted": False, "error": 0.0, "translation_unit": translation_unit}
+    _atomic_write(path, lambda tmp: tmp.write_text(tomli_w.dumps(data)))
+
+
+# --- Bouguet toolbox (.cal) ----------------------------------------------------------------
+
+
+def read_bouguet(
+    path: Path, dtype: torch.dtype = torch.float32, image_size: tuple[int, int] = (640, 480)
+) -> Rig:
+    """Bouguet ``.cal`` files: one file, a folder of ``*.cal``, or a folder with CALIB/.
+
+    The files carry no image size; PARSEC bodytrack's cameras are 640 × 480.
+    """
+    if path.is_dir():
+        folder = path / "CALIB" if (path / "CALIB").is_dir() else path
+        files = sorted(folder.glob("*.cal"))
+        if not files:
+            raise CalibrationError(folder, None, "no *.cal files")
+    else:
+        files = [path]
+    names, K, dist, R, t = [], [], [], [], []
+    for file in files:
+        try:
+            numbers = [float(v) for v in file.read_text().split()]
+        except ValueError as exc:
+            raise CalibrationError(file, None, f"not a list of numbers ({exc})") from None
+        if len(numbers) != 25:
+            raise CalibrationError(
+                file, None, f"{len(numbers)} numbers, expected 25 (fc, cc, alpha_c, kc, R, T, om)"
+            )
+        fc, cc, alpha = numbers[0:2], numbers[2:4], numbers[4]
+        names.append(file.stem)
+        K.append(
+            np.array(
+                [[fc[0], alpha * fc[0], cc[0]], [0.0, fc[1], cc[1]], [0.0, 0.0, 1.0]],
+                dtype=np.float64,
+            )
+        )
+        dist.append(np.array(numbers[5:10], dtype=np.float64))
+        R.append(np.array(numbers[10:19], dtype=np.float64).reshape(3, 3))
+        t.append(np.array(numbers[19:22], dtype=np.float64) * 1e-3)  # millimetres -> metres
+    sizes = [image_size] * len(files)
+    return make_rig(
+        names, np.stack(K), np.stack(dist), np.stack(R), np.stack(t), sizes, str(path), dtype
+    )
+
+
+# --- torchhmc rig YAML (look-at) -----------------------------------------------------------
+
+
+def read_rig_yaml(path: Path, dtype: torch.dtype = torch.float32) -> Rig:
+    """A rig YAML file (conf/rig/*.yaml): look-at cameras or a pointer to a calibration."""
+    try:
+        raw = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as exc:
+        raise CalibrationError(path, None, f"not valid YAML ({exc})") from None
+    return rig_from_config(raw, str(path), dtype, base=path.parent)
+
+
+def rig_from_config(
+    raw: Any, source: str = "<rig>", dtype: torch.dtype = torch.float32, base: Path | None = None
+) -> Rig:
+    """A rig from a parsed rig config (a plain mapping), one of two kinds:
+
+    - ``calibration: PATH`` (with optional ``format`` and ``translation_unit``):
+      read that calibration file or folder (relative paths from ``base``);
+    - ``cameras: [...]``: each with ``position`` and ``look_at`` (metres),
+      ``focal_px``, optional ``principal_point``, ``distortion`` (5) and
+      ``image_size`` (default: the top-level ``image_size``, else 640 × 480).
+    """
+    if isinstance(raw, dict) and raw.get("calibration") is not None:
+        path = Path(str(raw["calibration"]))
+        if base is not None and not path.is_absolute():
+            path = base / path
+        return load_rig(path, raw.get("format"), str(raw.get("translation_unit", "m")), dtype)
+    if not isinstance(raw, dict) or not isinstance(raw.get("cameras"), list):
+        raise CalibrationError(
+            source, "cameras", "missing, expected a list of cameras or a calibration path"
+        )
+    default_size = raw.get("image_size", [640, 480])
+    names, K, dist, R, t, sizes = [], [], [], [], [], []
+    for i, cam in enumerate(raw["cameras"]):
+        where = f"cameras[{i}]"
+        for field in ("position", "look_at", "focal_px"):
+            if field not in cam:
+                raise CalibrationError(source, f"{where}.{field}", "missing")
+        size = _matrix(cam.get("image_size", default_size), (2,), source, f"{where}.image_size")
+        position = torch.from_numpy(_matrix(cam["position"], (3,), source, f"{where}.position"))
+        target = torch.from_numpy(_matrix(cam["look_at"], (3,), source, f"{where}.look_at"))
+        focal = np.broadcast_to(np.asarray(cam["focal_px"], dtype=np.float64), (2,))
+        centre = cam.get("principal_point", [(size[0] - 1) / 2, (size[1] - 1) / 2])
+        cx, cy = _matrix(centre, (2,), source, f"{where}.principal_point")
+        try:
+            rotation = look_at_rotation(position, target)
+        except ValueError as exc:
+            raise CalibrationError(source, f"{where}.look_at", str(exc)) from None
+        names.append(str(cam.get("name", f"cam{i}")))
+        K.append(np.array([[focal[0], 0.0, cx], [0.0, focal[1], cy], [0.0, 0.0, 1.0]]))
+        dist.append(_matrix(cam.get("distortion", [0.0] * 5), (5,), source, f"{where}.distortion"))
+        R.append(rotation.numpy())
+        t.append((-rotation @ position).numpy())
+        sizes.append((int(size[0]), int(size[1])))
+    return make_rig(
+        names, np.stack(K), np.stack(dist), np.stack(R), np.stack(t), sizes, source, dtype
+    )

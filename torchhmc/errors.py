@@ -1,0 +1,28 @@
+"""Errors for bad user input: each names the file and the field, and says what was expected."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+
+class InputError(ValueError):
+    """A user's file or option is wrong.
+
+    The message reads ``<file>: <field>: <what is wrong>, expected <what>``, so
+    the user can find and mend the exact place without a traceback.
+    """
+
+    def __init__(self, source: str | Path | None, field: str | None, problem: str) -> None:
+        self.source = str(source) if source is not None else None
+        self.field = field
+        self.problem = problem
+        parts = [p for p in (self.source, field, problem) if p]
+        super().__init__(": ".join(parts))
+
+
+class CalibrationError(InputError):
+    """A calibration file is missing, malformed or physically impossible."""
+
+
+class BodySpecError(InputError):
+    """A body model description is inconsistent."""
