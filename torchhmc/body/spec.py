@@ -26,6 +26,11 @@ _AXES = {
 }
 
 
+def axis_name(axis: tuple[float, float, float]) -> str:
+    """The config spelling ("x", "-z", ...) of a unit axis vector."""
+    return next(name for name, vector in _AXES.items() if vector == tuple(axis))
+
+
 @dataclass(frozen=True)
 class Dof:
     """One degree of freedom: radians for rotations, metres for translations."""

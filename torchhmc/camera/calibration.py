@@ -24,8 +24,6 @@ error never leaves a half-written calibration in place of a good one.
 from __future__ import annotations
 
 import math
-import os
-import tempfile
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -37,6 +35,7 @@ import tomllib
 import torch
 import yaml
 
+from torchhmc.atomic import atomic_write
 from torchhmc.camera.rig import (
     Rig,
     look_at_rotation,
@@ -57,19 +56,6 @@ def _unit_scale(unit: str, source: Path) -> float:
             source, "translation_unit", f"got {unit!r}, expected one of {list(UNITS)}"
         )
     return UNITS[unit]
-
-
-def _atomic_write(path: Path, write: Callable[[Path], None]) -> None:
-    """Run ``write(tmp)`` then move tmp over ``path``; on failure ``path`` is untouched."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=path.suffix)
-    os.close(fd)
-    try:
-        write(Path(tmp))
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
 
 
 def _matrix(value: Any, shape: tuple[int, ...], source: Path | str, field: str) -> np.ndarray:
@@ -253,8 +239,8 @@ def write_easymocap(rig: Rig, folder: Path) -> None:
             fs.write(f"T_{name}", rig.t[i].double().numpy().reshape(3, 1))
         fs.release()
 
-    _atomic_write(folder / "intri.yml", intri)
-    _atomic_write(folder / "extri.yml", extri)
+    atomic_write(folder / "intri.yml", intri)
+    atomic_write(folder / "extri.yml", extri)
 
 
 # --- anipose / Pose2Sim TOML ---------------------------------------------------------------
@@ -308,7 +294,7 @@ def write_toml(rig: Rig, path: Path, translation_unit: str = "m") -> None:
             "fisheye": False,
         }
     data["metadata"] = {"adjusted": False, "error": 0.0, "translation_unit": translation_unit}
-    _atomic_write(path, lambda tmp: tmp.write_text(tomli_w.dumps(data)))
+    atomic_write(path, lambda tmp: tmp.write_text(tomli_w.dumps(data)))
 
 
 # --- Bouguet toolbox (.cal) ----------------------------------------------------------------

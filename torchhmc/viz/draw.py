@@ -6,15 +6,13 @@ on the filtering path depends on it. Images are (H, W, 3) uint8 BGR, as OpenCV.
 
 from __future__ import annotations
 
-import os
-import tempfile
 from collections.abc import Sequence
 from pathlib import Path
 
 import cv2
 import numpy as np
-import torch
 
+from torchhmc.atomic import atomic_write
 from torchhmc.body.geometry import ProjectedCones
 
 _PALETTE = [  # BGR, one per segment, cycling
@@ -130,21 +128,10 @@ def tile_views(views: Sequence[np.ndarray], labels: Sequence[str]) -> np.ndarray
 
 
 def write_png(path: str | Path, image: np.ndarray) -> Path:
-    """Write ``image`` to ``path`` through a temporary file, so a failure leaves no half picture."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=".png")
-    os.close(fd)
-    try:
-        if not cv2.imwrite(tmp, image):
+    """Write ``image`` to ``path`` atomically, so a failure leaves no half picture."""
+
+    def write(tmp: Path) -> None:
+        if not cv2.imwrite(str(tmp), image):
             raise OSError(f"{path}: OpenCV could not write the PNG")
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-    return path
 
-
-def joint_pixels(pixels: torch.Tensor, camera: int) -> np.ndarray:
-    """(C, J, 2) projected joints -> (J, 2) numpy pixels of one camera."""
-    return pixels[camera].detach().cpu().numpy()
+    return atomic_write(path, write)
