@@ -48,7 +48,7 @@ def main() -> None:
     print("| point | segment | position in segment frame (m) | evaluation joint | skin |")
     print("|---|---|---|---|---|")
     for i, point in enumerate(spec.points):
-        local = ", ".join(f"{v:g}" for v in point.local)
+        local = ", ".join(f"{v:g}" for v in spec.point_local(i))
         ev = "yes" if i in spec.evaluation_joints else ""
         skin = "yes" if i in spec.skin_points else ""
         print(f"| {point.name} | {spec.segments[point.segment].name} | ({local}) | {ev} | {skin} |")

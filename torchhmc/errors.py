@@ -26,3 +26,11 @@ class CalibrationError(InputError):
 
 class BodySpecError(InputError):
     """A body model description is inconsistent."""
+
+
+class MotionFormatError(InputError):
+    """A motion capture file (BVH, ASF, AMC) is truncated or malformed."""
+
+
+class SequenceError(InputError):
+    """A sequence folder is incomplete, inconsistent or would be overwritten."""

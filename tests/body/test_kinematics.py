@@ -10,6 +10,7 @@ import torch
 
 from torchhmc.body.limits import apply_limits, reflect_into, within_limits
 from torchhmc.body.model import BodyModel
+from torchhmc.errors import BodySpecError
 
 
 def _points(model: BodyModel, **degrees: float) -> dict[str, np.ndarray]:
@@ -96,9 +97,9 @@ def _oracle_points(model: BodyModel, pose: np.ndarray) -> np.ndarray:
         return rot @ local, origin + rot @ offset
 
     out = []
-    for point in spec.points:
+    for index, point in enumerate(spec.points):
         rot, origin = frame(point.segment)
-        out.append(origin + rot @ np.asarray(point.local))
+        out.append(origin + rot @ np.asarray(spec.point_local(index)))
     return np.stack(out)
 
 
@@ -173,3 +174,18 @@ def test_reflect_keeps_every_sample_inside(model: BodyModel) -> None:
         assert within_limits(y, model.lower, model.upper).all()
     inside = model.lower + 0.5 * (model.upper - model.lower)
     assert torch.equal(reflect_into(inside, model.lower, model.upper), inside)
+
+
+def test_resized_body_moves_children_and_end_points(model: BodyModel) -> None:
+    spec = model.spec.resized(
+        lengths={"l_upper_arm": 0.35, "l_forearm": 0.2}, origins={"r_upper_arm": (0.25, 0.0, 0.45)}
+    )
+    resized = BodyModel.from_spec(spec, dtype=torch.float64)
+    p = dict(zip(spec.point_names, resized.forward(resized.neutral).points.numpy(), strict=True))
+    np.testing.assert_allclose(p["l_elbow"] - p["l_shoulder"], [0, 0, -0.35], atol=1e-9)
+    np.testing.assert_allclose(p["l_wrist"] - p["l_elbow"], [0, 0, -0.2], atol=1e-9)
+    # the hand keeps its fraction (0.34 / 0.26) of the forearm
+    np.testing.assert_allclose(p["l_hand"] - p["l_elbow"], [0, 0, -0.2 * 0.34 / 0.26], atol=1e-9)
+    np.testing.assert_allclose(p["r_shoulder"] - p["pelvis"], [0.25, 0, 0.45], atol=1e-9)
+    with pytest.raises(BodySpecError, match="segments.tail: unknown segment"):
+        model.spec.resized(lengths={"tail": 1.0})

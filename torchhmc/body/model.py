@@ -114,7 +114,7 @@ class BodyModel:
             rot_axes=t(rot_axes),
             trans_dofs=t([list(s.translation) or [-1, -1, -1] for s in segs], torch.long),
             point_segments=t([p.segment for p in spec.points], torch.long),
-            point_local=t([p.local for p in spec.points]),
+            point_local=t([spec.point_local(i) for i in range(len(spec.points))]),
             levels=levels,
         )
 

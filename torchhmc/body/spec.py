@@ -8,7 +8,8 @@ Every check names the file and the field of the first problem it finds.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from collections.abc import Mapping
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -66,15 +67,25 @@ class Segment:
     translation: tuple[int, ...]  # DOF indices for x, y, z, or () when fixed
     rotation: tuple[tuple[int, tuple[float, float, float]], ...]  # (DOF index, axis)
     cone: Cone
+    at_parent_end: bool = False  # origin was given as "end": it follows the parent's length
 
 
 @dataclass(frozen=True)
 class Point:
-    """A named point fixed to a segment, in that segment's frame, metres."""
+    """A named point fixed to a segment, in that segment's frame, metres:
+    ``along`` metres along the cone axis plus ``offset``; ``at_end`` when the
+    point was given as the cone's end (it follows the cone's length)."""
 
     name: str
     segment: int
-    local: tuple[float, float, float]
+    along: float
+    offset: tuple[float, float, float]
+    at_end: bool = False
+
+    def local(self, cone: Cone) -> tuple[float, float, float]:
+        """The point in its segment's frame, metres, on a cone of this segment."""
+        along = cone.length if self.at_end else self.along
+        return tuple(a * along + o for a, o in zip(cone.axis, self.offset, strict=True))  # type: ignore[return-value]
 
 
 @dataclass(frozen=True)
@@ -126,6 +137,41 @@ class BodySpec:
             if ok:
                 placed.append(index)
         return tuple(placed)
+
+    def point_local(self, index: int) -> tuple[float, float, float]:
+        """Named point ``index`` in its segment's frame, metres."""
+        point = self.points[index]
+        return point.local(self.segments[point.segment].cone)
+
+    def resized(
+        self,
+        lengths: Mapping[str, float] | None = None,
+        origins: Mapping[str, tuple[float, float, float]] | None = None,
+    ) -> BodySpec:
+        """The same model with other cone lengths (metres, by segment name) and
+        segment origins (metres in the parent frame). Children attached at a
+        parent's end follow it; points given as a cone's end follow it, and
+        other points along a resized cone keep their fraction of its length."""
+        lengths, origins = dict(lengths or {}), dict(origins or {})
+        for name in [*lengths, *origins]:
+            if name not in self.segment_names:
+                raise BodySpecError(self.source, f"segments.{name}", "unknown segment")
+        segments: list[Segment] = []
+        for seg in self.segments:
+            cone = replace(seg.cone, length=float(lengths.get(seg.name, seg.cone.length)))
+            origin = seg.origin
+            if seg.name in origins:
+                origin = tuple(float(v) for v in origins[seg.name])  # type: ignore[assignment]
+            elif seg.at_parent_end:
+                parent = segments[seg.parent].cone
+                origin = tuple(a * parent.length for a in parent.axis)  # type: ignore[assignment]
+            segments.append(replace(seg, cone=cone, origin=origin))
+        points = []
+        for point in self.points:
+            old, new = self.segments[point.segment].cone.length, segments[point.segment].cone.length
+            along = new if point.at_end else point.along * new / old
+            points.append(replace(point, along=along))
+        return replace(self, segments=tuple(segments), points=tuple(points))
 
     def pose_from_dict(self, values: dict[str, float], degrees: bool = True) -> list[float]:
         """A full pose (D,) from the neutral pose with the named DOFs replaced.
@@ -326,7 +372,15 @@ def parse_body_spec(raw: dict[str, Any], source: str = "<body spec>") -> BodySpe
                     source, f"{where}rotation", f"{dof_names[index]} is a translation"
                 )
         segments.append(
-            Segment(names[len(segments)], parent, origin, translation, tuple(rotation), cone)
+            Segment(
+                names[len(segments)],
+                parent,
+                origin,
+                translation,
+                tuple(rotation),
+                cone,
+                origin_raw == "end",
+            )
         )
     unused = [n for i, n in enumerate(dof_names) if i not in used]
     if unused:
@@ -342,10 +396,10 @@ def parse_body_spec(raw: dict[str, Any], source: str = "<body spec>") -> BodySpe
             )
         segment = segments[names.index(seg_name)]
         along = entry.get("along", 0.0)
-        along = segment.cone.length if along == "end" else float(along)
+        at_end = along == "end"
+        along = segment.cone.length if at_end else float(along)
         offset = _vector(entry.get("offset", [0.0, 0.0, 0.0]), source, f"{where}offset")
-        local = tuple(a * along + o for a, o in zip(segment.cone.axis, offset, strict=True))
-        points.append(Point(str(name), names.index(seg_name), local))
+        points.append(Point(str(name), names.index(seg_name), along, offset, at_end))
     point_names = [p.name for p in points]
 
     def point_list(key: str) -> tuple[int, ...]:

@@ -1,0 +1,1 @@
+"""Recorded and built-in human motion: file readers, resampling, retargeting."""

@@ -1,0 +1,1 @@
+"""Synthetic multi-camera sequences: a person unlike the tracker's model, rendered into a rig."""

@@ -1,0 +1,1 @@
+"""Sequences on disk: the folder format, streaming loaders, the bodytrack layout."""

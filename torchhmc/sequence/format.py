@@ -1,0 +1,160 @@
+"""The torchhmc sequence folder: what is where, and how it is written safely.
+
+```
+DIR/
+  metadata.json         written last: its presence marks a complete sequence
+  calibration/          intri.yml + extri.yml (EasyMocap layout, metres)
+  background/CAM.png    the empty scene per camera (the background plate)
+  video/CAM.mp4         per-camera video (OpenCV, mp4v)   -- or --
+  frames/CAM/000000.png per-camera image frames (lossless)
+  masks/CAM/000000.png  ground-truth foreground masks (0/255), when rendered
+  skin/CAM/000000.png   ground-truth skin masks (0/255), when rendered
+  ground_truth.npz      joints (T, J, 3) float32 metres, names (J,), fps, frames (T,)
+```
+
+A writer builds everything in ``DIR.partial/`` and renames it to ``DIR`` only
+when all is written, so an interrupted run never leaves a folder that looks
+complete. See docs/sequences.md.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from torchhmc.atomic import atomic_write
+from torchhmc.errors import SequenceError
+
+FORMAT_NAME = "torchhmc-sequence"
+FORMAT_VERSION = 1
+METADATA = "metadata.json"
+GROUND_TRUTH = "ground_truth.npz"
+CALIBRATION = "calibration"
+BACKGROUND = "background"
+VIDEO = "video"
+FRAMES = "frames"
+MASKS = "masks"
+SKIN = "skin"
+
+
+@dataclass(frozen=True)
+class GroundTruth:
+    """joints: (T, J, 3) float32, metres, world z up; names: J joint names;
+    fps: frames per second; frames: (T,) frame indices into the videos."""
+
+    joints: np.ndarray
+    names: tuple[str, ...]
+    fps: float
+    frames: np.ndarray
+
+
+def is_sequence(folder: Path) -> bool:
+    """A complete torchhmc sequence lies in ``folder``."""
+    return (folder / METADATA).is_file()
+
+
+def prepare_output(folder: Path, overwrite: bool) -> Path:
+    """The scratch folder to write a sequence into, beside ``folder``.
+
+    Refuses a ``folder`` that already holds a sequence unless ``overwrite``, or
+    that holds anything else at all (it is never ours to delete).
+    """
+    if folder.exists():
+        if is_sequence(folder) and not overwrite:
+            raise SequenceError(
+                folder, "out", "already holds a sequence; pass overwrite=true to replace it"
+            )
+        if not is_sequence(folder) and any(folder.iterdir()):
+            raise SequenceError(
+                folder,
+                "out",
+                "exists and is not a torchhmc sequence; choose an empty or new folder",
+            )
+    scratch = folder.with_name(folder.name + ".partial")
+    if scratch.exists():
+        shutil.rmtree(scratch)  # a previous run that died: nothing in it is complete
+    scratch.mkdir(parents=True)
+    return scratch
+
+
+def finish_output(scratch: Path, folder: Path, metadata: dict[str, Any]) -> Path:
+    """Write metadata.json last, then swap the scratch folder into place."""
+    write_json(scratch / METADATA, metadata)
+    if folder.exists():
+        old = folder.with_name(folder.name + ".old")
+        if old.exists():
+            shutil.rmtree(old)
+        folder.rename(old)
+        scratch.rename(folder)
+        shutil.rmtree(old)
+    else:
+        scratch.rename(folder)
+    return folder
+
+
+def write_json(path: Path, data: dict[str, Any]) -> None:
+    atomic_write(
+        path, lambda tmp: tmp.write_text(json.dumps(data, indent=2, sort_keys=True) + "\n")
+    )
+
+
+def unfinished_hint(folder: Path) -> str:
+    """A note for error messages when an interrupted writer left ``folder``.partial."""
+    partial = folder.with_name(folder.name + ".partial")
+    return (
+        f" (an unfinished {partial.name} lies beside it: its run did not finish)"
+        if partial.exists()
+        else ""
+    )
+
+
+def read_metadata(folder: Path) -> dict[str, Any]:
+    path = folder / METADATA
+    if not path.is_file():
+        hint = unfinished_hint(folder)
+        raise SequenceError(folder, METADATA, f"missing: not a complete torchhmc sequence{hint}")
+    try:
+        data = json.loads(path.read_text())
+    except json.JSONDecodeError as exc:
+        raise SequenceError(path, None, f"not valid JSON ({exc})") from None
+    if data.get("format") != FORMAT_NAME:
+        raise SequenceError(path, "format", f"got {data.get('format')!r}, expected {FORMAT_NAME!r}")
+    for key in ("cameras", "num_frames", "fps", "video"):
+        if key not in data:
+            raise SequenceError(path, key, "missing")
+    return data
+
+
+def write_ground_truth(path: Path, truth: GroundTruth) -> None:
+    def write(tmp: Path) -> None:
+        with tmp.open("wb") as handle:
+            np.savez_compressed(
+                handle,
+                joints=truth.joints.astype(np.float32),
+                names=np.array(truth.names),
+                fps=np.float64(truth.fps),
+                frames=truth.frames.astype(np.int64),
+            )
+
+    atomic_write(path, write)
+
+
+def read_ground_truth(path: Path) -> GroundTruth:
+    try:
+        with np.load(path) as data:
+            joints, names = data["joints"], tuple(str(n) for n in data["names"])
+            fps, frames = float(data["fps"]), data["frames"]
+    except (OSError, ValueError) as exc:
+        raise SequenceError(path, None, f"unreadable ({exc})") from None
+    except KeyError as exc:
+        raise SequenceError(path, str(exc.args[0]), "missing") from None
+    if joints.ndim != 3 or joints.shape[1:] != (len(names), 3) or len(frames) != len(joints):
+        raise SequenceError(
+            path, "joints", f"shape {joints.shape} with {len(names)} names and {len(frames)} frames"
+        )
+    return GroundTruth(joints, names, fps, frames)

@@ -1,0 +1,256 @@
+"""Open a sequence and stream its frames, camera-synchronised, one instant at a time.
+
+Two layouts: torchhmc's own folder (torchhmc/sequence/format.py) and PARSEC
+bodytrack's (CAM1..CAMn/imageNNNN.bmp grey images, FG1..FGn foreground masks,
+CALIB/CameraN.cal). Neither is ever loaded whole: :meth:`Sequence.frames`
+decodes one instant of every camera at a time.
+"""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+
+from torchhmc.camera.calibration import load_rig
+from torchhmc.camera.rig import Rig
+from torchhmc.errors import SequenceError
+from torchhmc.sequence import format as fmt
+
+
+@dataclass(frozen=True)
+class Frame:
+    """One instant of every camera.
+
+    index: frame number from 0. images: (C, H, W, 3) uint8 BGR (grey sources
+    repeat the grey value in the three channels). present: (C,) bool, False
+    where a camera has no image this instant (its image is then zeros).
+    masks: (C, H, W) bool foreground masks shipped with the sequence, or None.
+    skin: (C, H, W) bool ground-truth skin masks, or None.
+    """
+
+    index: int
+    images: np.ndarray
+    present: np.ndarray
+    masks: np.ndarray | None
+    skin: np.ndarray | None
+
+
+@dataclass(frozen=True)
+class Sequence:
+    """A multi-camera sequence on disk.
+
+    rig: the cameras; fps; num_frames; colour: False for grey sources (no
+    skin cue); ground_truth: joints when the sequence has them; metadata:
+    the metadata.json record (or what the layout implies).
+    """
+
+    path: Path
+    rig: Rig
+    fps: float
+    num_frames: int
+    colour: bool
+    ground_truth: fmt.GroundTruth | None
+    metadata: dict[str, Any]
+    _images: tuple[list[Path] | Path, ...]  # per camera: image files, or one video file
+    _masks: tuple[list[Path], ...] | None
+    _skin: tuple[list[Path], ...] | None
+
+    def __post_init__(self) -> None:
+        if len(set(self.rig.image_sizes)) != 1:
+            sizes = self.rig.image_sizes
+            raise SequenceError(self.path, "cameras", f"image sizes {sizes} differ, expected one")
+
+    @property
+    def has_masks(self) -> bool:
+        return self._masks is not None
+
+    def background(self) -> np.ndarray | None:
+        """(C, H, W, 3) uint8 background plates, when the sequence has them."""
+        folder = self.path / fmt.BACKGROUND
+        if not folder.is_dir():
+            return None
+        return np.stack([_read_colour(folder / f"{name}.png") for name in self.rig.names])
+
+    def frames(self, start: int = 0, stop: int | None = None) -> Iterator[Frame]:
+        """Frames ``start`` .. ``stop - 1``, decoded one instant at a time."""
+        stop = self.num_frames if stop is None else min(stop, self.num_frames)
+        sizes = self.rig.image_sizes
+        captures = [
+            _open_video(source, start) if isinstance(source, Path) else None
+            for source in self._images
+        ]
+        try:
+            for index in range(start, stop):
+                images = np.zeros((len(sizes), sizes[0][1], sizes[0][0], 3), np.uint8)
+                present = np.zeros(len(sizes), bool)
+                for c, source in enumerate(self._images):
+                    image = _next_image(captures[c], source, index)
+                    if image is not None:
+                        images[c], present[c] = image, True
+                yield Frame(
+                    index,
+                    images,
+                    present,
+                    _read_masks(self._masks, index, sizes),
+                    _read_masks(self._skin, index, sizes),
+                )
+        finally:
+            for capture in captures:
+                if capture is not None:
+                    capture.release()
+
+
+def open_sequence(path: str | Path) -> Sequence:
+    """A torchhmc sequence folder or a bodytrack folder, checked for consistency."""
+    path = Path(path)
+    if not path.is_dir():
+        raise SequenceError(path, "data", "no such folder" + fmt.unfinished_hint(path))
+    if (path / "CALIB").is_dir() and any(path.glob("CAM*")):
+        return _open_bodytrack(path)
+    return _open_torchhmc(path)
+
+
+def _open_torchhmc(path: Path) -> Sequence:
+    meta = fmt.read_metadata(path)
+    rig = load_rig(path / fmt.CALIBRATION, format="easymocap")
+    if list(rig.names) != list(meta["cameras"]):
+        raise SequenceError(
+            path / fmt.METADATA,
+            "cameras",
+            f"{meta['cameras']} but calibration has {list(rig.names)}",
+        )
+    count = int(meta["num_frames"])
+    images: list[list[Path] | Path] = []
+    for name in rig.names:
+        if meta["video"] == "mp4":
+            video = path / fmt.VIDEO / f"{name}.mp4"
+            if not video.is_file():
+                raise SequenceError(video, None, "missing video file")
+            frames = int(cv2.VideoCapture(str(video)).get(cv2.CAP_PROP_FRAME_COUNT))
+            if frames != count:
+                raise SequenceError(video, "frames", f"{frames} frames, metadata says {count}")
+            images.append(video)
+        else:
+            files = sorted((path / fmt.FRAMES / name).glob("*.png"))
+            if len(files) != count:
+                raise SequenceError(
+                    path / fmt.FRAMES / name,
+                    "frames",
+                    f"{len(files)} images, metadata says {count}",
+                )
+            images.append(files)
+    truth = (
+        fmt.read_ground_truth(path / fmt.GROUND_TRUTH)
+        if (path / fmt.GROUND_TRUTH).is_file()
+        else None
+    )
+    return Sequence(
+        path=path,
+        rig=rig,
+        fps=float(meta["fps"]),
+        num_frames=count,
+        colour=bool(meta.get("colour", True)),
+        ground_truth=truth,
+        metadata=meta,
+        _images=tuple(images),
+        _masks=_mask_lists(path / fmt.MASKS, rig.names, count),
+        _skin=_mask_lists(path / fmt.SKIN, rig.names, count),
+    )
+
+
+def _open_bodytrack(path: Path) -> Sequence:
+    rig = load_rig(path / "CALIB", format="bouguet")
+    cameras = sorted((p for p in path.glob("CAM*") if p.is_dir()), key=lambda p: _number(p.name))
+    if len(cameras) != rig.num_cameras:
+        raise SequenceError(
+            path, "CAM*", f"{len(cameras)} camera folders for {rig.num_cameras} .cal files"
+        )
+    images = [
+        sorted(folder.glob("image*.bmp"), key=lambda p: _number(p.stem)) for folder in cameras
+    ]
+    counts = {folder.name: len(files) for folder, files in zip(cameras, images, strict=True)}
+    if len(set(counts.values())) != 1:
+        raise SequenceError(path, "CAM*", f"cameras with different frame counts: {counts}")
+    count = next(iter(counts.values()))
+    masks = []
+    for folder in cameras:
+        fg = path / folder.name.replace("CAM", "FG")
+        masks.append(
+            sorted(fg.glob("image*.bmp"), key=lambda p: _number(p.stem)) if fg.is_dir() else []
+        )
+    has_masks = all(len(m) == count for m in masks)
+    return Sequence(
+        path=path,
+        rig=rig,
+        fps=25.0,
+        num_frames=count,
+        colour=False,
+        ground_truth=None,
+        metadata={"format": "parsec-bodytrack", "cameras": list(rig.names), "num_frames": count},
+        _images=tuple(images),
+        _masks=tuple(masks) if has_masks else None,
+        _skin=None,
+    )
+
+
+def _number(name: str) -> int:
+    digits = re.findall(r"\d+", name)
+    return int(digits[-1]) if digits else -1
+
+
+def _mask_lists(folder: Path, names: tuple[str, ...], count: int) -> tuple[list[Path], ...] | None:
+    if not folder.is_dir():
+        return None
+    lists = tuple(sorted((folder / name).glob("*.png")) for name in names)
+    for name, files in zip(names, lists, strict=True):
+        if len(files) != count:
+            raise SequenceError(folder / name, "frames", f"{len(files)} masks for {count} frames")
+    return lists
+
+
+def _open_video(path: Path, start: int) -> cv2.VideoCapture:
+    capture = cv2.VideoCapture(str(path))
+    if not capture.isOpened():
+        raise SequenceError(path, None, "OpenCV cannot open this video")
+    if start:
+        capture.set(cv2.CAP_PROP_POS_FRAMES, start)
+    return capture
+
+
+def _read_colour(path: Path) -> np.ndarray:
+    image = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    if image is None:
+        raise SequenceError(path, None, "unreadable image")
+    return cv2.cvtColor(image, cv2.COLOR_GRAY2BGR) if image.ndim == 2 else image[..., :3]
+
+
+def _next_image(
+    capture: cv2.VideoCapture | None, source: list[Path] | Path, index: int
+) -> np.ndarray | None:
+    if capture is not None:
+        ok, image = capture.read()
+        return image if ok else None
+    assert isinstance(source, list)
+    if index >= len(source) or not source[index].exists():
+        return None
+    return _read_colour(source[index])
+
+
+def _read_masks(
+    lists: tuple[list[Path], ...] | None, index: int, sizes: tuple[tuple[int, int], ...]
+) -> np.ndarray | None:
+    if lists is None:
+        return None
+    masks = np.zeros((len(lists), sizes[0][1], sizes[0][0]), bool)
+    for c, files in enumerate(lists):
+        image = cv2.imread(str(files[index]), cv2.IMREAD_GRAYSCALE)
+        if image is None:
+            raise SequenceError(files[index], None, "unreadable mask")
+        masks[c] = image > 127
+    return masks
