@@ -9,7 +9,7 @@ import torch
 from torchhmc.body.model import BodyModel
 from torchhmc.errors import InputError
 from torchhmc.motion.builtin import BUILTIN_MOTIONS, builtin_motion, builtin_poses, subject_body
-from torchhmc.motion.retarget import REQUIRED, retarget, subject_from_recording
+from torchhmc.motion.retarget import retarget, subject_from_recording
 
 
 @pytest.mark.parametrize("name", sorted(BUILTIN_MOTIONS))
@@ -79,4 +79,51 @@ def test_retarget_needs_the_evaluation_joints(model: BodyModel) -> None:
     keep = [i for i, n in enumerate(motion.names) if n != "l_wrist"]
     with pytest.raises(InputError, match=r"missing joints \['l_wrist'\]"):
         retarget(model.spec, motion.positions[:, keep], [motion.names[i] for i in keep])
-    assert "l_wrist" in REQUIRED
+
+
+SHARED_FILES = [
+    ("cmu/01_01.amc", "cmu_asf"),
+    ("cmu/11_01.amc", "cmu_asf"),
+    ("cmu/13_30.amc", "cmu_asf"),
+    ("cmu/01_01.bvh", "cmu_bvh"),
+    ("bandai-namco/dataset-1_walk_normal_001.bvh", "bandai"),
+    ("bandai-namco/dataset-1_guide_normal_001.bvh", "bandai"),
+    ("bandai-namco/dataset-2_wave-right-hand_normal_001.bvh", "bandai"),
+    ("bandai-namco/dataset-2_raise-up-right-hand_normal_001.bvh", "bandai"),
+]
+
+
+def _recording(name: str, family: str, seconds: float | None) -> np.ndarray:
+    from mocap_files import MOCAP, need
+
+    from torchhmc.motion.readers import read_motion
+    from torchhmc.motion.resample import resample
+    from torchhmc.motion.skeleton_map import MAPPED_JOINTS, load_skeleton_map, map_joints
+
+    path = need(MOCAP / name)
+    skeleton = MOCAP / "cmu" / "01.asf" if name.endswith("13_30.amc") else None
+    motion = resample(
+        read_motion(path, skeleton=skeleton or (family if path.suffix == ".bvh" else None)), 25.0
+    )
+    joints = map_joints(motion, load_skeleton_map(family), MAPPED_JOINTS)
+    return joints if seconds is None else joints[: int(seconds * 25)]
+
+
+@pytest.mark.parametrize(("name", "family"), SHARED_FILES)
+def test_retarget_residual_on_shared_recordings(model: BodyModel, name: str, family: str) -> None:
+    """The first 3 s of every shared file at 25 fps (the whole files: the slow test below)."""
+    from torchhmc.motion.skeleton_map import MAPPED_JOINTS
+
+    result = retarget(model.spec, _recording(name, family, 3.0), MAPPED_JOINTS)
+    assert result.mean_residual_mm <= 30.0
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(("name", "family"), SHARED_FILES)
+def test_retarget_residual_on_whole_shared_recordings(
+    model: BodyModel, name: str, family: str
+) -> None:
+    from torchhmc.motion.skeleton_map import MAPPED_JOINTS
+
+    result = retarget(model.spec, _recording(name, family, None), MAPPED_JOINTS)
+    assert result.mean_residual_mm <= 30.0

@@ -26,24 +26,6 @@ from torchhmc.body.model import BodyModel
 from torchhmc.body.spec import BodySpec
 from torchhmc.errors import InputError
 
-REQUIRED = (
-    "pelvis",
-    "thorax",
-    "head_top",
-    "l_shoulder",
-    "l_elbow",
-    "l_wrist",
-    "r_shoulder",
-    "r_elbow",
-    "r_wrist",
-    "l_hip",
-    "l_knee",
-    "l_ankle",
-    "r_hip",
-    "r_knee",
-    "r_ankle",
-)
-
 
 @dataclass(frozen=True)
 class RetargetResult:
@@ -60,7 +42,8 @@ class RetargetResult:
     @property
     def mean_residual_mm(self) -> float:
         """Mean residual over the evaluation joints present, millimetres."""
-        keep = [i for i, n in enumerate(self.names) if n in REQUIRED]
+        required = self.spec.evaluation_joint_names
+        keep = [i for i, n in enumerate(self.names) if n in required]
         return float(self.residual_mm[keep].mean())
 
 
@@ -89,16 +72,21 @@ def subject_from_recording(spec: BodySpec, joints: dict[str, np.ndarray]) -> Bod
         lengths[f"{side}_thigh"] = both("hip", "knee")
         lengths[f"{side}_shin"] = both("knee", "ankle")
     # Shoulders and hips in the torso frame: half their spread across, their
-    # height along the pelvis -> thorax axis.
-    axis = j["thorax"] - j["pelvis"]
-    axis = axis / np.linalg.norm(axis, axis=-1, keepdims=True)
+    # height along the pelvis -> thorax axis and their offset forward of it.
+    up = j["thorax"] - j["pelvis"]
+    up = up / np.linalg.norm(up, axis=-1, keepdims=True)
+    right = j["r_hip"] - j["l_hip"]
+    right = right - (right * up).sum(-1, keepdims=True) * up
+    right = right / np.linalg.norm(right, axis=-1, keepdims=True)
+    forward = np.cross(up, right)
     origins = {}
     for joint, segment in (("shoulder", "upper_arm"), ("hip", "thigh")):
         half = 0.5 * _median_distance(j[f"l_{joint}"], j[f"r_{joint}"])
         middle = 0.5 * (j[f"l_{joint}"] + j[f"r_{joint}"]) - j["pelvis"]
-        height = float(np.median((middle * axis).sum(-1)))
-        origins[f"l_{segment}"] = (-half, 0.0, height)
-        origins[f"r_{segment}"] = (half, 0.0, height)
+        height = float(np.median((middle * up).sum(-1)))
+        ahead = float(np.median((middle * forward).sum(-1)))
+        origins[f"l_{segment}"] = (-half, ahead, height)
+        origins[f"r_{segment}"] = (half, ahead, height)
     return spec.resized(lengths=lengths, origins=origins)
 
 
@@ -121,14 +109,15 @@ def retarget(
     iterations: int = 600,
 ) -> RetargetResult:
     """Fit ``spec``'s poses to recorded joints (T, J, 3), metres, named by ``names``
-    (the model's point names; the 15 evaluation joints at least). ``smoothness``
+    (the model's point names; its evaluation joints at least). ``smoothness``
     weighs squared second differences of the poses over time against squared
     joint errors. Runs batched over all frames; a few seconds for 600 frames."""
     names = tuple(names)
-    missing = [n for n in REQUIRED if n not in names]
+    required = spec.evaluation_joint_names
+    missing = [n for n in required if n not in names]
     if missing:
         raise InputError(
-            "retarget", "names", f"missing joints {missing}, expected all of {list(REQUIRED)}"
+            "retarget", "names", f"missing joints {missing}, expected all of {list(required)}"
         )
     unknown = [n for n in names if n not in spec.point_names]
     if unknown:
@@ -142,7 +131,9 @@ def retarget(
 
     def objective(weight: float) -> torch.Tensor:
         fitted = model.forward(poses).points[:, index]
-        loss = ((fitted - target) ** 2).sum(-1).mean()
+        # Charbonnier: about the distance itself, so the fit minimises the mean
+        # error that is reported, not the squared error that outliers dominate.
+        loss = torch.sqrt(((fitted - target) ** 2).sum(-1) + 1e-6).mean()
         beyond = torch.relu(model.lower - poses) ** 2 + torch.relu(poses - model.upper) ** 2
         loss = loss + 1e2 * beyond.sum(-1).mean()
         if len(poses) > 2 and weight > 0:
@@ -160,8 +151,8 @@ def retarget(
             max_iter=iterations // 2,
             history_size=20,
             line_search_fn="strong_wolfe",
-            tolerance_grad=1e-10,
-            tolerance_change=1e-14,
+            tolerance_grad=1e-7,
+            tolerance_change=1e-10,
         )
 
         def closure(

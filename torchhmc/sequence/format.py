@@ -45,12 +45,20 @@ SKIN = "skin"
 @dataclass(frozen=True)
 class GroundTruth:
     """joints: (T, J, 3) float32, metres, world z up; names: J joint names;
-    fps: frames per second; frames: (T,) frame indices into the videos."""
+    fps: frames per second; frames: (T,) frame indices into the videos.
+
+    Optionally the body model's best fit to the recording (not ground truth:
+    for initialising a tracker): fit_poses (K, D) radians and metres at video
+    frames fit_frames (K,), DOFs named by dof_names (D,).
+    """
 
     joints: np.ndarray
     names: tuple[str, ...]
     fps: float
     frames: np.ndarray
+    fit_poses: np.ndarray | None = None
+    fit_frames: np.ndarray | None = None
+    dof_names: tuple[str, ...] | None = None
 
 
 def is_sequence(folder: Path) -> bool:
@@ -133,12 +141,20 @@ def read_metadata(folder: Path) -> dict[str, Any]:
 def write_ground_truth(path: Path, truth: GroundTruth) -> None:
     def write(tmp: Path) -> None:
         with tmp.open("wb") as handle:
+            fit = {}
+            if truth.fit_poses is not None:
+                fit = {
+                    "fit_poses": truth.fit_poses.astype(np.float32),
+                    "fit_frames": np.asarray(truth.fit_frames, np.int64),
+                    "dof_names": np.array(truth.dof_names),
+                }
             np.savez_compressed(
                 handle,
                 joints=truth.joints.astype(np.float32),
                 names=np.array(truth.names),
                 fps=np.float64(truth.fps),
                 frames=truth.frames.astype(np.int64),
+                **fit,
             )
 
     atomic_write(path, write)
@@ -149,6 +165,9 @@ def read_ground_truth(path: Path) -> GroundTruth:
         with np.load(path) as data:
             joints, names = data["joints"], tuple(str(n) for n in data["names"])
             fps, frames = float(data["fps"]), data["frames"]
+            fit_poses = data.get("fit_poses")
+            fit_frames = data.get("fit_frames")
+            dof_names = tuple(str(n) for n in data["dof_names"]) if "dof_names" in data else None
     except (OSError, ValueError) as exc:
         raise SequenceError(path, None, f"unreadable ({exc})") from None
     except KeyError as exc:
@@ -157,4 +176,4 @@ def read_ground_truth(path: Path) -> GroundTruth:
         raise SequenceError(
             path, "joints", f"shape {joints.shape} with {len(names)} names and {len(frames)} frames"
         )
-    return GroundTruth(joints, names, fps, frames)
+    return GroundTruth(joints, names, fps, frames, fit_poses, fit_frames, dof_names)

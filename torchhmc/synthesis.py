@@ -1,0 +1,207 @@
+"""Make a synthetic multi-camera sequence from a recorded or built-in motion.
+
+The one place that joins motion (readers, resampling, joint maps,
+retargeting), render (person, scene, frames) and sequence (the folder
+writer). Ground truth is the recording's own joints mapped to the evaluation
+joints; the fitted model poses are stored beside it, marked as a fit, for
+initialising trackers and for the residual report.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from tqdm import tqdm
+
+from torchhmc.body.spec import BodySpec
+from torchhmc.camera.rig import Rig
+from torchhmc.errors import InputError
+from torchhmc.motion.builtin import BUILTIN_MOTIONS, builtin_motion
+from torchhmc.motion.readers import read_motion
+from torchhmc.motion.resample import resample
+from torchhmc.motion.retarget import retarget
+from torchhmc.motion.skeleton_map import MAPPED_JOINTS, load_skeleton_map, map_joints
+from torchhmc.motion.types import Motion
+from torchhmc.render.person import JOINTS, make_person
+from torchhmc.render.presets import RenderKnobs
+from torchhmc.render.renderer import render_sequence
+from torchhmc.render.scene import make_scene
+from torchhmc.resources import config_dir
+from torchhmc.sequence.format import GroundTruth
+from torchhmc.sequence.writer import SequenceWriter
+
+log = logging.getLogger("torchhmc")
+
+DEFAULT_BUILTIN_SECONDS = 10.0
+
+
+@dataclass(frozen=True)
+class SynthesisResult:
+    """Where the sequence went and what it holds."""
+
+    path: Path
+    num_frames: int
+    fps: float
+    residual_mm: float | None
+    seconds_taken: float
+
+
+def _auto_map(motion: Motion, path: Path) -> dict[str, Any]:
+    """The first shipped joint map whose every joint the motion has."""
+    problems = []
+    for candidate in sorted((config_dir() / "joint_map").glob("*.yaml")):
+        joint_map = load_skeleton_map(candidate)
+        try:
+            map_joints(
+                Motion(
+                    motion.positions[:1], motion.names, motion.parents, motion.fps, motion.source
+                ),
+                joint_map,
+            )
+        except InputError as exc:
+            problems.append(f"{candidate.stem}: {exc.problem}")
+            continue
+        return joint_map
+    raise InputError(
+        path,
+        "skeleton_map",
+        "no shipped joint map fits this file; pass skeleton_map=PATH. " + "; ".join(problems),
+    )
+
+
+def load_joints(
+    motion: str,
+    spec: BodySpec,
+    fps: float,
+    start_s: float,
+    seconds: float | None,
+    seed: int,
+    skeleton: str | None = None,
+    skeleton_map: str = "auto",
+) -> tuple[np.ndarray, dict[str, Any]]:
+    """The motion's 18 mapped joints (T, 18, 3), metres, in :data:`MAPPED_JOINTS` order,
+    resampled to ``fps`` and cut to [start_s, start_s + seconds); plus provenance."""
+    path = Path(motion)
+    if not path.exists() and motion in BUILTIN_MOTIONS:
+        length = DEFAULT_BUILTIN_SECONDS if seconds is None else seconds
+        recorded = builtin_motion(spec, motion, start_s + length, fps, seed)
+        names = {
+            "source": f"builtin:{motion}",
+            "licence": "made by torchhmc (no recording)",
+            "skeleton_map": "builtin",
+        }
+        index = [recorded.names.index(n) for n in MAPPED_JOINTS]
+        joints = recorded.positions[:, index]
+    else:
+        if not path.exists():
+            raise InputError(
+                motion,
+                "motion",
+                f"no such file, and not a built-in motion ({sorted(BUILTIN_MOTIONS)})",
+            )
+        recorded = read_motion(path, skeleton=skeleton)
+        joint_map = (
+            _auto_map(recorded, path) if skeleton_map == "auto" else load_skeleton_map(skeleton_map)
+        )
+        joints = map_joints(resample(recorded, fps), joint_map)
+        names = {
+            "source": str(path),
+            "licence": joint_map.get("licence", "unknown: see where the recording came from"),
+            "skeleton_map": str(joint_map.get("family", joint_map.get("source"))),
+        }
+    first = round(start_s * fps)
+    last = len(joints) if seconds is None else min(len(joints), first + round(seconds * fps))
+    if seconds is not None and first + round(seconds * fps) > len(joints):
+        log.warning(
+            "%s holds %.1f s from %.1f s on, not %.1f s: the sequence is shorter",
+            motion,
+            (len(joints) - first) / fps,
+            start_s,
+            seconds,
+        )
+    if last - first < 2:
+        raise InputError(
+            motion,
+            "start",
+            f"{start_s} s leaves {max(0, last - first)} frames, expected at least 2",
+        )
+    return joints[first:last], names
+
+
+def centre_on_floor_area(joints: np.ndarray) -> np.ndarray:
+    """Move the motion so its median pelvis stands over the floor area's centre (x = y = 0)."""
+    pelvis = joints[:, MAPPED_JOINTS.index("pelvis"), :2]
+    shift = np.zeros(3)
+    shift[:2] = -np.median(pelvis, axis=0)
+    return joints + shift
+
+
+def synthesize(
+    joints: np.ndarray,
+    provenance: dict[str, Any],
+    out: Path,
+    rig: Rig,
+    knobs: RenderKnobs,
+    spec: BodySpec,
+    fps: float,
+    seed: int,
+    video: str = "mp4",
+    overwrite: bool = False,
+    fit_fps: float = 5.0,
+    progress: bool = True,
+    extra_metadata: dict[str, Any] | None = None,
+) -> SynthesisResult:
+    """Render ``joints`` (T, 18, 3), metres, :data:`MAPPED_JOINTS` order, into ``rig``
+    and write the sequence folder ``out`` (see docs/sequences.md).
+
+    ``fit_fps``: the rate at which the body model is fitted for the stored
+    poses and the residual (every frame would cost more than the rendering)."""
+    import time
+
+    started = time.time()
+    fitted = None
+    stride = max(1, round(fps / fit_fps)) if fit_fps > 0 else 0
+    if stride:
+        fit_frames = np.arange(0, len(joints), stride)
+        fitted = retarget(spec, joints[fit_frames], MAPPED_JOINTS)
+    order = [MAPPED_JOINTS.index(n) for n in JOINTS]
+    person = make_person(seed, knobs)
+    scene = make_scene(rig, knobs, seed)
+    evaluation = [MAPPED_JOINTS.index(n) for n in spec.evaluation_joint_names]
+    truth = GroundTruth(
+        joints=joints[:, evaluation].astype(np.float32),
+        names=spec.evaluation_joint_names,
+        fps=fps,
+        frames=np.arange(len(joints)),
+        fit_poses=None if fitted is None else fitted.poses,
+        fit_frames=None if fitted is None else fit_frames,
+        dof_names=spec.dof_names,
+    )
+    with SequenceWriter(out, rig, fps, video=video, overwrite=overwrite) as writer:
+        writer.write_background(scene.plates)
+        frames = render_sequence(joints[:, order], person, rig, scene, seed=seed)
+        for frame in tqdm(
+            frames, total=len(joints), desc=f"synth {out.name}", unit="frame", disable=not progress
+        ):
+            writer.write_frame(frame.images, frame.foreground, frame.skin)
+        metadata = {
+            **provenance,
+            "seed": seed,
+            "retarget": None
+            if fitted is None
+            else {
+                "mean_residual_mm": round(fitted.mean_residual_mm, 2),
+                "residual_mm": dict(
+                    zip(fitted.names, np.round(fitted.residual_mm, 2).tolist(), strict=True)
+                ),
+                "frames": len(fit_frames),
+            },
+            **(extra_metadata or {}),
+        }
+        path = writer.finish(truth, metadata)
+    residual = None if fitted is None else fitted.mean_residual_mm
+    return SynthesisResult(path, len(joints), fps, residual, time.time() - started)
