@@ -4,6 +4,7 @@ Prints one JSON line per run: motion, preset, seconds of sequence, frames,
 wall seconds of the whole command, and seconds of sequence per wall second.
 Usage: python scripts/bench_synth.py [--seconds 20] [--out /tmp/torchhmc-bench-synth]
        [--motion walking ../shared/data/mocap/cmu/13_30.amc] [--preset clean hard]
+       [--skeleton ../shared/data/mocap/cmu/01.asf]
 """
 
 from __future__ import annotations
@@ -26,6 +27,7 @@ def main() -> None:
     parser.add_argument("--out", default="/tmp/torchhmc-bench-synth")
     parser.add_argument("--motion", nargs="+", default=["walking"])
     parser.add_argument("--preset", nargs="+", default=["clean", "hard"])
+    parser.add_argument("--skeleton", help="the .asf for .amc motions")
     args = parser.parse_args()
     out = Path(args.out)
     for motion in args.motion:
@@ -44,6 +46,8 @@ def main() -> None:
                 f"fps={args.fps}",
                 "progress=false",
             ]
+            if motion.endswith(".amc") and args.skeleton:
+                command.append(f"skeleton={args.skeleton}")
             started = time.perf_counter()
             done = subprocess.run(command, capture_output=True, text=True)
             wall = time.perf_counter() - started

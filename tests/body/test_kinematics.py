@@ -187,5 +187,5 @@ def test_resized_body_moves_children_and_end_points(model: BodyModel) -> None:
     # the hand keeps its fraction (0.34 / 0.26) of the forearm
     np.testing.assert_allclose(p["l_hand"] - p["l_elbow"], [0, 0, -0.2 * 0.34 / 0.26], atol=1e-9)
     np.testing.assert_allclose(p["r_shoulder"] - p["pelvis"], [0.25, 0, 0.45], atol=1e-9)
-    with pytest.raises(BodySpecError, match="segments.tail: unknown segment"):
+    with pytest.raises(BodySpecError, match=r"segments\.tail: unknown segment"):
         model.spec.resized(lengths={"tail": 1.0})

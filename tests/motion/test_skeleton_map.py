@@ -145,5 +145,5 @@ def test_bad_entries(tmp_path: Path, entry: object, expected: str) -> None:
 
 
 def test_unknown_map_name() -> None:
-    with pytest.raises(InputError, match=r"no_such: skeleton: .*shipped: .*'bandai'"):
+    with pytest.raises(InputError, match=r"no_such: joint_map: .*shipped: .*'bandai'"):
         load_skeleton_map("no_such")

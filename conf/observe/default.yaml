@@ -1,0 +1,64 @@
+# Per-frame observations: silhouettes, foreground samples, skin blobs
+# (torchhmc/observe, docs/observe.md). Read by
+# torchhmc.observe.observation.observer_from_config; a key left out takes
+# the value given here, an unknown key is an error.
+
+# Where silhouettes come from: "background" (a background model learned
+# from the sequence's background plates, or from its first frames when it
+# has none) or "given" (the sequence's own foreground masks, e.g. bodytrack's FG*).
+segmentation: background
+# Frames the background model learns from when the sequence has no plates;
+# the person should move through them (each pixel takes its median).
+learn_frames: 25
+
+# Background model: "statistical" (per-pixel mean and sigma, shadow test
+# on brightness ratio and chroma; the default, see docs/observe.md for the
+# comparison) or "mog2" (OpenCV's BackgroundSubtractorMOG2 with shadows).
+model: statistical
+# statistical: a pixel changed when the sum of its 3 absolute channel
+# differences to the background exceeds threshold * sigma.
+threshold: 6.0
+# Per-channel noise standard deviation, grey levels: the sigma of a model
+# learned from one plate, and the floor of a sigma estimated from frames
+# (MOG2: its variance floor, noise_sigma^2).
+noise_sigma: 4.0
+# statistical: the largest chromatic distortion |I - alpha B| of a shadow, in sigmas.
+chroma_threshold: 2.0
+# Both models: a shadow is at least this fraction of the background's
+# brightness (darker is foreground). 1 turns shadow suppression off.
+shadow_min_ratio: 0.4
+# statistical: divide out a global brightness change per camera (auto exposure, flicker).
+gain_compensation: true
+# mog2: squared Mahalanobis distance threshold (OpenCV's varThreshold).
+mog2_var_threshold: 16.0
+# mog2: model update rate per segmented frame (0 keeps the learned model).
+mog2_learning_rate: 0.0
+
+# Clean-up of the background model's masks (not of given masks).
+# Diameters of the elliptic opening and closing, pixels (0 or 1: none).
+open_px: 3
+close_px: 5
+# Holes smaller than this are filled, pixels.
+hole_area: 200
+# Components smaller than this are dropped, pixels.
+min_area: 300
+
+# Skin blobs (switched off by itself, with one logged note, on grey images).
+skin: true
+# Inclusive ranges of OpenCV's 8-bit Y, Cr, Cb.
+skin_y: [40, 255]
+skin_cr: [133, 173]
+skin_cb: [77, 127]
+# Only skin pixels inside the silhouette count.
+skin_in_foreground: true
+# Diameter of the opening that drops skin specks, pixels (0 or 1: none).
+skin_open_px: 3
+# Blobs smaller than this are dropped, pixels.
+min_blob_area: 30
+# Blobs kept per camera, largest first.
+max_blobs: 4
+
+# Foreground pixels sampled per camera and frame (stratified, no repeats).
+num_samples: 500
+# Seed of the samples; a frame's samples depend on (seed, frame index) only.
+seed: 0

@@ -1,0 +1,1 @@
+"""Per-frame observations from multi-camera video: silhouettes, foreground samples, skin blobs."""

@@ -1,0 +1,391 @@
+"""One frame's observations for the likelihoods, and the Observer that makes them.
+
+An :class:`Observation` holds, per camera, the silhouette, a fixed number of
+pixels sampled from it, the skin blobs and whether the camera saw anything.
+An :class:`Observer` turns a :class:`~torchhmc.sequence.loader.Frame` into
+one: silhouettes from a background model (or the sequence's own masks),
+skin blobs from a colour model, samples drawn with an explicit generator.
+:func:`observer_from_config` builds one from conf/observe/default.yaml's
+knobs, checked; :func:`observer_for_sequence` also fetches what the
+background model learns from.
+
+Pixel coordinates everywhere: x right, y down, the centre of the top-left
+pixel at (0, 0) (torchhmc.camera.rig's convention).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, fields, replace
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+import torch
+import yaml
+
+from torchhmc.errors import InputError
+from torchhmc.observe.background import MODELS, BackgroundModel, SegmentKnobs
+from torchhmc.observe.skin import SkinBlobs, SkinDetector, SkinKnobs
+from torchhmc.resources import config_file
+from torchhmc.sequence.loader import Frame
+from torchhmc.sequence.loader import Sequence as VideoSequence
+
+logger = logging.getLogger("torchhmc")
+
+SEGMENTATIONS = ("background", "given")
+DEFAULT_SOURCE = "conf/observe/default.yaml"
+
+
+@dataclass(frozen=True)
+class Observation:
+    """What C cameras saw at one instant.
+
+    index: the frame number. silhouette: (C, H, W) bool, True = person.
+    foreground_samples: (C, M, 2) float32 pixel coordinates (x, y) of M
+    silhouette pixels per camera, stratified over the silhouette in raster
+    order, no pixel twice; foreground_valid: (C, M) bool, False for the
+    padding rows (zeros) of a silhouette with fewer than M pixels.
+    blob_centres: (C, B, 2) float32 skin blob centroids (x, y), pixels;
+    blob_areas: (C, B) float32 pixel counts; blob_valid: (C, B) bool
+    (largest first, padding False). present: (C,) bool, False where the
+    camera had no image (its silhouette is empty and means nothing).
+    skin_enabled: False when the skin cue is off (grey images, or switched
+    off), all blobs invalid then. image_size: (W, H) pixels.
+    """
+
+    index: int
+    silhouette: torch.Tensor
+    foreground_samples: torch.Tensor
+    foreground_valid: torch.Tensor
+    blob_centres: torch.Tensor
+    blob_areas: torch.Tensor
+    blob_valid: torch.Tensor
+    present: torch.Tensor
+    skin_enabled: bool
+    image_size: tuple[int, int]
+
+    @property
+    def num_cameras(self) -> int:
+        return int(self.present.shape[0])
+
+    @property
+    def device(self) -> torch.device:
+        return self.silhouette.device
+
+    def to(self, device: str | torch.device) -> Observation:
+        """The same observation with every tensor on ``device``."""
+        device = torch.device(device)
+        moved = {
+            f.name: getattr(self, f.name).to(device)
+            for f in fields(self)
+            if isinstance(getattr(self, f.name), torch.Tensor)
+        }
+        return replace(self, **moved)
+
+
+class Observer:
+    """Makes an :class:`Observation` of each :class:`Frame`.
+
+    segmentation: "background" (silhouettes from ``background``, a learned
+    :class:`BackgroundModel`) or "given" (the frame's own masks). skin: the
+    skin detector's knobs, or None for no skin cue. num_samples: M, the
+    foreground samples per camera. seed: the samples of frame ``index``
+    come from a generator seeded with (seed, index), so they do not depend
+    on which frames were observed before. colour: False for grey sources
+    (skin off); colour sources whose first frame turns out grey (equal
+    channels) switch skin off too, with one logged note either way. device:
+    where the observations' tensors go. source: how error messages name the
+    configuration.
+    """
+
+    def __init__(
+        self,
+        *,
+        segmentation: str = "background",
+        background: BackgroundModel | None = None,
+        skin: SkinKnobs | None = SkinKnobs(),  # noqa: B008 (frozen, so sharing it is safe)
+        num_samples: int = 500,
+        seed: int = 0,
+        colour: bool = True,
+        device: str | torch.device = "cpu",
+        source: str = DEFAULT_SOURCE,
+    ) -> None:
+        if segmentation not in SEGMENTATIONS:
+            raise InputError(
+                source, "observe.segmentation", f"got {segmentation!r}, expected {SEGMENTATIONS}"
+            )
+        if segmentation == "background" and background is None:
+            raise InputError(
+                source,
+                "observe.segmentation",
+                "'background' needs background plates or frames to learn from, expected "
+                "a BackgroundModel (or segmentation 'given' for a sequence with masks)",
+            )
+        if num_samples < 1:
+            raise InputError(source, "observe.num_samples", f"got {num_samples}, expected >= 1")
+        self.segmentation = segmentation
+        self.background = background
+        self.skin = SkinDetector(skin) if skin is not None else None
+        self.max_blobs = skin.max_blobs if skin is not None else 1
+        self.num_samples = int(num_samples)
+        self.seed = int(seed)
+        self.colour = bool(colour)
+        self.device = torch.device(device)
+        self.source = source
+        self._grey: bool | None = None if colour else True
+        self._noted = False
+        self._generator = torch.Generator()
+        self._strata = np.arange(self.num_samples + 1, dtype=np.int64)
+
+    def observe(self, frame: Frame) -> Observation:
+        """The observation of ``frame`` (images (C, H, W, 3) uint8 BGR, present (C,) bool)."""
+        images = frame.images
+        c, h, w = images.shape[:3]
+        present = np.asarray(frame.present, bool).copy()
+        if self.segmentation == "given":
+            if frame.masks is None:
+                raise InputError(
+                    self.source,
+                    "observe.segmentation",
+                    "'given' needs the sequence's foreground masks and this one has none, "
+                    "expected 'background'",
+                )
+            silhouette = np.array(frame.masks, bool)
+            silhouette[~present] = False
+        else:
+            assert self.background is not None
+            present &= self.background.ready
+            silhouette = self.background.segment(images, present)
+        skin_on = self._skin_on(images, present)
+        if skin_on and self.skin is not None:
+            blobs = self.skin.detect(images, present, silhouette)
+        else:
+            blobs = SkinBlobs.empty(c, self.max_blobs)
+        samples, valid = self._sample(silhouette, frame.index)
+        observation = Observation(
+            index=int(frame.index),
+            silhouette=torch.from_numpy(silhouette),
+            foreground_samples=torch.from_numpy(samples),
+            foreground_valid=torch.from_numpy(valid),
+            blob_centres=blobs.centres,
+            blob_areas=blobs.areas,
+            blob_valid=blobs.valid,
+            present=torch.from_numpy(present),
+            skin_enabled=skin_on,
+            image_size=(w, h),
+        )
+        return observation if self.device.type == "cpu" else observation.to(self.device)
+
+    def _skin_on(self, images: np.ndarray, present: np.ndarray) -> bool:
+        if self.skin is None:
+            return False
+        if self._grey is None:
+            seen = np.flatnonzero(present)
+            if len(seen) == 0:
+                return False  # nothing to judge the source by yet
+            # Decided once, on the first frame with an image: a colour source
+            # shows unequal channels almost everywhere.
+            self._grey = all(
+                np.array_equal(images[cam, ..., 0], images[cam, ..., 1])
+                and np.array_equal(images[cam, ..., 1], images[cam, ..., 2])
+                for cam in seen
+            )
+        if self._grey and not self._noted:
+            self._noted = True
+            logger.info("observe: grey images, so the skin cue is off (no colour to find skin by)")
+        return not self._grey
+
+    def _sample(self, silhouette: np.ndarray, index: int) -> tuple[np.ndarray, np.ndarray]:
+        """Samples (C, M, 2) float32 and their validity (C, M) bool from masks (C, H, W) bool."""
+        c = silhouette.shape[0]
+        m = self.num_samples
+        # torch's CPU generator keeps only 32 bits of a seed: mix (seed, index) into 32 well.
+        mixed = np.random.SeedSequence([self.seed, int(index) & 0xFFFFFFFF]).generate_state(1)
+        self._generator.manual_seed(int(mixed[0]))
+        jitter = torch.rand((c, m), generator=self._generator, dtype=torch.float64).numpy()
+        samples = np.zeros((c, m, 2), np.float32)
+        valid = np.zeros((c, m), bool)
+        for cam in range(c):
+            # findNonZero gives (x, y) in raster order, ~10x faster than a 2-D np.nonzero.
+            found = cv2.findNonZero(silhouette[cam].view(np.uint8))
+            if found is None:
+                continue
+            points = found.reshape(-1, 2)  # (x, y) rows; OpenCV versions differ in the middle axis
+            n = len(points)
+            if n >= m:
+                # One pixel from each of M equal runs of the raster-ordered
+                # silhouette: the whole figure is covered and no pixel repeats.
+                bounds = self._strata * n // m
+                pick = bounds[:-1] + (jitter[cam] * np.diff(bounds)).astype(np.int64)
+                samples[cam] = points[pick]
+                valid[cam] = True
+            else:
+                samples[cam, :n] = points
+                valid[cam, :n] = True
+        return samples, valid
+
+
+# kind, lowest, highest allowed value (inclusive).
+_RULES: dict[str, tuple[str, Any, Any]] = {
+    "segmentation": ("choice", SEGMENTATIONS, None),
+    "learn_frames": ("int", 1, 100_000),
+    "model": ("choice", MODELS, None),
+    "threshold": ("float", 0.1, 200.0),
+    "noise_sigma": ("float", 0.1, 100.0),
+    "chroma_threshold": ("float", 0.0, 200.0),
+    "shadow_min_ratio": ("float", 0.0, 1.0),
+    "gain_compensation": ("bool", None, None),
+    "mog2_var_threshold": ("float", 0.1, 10_000.0),
+    "mog2_learning_rate": ("float", 0.0, 1.0),
+    "open_px": ("int", 0, 101),
+    "close_px": ("int", 0, 101),
+    "hole_area": ("float", 0.0, 1e8),
+    "min_area": ("float", 0.0, 1e8),
+    "skin": ("bool", None, None),
+    "skin_y": ("range", 0, 255),
+    "skin_cr": ("range", 0, 255),
+    "skin_cb": ("range", 0, 255),
+    "skin_in_foreground": ("bool", None, None),
+    "skin_open_px": ("int", 0, 101),
+    "min_blob_area": ("float", 0.0, 1e8),
+    "max_blobs": ("int", 1, 256),
+    "num_samples": ("int", 1, 10_000_000),
+    "seed": ("int", 0, 2**31 - 1),
+}
+KNOBS: tuple[str, ...] = tuple(_RULES)
+
+
+def _is_int(value: Any) -> bool:
+    # bool is an int in Python; ``true`` for a count is a typo worth reporting.
+    return isinstance(value, int) and not isinstance(value, bool)
+
+
+def _check(key: str, value: Any, source: str) -> Any:
+    kind, lo, hi = _RULES[key]
+    field = f"observe.{key}"
+    if kind == "choice":
+        if value not in lo:
+            raise InputError(source, field, f"got {value!r}, expected one of {list(lo)}")
+        return value
+    if kind == "bool":
+        if not isinstance(value, bool):
+            raise InputError(source, field, f"got {value!r}, expected true or false")
+        return value
+    if kind == "int":
+        if not _is_int(value) or not lo <= value <= hi:
+            raise InputError(source, field, f"got {value!r}, expected an integer in [{lo}, {hi}]")
+        return int(value)
+    if kind == "float":
+        number = _is_int(value) or isinstance(value, float)
+        if not number or not math.isfinite(value) or not lo <= value <= hi:
+            raise InputError(source, field, f"got {value!r}, expected a number in [{lo}, {hi}]")
+        return float(value)
+    if (
+        not isinstance(value, list | tuple)
+        or len(value) != 2
+        or not all(_is_int(v) for v in value)
+        or not lo <= value[0] <= value[1] <= hi
+    ):
+        raise InputError(
+            source, field, f"got {value!r}, expected [lo, hi], integers, {lo} <= lo <= hi <= {hi}"
+        )
+    return (int(value[0]), int(value[1]))
+
+
+def _shipped_defaults() -> dict[str, Any]:
+    path = config_file("observe", "default")
+    raw = yaml.safe_load(Path(path).read_text())
+    return {key: _check(key, value, str(path)) for key, value in raw.items()}
+
+
+def check_config(cfg: Mapping[str, Any], source: str = DEFAULT_SOURCE) -> dict[str, Any]:
+    """Every knob, checked: ``cfg``'s values over the shipped defaults.
+
+    Raises :class:`InputError` naming ``observe.<key>`` for an unknown key,
+    a wrong type or a value out of range.
+    """
+    if not isinstance(cfg, Mapping):
+        raise InputError(source, "observe", f"got {type(cfg).__name__}, expected a mapping")
+    for key in cfg:
+        if key not in _RULES:
+            raise InputError(
+                source, f"observe.{key}", f"unknown key, expected one of {list(KNOBS)}"
+            )
+    values = _shipped_defaults()
+    values.update({key: _check(key, value, source) for key, value in cfg.items()})
+    return values
+
+
+def observer_from_config(
+    cfg: Mapping[str, Any],
+    background: np.ndarray | Sequence[Frame] | None,
+    colour: bool,
+    device: str | torch.device = "cpu",
+    source: str = DEFAULT_SOURCE,
+) -> Observer:
+    """An :class:`Observer` from conf/observe knobs (a plain dict; missing keys take the defaults).
+
+    background: what segmentation "background" learns from: plates
+    (C, H, W, 3) uint8 BGR, or the first frames of the sequence (a list of
+    :class:`Frame`); ignored for "given". colour: False for grey sources.
+    Raises :class:`InputError` naming ``observe.<key>`` for a bad knob, and
+    ``observe.segmentation`` when "background" has nothing to learn from.
+    """
+    k = check_config(cfg, source)
+    model = None
+    if k["segmentation"] == "background":
+        knobs = SegmentKnobs(**{f.name: k[f.name] for f in fields(SegmentKnobs)})
+        if isinstance(background, np.ndarray):
+            model = BackgroundModel.from_plates(background, knobs)
+        elif background is not None and len(background) > 0:
+            images = np.stack([f.images for f in background])
+            present = np.stack([np.asarray(f.present, bool) for f in background])
+            model = BackgroundModel.from_frames(images, present, knobs)
+        else:
+            raise InputError(
+                source,
+                "observe.segmentation",
+                "'background' needs background plates or frames to learn from and got none, "
+                "expected 'given' for a sequence with its own masks",
+            )
+    skin = None
+    if k["skin"]:
+        skin = SkinKnobs(
+            y=k["skin_y"],
+            cr=k["skin_cr"],
+            cb=k["skin_cb"],
+            in_foreground=k["skin_in_foreground"],
+            open_px=k["skin_open_px"],
+            min_blob_area=k["min_blob_area"],
+            max_blobs=k["max_blobs"],
+        )
+    return Observer(
+        segmentation=k["segmentation"],
+        background=model,
+        skin=skin,
+        num_samples=k["num_samples"],
+        seed=k["seed"],
+        colour=colour,
+        device=device,
+        source=source,
+    )
+
+
+def observer_for_sequence(
+    cfg: Mapping[str, Any],
+    sequence: VideoSequence,
+    device: str | torch.device = "cpu",
+    source: str = DEFAULT_SOURCE,
+) -> Observer:
+    """:func:`observer_from_config` for a sequence: its plates, else its first ``learn_frames``."""
+    k = check_config(cfg, source)
+    background: np.ndarray | list[Frame] | None = None
+    if k["segmentation"] == "background":
+        background = sequence.background()
+        if background is None:
+            background = list(sequence.frames(0, k["learn_frames"]))
+    return observer_from_config(cfg, background, sequence.colour, device, source)
