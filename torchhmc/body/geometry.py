@@ -54,6 +54,7 @@ class ProjectedCones(NamedTuple):
     axis_pixels:   (..., C, S, 2, 2) projected start and end of each cone axis, pixels.
     axis_depth:    (..., C, S, 2) their depths, metres.
     radius_pixels: (..., C, S, 2) projected radius at start and end, pixels.
+    cap_pixels:    (..., C, S, 2) half-width of each flat end disc's image, pixels.
     """
 
     sample_pixels: torch.Tensor
@@ -62,6 +63,11 @@ class ProjectedCones(NamedTuple):
     axis_pixels: torch.Tensor
     axis_depth: torch.Tensor
     radius_pixels: torch.Tensor
+    cap_pixels: torch.Tensor
+
+    def images(self) -> ConeImages:
+        """The cones' images for :func:`cover` (fields (..., C, S))."""
+        return cone_images(self.axis_pixels, self.axis_depth, self.radius_pixels, self.cap_pixels)
 
 
 def silhouette_points(
@@ -96,58 +102,110 @@ def silhouette_points(
     return points, front.expand(*starts.shape[:-2], 1, *front.shape)
 
 
-def hidden_by_others(
-    pixels: torch.Tensor,
-    depth: torch.Tensor,
+class ConeImages(NamedTuple):
+    """Each cone's image in the terms the coverage test needs, all (..., S) per
+    camera: axis start (ax, ay) and direction (wx, wy) in pixels, 1 / |w|^2,
+    radius at the start and its change along the axis (pixels), the end discs'
+    half-widths (pixels), and depth at the start and its change (metres)."""
+
+    ax: torch.Tensor
+    ay: torch.Tensor
+    wx: torch.Tensor
+    wy: torch.Tensor
+    inv_length_sq: torch.Tensor
+    rho_a: torch.Tensor
+    drho: torch.Tensor
+    cap_a: torch.Tensor
+    cap_b: torch.Tensor
+    za: torch.Tensor
+    dz: torch.Tensor
+
+
+def cone_images(
     axis_pixels: torch.Tensor,
     axis_depth: torch.Tensor,
     radius_pixels: torch.Tensor,
-    radius_metres: torch.Tensor,
     cap_pixels: torch.Tensor,
+) -> ConeImages:
+    """From axis_pixels (..., S, 2, 2), axis_depth (..., S, 2), radius_pixels and
+    cap_pixels (..., S, 2)."""
+    ax, ay = axis_pixels[..., 0, 0], axis_pixels[..., 0, 1]
+    wx, wy = axis_pixels[..., 1, 0] - ax, axis_pixels[..., 1, 1] - ay
+    return ConeImages(
+        ax,
+        ay,
+        wx,
+        wy,
+        1.0 / (wx * wx + wy * wy).clamp(min=1e-9),
+        radius_pixels[..., 0],
+        radius_pixels[..., 1] - radius_pixels[..., 0],
+        cap_pixels[..., 0],
+        cap_pixels[..., 1],
+        axis_depth[..., 0],
+        axis_depth[..., 1] - axis_depth[..., 0],
+    )
+
+
+def cover(
+    qx: torch.Tensor, qy: torch.Tensor, images: ConeImages, o: int, point_dims: int
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Does cone ``o``'s image cover the pixels (qx, qy)?
+
+    qx, qy: (..., *P) pixels, the last ``point_dims`` dims being points;
+    ``images`` fields (..., S). Inside the cone's body: the distance to the
+    projected axis is below the projected radius there; beyond either end:
+    inside the flat end disc, foreshortened to an ellipse.
+    Returns inside (..., *P) bool, tau (the fraction along the axis, clamped),
+    the squared distance to the axis and the squared radius there.
+    """
+    index = (..., o) + (None,) * point_dims
+
+    def of(values: torch.Tensor) -> torch.Tensor:
+        return values[index]
+
+    dx, dy = qx - of(images.ax), qy - of(images.ay)
+    tau_free = (dx * of(images.wx) + dy * of(images.wy)) * of(images.inv_length_sq)
+    tau = tau_free.clamp(0.0, 1.0)
+    ex, ey = dx - tau * of(images.wx), dy - tau * of(images.wy)
+    dist_sq = ex * ex + ey * ey
+    cap = torch.where(tau_free < 0.5, of(images.cap_a), of(images.cap_b))
+    body = (tau_free >= 0.0) & (tau_free <= 1.0)
+    rho = torch.where(body, of(images.rho_a) + tau * of(images.drho), cap)
+    rho_sq = rho * rho
+    return dist_sq < rho_sq, tau, dist_sq, rho_sq
+
+
+def hidden_by_others(
+    pixels: torch.Tensor,
+    depth: torch.Tensor,
+    images: ConeImages,
+    radius_metres: torch.Tensor,
     margin: float = 0.02,
 ) -> torch.Tensor:
     """Which sample points another segment's nearer surface covers.
 
     pixels: (..., S, K, 2) and depth: (..., S, K) front-surface depth of segment
-    S's samples; axis_pixels: (..., S, 2, 2), axis_depth: (..., S, 2),
-    radius_pixels: (..., S, 2) of the occluders (the same S segments);
-    radius_metres: (S, 2); cap_pixels: (..., S, 2) the half-width of each
-    flat end disc as seen in the image, ``radius_pixels |cos(axis, ray)|``.
-    A point is hidden when an occluder's front is more than ``margin`` metres
+    S's samples; ``images``: the same S segments as occluders, fields (..., S);
+    radius_metres: (S, 2). A point is hidden when an occluder's front surface
+    ``z(t) - r(t) sqrt(1 - (d / rho(t))^2)`` is more than ``margin`` metres
     nearer. Returns (..., S, K) bool.
 
     One pass per occluder with a running OR: the full (points × occluders)
     broadcast was 3× slower on CPU, its temporaries far outgrowing the caches.
     """
     qx, qy = pixels[..., 0], pixels[..., 1]  # (..., S, K)
-    ax, ay = axis_pixels[..., 0, 0], axis_pixels[..., 0, 1]  # (..., O)
-    wx, wy = axis_pixels[..., 1, 0] - ax, axis_pixels[..., 1, 1] - ay
-    inv_length_sq = 1.0 / (wx * wx + wy * wy).clamp(min=1e-9)
-    za, dz = axis_depth[..., 0], axis_depth[..., 1] - axis_depth[..., 0]
-    rho_a, drho = radius_pixels[..., 0], radius_pixels[..., 1] - radius_pixels[..., 0]
     r_a, dr = radius_metres[:, 0], radius_metres[:, 1] - radius_metres[:, 0]
-    in_front = (axis_depth > 0).all(dim=-1)
+    in_front = images.za > 0
     threshold = depth - margin
     hidden = torch.zeros(qx.shape, dtype=torch.bool, device=pixels.device)
     for o in range(pixels.shape[-3]):
-
-        def of(values: torch.Tensor, o: int = o) -> torch.Tensor:
-            return values[..., o, None, None]  # occluder o's value against every point
-
-        dx, dy = qx - of(ax), qy - of(ay)
-        tau_free = (dx * of(wx) + dy * of(wy)) * of(inv_length_sq)
-        tau = tau_free.clamp(0.0, 1.0)
-        ex, ey = dx - tau * of(wx), dy - tau * of(wy)
-        dist_sq = ex * ex + ey * ey
-        # Beyond either end only the flat end disc covers, foreshortened to an ellipse.
-        cap = torch.where(tau_free < 0.5, of(cap_pixels[..., 0]), of(cap_pixels[..., 1]))
-        rho = torch.where((tau_free >= 0.0) & (tau_free <= 1.0), of(rho_a) + tau * of(drho), cap)
-        rho_sq = rho * rho
+        inside, tau, dist_sq, rho_sq = cover(qx, qy, images, o, point_dims=2)
         ratio_sq = (dist_sq / rho_sq.clamp(min=1e-12)).clamp(max=1.0)
-        front = of(za) + tau * of(dz) - (r_a[o] + tau * dr[o]) * torch.sqrt(1.0 - ratio_sq)
-        cover = (dist_sq < rho_sq) & (front < threshold) & of(in_front)
-        cover[..., o, :] = False  # a segment does not hide itself
-        hidden |= cover
+        za, dz = images.za[..., o, None, None], images.dz[..., o, None, None]
+        front = za + tau * dz - (r_a[o] + tau * dr[o]) * torch.sqrt(1.0 - ratio_sq)
+        cover_o = inside & (front < threshold) & in_front[..., o, None, None] & (za + dz > 0)
+        cover_o[..., o, :] = False  # a segment does not hide itself
+        hidden |= cover_o
     return hidden
 
 
@@ -158,15 +216,24 @@ def project_cones(
     pattern: torch.Tensor,
     margin: float = 0.02,
     chunk: int = 256,
+    segments: torch.Tensor | None = None,
+    hidden_parts: bool = True,
 ) -> ProjectedCones:
-    """Project every cone of ``kin`` (leading dims ...) into every camera of ``rig``,
+    """Project the cones of ``kin`` (leading dims ...) into every camera of ``rig``,
     with the pattern's sample points and their visibility (see :class:`ProjectedCones`).
-    ``margin``: metres an occluder must be nearer to hide a point; ``chunk``: poses per
-    block of the occlusion test."""
+
+    ``segments``: (S',) indices of the segments to project (default all); only
+    they can hide each other. ``hidden_parts``: False skips hidden part removal
+    (every point in front of the camera counts as visible). ``margin``: metres
+    an occluder must be nearer to hide a point; ``chunk``: poses per block of
+    the occlusion test.
+    """
     starts, ends = model.cone_endpoints(kin)  # (..., S, 3)
-    points, front = silhouette_points(
-        starts, ends, model.radius_start, model.radius_end, rig.centres, pattern
-    )
+    radius_start, radius_end = model.radius_start, model.radius_end
+    if segments is not None:
+        starts, ends = starts[..., segments, :], ends[..., segments, :]
+        radius_start, radius_end = radius_start[segments], radius_end[segments]
+    points, front = silhouette_points(starts, ends, radius_start, radius_end, rig.centres, pattern)
     lead = points.shape[:-4]
     C, S, K = points.shape[-4:-1]
     # One projection call per camera block: points of camera c go only to camera c.
@@ -182,24 +249,26 @@ def project_cones(
     axis_pixels = ends_pixels.reshape(*lead, C, S, 2, 2)
     axis_depth = ends_depth.reshape(*lead, C, S, 2)
     focal = 0.5 * (rig.K[:, 0, 0] + rig.K[:, 1, 1])  # (C,)
-    radius_metres = torch.stack([model.radius_start, model.radius_end], dim=-1)  # (S, 2)
+    radius_metres = torch.stack([radius_start, radius_end], dim=-1)  # (S, 2)
     radius_pixels = focal[:, None, None] * radius_metres / axis_depth.clamp(min=1e-6)
     axis_unit = (ends - starts) / (ends - starts).norm(dim=-1, keepdim=True)
     ray = 0.5 * (starts + ends).unsqueeze(-3) - rig.centres[:, None, :]  # (..., C, S, 3)
     cos_view = ((axis_unit.unsqueeze(-3) * ray).sum(-1) / ray.norm(dim=-1)).abs()
     cap_pixels = radius_pixels * cos_view[..., None]
-    per_pose = (sample_pixels, sample_depth, axis_pixels, axis_depth, radius_pixels, cap_pixels)
-    flat = [x.reshape(-1, *x.shape[len(lead) :]) for x in per_pose]
-    # Blocks of poses keep the occlusion test's temporaries in cache (2x faster at 30 000 poses).
-    hidden = torch.cat(
-        [
-            hidden_by_others(
-                *(x[i : i + chunk] for x in flat[:5]), radius_metres, flat[5][i : i + chunk], margin
+    in_front = z.reshape(*lead, C, S, K) > 0
+    if hidden_parts and S > 1:
+        per_pose = (sample_pixels, sample_depth, axis_pixels, axis_depth, radius_pixels, cap_pixels)
+        flat = [x.reshape(-1, *x.shape[len(lead) :]) for x in per_pose]
+        # Blocks of poses keep the occlusion test's temporaries in cache (2x at 30 000 poses).
+        blocks = []
+        for i in range(0, flat[0].shape[0], chunk):
+            pix, dep, axp, axd, rad, cap = (x[i : i + chunk] for x in flat)
+            blocks.append(
+                hidden_by_others(pix, dep, cone_images(axp, axd, rad, cap), radius_metres, margin)
             )
-            for i in range(0, flat[0].shape[0], chunk)
-        ]
-    ).reshape(*lead, C, S, K)
-    visible = ~hidden & (z.reshape(*lead, C, S, K) > 0)
+        visible = in_front & ~torch.cat(blocks).reshape(*lead, C, S, K)
+    else:
+        visible = in_front
     return ProjectedCones(
-        sample_pixels, sample_depth, visible, axis_pixels, axis_depth, radius_pixels
+        sample_pixels, sample_depth, visible, axis_pixels, axis_depth, radius_pixels, cap_pixels
     )

@@ -1,0 +1,1 @@
+"""The likelihood cues: silhouette, dual silhouette, skin blobs, and their combination."""

@@ -1,0 +1,200 @@
+"""The likelihood p(z | x): the weighted sum of the three cues' log terms, batched.
+
+``log p = -sharpness * (w_sil * c_sil + w_dual * c_dual + w_skin * c_skin)``,
+each cost ``c`` in [0, 1] (0: the cue is fully explained). One call scores a
+whole (R, N, D) particle tensor against every camera; the only Python loops
+are over blocks of poses (bounding memory), segments and rotation slots.
+
+Partition-aware: ``partition=m`` scores only the segments that partitions
+0..m place (the torso after the first, everything after the last), as the
+partitioned filters' intermediate likelihoods need.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+from typing import Any
+
+import torch
+
+from torchhmc.body.geometry import project_cones, stratified_pattern
+from torchhmc.body.model import BodyModel
+from torchhmc.camera.rig import Rig
+from torchhmc.cues.dual import dual_cost
+from torchhmc.cues.masks import MaskLookup
+from torchhmc.cues.silhouette import silhouette_cost
+from torchhmc.cues.skin import skin_cost
+from torchhmc.errors import InputError
+from torchhmc.observe.observation import Observation
+
+CUES = ("silhouette", "dual", "skin")
+
+
+@dataclass(frozen=True)
+class CueSettings:
+    """Weights of the three cues (0 turns one off), the sharpness that scales their
+    sum into a log-likelihood, the skin distance (pixels) beyond which a point
+    costs 1, the sample pattern per segment (along × across), hidden part
+    removal on or off, and how many poses one block holds."""
+
+    silhouette: float = 1.0
+    dual: float = 1.0
+    skin: float = 0.5
+    sharpness: float = 30.0
+    skin_max_distance_px: float = 40.0
+    pattern_along: int = 5
+    pattern_across: int = 4
+    hidden_parts: bool = True
+    block: int = 1024
+
+
+def cue_settings(raw: dict[str, Any], source: str = "conf/cues") -> CueSettings:
+    """Checked settings from a plain mapping (a conf/cues/*.yaml group)."""
+    known = {f.name: f for f in fields(CueSettings)}
+    values: dict[str, Any] = {}
+    for key, value in raw.items():
+        if key not in known:
+            raise InputError(source, f"cues.{key}", f"unknown key, expected one of {list(known)}")
+        kind = type(known[key].default)
+        if kind is bool:
+            if not isinstance(value, bool):
+                raise InputError(source, f"cues.{key}", f"got {value!r}, expected true or false")
+        elif kind is int:
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise InputError(source, f"cues.{key}", f"got {value!r}, expected an integer >= 1")
+        elif (
+            isinstance(value, bool)
+            or not isinstance(value, int | float)
+            or not math.isfinite(value)
+            or value < 0
+        ):
+            raise InputError(source, f"cues.{key}", f"got {value!r}, expected a number >= 0")
+        values[key] = kind(value)
+    settings = CueSettings(**values)
+    if settings.skin_max_distance_px <= 0:
+        raise InputError(source, "cues.skin_max_distance_px", "expected a number > 0")
+    return settings
+
+
+@dataclass(frozen=True)
+class PreparedObservation:
+    """An observation in the form the cues read: a mask lookup and plain tensors."""
+
+    masks: MaskLookup
+    samples: torch.Tensor  # (C, M, 2)
+    samples_valid: torch.Tensor  # (C, M)
+    blob_centres: torch.Tensor  # (C, B, 2)
+    blob_valid: torch.Tensor  # (C, B)
+    present: torch.Tensor  # (C,)
+    skin_enabled: bool
+
+    @classmethod
+    def from_observation(
+        cls, obs: Observation, device: torch.device | str, dtype: torch.dtype
+    ) -> PreparedObservation:
+        obs = obs.to(device)
+        present = obs.present
+        return cls(
+            masks=MaskLookup.from_masks(obs.silhouette & present[:, None, None]),
+            samples=obs.foreground_samples.to(dtype),
+            samples_valid=obs.foreground_valid & present[:, None],
+            blob_centres=obs.blob_centres.to(dtype),
+            blob_valid=obs.blob_valid & present[:, None] & obs.skin_enabled,
+            present=present,
+            skin_enabled=obs.skin_enabled,
+        )
+
+
+class Likelihood:
+    """Scores poses against one frame's observation; see the module docstring."""
+
+    def __init__(self, model: BodyModel, rig: Rig, settings: CueSettings | None = None) -> None:
+        self.model, self.settings = model, settings or CueSettings()
+        self.rig = rig.to(model.device, model.lower.dtype)
+        s = self.settings
+        self.pattern = stratified_pattern(
+            s.pattern_along, s.pattern_across, model.lower.dtype, model.device
+        )
+        spec = model.spec
+        self._segments = [
+            torch.tensor(spec.segments_placed_by(m), device=model.device)
+            for m in range(len(spec.partitions))
+        ]
+        self._skin_points = [
+            torch.tensor(
+                [
+                    p
+                    for p in spec.skin_points
+                    if spec.points[p].segment in spec.segments_placed_by(m)
+                ],
+                dtype=torch.long,
+                device=model.device,
+            )
+            for m in range(len(spec.partitions))
+        ]
+
+    @property
+    def num_partitions(self) -> int:
+        return len(self._segments)
+
+    def prepare(self, obs: Observation) -> PreparedObservation:
+        return PreparedObservation.from_observation(obs, self.model.device, self.model.lower.dtype)
+
+    def costs(
+        self, poses: torch.Tensor, obs: PreparedObservation, partition: int | None = None
+    ) -> dict[str, torch.Tensor]:
+        """Each cue's cost (...,) in [0, 1] for poses (..., D), radians and metres."""
+        m = self.num_partitions - 1 if partition is None else partition
+        if not 0 <= m < self.num_partitions:
+            raise ValueError(
+                f"partition {partition}: expected 0..{self.num_partitions - 1} or None"
+            )
+        lead = poses.shape[:-1]
+        flat = poses.reshape(-1, poses.shape[-1])
+        blocks = [
+            self._block_costs(flat[i : i + self.settings.block], obs, m)
+            for i in range(0, flat.shape[0], self.settings.block)
+        ]
+        return {name: torch.cat([b[name] for b in blocks]).reshape(lead) for name in CUES}
+
+    def __call__(
+        self, poses: torch.Tensor, obs: PreparedObservation, partition: int | None = None
+    ) -> torch.Tensor:
+        """log p(z | x) (...,) of poses (..., D); ``partition`` as in the module docstring."""
+        s = self.settings
+        cost = self.costs(poses, obs, partition)
+        total = s.silhouette * cost["silhouette"] + s.dual * cost["dual"] + s.skin * cost["skin"]
+        return -s.sharpness * total
+
+    def _block_costs(
+        self, poses: torch.Tensor, obs: PreparedObservation, m: int
+    ) -> dict[str, torch.Tensor]:
+        s = self.settings
+        kin = self.model.forward(poses)
+        zero = poses.new_zeros(poses.shape[0])
+        cones = None
+        if s.silhouette > 0 or s.dual > 0:
+            cones = project_cones(
+                self.model,
+                kin,
+                self.rig,
+                self.pattern,
+                segments=self._segments[m],
+                hidden_parts=s.hidden_parts,
+                chunk=s.block,
+            )
+        out = {"silhouette": zero, "dual": zero, "skin": zero}
+        if cones is not None and s.silhouette > 0:
+            out["silhouette"] = silhouette_cost(
+                cones.sample_pixels, cones.visible, obs.masks, obs.present
+            )
+        if cones is not None and s.dual > 0:
+            out["dual"] = dual_cost(cones.images(), obs.samples, obs.samples_valid, obs.present)
+        points = self._skin_points[m]
+        if s.skin > 0 and obs.skin_enabled and len(points) > 0:
+            pixels, depth = self.rig.project(kin.points[:, points])
+            out["skin"] = skin_cost(
+                pixels, depth, obs.blob_centres, obs.blob_valid, obs.present, s.skin_max_distance_px
+            )
+        return out

@@ -1,0 +1,32 @@
+"""The skin blob cue: are the model's head and hands near skin blobs in each image?"""
+
+from __future__ import annotations
+
+import torch
+
+
+def skin_cost(
+    point_pixels: torch.Tensor,
+    point_depth: torch.Tensor,
+    blob_centres: torch.Tensor,
+    blob_valid: torch.Tensor,
+    present: torch.Tensor,
+    max_distance: float,
+) -> torch.Tensor:
+    """Mean truncated distance from the projected skin points to the nearest blob.
+
+    point_pixels: (..., C, P, 2) the head and hands projected, pixels;
+    point_depth: (..., C, P) metres; blob_centres: (C, B, 2) pixels;
+    blob_valid: (C, B) bool; present: (C,) bool. Each point's distance to the
+    nearest valid blob of its camera, truncated at ``max_distance`` pixels and
+    divided by it: a missed or hidden hand or a spurious blob costs at most 1.
+    Cameras with no blob say nothing. Returns (...,) in [0, 1].
+    """
+    diff = point_pixels.unsqueeze(-2) - blob_centres[:, None, :, :]  # (..., C, P, B, 2)
+    dist = diff.pow(2).sum(-1).sqrt()
+    dist = torch.where(blob_valid[:, None, :], dist, torch.full_like(dist, float("inf")))
+    nearest = dist.min(dim=-1).values.clamp(max=max_distance) / max_distance  # (..., C, P)
+    nearest = torch.where(point_depth > 0, nearest, torch.ones_like(nearest))
+    weight = (present & blob_valid.any(-1)).to(point_pixels.dtype)  # (C,)
+    per_camera = nearest.mean(-1)
+    return (per_camera * weight).sum(-1) / weight.sum().clamp(min=1.0)
