@@ -168,3 +168,19 @@ def test_batched_projection_equals_one_by_one(model: BodyModel, rig: Rig) -> Non
             single = project_cones(model, model.forward(poses[r, n]), rig, pattern)
             for a, b in zip(batched, single, strict=True):
                 assert torch.allclose(a[r, n].float(), b.float(), atol=1e-4)
+
+
+def test_culled_occlusion_equals_the_dense_test(model: BodyModel, rig: Rig) -> None:
+    from torchhmc.body.geometry import hidden_by_others, hidden_by_others_culled
+
+    gen = torch.Generator().manual_seed(11)
+    poses = model.neutral + 0.5 * torch.randn(200, 22, generator=gen)
+    cones = project_cones(
+        model, model.forward(poses), rig, stratified_pattern(5, 4), hidden_parts=False
+    )
+    radius = torch.stack([model.radius_start, model.radius_end], dim=-1)
+    dense = hidden_by_others(cones.sample_pixels, cones.sample_depth, cones.images(), radius)
+    culled = hidden_by_others_culled(
+        cones.sample_pixels, cones.sample_depth, cones.images(), radius
+    )
+    assert dense.any() and torch.equal(dense, culled)

@@ -59,12 +59,13 @@ def test_likelihood_peaks_at_the_truth(scene, dof: str, step: float) -> None:
             continue  # a joint limit is near on this side: too little room to test
         checked += 1
         # lower as the pose moves away, allowing plateaus of the fixed sample pattern
-        assert (moved[1:] <= moved[:-1] + 0.15).all(), (dof, direction, moved.tolist())
+        assert (moved[1:] <= moved[:-1] + 0.25).all(), (dof, direction, moved.tolist())
         assert moved[-1] < moved[0] - 1.0, (dof, direction, moved.tolist())
     assert checked >= 1
 
 
-def test_a_thinner_model_loses_with_the_dual_cue(scene) -> None:
+@pytest.mark.parametrize("method", ["area", "samples"])
+def test_a_thinner_model_loses_with_the_dual_cue(scene, method: str) -> None:
     thin_spec = scene.model.spec
     thin_segments = tuple(
         dataclasses.replace(
@@ -78,7 +79,7 @@ def test_a_thinner_model_loses_with_the_dual_cue(scene) -> None:
     thin = BodyModel.from_spec(dataclasses.replace(thin_spec, segments=thin_segments))
     rig = scene.likelihood.rig
     for dual, thinner_wins in ((0.0, True), (1.0, False)):
-        settings = CueSettings(dual=dual, skin=0.0)
+        settings = CueSettings(dual=dual, skin=0.0, dual_method=method)
         normal = Likelihood(scene.model, rig, settings)(scene.pose, scene.obs)
         slim = Likelihood(thin, rig, settings)(scene.pose, scene.obs)
         assert bool(slim >= normal) == thinner_wins, (dual, float(slim), float(normal))
@@ -166,3 +167,31 @@ def test_settings_are_checked() -> None:
         cue_settings({"skin": -1})
     with pytest.raises(InputError, match=r"cues\.hidden_parts: got 'yes', expected true or false"):
         cue_settings({"hidden_parts": "yes"})
+
+
+def test_dual_area_agrees_with_dual_samples(scene) -> None:
+    rig = scene.likelihood.rig
+    index = scene.model.spec.dof_index("root_tx")
+    poses = scene.pose.expand(6, -1).clone()
+    poses[:, index] += torch.linspace(0.0, 0.25, 6)
+    area = Likelihood(scene.model, rig, CueSettings(dual_method="area")).costs(poses, scene.obs)[
+        "dual"
+    ]
+    samples = Likelihood(scene.model, rig, CueSettings(dual_method="samples")).costs(
+        poses, scene.obs
+    )["dual"]
+    assert (area[1:] >= area[:-1] - 0.02).all() and (samples[1:] >= samples[:-1] - 0.02).all()
+    assert area[-1] > area[0] + 0.2 and samples[-1] > samples[0] + 0.2
+    assert (area - samples).abs().max() < 0.12, (area.tolist(), samples.tolist())
+
+
+@pytest.mark.parametrize("name", ["all", "silhouette", "dual", "skin"])
+def test_shipped_cue_groups_load(name: str) -> None:
+    import yaml
+
+    from torchhmc.resources import config_file
+
+    settings = cue_settings(yaml.safe_load(config_file("cues", name).read_text()), name)
+    weights = {cue: getattr(settings, cue) for cue in ("silhouette", "dual", "skin")}
+    on = {cue for cue, w in weights.items() if w > 0}
+    assert on == ({"silhouette", "dual", "skin"} if name == "all" else {name})

@@ -209,6 +209,69 @@ def hidden_by_others(
     return hidden
 
 
+def hidden_by_others_culled(
+    pixels: torch.Tensor,
+    depth: torch.Tensor,
+    images: ConeImages,
+    radius_metres: torch.Tensor,
+    margin: float = 0.02,
+) -> torch.Tensor:
+    """:func:`hidden_by_others` computed only for the (segment, occluder) pairs
+    that can overlap: same arguments (leading dims flattened to one), same result.
+
+    Most pairs of limbs are far apart in the image or lie behind each other, so
+    a bounding-box and depth test on (poses, cameras, S, S) drops most of them
+    before the point-wise test runs on the rest, gathered into one flat batch.
+    """
+    lead = pixels.shape[:-3]
+    S, K = pixels.shape[-3:-1]
+    qx, qy = pixels[..., 0], pixels[..., 1]  # (..., S, K)
+    r_a, dr = radius_metres[:, 0], radius_metres[:, 1] - radius_metres[:, 0]
+    # Boxes of each segment's samples and of each occluder's image (radius and caps included).
+    sx0, sx1 = qx.min(-1).values, qx.max(-1).values  # (..., S)
+    sy0, sy1 = qy.min(-1).values, qy.max(-1).values
+    reach = torch.maximum(
+        torch.maximum(images.rho_a, images.rho_a + images.drho),
+        torch.maximum(images.cap_a, images.cap_b),
+    )
+    bx, by = images.ax + images.wx, images.ay + images.wy
+    ox0, ox1 = torch.minimum(images.ax, bx) - reach, torch.maximum(images.ax, bx) + reach
+    oy0, oy1 = torch.minimum(images.ay, by) - reach, torch.maximum(images.ay, by) + reach
+    nearest = torch.minimum(images.za, images.za + images.dz) - radius_metres.max(-1).values
+    farthest = depth.max(-1).values  # (..., S) the farthest front surface of each segment
+    pairs = (
+        (sx0[..., :, None] <= ox1[..., None, :])
+        & (sx1[..., :, None] >= ox0[..., None, :])
+        & (sy0[..., :, None] <= oy1[..., None, :])
+        & (sy1[..., :, None] >= oy0[..., None, :])
+        & (nearest[..., None, :] < farthest[..., :, None] - margin)
+        & (images.za > 0)[..., None, :]
+        & (images.za + images.dz > 0)[..., None, :]
+        & ~torch.eye(S, dtype=torch.bool, device=pixels.device)
+    )  # (..., S, O)
+    flat_pairs = pairs.reshape(-1, S, S)
+    n, s_idx, o_idx = flat_pairs.nonzero(as_tuple=True)
+    hidden = torch.zeros(flat_pairs.shape[0] * S, K, dtype=torch.int32, device=pixels.device)
+    if len(n):
+        row = n * S + s_idx  # which (pose, segment) the points belong to
+        px = qx.reshape(-1, K)[row]  # (P, K)
+        py = qy.reshape(-1, K)[row]
+        pd = depth.reshape(-1, K)[row]
+        occ = n * S + o_idx
+
+        def pick(values: torch.Tensor) -> torch.Tensor:
+            return values.reshape(-1)[occ][:, None]  # (P, 1)
+
+        picked = ConeImages(*(pick(v) for v in images))
+        inside, tau, dist_sq, rho_sq = cover(px, py, picked, 0, point_dims=1)
+        ratio_sq = (dist_sq / rho_sq.clamp(min=1e-12)).clamp(max=1.0)
+        radius = r_a[o_idx, None] + tau * dr[o_idx, None]
+        front = picked.za + tau * picked.dz - radius * torch.sqrt(1.0 - ratio_sq)
+        covered = (inside & (front < pd - margin)).to(torch.int32)
+        hidden.index_put_((row,), covered, accumulate=True)  # any cover hides: counts > 0
+    return hidden.reshape(*lead, S, K) > 0
+
+
 def project_cones(
     model: BodyModel,
     kin: Kinematics,

@@ -1,8 +1,16 @@
 """The dual silhouette cue (Sminchisescu & Triggs): is the silhouette covered by the model?
 
 The silhouette cue alone rewards a model that shrinks into the person; this
-one samples the segmented silhouette and asks how much of it the projected
-model covers, so the model must fill the silhouette as well as stay inside it.
+one asks how much of the segmented silhouette the projected model covers, so
+the model must fill the silhouette as well as stay inside it. Two ways to
+measure the same share:
+
+- ``samples`` (the cue's classic form): M pixels sampled from the silhouette,
+  each tested against every projected cone: O(S × M) per particle and camera.
+- ``area``: the silhouette area that the model's visible sample points cover
+  (each point standing for its stratum's share of its cone's image, hidden
+  parts removed so overlaps count once) over the silhouette's area: O(S × K),
+  reusing the silhouette cue's points. A test checks that both agree.
 """
 
 from __future__ import annotations
@@ -31,3 +39,44 @@ def dual_cost(
     weight = (present & (count > 0)).to(dtype)
     per_camera = missed / count.clamp(min=1.0)
     return (per_camera * weight).sum(-1) / weight.sum().clamp(min=1.0)
+
+
+def sample_areas(
+    cones_axis_pixels: torch.Tensor, radius_pixels: torch.Tensor, pattern: torch.Tensor
+) -> torch.Tensor:
+    """Image area each pattern point stands for: (..., C, S, K) square pixels.
+
+    cones_axis_pixels: (..., C, S, 2, 2); radius_pixels: (..., C, S, 2);
+    pattern: (K, 2) (along, across). A point's stratum spans 1/n_along of the
+    projected axis length and 1/n_across of the cone's width 2 rho(t) there.
+    """
+    axis = cones_axis_pixels[..., 1, :] - cones_axis_pixels[..., 0, :]
+    length = axis.norm(dim=-1)  # (..., C, S)
+    along = pattern[:, 0]
+    rho = (
+        radius_pixels[..., 0, None]
+        + along * (radius_pixels[..., 1] - radius_pixels[..., 0])[..., None]
+    )
+    return length[..., None] * 2.0 * rho / pattern.shape[0]
+
+
+def dual_area_cost(
+    inside: torch.Tensor,
+    visible: torch.Tensor,
+    areas: torch.Tensor,
+    silhouette_area: torch.Tensor,
+    present: torch.Tensor,
+) -> torch.Tensor:
+    """Share of the silhouette's area that the model leaves uncovered.
+
+    inside, visible: (..., C, S, K) bool; areas: (..., C, S, K) square pixels
+    from :func:`sample_areas`; silhouette_area: (C,) pixel counts; present:
+    (C,) bool. Returns (...,) in [0, 1], averaged over present cameras with a
+    non-empty silhouette (0 if none).
+    """
+    # where, not a product: points far behind a camera can have overflowing areas
+    counted = torch.where(inside & visible, areas, torch.zeros_like(areas))
+    covered = counted.flatten(-2).sum(-1)  # (..., C)
+    share = (covered / silhouette_area.clamp(min=1.0)).clamp(max=1.0)
+    weight = (present & (silhouette_area > 0)).to(areas.dtype)
+    return ((1.0 - share) * weight).sum(-1) / weight.sum().clamp(min=1.0)

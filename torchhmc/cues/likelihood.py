@@ -21,7 +21,7 @@ import torch
 from torchhmc.body.geometry import project_cones, stratified_pattern
 from torchhmc.body.model import BodyModel
 from torchhmc.camera.rig import Rig
-from torchhmc.cues.dual import dual_cost
+from torchhmc.cues.dual import dual_area_cost, dual_cost, sample_areas
 from torchhmc.cues.masks import MaskLookup
 from torchhmc.cues.silhouette import silhouette_cost
 from torchhmc.cues.skin import skin_cost
@@ -29,6 +29,7 @@ from torchhmc.errors import InputError
 from torchhmc.observe.observation import Observation
 
 CUES = ("silhouette", "dual", "skin")
+DUAL_METHODS = ("area", "samples")
 
 
 @dataclass(frozen=True)
@@ -36,7 +37,8 @@ class CueSettings:
     """Weights of the three cues (0 turns one off), the sharpness that scales their
     sum into a log-likelihood, the skin distance (pixels) beyond which a point
     costs 1, the sample pattern per segment (along × across), hidden part
-    removal on or off, and how many poses one block holds."""
+    removal on or off, how the dual cue measures coverage ("area" or
+    "samples", see torchhmc.cues.dual), and how many poses one block holds."""
 
     silhouette: float = 1.0
     dual: float = 1.0
@@ -46,6 +48,7 @@ class CueSettings:
     pattern_along: int = 5
     pattern_across: int = 4
     hidden_parts: bool = True
+    dual_method: str = "area"
     block: int = 1024
 
 
@@ -57,7 +60,12 @@ def cue_settings(raw: dict[str, Any], source: str = "conf/cues") -> CueSettings:
         if key not in known:
             raise InputError(source, f"cues.{key}", f"unknown key, expected one of {list(known)}")
         kind = type(known[key].default)
-        if kind is bool:
+        if key == "dual_method":
+            if value not in DUAL_METHODS:
+                raise InputError(
+                    source, f"cues.{key}", f"got {value!r}, expected one of {list(DUAL_METHODS)}"
+                )
+        elif kind is bool:
             if not isinstance(value, bool):
                 raise InputError(source, f"cues.{key}", f"got {value!r}, expected true or false")
         elif kind is int:
@@ -82,6 +90,7 @@ class PreparedObservation:
     """An observation in the form the cues read: a mask lookup and plain tensors."""
 
     masks: MaskLookup
+    silhouette_area: torch.Tensor  # (C,) pixel counts
     samples: torch.Tensor  # (C, M, 2)
     samples_valid: torch.Tensor  # (C, M)
     blob_centres: torch.Tensor  # (C, B, 2)
@@ -95,8 +104,10 @@ class PreparedObservation:
     ) -> PreparedObservation:
         obs = obs.to(device)
         present = obs.present
+        silhouette = obs.silhouette & present[:, None, None]
         return cls(
-            masks=MaskLookup.from_masks(obs.silhouette & present[:, None, None]),
+            masks=MaskLookup.from_masks(silhouette),
+            silhouette_area=silhouette.flatten(1).sum(-1).to(dtype),
             samples=obs.foreground_samples.to(dtype),
             samples_valid=obs.foreground_valid & present[:, None],
             blob_centres=obs.blob_centres.to(dtype),
@@ -185,12 +196,19 @@ class Likelihood:
                 chunk=s.block,
             )
         out = {"silhouette": zero, "dual": zero, "skin": zero}
-        if cones is not None and s.silhouette > 0:
-            out["silhouette"] = silhouette_cost(
-                cones.sample_pixels, cones.visible, obs.masks, obs.present
+        if cones is not None:
+            inside = obs.masks.lookup(cones.sample_pixels.flatten(-3, -2)).reshape(
+                cones.visible.shape
             )
-        if cones is not None and s.dual > 0:
-            out["dual"] = dual_cost(cones.images(), obs.samples, obs.samples_valid, obs.present)
+            if s.silhouette > 0:
+                out["silhouette"] = silhouette_cost(inside, cones.visible, obs.present)
+            if s.dual > 0 and s.dual_method == "samples":
+                out["dual"] = dual_cost(cones.images(), obs.samples, obs.samples_valid, obs.present)
+            elif s.dual > 0:
+                areas = sample_areas(cones.axis_pixels, cones.radius_pixels, self.pattern)
+                out["dual"] = dual_area_cost(
+                    inside, cones.visible, areas, obs.silhouette_area, obs.present
+                )
         points = self._skin_points[m]
         if s.skin > 0 and obs.skin_enabled and len(points) > 0:
             pixels, depth = self.rig.project(kin.points[:, points])

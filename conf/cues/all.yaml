@@ -1,0 +1,12 @@
+# The paper's likelihood: all three cues. log p = -sharpness * (sum of weight * cost),
+# every cost in [0, 1] (docs/cues.md).
+silhouette: 1.0              # weight of the silhouette cue (model points outside the mask)
+dual: 1.0                    # weight of the dual silhouette cue (silhouette not covered by the model)
+skin: 0.5                    # weight of the skin blob cue (head and hands far from skin blobs)
+sharpness: 30.0              # scales the summed costs into a log-likelihood
+skin_max_distance_px: 40.0   # a head or hand this far from every blob costs 1 (robust to misses)
+pattern_along: 5             # sample points per cone: along the axis ...
+pattern_across: 4            # ... times across it
+hidden_parts: true           # closed-form hidden part removal for the sample points
+dual_method: area            # area (fast, from the model's points) or samples (silhouette pixels)
+block: 1024                  # poses per block (bounds memory; 30 000 particles stay under 1 GB)

@@ -1,0 +1,156 @@
+"""Likelihood evaluations per second: all three cues, R × N particles, C cameras.
+
+Prints one JSON line per setting with particles, cameras, ms_per_eval (one
+call scoring all particles), evals_per_s (particles scored per second) and
+peak_mb (the growth of the process's peak resident memory during the call,
+each setting in a fresh process).
+
+3 cameras: a frame rendered from the built-in walking motion (the default
+rig, observed with the default observer). 4 cameras: the real PARSEC
+bodytrack frame with its foreground masks (grey: no skin cue).
+
+Usage: python scripts/bench_likelihood.py [--particles 100 1000 ...] [--cameras 3|4]
+       [--compile] [--no-hidden] [--dual area|samples] [--repeats 5]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import resource
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+BODYTRACK = (
+    Path(__file__).resolve().parents[1]
+    / ".."
+    / "shared"
+    / "data"
+    / "multiview"
+    / "parsec-bodytrack-sequenceB_1"
+)
+
+
+def _scene(cameras: int, folder: Path) -> tuple:
+    from torchhmc.body.model import BodyModel
+    from torchhmc.camera.calibration import load_rig
+    from torchhmc.motion.retarget import retarget
+    from torchhmc.observe.observation import observer_for_sequence
+    from torchhmc.render.presets import load_preset
+    from torchhmc.sequence.loader import open_sequence
+    from torchhmc.synthesis import load_joints, synthesize
+
+    model = BodyModel.load("cones22")
+    if cameras == 4:
+        seq = open_sequence(BODYTRACK)
+        observer = observer_for_sequence({"segmentation": "given"}, seq)
+        obs = observer.observe(next(seq.frames()))
+        # a standing model at the point nearest all four optical axes, on the floor
+        eye = torch.eye(3, dtype=torch.float64)
+        rig64 = seq.rig.to(dtype=torch.float64)
+        A = sum(eye - torch.outer(d, d) for d in rig64.optical_axes)
+        b = sum(
+            (eye - torch.outer(d, d)) @ c
+            for d, c in zip(rig64.optical_axes, rig64.centres, strict=True)
+        )
+        centre = torch.linalg.solve(A, b)
+        pose = model.neutral.clone()
+        pose[0], pose[1] = float(centre[0]), float(centre[1])
+        return model, seq.rig, obs, pose
+    joints, provenance = load_joints("walking", model.spec, 25.0, 2.0, 0.12, seed=0)
+    out = folder / "walking"
+    synthesize(
+        joints,
+        provenance,
+        out,
+        load_rig("trinocular"),
+        load_preset("clean"),
+        model.spec,
+        25.0,
+        0,
+        video="png",
+        fit_fps=0,
+        progress=False,
+    )
+    seq = open_sequence(out)
+    obs = observer_for_sequence({}, seq).observe(next(seq.frames()))
+    assert seq.ground_truth is not None
+    fit = retarget(
+        model.spec, seq.ground_truth.joints[:1].astype(np.float64), seq.ground_truth.names
+    )
+    return BodyModel.from_spec(fit.spec), seq.rig, obs, torch.from_numpy(fit.poses[0]).float()
+
+
+def run_one(args: argparse.Namespace, particles: int) -> dict:
+    from torchhmc.cues import likelihood as lk
+
+    with tempfile.TemporaryDirectory() as tmp:
+        model, rig, obs, pose = _scene(args.cameras, Path(tmp))
+    settings = lk.CueSettings(hidden_parts=not args.no_hidden, dual_method=args.dual)
+    likelihood = lk.Likelihood(model, rig, settings)
+    prepared = likelihood.prepare(obs)
+    gen = torch.Generator().manual_seed(0)
+    poses = pose + 0.05 * torch.randn(particles, model.num_dofs, generator=gen)
+    if args.compile:
+        likelihood._block_costs = torch.compile(likelihood._block_costs, dynamic=False)  # type: ignore[method-assign]
+    with torch.inference_mode():
+        likelihood(poses, prepared)  # warm-up (and compilation)
+        before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+        times = []
+        for _ in range(args.repeats):
+            start = time.perf_counter()
+            likelihood(poses, prepared)
+            times.append(time.perf_counter() - start)
+        peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    best = min(times)
+    return {
+        "particles": particles,
+        "cameras": args.cameras,
+        "ms_per_eval": round(best * 1e3, 3),
+        "evals_per_s": round(particles / best),
+        "peak_mb": round(max(peak - before, 0) / 1024, 1),
+        "hidden_parts": settings.hidden_parts,
+        "dual_method": settings.dual_method,
+        "compiled": args.compile,
+        "skin": obs.skin_enabled,
+        "threads": torch.get_num_threads(),
+    }
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument("--particles", type=int, nargs="+", default=[100, 1000, 3000, 10000, 30000])
+    parser.add_argument("--cameras", type=int, choices=(3, 4), default=3)
+    parser.add_argument("--compile", action="store_true")
+    parser.add_argument("--no-hidden", action="store_true")
+    parser.add_argument("--dual", choices=("area", "samples"), default="area")
+    parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--single", action="store_true", help=argparse.SUPPRESS)
+    args = parser.parse_args()
+    if args.single:
+        print(json.dumps(run_one(args, args.particles[0])), flush=True)
+        return
+    for n in args.particles:  # a fresh process per setting: a clean peak memory figure
+        command = [sys.executable, __file__, "--single", "--particles", str(n)]
+        command += [
+            "--cameras",
+            str(args.cameras),
+            "--dual",
+            args.dual,
+            "--repeats",
+            str(args.repeats),
+        ]
+        command += ["--compile"] * args.compile + ["--no-hidden"] * args.no_hidden
+        subprocess.run(command, check=True)
+
+
+if __name__ == "__main__":
+    main()
