@@ -2,8 +2,8 @@
 
 Prints one JSON line per setting with particles, cameras, ms_per_eval (one
 call scoring all particles), evals_per_s (particles scored per second) and
-peak_mb (the growth of the process's peak resident memory during the call,
-each setting in a fresh process).
+peak_mb (the growth of the process's peak resident memory over the calls,
+each setting in a fresh process, the observation already in memory).
 
 3 cameras: a frame rendered from the built-in walking motion (the default
 rig, observed with the default observer). 4 cameras: the real PARSEC
@@ -24,7 +24,6 @@ import tempfile
 import time
 from pathlib import Path
 
-import numpy as np
 import torch
 
 BODYTRACK = (
@@ -39,12 +38,9 @@ BODYTRACK = (
 
 def _scene(cameras: int, folder: Path) -> tuple:
     from torchhmc.body.model import BodyModel
-    from torchhmc.camera.calibration import load_rig
-    from torchhmc.motion.retarget import retarget
     from torchhmc.observe.observation import observer_for_sequence
-    from torchhmc.render.presets import load_preset
+    from torchhmc.scenes import rendered_scene
     from torchhmc.sequence.loader import open_sequence
-    from torchhmc.synthesis import load_joints, synthesize
 
     model = BodyModel.load("cones22")
     if cameras == 4:
@@ -63,28 +59,8 @@ def _scene(cameras: int, folder: Path) -> tuple:
         pose = model.neutral.clone()
         pose[0], pose[1] = float(centre[0]), float(centre[1])
         return model, seq.rig, obs, pose
-    joints, provenance = load_joints("walking", model.spec, 25.0, 2.0, 0.12, seed=0)
-    out = folder / "walking"
-    synthesize(
-        joints,
-        provenance,
-        out,
-        load_rig("trinocular"),
-        load_preset("clean"),
-        model.spec,
-        25.0,
-        0,
-        video="png",
-        fit_fps=0,
-        progress=False,
-    )
-    seq = open_sequence(out)
-    obs = observer_for_sequence({}, seq).observe(next(seq.frames()))
-    assert seq.ground_truth is not None
-    fit = retarget(
-        model.spec, seq.ground_truth.joints[:1].astype(np.float64), seq.ground_truth.names
-    )
-    return BodyModel.from_spec(fit.spec), seq.rig, obs, torch.from_numpy(fit.poses[0]).float()
+    scene = rendered_scene(folder, "walking", 2.0, 0.12)
+    return scene.model, scene.rig, scene.observations[0], scene.poses[0]
 
 
 def run_one(args: argparse.Namespace, particles: int) -> dict:
@@ -98,10 +74,14 @@ def run_one(args: argparse.Namespace, particles: int) -> dict:
     gen = torch.Generator().manual_seed(0)
     poses = pose + 0.05 * torch.randn(particles, model.num_dofs, generator=gen)
     if args.compile:
-        likelihood._block_costs = torch.compile(likelihood._block_costs, dynamic=False)  # type: ignore[method-assign]
+        from torchhmc.body.geometry import use_compiled_kernels
+
+        use_compiled_kernels()
     with torch.inference_mode():
-        likelihood(poses, prepared)  # warm-up (and compilation)
+        if args.compile:
+            likelihood(poses[:8], prepared)  # compile on a few particles, outside the memory figure
         before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+        likelihood(poses, prepared)  # warm-up
         times = []
         for _ in range(args.repeats):
             start = time.perf_counter()

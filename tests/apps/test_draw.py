@@ -109,6 +109,12 @@ def test_wheel_ships_the_configs_and_runs_from_elsewhere(tmp_path: Path) -> None
     assert "torchhmc/conf/body/cones22.yaml" in names
     assert "torchhmc/conf/rig/trinocular.yaml" in names
     assert "torchhmc/conf/draw.yaml" in names
+    for init in sorted((REPO / "torchhmc").glob("*/__init__.py")):  # every subpackage ships
+        assert f"torchhmc/{init.parent.name}/__init__.py" in names, (
+            f"add torchhmc.{init.parent.name} to pyproject"
+        )
+    for config in sorted((REPO / "conf").rglob("*.yaml")):
+        assert f"torchhmc/conf/{config.relative_to(REPO / 'conf')}" in names
     site = tmp_path / "site"
     install = subprocess.run(
         [sys.executable, "-m", "pip", "install", "--no-deps", "--target", str(site), str(wheel)],

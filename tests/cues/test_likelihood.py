@@ -195,3 +195,17 @@ def test_shipped_cue_groups_load(name: str) -> None:
     weights = {cue: getattr(settings, cue) for cue in ("silhouette", "dual", "skin")}
     on = {cue for cue, w in weights.items() if w > 0}
     assert on == ({"silhouette", "dual", "skin"} if name == "all" else {name})
+
+
+@pytest.mark.slow
+def test_compiled_kernels_give_the_eager_numbers(scene) -> None:
+    from torchhmc.body.geometry import use_compiled_kernels
+
+    poses = scene.pose + 0.05 * torch.randn(64, 22, generator=torch.Generator().manual_seed(3))
+    eager = scene.likelihood(poses, scene.obs)
+    use_compiled_kernels()
+    try:
+        compiled = scene.likelihood(poses, scene.obs)
+    finally:
+        use_compiled_kernels(False)
+    assert torch.allclose(eager, compiled, atol=1e-4)

@@ -26,7 +26,7 @@ from typing import NamedTuple
 import torch
 
 from torchhmc.body.model import BodyModel, Kinematics
-from torchhmc.camera.rig import Rig
+from torchhmc.camera.rig import Rig, distort_to_pixels
 
 
 def stratified_pattern(
@@ -209,6 +209,23 @@ def hidden_by_others(
     return hidden
 
 
+def _pair_cover(
+    px: torch.Tensor,
+    py: torch.Tensor,
+    pd: torch.Tensor,
+    picked: ConeImages,
+    radius_a: torch.Tensor,
+    radius_d: torch.Tensor,
+    margin: float,
+) -> torch.Tensor:
+    """Pointwise part of the culled test: points (P, K) against their pair's
+    occluder (fields (P, 1)); True where the occluder's front surface hides them."""
+    inside, tau, dist_sq, rho_sq = cover(px, py, picked, 0, point_dims=1)
+    ratio_sq = (dist_sq / rho_sq.clamp(min=1e-12)).clamp(max=1.0)
+    front = picked.za + tau * picked.dz - (radius_a + tau * radius_d) * torch.sqrt(1.0 - ratio_sq)
+    return inside & (front < pd - margin)
+
+
 def hidden_by_others_culled(
     pixels: torch.Tensor,
     depth: torch.Tensor,
@@ -263,13 +280,54 @@ def hidden_by_others_culled(
             return values.reshape(-1)[occ][:, None]  # (P, 1)
 
         picked = ConeImages(*(pick(v) for v in images))
-        inside, tau, dist_sq, rho_sq = cover(px, py, picked, 0, point_dims=1)
-        ratio_sq = (dist_sq / rho_sq.clamp(min=1e-12)).clamp(max=1.0)
-        radius = r_a[o_idx, None] + tau * dr[o_idx, None]
-        front = picked.za + tau * picked.dz - radius * torch.sqrt(1.0 - ratio_sq)
-        covered = (inside & (front < pd - margin)).to(torch.int32)
+        radius_a, radius_d = r_a[o_idx, None], dr[o_idx, None]
+        covered = _kernels["pairs"](px, py, pd, picked, radius_a, radius_d, margin).to(torch.int32)
         hidden.index_put_((row,), covered, accumulate=True)  # any cover hides: counts > 0
     return hidden.reshape(*lead, S, K) > 0
+
+
+def _sample_projection(
+    starts: torch.Tensor,
+    ends: torch.Tensor,
+    radius_start: torch.Tensor,
+    radius_end: torch.Tensor,
+    centres: torch.Tensor,
+    pattern: torch.Tensor,
+    R: torch.Tensor,
+    t: torch.Tensor,
+    K: torch.Tensor,
+    dist: torch.Tensor,
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """The pattern's points on every cone, projected: pixels (..., C, S, K, 2), their
+    front-surface depth (..., C, S, K) and the points' own depth, metres."""
+    points, front = silhouette_points(starts, ends, radius_start, radius_end, centres, pattern)
+    lead = points.shape[:-4]
+    C, S, K_ = points.shape[-4:-1]
+    # Camera c's points go to camera c only: one einsum over the camera blocks.
+    flat = points.reshape(*lead, C, S * K_, 3)
+    cam = torch.einsum("cij,...cpj->...cpi", R, flat) + t[:, None, :]
+    z = cam[..., 2]
+    u, v = distort_to_pixels(
+        cam[..., 0] / z.clamp(min=1e-6), cam[..., 1] / z.clamp(min=1e-6), K, dist
+    )
+    pixels = torch.stack([u, v], dim=-1).reshape(*lead, C, S, K_, 2)
+    z = z.reshape(*lead, C, S, K_)
+    return pixels, z - front, z
+
+
+# The two pointwise kernels of the hot path; use_compiled_kernels swaps in
+# torch.compile'd versions (eager stays the default: tests never need a compiler).
+_EAGER = {"samples": _sample_projection, "pairs": _pair_cover}
+_kernels = dict(_EAGER)
+
+
+def use_compiled_kernels(enabled: bool = True) -> None:
+    """Run the sample projection and the occlusion pair test through torch.compile
+    (first call 5-30 s of compilation), or back in eager mode with ``False``."""
+    if enabled:
+        _kernels.update({name: torch.compile(fn, dynamic=True) for name, fn in _EAGER.items()})
+    else:
+        _kernels.update(_EAGER)
 
 
 def project_cones(
@@ -296,16 +354,11 @@ def project_cones(
     if segments is not None:
         starts, ends = starts[..., segments, :], ends[..., segments, :]
         radius_start, radius_end = radius_start[segments], radius_end[segments]
-    points, front = silhouette_points(starts, ends, radius_start, radius_end, rig.centres, pattern)
-    lead = points.shape[:-4]
-    C, S, K = points.shape[-4:-1]
-    # One projection call per camera block: points of camera c go only to camera c.
-    flat = points.reshape(*lead, C, S * K, 3)
-    cam = torch.einsum("cij,...cpj->...cpi", rig.R, flat) + rig.t[:, None, :]
-    z = cam[..., 2]
-    u, v = rig.distort_normalized(cam[..., 0] / z.clamp(min=1e-6), cam[..., 1] / z.clamp(min=1e-6))
-    sample_pixels = torch.stack([u, v], dim=-1).reshape(*lead, C, S, K, 2)
-    sample_depth = z.reshape(*lead, C, S, K) - front
+    sample_pixels, sample_depth, z = _kernels["samples"](
+        starts, ends, radius_start, radius_end, rig.centres, pattern, rig.R, rig.t, rig.K, rig.dist
+    )
+    lead = sample_pixels.shape[:-4]
+    C, S, K = sample_pixels.shape[-4:-1]
     ends_pixels, ends_depth = rig.project(
         torch.stack([starts, ends], dim=-2).reshape(*lead, S * 2, 3)
     )
@@ -318,17 +371,16 @@ def project_cones(
     ray = 0.5 * (starts + ends).unsqueeze(-3) - rig.centres[:, None, :]  # (..., C, S, 3)
     cos_view = ((axis_unit.unsqueeze(-3) * ray).sum(-1) / ray.norm(dim=-1)).abs()
     cap_pixels = radius_pixels * cos_view[..., None]
-    in_front = z.reshape(*lead, C, S, K) > 0
+    in_front = z > 0
     if hidden_parts and S > 1:
         per_pose = (sample_pixels, sample_depth, axis_pixels, axis_depth, radius_pixels, cap_pixels)
         flat = [x.reshape(-1, *x.shape[len(lead) :]) for x in per_pose]
-        # Blocks of poses keep the occlusion test's temporaries in cache (2x at 30 000 poses).
+        # Blocks of poses bound the memory of the gathered point-occluder pairs.
         blocks = []
         for i in range(0, flat[0].shape[0], chunk):
             pix, dep, axp, axd, rad, cap = (x[i : i + chunk] for x in flat)
-            blocks.append(
-                hidden_by_others(pix, dep, cone_images(axp, axd, rad, cap), radius_metres, margin)
-            )
+            images = cone_images(axp, axd, rad, cap)
+            blocks.append(hidden_by_others_culled(pix, dep, images, radius_metres, margin))
         visible = in_front & ~torch.cat(blocks).reshape(*lead, C, S, K)
     else:
         visible = in_front

@@ -95,15 +95,7 @@ class Rig:
         self, x: torch.Tensor, y: torch.Tensor
     ) -> tuple[torch.Tensor, torch.Tensor]:
         """Normalised image coordinates (..., C, P) each -> distorted pixels u, v (..., C, P)."""
-        k1, k2, p1, p2, k3 = (self.dist[:, i, None] for i in range(5))
-        r2 = x * x + y * y
-        radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
-        xy = x * y
-        xd = x * radial + 2.0 * p1 * xy + p2 * (r2 + 2.0 * x * x)
-        yd = y * radial + p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * xy
-        fx, skew, cx = self.K[:, 0, 0, None], self.K[:, 0, 1, None], self.K[:, 0, 2, None]
-        fy, cy = self.K[:, 1, 1, None], self.K[:, 1, 2, None]
-        return fx * xd + skew * yd + cx, fy * yd + cy
+        return distort_to_pixels(x, y, self.K, self.dist)
 
     def project_kornia(self, points: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """The reference path of :meth:`project`, through kornia; same shapes and meaning."""
@@ -126,6 +118,22 @@ class Rig:
             pixels.reshape(*lead, self.num_cameras, points.shape[-2], 2),
             depth.reshape(*lead, self.num_cameras, points.shape[-2]),
         )
+
+
+def distort_to_pixels(
+    x: torch.Tensor, y: torch.Tensor, K: torch.Tensor, dist: torch.Tensor
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """OpenCV's radial-tangential model: normalised coordinates x, y (..., C, P)
+    -> pixels u, v (..., C, P), for intrinsics K (C, 3, 3) and dist (C, 5)."""
+    k1, k2, p1, p2, k3 = (dist[:, i, None] for i in range(5))
+    r2 = x * x + y * y
+    radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
+    xy = x * y
+    xd = x * radial + 2.0 * p1 * xy + p2 * (r2 + 2.0 * x * x)
+    yd = y * radial + p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * xy
+    fx, skew, cx = K[:, 0, 0, None], K[:, 0, 1, None], K[:, 0, 2, None]
+    fy, cy = K[:, 1, 1, None], K[:, 1, 2, None]
+    return fx * xd + skew * yd + cx, fy * yd + cy
 
 
 def check_rig(rig: Rig, source: str = "<rig>") -> Rig:
