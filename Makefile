@@ -14,8 +14,11 @@ $(STAMP): pyproject.toml
 	$(PY) -m pip install -e ".[dev]"
 	touch $(STAMP)
 
+# The main job on the built-in default: synthesise the default sequence (once),
+# track it with PARTITIONED QRS, print where the outputs are and the error.
 demo: $(STAMP)
-	$(VENV)/bin/torchhmc-draw out=outputs/demo
+	$(VENV)/bin/torchhmc-draw out=outputs/demo/model
+	$(VENV)/bin/torchhmc-track data=default filter=partitioned_qrs budget=1000 out=outputs/demo/track
 
 test: $(STAMP)
 	$(PY) -m pytest -q

@@ -107,11 +107,14 @@ def retarget(
     names: Sequence[str],
     smoothness: float = 0.05,
     iterations: int = 600,
+    subject: BodySpec | None = None,
 ) -> RetargetResult:
     """Fit ``spec``'s poses to recorded joints (T, J, 3), metres, named by ``names``
     (the model's point names; its evaluation joints at least). ``smoothness``
     weighs squared second differences of the poses over time against squared
-    joint errors. Runs batched over all frames; a few seconds for 600 frames."""
+    joint errors. ``subject``: a body already sized for the performer (default:
+    measured from ``joints``). Runs batched over all frames; a few seconds for
+    600 frames."""
     names = tuple(names)
     required = spec.evaluation_joint_names
     missing = [n for n in required if n not in names]
@@ -123,7 +126,7 @@ def retarget(
     if unknown:
         raise InputError("retarget", "names", f"{unknown} are not points of the body {spec.name}")
     by_name = {n: joints[:, i].astype(np.float64) for i, n in enumerate(names)}
-    subject = subject_from_recording(spec, by_name)
+    subject = subject or subject_from_recording(spec, by_name)
     model = BodyModel.from_spec(subject, dtype=torch.float64)
     index = torch.tensor([subject.point_names.index(n) for n in names])
     target = torch.from_numpy(joints.astype(np.float64))

@@ -1,0 +1,108 @@
+"""torchhmc-track end to end on a short rendered sequence: filters, outputs, seeds, options."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from torchhmc.body.model import BodyModel
+from torchhmc.camera.calibration import load_rig
+from torchhmc.render.presets import load_preset
+from torchhmc.synthesis import centre_on_floor_area, load_joints, synthesize
+
+
+@pytest.fixture(scope="module")
+def sequence(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    spec = BodyModel.load("cones22").spec
+    joints, provenance = load_joints("walking", spec, 25.0, 1.0, 0.32, seed=2)
+    out = tmp_path_factory.mktemp("track") / "walk"
+    synthesize(
+        centre_on_floor_area(joints),
+        provenance,
+        out,
+        load_rig("trinocular"),
+        load_preset("clean"),
+        spec,
+        25.0,
+        2,
+        video="png",
+        fit_fps=0,
+        progress=False,
+    )
+    return out
+
+
+def _track(*args: str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [sys.executable, "-m", "torchhmc.apps.track", "progress=false", *args],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+
+
+@pytest.mark.parametrize("name", ["condensation", "qrs", "partitioned", "partitioned_qrs", "apf"])
+def test_every_filter_tracks_with_its_budget(sequence: Path, tmp_path: Path, name: str) -> None:
+    out = tmp_path / name
+    done = _track(
+        f"data={sequence}", f"filter={name}", "budget=120", "runs=2", f"out={out}", "overlay=false"
+    )
+    assert done.returncode == 0, done.stderr
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["likelihood_calls_per_frame"] == 120 and metrics["frames"] == 8
+    assert (
+        metrics["mean_joint_error_mm"] < 250.0
+    )  # it follows the person, if roughly at this budget
+    estimates = np.load(out / "estimates.npz")
+    assert estimates["joints"].shape == (2, 8, 15, 3) and estimates["poses"].shape == (2, 8, 22)
+    calls = np.load(out / "diagnostics.npz")["calls"]
+    assert (calls == 120).all()
+
+
+def test_outputs_and_same_seed_same_estimates(sequence: Path, tmp_path: Path) -> None:
+    first, second, other = tmp_path / "a", tmp_path / "b", tmp_path / "c"
+    for out, seed in ((first, 3), (second, 3), (other, 4)):
+        done = _track(f"data={sequence}", "budget=100", "frames=4", f"seed={seed}", f"out={out}")
+        assert done.returncode == 0, done.stderr
+        assert "mean joint error" in done.stdout
+    a, b, c = (np.load(p / "estimates.npz")["joints"] for p in (first, second, other))
+    assert np.array_equal(a, b) and not np.array_equal(a, c)
+    assert (first / "estimates.csv").read_text().startswith("run,frame,joint,x,y,z")
+    assert len((first / "estimates.csv").read_text().splitlines()) == 1 + 4 * 15
+    assert sorted(p.name for p in (first / "overlay").glob("*.mp4")) == [
+        "cam0.mp4",
+        "cam1.mp4",
+        "cam2.mp4",
+    ]
+    assert any((first / "tensorboard").iterdir())
+
+
+def test_init_from_a_pose_file(sequence: Path, tmp_path: Path) -> None:
+    pose = tmp_path / "pose.yaml"
+    pose.write_text("root_tx: 0.0\nroot_ty: 0.0\nroot_rz: 0\n")
+    done = _track(
+        f"data={sequence}",
+        "init=file",
+        f"init_file={pose}",
+        "budget=60",
+        "frames=2",
+        f"out={tmp_path / 'f'}",
+        "overlay=false",
+    )
+    assert done.returncode == 0, done.stderr
+
+
+def test_bad_options_are_named(sequence: Path, tmp_path: Path) -> None:
+    unknown = _track(f"data={sequence}", "filter=kalman", f"out={tmp_path / 'x'}")
+    assert unknown.returncode != 0 and "filter/kalman" in unknown.stderr
+    nowhere = _track("data=/no/such/folder", f"out={tmp_path / 'y'}")
+    assert nowhere.returncode == 2 and "data: no such folder" in nowhere.stderr
+    no_file = _track(f"data={sequence}", "init=file", f"out={tmp_path / 'z'}")
+    assert no_file.returncode == 2 and "init_file" in no_file.stderr
+    bad_budget = _track(f"data={sequence}", "budget=0", f"out={tmp_path / 'w'}")
+    assert bad_budget.returncode == 2 and "budget" in bad_budget.stderr

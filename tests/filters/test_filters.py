@@ -1,0 +1,117 @@
+"""Budgets, determinism, APF's survival rate, QRS variance reduction, dynamics and limits."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import pytest
+import torch
+from filter_toy import PARTITIONS, PRIOR_MEAN, PRIOR_STD, dynamics, log_likelihood, simulate
+from filter_toy import generators as make_generators
+from filter_toy import track as run_filter
+
+from torchhmc.errors import InputError
+from torchhmc.filters import FILTERS, RandomWalk, make_filter, particles_for_budget
+
+BUDGET = 120
+
+
+class CountingLikelihood:
+    """Wraps the toy likelihood and counts particle evaluations per run."""
+
+    def __init__(self) -> None:
+        self.calls = 0
+
+    def __call__(self, particles: torch.Tensor, z: Any, partition: int | None) -> torch.Tensor:
+        self.calls += particles.shape[1]
+        return log_likelihood(particles, z, partition)
+
+
+@pytest.mark.parametrize("name", list(FILTERS))
+def test_likelihood_calls_equal_the_budget(name: str) -> None:
+    counter = CountingLikelihood()
+    flt = make_filter(name, BUDGET, dynamics(), counter, PARTITIONS, runs=3)
+    gens = make_generators(0, 3)
+    state = flt.init(torch.tensor(PRIOR_MEAN), torch.tensor(PRIOR_STD), gens)
+    assert state.diagnostics.likelihood_calls == 0
+    for z in simulate(2):
+        counter.calls = 0
+        state = flt.step(state, torch.tensor(z, dtype=torch.float32), gens)
+        assert state.diagnostics.likelihood_calls == BUDGET == counter.calls
+    expected_n = {"partitioned": 60, "partitioned_qrs": 60, "apf": 40}.get(name, BUDGET)
+    assert state.particles.shape == (3, expected_n, 4)
+    assert torch.allclose(torch.logsumexp(state.log_weights, -1), torch.zeros(3), atol=1e-5)
+    assert state.mmse().shape == state.best().shape == (3, 4)
+    assert state.ess().shape == (3,)
+
+
+def test_budget_to_particles_and_unknown_names() -> None:
+    assert particles_for_budget("condensation", 1000) == 1000
+    assert particles_for_budget("partitioned_qrs", 1000, partitions=2) == 500
+    assert particles_for_budget("apf", 900, layers=3) == 300
+    with pytest.raises(InputError, match="expected one of"):
+        make_filter("kalman", 100, dynamics(), log_likelihood)
+    with pytest.raises(InputError, match="generators"):
+        flt = make_filter("qrs", 10, dynamics(), log_likelihood, runs=2)
+        flt.init(torch.zeros(4), torch.ones(4), [torch.Generator()])
+
+
+@pytest.mark.parametrize("name", list(FILTERS))
+def test_same_seed_same_estimates(name: str) -> None:
+    zs = simulate(3)
+
+    def make() -> Any:
+        return FILTERS[name](dynamics(), log_likelihood, PARTITIONS, "systematic", 50, 4)
+
+    a, b = run_filter(make(), zs, seed=3), run_filter(make(), zs, seed=3)
+    c = run_filter(make(), zs, seed=4)
+    np.testing.assert_array_equal(a, b)
+    assert not np.array_equal(a, c)
+
+
+def test_apf_survival_rate_is_one_half_per_layer() -> None:
+    flt = make_filter("apf", 600, dynamics(), log_likelihood, runs=5, layers=3)
+    gens = make_generators(0, 5)
+    state = flt.init(torch.tensor(PRIOR_MEAN), torch.tensor(PRIOR_STD), gens)
+    for z in simulate(3):
+        state = flt.step(state, torch.tensor(z, dtype=torch.float32), gens)
+        rate = state.diagnostics.ess / flt.n
+        assert rate.shape == (5, 3)
+        assert torch.allclose(rate, torch.full_like(rate, 0.5), atol=1e-3)
+        assert state.diagnostics.exponents.shape == (5, 3)
+        assert (state.diagnostics.exponents > 0).all()
+
+
+@pytest.mark.parametrize(
+    ("qmc", "mc"), [("qrs", "condensation"), ("partitioned_qrs", "partitioned")]
+)
+def test_qrs_lowers_the_variance_across_runs(qmc: str, mc: str) -> None:
+    """Variance of the MMSE across 64 runs, averaged over frames and DOFs, at equal N."""
+    zs = simulate(8)
+    var = {}
+    for name in (qmc, mc):
+        flt = FILTERS[name](dynamics(), log_likelihood, PARTITIONS, "multinomial", 100, 64)
+        var[name] = float(run_filter(flt, zs, seed=11).var(axis=1).mean())
+    reduction = 1.0 - var[qmc] / var[mc]
+    print(f"\n{qmc} vs {mc}, N=100, 64 runs: variance reduction {100 * reduction:.1f} %")
+    assert var[qmc] < var[mc]
+
+
+def test_random_walk_moves_only_the_given_dofs_and_keeps_limits() -> None:
+    walk = RandomWalk(torch.ones(3), torch.tensor([-1.0, -1.0, 0.0]), torch.tensor([1.0, 1.0, 0.5]))
+    x = torch.zeros(2, 1000, 3)
+    gens = make_generators(0, 2)
+    moved = walk.propagate(x, gens, dofs=torch.tensor([0, 2]))
+    assert (moved[..., 1] == 0).all() and (moved[..., 0] != 0).any()
+    assert (moved >= walk.lower).all() and (moved <= walk.upper).all()
+    # u = 0.5 is ndtri 0: no move; u = 0 and 1 are clamped, not infinite.
+    u = torch.tensor([0.5, 0.0, 1.0]).expand(2, 1000, 3)
+    out = walk.from_uniform(x, u)
+    assert torch.isfinite(out).all() and (out[..., 0] == 0).all()
+    assert (out[..., 1] == -1).all() and (out[..., 2] == 0.5).all()
+    reflect = RandomWalk(torch.ones(1), torch.tensor([-1.0]), torch.tensor([1.0]), "reflect")
+    assert torch.allclose(
+        reflect.from_uniform(torch.full((1, 1, 1), 0.9), torch.full((1, 1, 1), 0.6)),
+        reflect.limit(0.9 + torch.special.ndtri(torch.full((1, 1, 1), 0.6))),
+    )

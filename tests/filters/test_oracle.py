@@ -1,0 +1,81 @@
+"""Every filter against an exact answer on the linear-Gaussian toy model.
+
+CONDENSATION, QRS and the partitioned filters must approach the Kalman mean
+as N grows; APF targets an annealed density instead, so it must approach its
+own N -> infinity limit (computed in closed form in filter_toy.py). Run with
+``-s`` to see the measured errors.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from filter_toy import (
+    PARTITIONS,
+    R_STD,
+    apf_limit_means,
+    dynamics,
+    kalman_means,
+    log_likelihood,
+    simulate,
+)
+from filter_toy import track as run_filter
+
+from torchhmc.filters import FILTERS
+
+FRAMES = 8
+RUNS = 16
+SMALL, LARGE = 30, 2000
+
+
+def rms(est: np.ndarray, exact: np.ndarray) -> float:
+    """RMS over frames, runs and DOFs of est (T, R, D) against exact (T, D)."""
+    return float(np.sqrt(np.mean((est - exact[:, None, :]) ** 2)))
+
+
+@pytest.mark.parametrize("name", list(FILTERS))
+def test_mmse_approaches_the_exact_mean(name: str) -> None:
+    zs = simulate(FRAMES)
+    exact = apf_limit_means(zs) if name == "apf" else kalman_means(zs)
+    errs = {}
+    for n in (SMALL, LARGE):
+        flt = FILTERS[name](dynamics(), log_likelihood, PARTITIONS, "multinomial", n, RUNS)
+        errs[n] = rms(run_filter(flt, zs, seed=1), exact)
+    print(
+        f"\n{name}: RMS error vs exact mean, "
+        f"N={SMALL}: {errs[SMALL]:.4f}, N={LARGE}: {errs[LARGE]:.4f}"
+    )
+    assert errs[LARGE] < 0.4 * errs[SMALL]
+    # The posterior std is about 0.2; N = 2000 leaves a Monte Carlo error near 0.01.
+    assert errs[LARGE] < 0.03
+
+
+@pytest.mark.parametrize("name", ["partitioned", "partitioned_qrs"])
+def test_cumulative_weighting_converges_to_the_wrong_posterior(name: str) -> None:
+    """Table 1 line 9 with cumulative l_m counts partition 0's factor twice.
+
+    Resampled by f_0 and then weighted by f_0 f_1, the cloud follows p f_0^2 f_1:
+    a Kalman filter whose partition-0 observation variance is halved. The
+    cumulative filter must approach that one, the incremental one the true Kalman.
+    """
+    zs = simulate(FRAMES)
+    doubled = R_STD.copy()
+    doubled[PARTITIONS[0].numpy()] /= np.sqrt(2.0)
+    true, wrong = kalman_means(zs), kalman_means(zs, doubled)
+    est = {}
+    for weighting in ("incremental", "cumulative"):
+        flt = FILTERS[name](
+            dynamics(), log_likelihood, PARTITIONS, "multinomial", 10_000, RUNS, weighting=weighting
+        )
+        est[weighting] = run_filter(flt, zs, seed=1)
+    gap = float(np.sqrt(np.mean((true - wrong) ** 2)))
+    inc = {"true": rms(est["incremental"], true), "wrong": rms(est["incremental"], wrong)}
+    cum = {"true": rms(est["cumulative"], true), "wrong": rms(est["cumulative"], wrong)}
+    print(
+        f"\n{name} N=10000: incremental vs Kalman {inc['true']:.4f}"
+        f" (vs halved-R {inc['wrong']:.4f});"
+        f" cumulative vs halved-R Kalman {cum['wrong']:.4f} (vs Kalman {cum['true']:.4f});"
+        f" gap between the two exact means {gap:.4f}"
+    )
+    assert inc["true"] < 0.5 * inc["wrong"]
+    assert cum["wrong"] < 0.5 * cum["true"]

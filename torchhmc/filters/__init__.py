@@ -1,0 +1,47 @@
+"""The five particle filters, batched over runs: CONDENSATION, QRS, PARTITIONED,
+PARTITIONED QRS (the paper's Table 1) and APF.
+
+Each filter is built from plain pieces: a :class:`RandomWalk` (dynamics and
+joint limits), a likelihood callable
+``likelihood(particles (R, N, D), observation, partition) -> (R, N)`` log p(z | x),
+DOF partitions, a resampler name, N and R. ``init(prior_mean, prior_std,
+generators)`` gives the first :class:`FilterState`; ``step(state, observation,
+generators)`` one frame. All randomness comes from one torch.Generator per run.
+This package never imports torchhmc.cues or torchhmc.observe: the tracker
+hands the likelihood in.
+"""
+
+from torchhmc.filters.annealed import APF, find_exponent, survival_rate
+from torchhmc.filters.base import Likelihood, ParticleFilter
+from torchhmc.filters.condensation import Condensation
+from torchhmc.filters.dynamics import RandomWalk
+from torchhmc.filters.partitioned import Partitioned
+from torchhmc.filters.partitioned_qrs import PartitionedQRS
+from torchhmc.filters.qrs import QRS
+from torchhmc.filters.registry import FILTERS, make_filter, particles_for_budget
+from torchhmc.filters.resampling import RESAMPLERS, get_resampler
+from torchhmc.filters.rng import seeded_generators
+from torchhmc.filters.sobol import RandomisedSobol
+from torchhmc.filters.state import Diagnostics, FilterState
+
+__all__ = [
+    "APF",
+    "FILTERS",
+    "QRS",
+    "RESAMPLERS",
+    "Condensation",
+    "Diagnostics",
+    "FilterState",
+    "Likelihood",
+    "ParticleFilter",
+    "Partitioned",
+    "PartitionedQRS",
+    "RandomWalk",
+    "RandomisedSobol",
+    "find_exponent",
+    "get_resampler",
+    "make_filter",
+    "particles_for_budget",
+    "seeded_generators",
+    "survival_rate",
+]

@@ -1,0 +1,151 @@
+"""The tracker: the one place that joins a sequence, the observer, the likelihood
+and a particle filter, frame by frame.
+
+:func:`track` streams the sequence, observes each frame, runs R independent
+filter runs as one tensor, and returns the MMSE estimates (poses and joints),
+the diagnostics and the speed. Writing outputs (files, TensorBoard, overlay
+video) is done by :mod:`torchhmc.track_outputs`, so that the study runner can
+call :func:`track` without any of it.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import torch
+
+from torchhmc.body.model import BodyModel
+from torchhmc.cues.likelihood import Likelihood
+from torchhmc.filters.base import ParticleFilter
+from torchhmc.filters.rng import seeded_generators
+from torchhmc.observe.observation import Observation, Observer
+from torchhmc.sequence.loader import Frame, Sequence
+
+
+@dataclass
+class FrameRecord:
+    """One frame of tracking: MMSE poses (R, D), joints (R, J, 3) metres,
+    ESS per stage (R, stages), likelihood evaluations per run, seconds spent."""
+
+    index: int
+    poses: torch.Tensor
+    joints: torch.Tensor
+    ess: torch.Tensor
+    calls: int
+    seconds: float
+    exponents: torch.Tensor | None = None
+
+
+@dataclass
+class TrackResult:
+    """Everything :func:`track` measured.
+
+    poses: (R, T, D) MMSE poses, radians and metres; joints: (R, T, J, 3)
+    metres (evaluation joints, ``names``); ess: (T, R, stages); calls: (T,)
+    likelihood evaluations per frame and run; seconds: (T,) wall time per
+    frame, everything included (decoding, observing, filtering); error_mm:
+    (R, T) mean joint error per run and frame when ground truth exists.
+    """
+
+    poses: np.ndarray
+    joints: np.ndarray
+    names: tuple[str, ...]
+    ess: np.ndarray
+    calls: np.ndarray
+    seconds: np.ndarray
+    error_mm: np.ndarray | None = None
+    exponents: np.ndarray | None = None
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def fps(self) -> float:
+        """Frames per second over the whole run, everything included."""
+        return float(len(self.seconds) / max(self.seconds.sum(), 1e-9))
+
+    @property
+    def mean_joint_error_mm(self) -> float | None:
+        return None if self.error_mm is None else float(self.error_mm.mean())
+
+
+def track(
+    sequence: Sequence,
+    model: BodyModel,
+    likelihood: Likelihood,
+    particle_filter: ParticleFilter,
+    observer: Observer,
+    prior_mean: torch.Tensor,
+    prior_std: torch.Tensor,
+    runs: int,
+    seed: int,
+    start: int = 0,
+    stop: int | None = None,
+    on_frame: Callable[[Frame, Observation, FrameRecord], None] | None = None,
+) -> TrackResult:
+    """Track ``sequence`` frames [start, stop) with ``runs`` independent runs.
+
+    prior_mean: (D,) the initial pose (radians, metres), prior_std: (D,) the
+    spread of the initial particles around it. ``on_frame`` sees every frame,
+    its observation and the estimates (for outputs and progress bars).
+    """
+    device = model.device
+    generators = seeded_generators(seed, runs, device)
+    state = particle_filter.init(prior_mean.to(device), prior_std.to(device), generators)
+    truth = sequence.ground_truth
+    records: list[FrameRecord] = []
+    clock = time.perf_counter()
+    for frame in sequence.frames(start, stop):
+        obs = observer.observe(frame)
+        with torch.inference_mode():
+            state = particle_filter.step(state, likelihood.prepare(obs), generators)
+            poses = state.mmse()  # (R, D)
+            joints = model.joints(poses)  # (R, J, 3)
+        now = time.perf_counter()
+        diagnostics = state.diagnostics
+        exponents = getattr(diagnostics, "exponents", None)
+        record = FrameRecord(
+            frame.index,
+            poses.cpu(),
+            joints.cpu(),
+            diagnostics.ess.cpu(),
+            int(diagnostics.likelihood_calls),
+            now - clock,
+            None if exponents is None or exponents.numel() == 0 else exponents.cpu(),
+        )
+        clock = now
+        records.append(record)
+        if on_frame is not None:
+            on_frame(frame, obs, record)
+            clock = time.perf_counter()  # outputs are not the tracker's time
+    if not records:
+        raise ValueError(f"no frames between {start} and {stop} in {sequence.path}")
+    joints = np.stack([r.joints.numpy() for r in records], axis=1)
+    error = None
+    if truth is not None:
+        frames = [r.index for r in records]
+        error = joint_error_mm(
+            joints, truth.joints[frames], model.spec.evaluation_joint_names, truth.names
+        )
+    exps = [r.exponents for r in records]
+    return TrackResult(
+        poses=np.stack([r.poses.numpy() for r in records], axis=1),
+        joints=joints,
+        names=model.spec.evaluation_joint_names,
+        ess=np.stack([r.ess.numpy() for r in records]),
+        calls=np.array([r.calls for r in records]),
+        seconds=np.array([r.seconds for r in records]),
+        error_mm=error,
+        exponents=None if any(e is None for e in exps) else np.stack([e.numpy() for e in exps]),
+    )
+
+
+def joint_error_mm(
+    estimates: np.ndarray, truth: np.ndarray, names: tuple[str, ...], truth_names: tuple[str, ...]
+) -> np.ndarray:
+    """Mean Euclidean joint error per run and frame, millimetres: estimates (R, T, J, 3)
+    and truth (T, J', 3), matched by joint name. Returns (R, T)."""
+    index = [truth_names.index(n) for n in names]
+    return np.linalg.norm(estimates - truth[None, :, index], axis=-1).mean(-1) * 1e3
