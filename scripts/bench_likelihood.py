@@ -10,7 +10,7 @@ rig, observed with the default observer). 4 cameras: the real PARSEC
 bodytrack frame with its foreground masks (grey: no skin cue).
 
 Usage: python scripts/bench_likelihood.py [--particles 100 1000 ...] [--cameras 3|4]
-       [--compile] [--no-hidden] [--dual area|samples] [--repeats 5]
+       [--compile] [--no-hidden] [--dual area|samples] [--repeats 5] [--along 5 --across 4]
 """
 
 from __future__ import annotations
@@ -68,7 +68,12 @@ def run_one(args: argparse.Namespace, particles: int) -> dict:
 
     with tempfile.TemporaryDirectory() as tmp:
         model, rig, obs, pose = _scene(args.cameras, Path(tmp))
-    settings = lk.CueSettings(hidden_parts=not args.no_hidden, dual_method=args.dual)
+    settings = lk.CueSettings(
+        hidden_parts=not args.no_hidden,
+        dual_method=args.dual,
+        pattern_along=args.along,
+        pattern_across=args.across,
+    )
     likelihood = lk.Likelihood(model, rig, settings)
     prepared = likelihood.prepare(obs)
     gen = torch.Generator().manual_seed(0)
@@ -98,6 +103,7 @@ def run_one(args: argparse.Namespace, particles: int) -> dict:
         "hidden_parts": settings.hidden_parts,
         "dual_method": settings.dual_method,
         "compiled": args.compile,
+        "points_per_cone": args.along * args.across,
         "skin": obs.skin_enabled,
         "threads": torch.get_num_threads(),
     }
@@ -113,6 +119,8 @@ def main() -> None:
     parser.add_argument("--no-hidden", action="store_true")
     parser.add_argument("--dual", choices=("area", "samples"), default="area")
     parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--along", type=int, default=5, help="sample points along each cone")
+    parser.add_argument("--across", type=int, default=4, help="sample points across each cone")
     parser.add_argument("--single", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.single:
@@ -128,6 +136,7 @@ def main() -> None:
             "--repeats",
             str(args.repeats),
         ]
+        command += ["--along", str(args.along), "--across", str(args.across)]
         command += ["--compile"] * args.compile + ["--no-hidden"] * args.no_hidden
         subprocess.run(command, check=True)
 
