@@ -8,5 +8,6 @@ skin_max_distance_px: 40.0   # a head or hand this far from every blob costs 1 (
 pattern_along: 5             # sample points per cone: along the axis ...
 pattern_across: 4            # ... times across it
 hidden_parts: true           # closed-form hidden part removal for the sample points
+placement: image             # sample points placed in the image from the projected axis, or world (3D)
 dual_method: area            # area (fast, from the model's points) or samples (silhouette pixels)
 block: 1024                  # poses per block (bounds memory; 30 000 particles stay under 1 GB)

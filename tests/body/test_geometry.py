@@ -184,3 +184,17 @@ def test_culled_occlusion_equals_the_dense_test(model: BodyModel, rig: Rig) -> N
         cones.sample_pixels, cones.sample_depth, cones.images(), radius
     )
     assert dense.any() and torch.equal(dense, culled)
+
+
+def test_image_placement_matches_world_placement(model: BodyModel, rig: Rig) -> None:
+    gen = torch.Generator().manual_seed(12)
+    poses = model.neutral + 0.3 * torch.randn(50, 22, generator=gen)
+    kin = model.forward(poses)
+    pattern = stratified_pattern(5, 4)
+    world = project_cones(model, kin, rig, pattern, placement="world")
+    image = project_cones(model, kin, rig, pattern, placement="image")
+    offset = (world.sample_pixels - image.sample_pixels).norm(dim=-1)
+    assert offset.flatten().quantile(0.95) < 1.0  # pixels
+    assert (world.visible == image.visible).float().mean() > 0.97
+    with pytest.raises(ValueError, match="expected 'world' or 'image'"):
+        project_cones(model, kin, rig, pattern, placement="screen")

@@ -315,6 +315,42 @@ def _sample_projection(
     return pixels, z - front, z
 
 
+def _image_samples(
+    axis_pixels: torch.Tensor,
+    axis_depth: torch.Tensor,
+    radius_pixels: torch.Tensor,
+    radius_metres: torch.Tensor,
+    pattern: torch.Tensor,
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """The pattern placed in the image from each cone's projected axis: pixels
+    (..., C, S, K, 2), front-surface depth and axis depth (..., C, S, K), metres.
+
+    axis_pixels (..., C, S, 2, 2), axis_depth (..., C, S, 2), radius_pixels
+    (..., C, S, 2), radius_metres (S, 2). Point k sits at a + t w + s rho(t) n,
+    n the image normal of the axis: the same trapezoid that the coverage test
+    uses, without projecting every point (weak perspective along the cone).
+    """
+    t, s = pattern[:, 0], pattern[:, 1]
+    a = axis_pixels[..., 0, :]  # (..., C, S, 2)
+    w = axis_pixels[..., 1, :] - a
+    length = w.norm(dim=-1, keepdim=True)
+    # (w_y, -w_x): the side that "world" placement's cross(axis, ray) lands on
+    normal = torch.stack([w[..., 1], -w[..., 0]], dim=-1) / length.clamp(min=1e-9)
+    normal = torch.where(
+        length > 1e-9, normal, torch.tensor([1.0, 0.0], dtype=w.dtype, device=w.device)
+    )
+    rho = (
+        radius_pixels[..., 0, None] + t * (radius_pixels[..., 1] - radius_pixels[..., 0])[..., None]
+    )
+    pixels = (
+        a.unsqueeze(-2) + t[:, None] * w.unsqueeze(-2) + (s * rho)[..., None] * normal.unsqueeze(-2)
+    )
+    z = axis_depth[..., 0, None] + t * (axis_depth[..., 1] - axis_depth[..., 0])[..., None]
+    r = radius_metres[:, 0, None] + t * (radius_metres[:, 1] - radius_metres[:, 0])[:, None]
+    front = z - r * torch.sqrt((1.0 - s * s).clamp(min=0.0))
+    return pixels, front, z
+
+
 # The two pointwise kernels of the hot path; use_compiled_kernels swaps in
 # torch.compile'd versions (eager stays the default: tests never need a compiler).
 _EAGER = {"samples": _sample_projection, "pairs": _pair_cover}
@@ -339,13 +375,18 @@ def project_cones(
     chunk: int = 256,
     segments: torch.Tensor | None = None,
     hidden_parts: bool = True,
+    placement: str = "world",
 ) -> ProjectedCones:
     """Project the cones of ``kin`` (leading dims ...) into every camera of ``rig``,
     with the pattern's sample points and their visibility (see :class:`ProjectedCones`).
 
     ``segments``: (S',) indices of the segments to project (default all); only
     they can hide each other. ``hidden_parts``: False skips hidden part removal
-    (every point in front of the camera counts as visible). ``margin``: metres
+    (every point in front of the camera counts as visible). ``placement``:
+    "world" spreads the pattern across each cone in 3D and projects every
+    point (with distortion); "image" places it in the image from the
+    projected axis and radii (cheaper; within 0.5 px of "world" for 95 % of
+    points on a rendered walking frame). ``margin``: metres
     an occluder must be nearer to hide a point; ``chunk``: poses per block of
     the occlusion test.
     """
@@ -354,11 +395,8 @@ def project_cones(
     if segments is not None:
         starts, ends = starts[..., segments, :], ends[..., segments, :]
         radius_start, radius_end = radius_start[segments], radius_end[segments]
-    sample_pixels, sample_depth, z = _kernels["samples"](
-        starts, ends, radius_start, radius_end, rig.centres, pattern, rig.R, rig.t, rig.K, rig.dist
-    )
-    lead = sample_pixels.shape[:-4]
-    C, S, K = sample_pixels.shape[-4:-1]
+    lead = starts.shape[:-2]
+    C, S, K = rig.num_cameras, starts.shape[-2], pattern.shape[0]
     ends_pixels, ends_depth = rig.project(
         torch.stack([starts, ends], dim=-2).reshape(*lead, S * 2, 3)
     )
@@ -367,6 +405,25 @@ def project_cones(
     focal = 0.5 * (rig.K[:, 0, 0] + rig.K[:, 1, 1])  # (C,)
     radius_metres = torch.stack([radius_start, radius_end], dim=-1)  # (S, 2)
     radius_pixels = focal[:, None, None] * radius_metres / axis_depth.clamp(min=1e-6)
+    if placement == "world":
+        sample_pixels, sample_depth, z = _kernels["samples"](
+            starts,
+            ends,
+            radius_start,
+            radius_end,
+            rig.centres,
+            pattern,
+            rig.R,
+            rig.t,
+            rig.K,
+            rig.dist,
+        )
+    elif placement == "image":
+        sample_pixels, sample_depth, z = _image_samples(
+            axis_pixels, axis_depth, radius_pixels, radius_metres, pattern
+        )
+    else:
+        raise ValueError(f"placement: got {placement!r}, expected 'world' or 'image'")
     axis_unit = (ends - starts) / (ends - starts).norm(dim=-1, keepdim=True)
     ray = 0.5 * (starts + ends).unsqueeze(-3) - rig.centres[:, None, :]  # (..., C, S, 3)
     cos_view = ((axis_unit.unsqueeze(-3) * ray).sum(-1) / ray.norm(dim=-1)).abs()

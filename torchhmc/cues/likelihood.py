@@ -30,6 +30,7 @@ from torchhmc.observe.observation import Observation
 
 CUES = ("silhouette", "dual", "skin")
 DUAL_METHODS = ("area", "samples")
+PLACEMENTS = ("image", "world")
 
 
 @dataclass(frozen=True)
@@ -37,8 +38,11 @@ class CueSettings:
     """Weights of the three cues (0 turns one off), the sharpness that scales their
     sum into a log-likelihood, the skin distance (pixels) beyond which a point
     costs 1, the sample pattern per segment (along × across), hidden part
-    removal on or off, how the dual cue measures coverage ("area" or
-    "samples", see torchhmc.cues.dual), and how many poses one block holds."""
+    removal on or off, where the pattern is placed ("image": from the
+    projected axis, or "world": every point projected; see
+    torchhmc.body.geometry.project_cones), how the dual cue measures coverage
+    ("area" or "samples", see torchhmc.cues.dual), and how many poses one
+    block holds."""
 
     silhouette: float = 1.0
     dual: float = 1.0
@@ -48,6 +52,7 @@ class CueSettings:
     pattern_along: int = 5
     pattern_across: int = 4
     hidden_parts: bool = True
+    placement: str = "image"
     dual_method: str = "area"
     block: int = 1024
 
@@ -60,7 +65,12 @@ def cue_settings(raw: dict[str, Any], source: str = "conf/cues") -> CueSettings:
         if key not in known:
             raise InputError(source, f"cues.{key}", f"unknown key, expected one of {list(known)}")
         kind = type(known[key].default)
-        if key == "dual_method":
+        if key == "placement":
+            if value not in PLACEMENTS:
+                raise InputError(
+                    source, f"cues.{key}", f"got {value!r}, expected one of {list(PLACEMENTS)}"
+                )
+        elif key == "dual_method":
             if value not in DUAL_METHODS:
                 raise InputError(
                     source, f"cues.{key}", f"got {value!r}, expected one of {list(DUAL_METHODS)}"
@@ -194,6 +204,7 @@ class Likelihood:
                 segments=self._segments[m],
                 hidden_parts=s.hidden_parts,
                 chunk=s.block,
+                placement=s.placement,
             )
         out = {"silhouette": zero, "dual": zero, "skin": zero}
         if cones is not None:
