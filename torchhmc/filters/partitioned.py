@@ -61,6 +61,10 @@ class Partitioned(ParticleFilter):
             )
         self.weighting: Weighting = weighting
 
+    def _draw_parents(self, log_w: torch.Tensor, generators: Generators) -> torch.Tensor:
+        """Parent indices (R, N) drawn by the log-weights (R, N) of the previous stage."""
+        return self.resample(log_w, generators, self.n)
+
     def _move(
         self,
         x: torch.Tensor,
@@ -88,7 +92,7 @@ class Partitioned(ParticleFilter):
         prev_log_l: torch.Tensor | None = None
         ess = []
         for m, dofs in enumerate(self.partitions):
-            parents = self.resample(log_w, gens, self.n)
+            parents = self._draw_parents(log_w, gens)
             x = self._move(x, parents, dofs, gens)
             log_l = self._evaluate(x, observation, m)
             log_w = normalise_log_weights(self._stage_weights(log_l, prev_log_l, parents))

@@ -12,21 +12,14 @@ likelihood returns it).
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Any
 
 import torch
 
 from torchhmc.filters.base import Likelihood, gather_particles
 from torchhmc.filters.dynamics import RandomWalk
 from torchhmc.filters.partitioned import Partitioned, Weighting
-from torchhmc.filters.rng import Generators, check_generators
+from torchhmc.filters.rng import Generators
 from torchhmc.filters.sobol import RandomisedSobol
-from torchhmc.filters.state import (
-    Diagnostics,
-    FilterState,
-    effective_sample_size,
-    normalise_log_weights,
-)
 
 
 class PartitionedQRS(Partitioned):
@@ -56,31 +49,26 @@ class PartitionedQRS(Partitioned):
         u = self.sobol.sequence(self.n, generators, device)[..., : self.dynamics.dim]
         return torch.special.ndtri(u).to(self.dynamics.std.dtype)
 
-    def step(self, state: FilterState, observation: Any, generators: Generators) -> FilterState:
-        """Table 1 lines 2-13 for one frame k >= 1 (``init`` is line 1)."""
-        gens = check_generators(generators, self.runs)
-        # 3: tau_0 = w_{k-1}, x_k^0 = x_{k-1}.
-        x, log_tau = state.particles, state.log_weights
-        prev_log_l: torch.Tensor | None = None
-        ess = []
-        # 4: for m = 1..M (here 0-based: partition m, intermediate likelihood l_m).
-        for m, dofs in enumerate(self.partitions):
-            # 5: draw s^(1..N) with P(s = j) = tau_{m-1}^(j); sorted, so that the C_j
-            #    children of parent j are contiguous (C_j = the length of j's run).
-            parents = self.resample(log_tau, gens, self.n).sort(dim=-1).values
-            # 6-8: for every parent j at once, a randomised Sobol block of C_j points
-            #      turned into children ~ p_m(x^m | x^{m-1,(j)}) (moves partition m only).
-            u = self.sobol.blocks(parents, gens, state.n)[..., : dofs.numel()]
-            x = self.dynamics.from_uniform(gather_particles(x, parents), u.to(x.dtype), dofs)
-            # 9: tau_m ∝ l_m(z_k | x^m), normalised.
-            log_l = self._evaluate(x, observation, m)
-            log_tau = normalise_log_weights(self._stage_weights(log_l, prev_log_l, parents))
-            prev_log_l = log_l
-            ess.append(effective_sample_size(log_tau))
-        # 10: end for. 11: w_k = tau_M, x_k = x_k^M. 12: the MMSE is FilterState.mmse().
-        diag = Diagnostics(
-            ess=torch.stack(ess, dim=-1),
-            exponents=torch.zeros(self.runs, 0, device=x.device),
-            likelihood_calls=self.n * len(self.partitions),
-        )
-        return FilterState(x, log_tau, diag)
+    # Table 1, lines 2-13, run by Partitioned.step: line 3 takes tau_0 = w_{k-1} and
+    # x^0 = x_{k-1}; lines 4-10 loop over the partitions (0-based m); per stage, line 5
+    # is _draw_parents, lines 6-8 are _move, line 9 is the stage weighting (see
+    # torchhmc.filters.partitioned); line 11 returns tau_M and x^M; line 12 is
+    # FilterState.mmse().
+
+    def _draw_parents(self, log_w: torch.Tensor, generators: Generators) -> torch.Tensor:
+        """Line 5: s^(1..N) with P(s = j) = tau_{m-1}^(j), sorted so that the C_j
+        children of parent j are contiguous (C_j = the length of j's run). (R, N)."""
+        return self.resample(log_w, generators, self.n).sort(dim=-1).values
+
+    def _move(
+        self,
+        x: torch.Tensor,
+        parents: torch.Tensor,
+        dofs: torch.Tensor,
+        generators: Generators,
+    ) -> torch.Tensor:
+        """Lines 6-8: for every parent j at once, a randomised Sobol block of C_j points
+        turned into children ~ p_m(x^m | x^{m-1,(j)}), partition ``dofs`` moved only.
+        x: (R, N_prev, D), parents: (R, N) -> children (R, N, D)."""
+        u = self.sobol.blocks(parents, generators, x.shape[1])[..., : dofs.numel()]
+        return self.dynamics.from_uniform(gather_particles(x, parents), u.to(x.dtype), dofs)
