@@ -16,6 +16,8 @@ skeleton_map: auto         # conf/joint_map/NAME.yaml or a path; auto: the first
 out: ???                   # the sequence folder to write
 seconds: null              # clip length (null: all of a recording, 10 s of a built-in motion)
 start: 0.0                 # seconds into the recording where the clip starts
+clip: null                 # seconds of the recording to use from `start` (null: what `seconds` needs)
+loop: none                 # none, or pingpong: play the clip forward and backward until `seconds`
 fps: 25                    # frame rate of the sequence
 seed: 0                    # the person, the scene and the noise
 video: mp4                 # mp4 (OpenCV mp4v) or png (lossless frames)

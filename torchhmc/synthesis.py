@@ -132,6 +132,50 @@ def load_joints(
     return joints[first:last], names
 
 
+LOOPS = ("none", "pingpong")
+
+
+def play_back_and_forth(joints: np.ndarray, frames: int) -> np.ndarray:
+    """``frames`` frames of a clip played forward, then backward, and so on: (T, K, 3) ->
+    (frames, K, 3). Unlike a plain loop it never jumps, so a short recording can
+    make a long sequence that a tracker can follow."""
+    if len(joints) < 2:
+        return np.repeat(joints[:1], frames, axis=0)
+    period = 2 * (len(joints) - 1)
+    phase = np.arange(frames) % period
+    return joints[np.where(phase < len(joints), phase, period - phase)]
+
+
+def load_clip(
+    motion: str,
+    spec: BodySpec,
+    fps: float,
+    start_s: float,
+    seconds: float | None,
+    seed: int,
+    skeleton: str | None = None,
+    skeleton_map: str = "auto",
+    clip_s: float | None = None,
+    loop: str = "none",
+) -> tuple[np.ndarray, dict[str, Any]]:
+    """:func:`load_joints`, then played back and forth to ``seconds`` with ``loop="pingpong"``.
+
+    clip_s: how much of the recording from ``start_s`` is used (default: all that
+    ``seconds`` needs, or the rest of the recording with a loop)."""
+    if loop not in LOOPS:
+        raise InputError("synth", "loop", f"got {loop!r}, expected one of {LOOPS}")
+    looped = loop == "pingpong" and seconds is not None
+    if clip_s is None:
+        clip_s = None if looped else seconds
+    joints, provenance = load_joints(
+        motion, spec, fps, start_s, clip_s, seed, skeleton, skeleton_map
+    )
+    if looped:
+        joints = play_back_and_forth(joints, round(seconds * fps))
+        provenance = {**provenance, "loop": f"pingpong over {len(joints)} frames"}
+    return joints, provenance
+
+
 def centre_on_floor_area(joints: np.ndarray) -> np.ndarray:
     """Move the motion so its median pelvis stands over the floor area's centre (x = y = 0)."""
     pelvis = joints[:, MAPPED_JOINTS.index("pelvis"), :2]

@@ -99,3 +99,27 @@ def test_amc_without_its_skeleton_names_the_option(tmp_path: Path) -> None:
         pytest.skip(f"shared mocap data absent: {amc}")
     done = _synth(f"motion={amc}", f"out={tmp_path / 'f'}", "seconds=0.5")
     assert done.returncode == 2 and "skeleton" in done.stderr and "13.asf" in done.stderr
+
+
+def test_play_back_and_forth_never_jumps() -> None:
+    from torchhmc.synthesis import play_back_and_forth
+
+    clip = np.arange(4, dtype=float)[:, None, None] * np.ones((1, 2, 3))
+    played = play_back_and_forth(clip, 11)
+    np.testing.assert_array_equal(played[:, 0, 0], [0, 1, 2, 3, 2, 1, 0, 1, 2, 3, 2])
+    assert np.abs(np.diff(played, axis=0)).max() == 1.0
+
+
+def test_pingpong_makes_a_long_sequence_of_a_short_clip(tmp_path: Path) -> None:
+    out = tmp_path / "pp"
+    done = _synth(
+        "motion=pointing", f"out={out}", "seconds=0.8", "clip=0.4", "loop=pingpong", "fit_fps=0"
+    )
+    assert done.returncode == 0, done.stderr
+    truth = open_sequence(out).ground_truth
+    assert truth is not None and len(truth.joints) == 20
+    # the clip's 10 frames turn at frame 9: frames 8 and 10 are the same pose
+    np.testing.assert_allclose(truth.joints[10], truth.joints[8], atol=1e-6)
+    assert not np.allclose(truth.joints[9], truth.joints[8])
+    bad = _synth("motion=pointing", f"out={tmp_path / 'b'}", "seconds=1", "loop=circle")
+    assert bad.returncode == 2 and "loop" in bad.stderr

@@ -15,7 +15,7 @@ from torchhmc.camera.calibration import rig_from_config
 from torchhmc.errors import InputError
 from torchhmc.render.presets import knobs_from_mapping
 from torchhmc.resources import CONFIG_PACKAGE
-from torchhmc.synthesis import centre_on_floor_area, load_joints, synthesize
+from torchhmc.synthesis import centre_on_floor_area, load_clip, synthesize
 
 
 @hydra.main(config_path=CONFIG_PACKAGE, config_name="synth", version_base="1.3")
@@ -34,7 +34,10 @@ def main(cfg: DictConfig) -> None:
     seconds = None if cfg.seconds is None else float(cfg.seconds)
     if seconds is not None and seconds <= 0:
         raise InputError("synth", "seconds", f"got {seconds}, expected > 0")
-    joints, provenance = load_joints(
+    clip = None if cfg.get("clip") is None else float(cfg.clip)
+    if clip is not None and clip <= 0:
+        raise InputError("synth", "clip", f"got {clip}, expected > 0")
+    joints, provenance = load_clip(
         str(cfg.motion),
         spec,
         fps,
@@ -43,6 +46,8 @@ def main(cfg: DictConfig) -> None:
         int(cfg.seed),
         None if cfg.skeleton is None else str(cfg.skeleton),
         str(cfg.skeleton_map),
+        clip_s=clip,
+        loop=str(cfg.get("loop", "none")),
     )
     if bool(cfg.centre):
         joints = centre_on_floor_area(joints)

@@ -1,0 +1,50 @@
+# torchhmc-evaluate: the paper's filter comparison (docs/study.md). Every job of
+# the grid (sequence x filter x budget, set by the study preset) runs its R runs
+# as one tensor and writes one record into `out`; a study started again skips
+# the jobs already done.
+#   torchhmc-evaluate study=quick out=outputs/study/quick
+#   torchhmc-evaluate study=paper out=outputs/study/paper hydra/launcher=joblib hydra.launcher.n_jobs=2 threads=1
+#   torchhmc-evaluate study=quick out=DIR data=/my/seq1,/my/seq2     # a user's own sequence folders
+defaults:
+  - body: cones22
+  - filter: partitioned_qrs   # swept by the study preset
+  - cues: all
+  - observe: default
+  - _self_
+  - study: quick              # conf/study/NAME.yaml: quick, paper, tune
+  - override hydra/job_logging: stdout
+
+out: ???                      # the results folder
+data: null                    # a clip named in `sequences` or a sequence folder (swept by the study)
+budget: 1000                  # likelihood evaluations per frame and run (swept by the study)
+runs: 30                      # independent runs per job, one tensor
+seed: 0                       # the runs' random streams (the same for every job)
+start: 0                      # first frame
+frames: null                  # how many frames (null: to the end)
+init: ground_truth            # the first pose: fitted to the first frames of the truth
+init_file: null
+init_noise: 1.0               # the initial particles' spread, in units of the dynamics' std
+dynamics_scale: 1.0           # multiplies the filter's dynamics std (the tuning sweep's knob)
+label: null                   # a suffix of the job's name, for sweeps over other settings
+sequences_dir: ${out}/sequences   # where the study's clips are rendered, once
+sequences: {}                 # the study's clips by name (see conf/study/paper.yaml)
+metrics:
+  failure_mm: 100.0           # a joint fails when its error exceeds this
+  pck_mm: 150.0               # PCK: share of joints within this
+  lost_mm: 250.0              # a run is lost when its mean joint error stays above this ...
+  lost_min_frames: 25         # ... from some frame to the end, for at least this many frames
+  bootstrap: 1000             # draws for the 95 % intervals over runs
+  confidence: 0.95
+device: cpu                   # cpu or cuda
+threads: null                 # torch threads per job (null: torch's default); 1 with joblib n_jobs=cores
+compile: false
+tensorboard: true             # per-frame error, dispersion, ESS and the final metrics as hparams
+progress: true
+
+hydra:
+  mode: MULTIRUN
+  sweep:
+    dir: ${out}/hydra/${now:%Y-%m-%d_%H-%M-%S}
+    subdir: ${hydra.job.num}
+  job:
+    chdir: false

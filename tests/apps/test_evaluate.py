@@ -1,0 +1,190 @@
+"""torchhmc-evaluate end to end: the grid, the table, resuming after a kill, joblib, bad input."""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from torchhmc.sequence.loader import open_sequence
+
+# A small grid on the quick study's clip: 2 filters x 2 budgets, 2 runs, 6 frames.
+GRID = ("filter=condensation,partitioned_qrs", "budget=30,60", "runs=2", "frames=6")
+INTERFACE_COLUMNS = (
+    "sequence",
+    "filter",
+    "budget",
+    "runs",
+    "rmse_mm",
+    "dispersion_mm",
+    "failure_rate",
+    "bias_mm",
+    "fps",
+)
+TIMING = {"fps", "seconds", "code_version"}
+
+
+def _command(out: Path, *args: str) -> list[str]:
+    return [
+        sys.executable,
+        "-m",
+        "torchhmc.apps.evaluate",
+        "study=quick",
+        f"out={out}",
+        "progress=false",
+        *args,
+    ]
+
+
+def _evaluate(out: Path, *args: str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(_command(out, *args), capture_output=True, text=True, timeout=600)
+
+
+def _table(out: Path) -> list[dict[str, str]]:
+    with (out / "results.csv").open() as fh:
+        return list(csv.DictReader(fh))
+
+
+@pytest.fixture(scope="module")
+def study(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("study") / "grid"
+    done = _evaluate(out, *GRID)
+    assert done.returncode == 0, done.stderr[-3000:]
+    return out
+
+
+def test_the_grid_fills_the_table(study: Path) -> None:
+    rows = _table(study)
+    assert {(r["filter"], int(r["budget"])) for r in rows} == {
+        (f, b) for f in ("condensation", "partitioned_qrs") for b in (30, 60)
+    }
+    for row in rows:
+        for column in INTERFACE_COLUMNS:
+            assert row[column] != "", column
+        assert row["sequence"] == "walk_builtin" and int(row["runs"]) == 2
+        assert int(row["frames"]) == 6
+        assert float(row["rmse_mm_lo"]) <= float(row["rmse_mm"]) <= float(row["rmse_mm_hi"])
+    assert json.loads((study / "results.json").read_text())[0].keys() == rows[0].keys()
+
+
+def test_a_record_holds_what_the_table_says(study: Path) -> None:
+    record = json.loads((study / "records" / "walk_builtin__partitioned_qrs__b60.json").read_text())
+    arrays = np.load(study / "records" / "walk_builtin__partitioned_qrs__b60.npz")
+    assert record["particles"] == 30  # two partitions share the budget of 60
+    assert record["code_version"].startswith("0.1.0")
+    assert record["settings"]["filter"]["name"] == "partitioned_qrs"
+    # the RMSE recomputed by hand from the stored estimates and the sequence's truth
+    truth = open_sequence(study / "sequences" / "walk_builtin").ground_truth
+    assert truth is not None
+    index = [truth.names.index(n) for n in record["joint_names"]]
+    estimates = arrays["estimates"]
+    assert estimates.shape == (2, 6, 15, 3)
+    gt = truth.joints[arrays["frames"]][:, index]
+    rmse = np.sqrt(((estimates - gt[None]) ** 2).sum(-1).mean()) * 1e3
+    assert record["metrics"]["rmse_mm"] == pytest.approx(rmse, rel=1e-5)
+    assert arrays["per_joint_rmse_mm"].shape == (15,)
+    assert arrays["per_frame_dispersion_mm"].shape == (6,)
+
+
+def test_tensorboard_has_frames_and_hparams(study: Path) -> None:
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    log = EventAccumulator(str(study / "tensorboard" / "walk_builtin__condensation__b30"))
+    log.Reload()
+    tags = log.Tags()["scalars"]
+    for tag in ("frame/rmse_mm", "frame/dispersion_mm", "frame/ess", "study/rmse_mm"):
+        assert tag in tags, tags
+    assert len(log.Scalars("frame/rmse_mm")) == 6
+    assert log.Scalars("study/rmse_mm")[0].value == pytest.approx(
+        float(
+            next(
+                r["rmse_mm"]
+                for r in _table(study)
+                if r["filter"] == "condensation" and r["budget"] == "30"
+            )
+        ),
+        rel=1e-5,
+    )
+
+
+def test_a_study_killed_halfway_ends_with_the_same_table(study: Path, tmp_path: Path) -> None:
+    out = tmp_path / "resumed"
+    job = subprocess.Popen(
+        _command(out, *GRID),
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        start_new_session=True,
+    )
+    deadline = time.time() + 300
+    while len(list((out / "records").glob("*.json"))) < 2 and time.time() < deadline:
+        assert job.poll() is None, "the study ended before it could be killed"
+        time.sleep(0.05)
+    os.killpg(job.pid, signal.SIGKILL)
+    job.wait()
+    finished = len(list((out / "records").glob("*.json")))
+    assert 2 <= finished < 4
+    again = _evaluate(out, *GRID)
+    assert again.returncode == 0, again.stderr[-3000:]
+    assert again.stdout.count("done before, skipped") == finished
+    resumed, whole = _table(out), _table(study)
+    assert len(resumed) == len(whole) == 4
+    for a, b in zip(resumed, whole, strict=True):
+        for column, value in a.items():
+            if column in TIMING:
+                continue
+            try:
+                assert float(value) == pytest.approx(float(b[column]), rel=1e-6), column
+            except ValueError:
+                assert value == b[column], column
+
+
+def test_changed_settings_are_refused_not_mixed_in(study: Path) -> None:
+    before = (study / "results.csv").read_text()
+    changed = _evaluate(study, "filter=condensation", "budget=30", "runs=3", "frames=6")
+    assert changed.returncode == 2
+    assert "walk_builtin__condensation__b30.json: fingerprint" in changed.stderr
+    assert "other settings" in changed.stderr
+    assert (study / "results.csv").read_text() == before
+
+
+def test_joblib_runs_jobs_in_parallel_processes(tmp_path: Path) -> None:
+    out = tmp_path / "joblib"
+    done = _evaluate(
+        out,
+        "hydra/launcher=joblib",
+        "hydra.launcher.n_jobs=2",
+        "threads=1",
+        "filter=qrs",
+        "budget=20,40",
+        "runs=2",
+        "frames=3",
+        "tensorboard=false",
+    )
+    assert done.returncode == 0, done.stderr[-3000:]
+    assert "Joblib" in done.stdout + done.stderr
+    assert sorted(int(r["budget"]) for r in _table(out)) == [20, 40]
+    records = [json.loads(p.read_text()) for p in (out / "records").glob("*.json")]
+    assert {r["threads"] for r in records} == {1}
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (("data=nowhere",), "data: 'nowhere' is neither a sequence folder nor a clip"),
+        (("metrics.failure_mm=-1",), "metrics: failure_mm must be > 0"),
+        (("+metrics.colour=1",), "metrics.colour: unknown"),
+        (("+sequences.walk_builtin.speed=2",), "sequences.walk_builtin.speed: unknown"),
+    ],
+)
+def test_bad_options_are_named(tmp_path: Path, args: tuple[str, ...], message: str) -> None:
+    done = _evaluate(tmp_path / "bad", "filter=qrs", "budget=20", "runs=1", "frames=2", *args)
+    assert done.returncode == 2, done.stderr[-2000:]
+    assert message in done.stderr

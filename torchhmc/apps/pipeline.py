@@ -1,0 +1,178 @@
+"""What ``torchhmc-track`` and ``torchhmc-evaluate`` share: a tracker built from the config.
+
+The body, filter, cues and observe groups, the budget and the number of runs
+become the model sized to the subject, the likelihood, the particle filter,
+the observer and the initial particles' prior.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+import yaml
+from omegaconf import DictConfig
+
+from torchhmc.apps.common import group_source, plain
+from torchhmc.body.model import BodyModel
+from torchhmc.body.spec import BodySpec
+from torchhmc.cues.likelihood import Likelihood, cue_settings
+from torchhmc.errors import InputError
+from torchhmc.filters.base import ParticleFilter
+from torchhmc.filters.dynamics import RandomWalk
+from torchhmc.filters.registry import make_filter
+from torchhmc.motion.retarget import retarget, subject_from_recording
+from torchhmc.observe.observation import Observer, observer_for_sequence
+from torchhmc.sequence.loader import Sequence
+
+
+@dataclass
+class Tracker:
+    """Everything :func:`torchhmc.tracking.track` needs besides the sequence.
+
+    prior_mean: (D,) the first pose, radians and metres; prior_std: (D,) the
+    initial particles' spread.
+    """
+
+    model: BodyModel
+    likelihood: Likelihood
+    particle_filter: ParticleFilter
+    observer: Observer
+    prior_mean: torch.Tensor
+    prior_std: torch.Tensor
+
+
+def device_from_config(cfg: DictConfig, app: str) -> torch.device:
+    """``device=cpu|cuda``, with a clear error when no GPU is there."""
+    device = torch.device(str(cfg.device))
+    if device.type == "cuda" and not torch.cuda.is_available():
+        raise InputError(app, "device", "cuda asked for but no GPU is visible; use device=cpu")
+    return device
+
+
+def build_tracker(
+    cfg: DictConfig,
+    choices: Any,
+    spec: BodySpec,
+    seq: Sequence,
+    budget: int,
+    runs: int,
+    start: int,
+    device: torch.device,
+) -> Tracker:
+    """The tracker for ``seq`` from the body, filter, cues and observe groups of ``cfg``."""
+    if budget < 1 or runs < 1:
+        raise InputError("config", "budget" if budget < 1 else "runs", "expected an integer >= 1")
+    subject, pose = initial_pose(cfg, spec, seq, start)
+    model = BodyModel.from_spec(subject, device=device)
+    filter_cfg = plain(cfg.filter, "filter")
+    dynamics = dynamics_from_config(
+        {**filter_cfg.get("dynamics", {}), "limit_mode": filter_cfg.get("limit_mode", "clamp")},
+        model,
+        group_source("filter", choices),
+        scale=float(cfg.get("dynamics_scale", 1.0)),
+    )
+    likelihood = Likelihood(
+        model, seq.rig, cue_settings(plain(cfg.cues, "cues"), group_source("cues", choices))
+    )
+    if bool(cfg.compile):
+        from torchhmc.body.geometry import use_compiled_kernels
+
+        use_compiled_kernels()
+    partitions = [torch.tensor(dofs, device=device) for _, dofs in subject.partitions]
+    particle_filter = make_filter(
+        str(filter_cfg.get("name", choices.get("filter"))),
+        budget,
+        dynamics,
+        likelihood,
+        partitions,
+        runs=runs,
+        resampler=str(filter_cfg.get("resampler", "multinomial")),
+        layers=int(filter_cfg.get("layers", 3)),
+    )
+    observer = observer_for_sequence(
+        plain(cfg.observe, "observe"), seq, device=device, source=group_source("observe", choices)
+    )
+    return Tracker(
+        model, likelihood, particle_filter, observer, pose, dynamics.std * float(cfg.init_noise)
+    )
+
+
+def dynamics_from_config(
+    raw: dict[str, Any], model: BodyModel, source: str, scale: float = 1.0
+) -> RandomWalk:
+    """The random walk's per-DOF std from conf/filter's `dynamics` (metres, degrees),
+    times ``scale``."""
+    if not scale > 0:
+        raise InputError(source, "dynamics_scale", f"got {scale}, expected > 0")
+    try:
+        translation = float(raw["translation_m"])
+        root = math.radians(float(raw["root_rotation_deg"]))
+        limbs = math.radians(float(raw["rotation_deg"]))
+    except (KeyError, TypeError, ValueError) as exc:
+        raise InputError(
+            source,
+            "filter.dynamics",
+            f"{exc}: expected translation_m, root_rotation_deg, rotation_deg",
+        ) from None
+    torso = set(model.spec.partitions[0][1])
+    std = [
+        translation if d.kind == "translation" else (root if i in torso else limbs)
+        for i, d in enumerate(model.spec.dofs)
+    ]
+    return RandomWalk(
+        torch.tensor(std, device=model.device) * scale,
+        model.lower,
+        model.upper,
+        limit_mode=str(raw.get("limit_mode", "clamp")),
+    )
+
+
+def initial_pose(
+    cfg: DictConfig, spec: BodySpec, seq: Sequence, start: int
+) -> tuple[BodySpec, torch.Tensor]:
+    """The subject's body and the first pose: fitted to the ground truth, or read from a file."""
+    if cfg.init == "ground_truth":
+        truth = seq.ground_truth
+        if truth is None:
+            raise InputError(
+                seq.path,
+                "init",
+                "ground_truth needs a sequence with ground truth; use init=file init_file=PATH",
+            )
+        joints = truth.joints.astype(np.float64)
+        by_name = {n: joints[:, i] for i, n in enumerate(truth.names)}
+        subject = subject_from_recording(spec, by_name)
+        fit = retarget(spec, joints[start : start + 3], truth.names, subject=subject)
+        return subject, torch.from_numpy(fit.poses[0]).float()
+    if cfg.init == "file":
+        if cfg.init_file is None:
+            raise InputError(
+                "track", "init_file", "init=file needs init_file=PATH (YAML of DOF values or .npz)"
+            )
+        path = Path(str(cfg.init_file))
+        if not path.is_file():
+            raise InputError(path, "init_file", "no such file")
+        if path.suffix == ".npz":
+            with np.load(path) as data:
+                if "pose" not in data:
+                    raise InputError(
+                        path, "pose", "missing, expected a (D,) array in radians and metres"
+                    )
+                pose = torch.from_numpy(np.asarray(data["pose"], np.float32))
+            if pose.shape != (len(spec.dofs),):
+                raise InputError(
+                    path, "pose", f"shape {tuple(pose.shape)}, expected ({len(spec.dofs)},)"
+                )
+            return spec, pose
+        values = yaml.safe_load(path.read_text()) or {}
+        if not isinstance(values, dict):
+            raise InputError(
+                path, None, "expected a mapping of DOF name to value (degrees, metres)"
+            )
+        return spec, torch.tensor(spec.pose_from_dict(values), dtype=torch.float32)
+    raise InputError("track", "init", f"got {cfg.init!r}, expected ground_truth or file")

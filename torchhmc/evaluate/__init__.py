@@ -1,0 +1,1 @@
+"""The study: metrics against ground truth, the results store, rankings and the report."""

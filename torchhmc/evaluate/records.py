@@ -1,0 +1,191 @@
+"""The study's results folder: one record per job, written atomically, and the aggregate table.
+
+Layout of RESULTS_DIR::
+
+    records/SEQUENCE__FILTER__bBUDGET.json   one job: its settings, fingerprint, metrics, timing
+    records/SEQUENCE__FILTER__bBUDGET.npz    its arrays: estimates, per joint / frame / run figures
+    results.csv, results.json                 one row per job, made from the records
+
+A job's .npz is written before its .json, and each by rename, so a record
+that exists is whole: a study killed at any point and started again redoes
+only the jobs without one. A record holds the fingerprint of the settings
+that made it; a job whose settings changed is refused rather than mixed
+into the table or silently overwritten.
+"""
+
+from __future__ import annotations
+
+import csv
+import fcntl
+import hashlib
+import io
+import json
+import subprocess
+from collections.abc import Iterator, Mapping
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from torchhmc.atomic import atomic_write
+from torchhmc.errors import InputError
+
+# The columns every results.csv has, first, in this order (docs/study.md).
+KEY_COLUMNS = ("sequence", "filter", "budget", "runs", "frames", "particles")
+METRIC_COLUMNS = (
+    "rmse_mm",
+    "mpjpe_mm",
+    "pck",
+    "dispersion_mm",
+    "failure_rate",
+    "lost_runs",
+    "bias_mm",
+)
+TAIL_COLUMNS = ("fps", "seconds", "seed", "label", "device", "code_version", "fingerprint")
+
+
+def job_key(sequence: str, filter_name: str, budget: int) -> str:
+    """The record's name: ``SEQUENCE__FILTER__bBUDGET``."""
+    return f"{sequence}__{filter_name}__b{budget}"
+
+
+def fingerprint(settings: Mapping[str, Any]) -> str:
+    """A short hash of everything that decides a job's numbers (canonical JSON)."""
+    text = json.dumps(settings, sort_keys=True, separators=(",", ":"), default=str)
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def code_version() -> str:
+    """The package version and, in a git checkout, the commit (``+dirty`` with local changes)."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        base = version("torchhmc")
+    except PackageNotFoundError:
+        base = "unknown"
+    root = Path(__file__).resolve().parents[2]
+    try:
+        commit = subprocess.run(
+            ["git", "-C", str(root), "describe", "--always", "--dirty"],
+            capture_output=True,
+            text=True,
+            timeout=10,
+            check=True,
+        ).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return base
+    return f"{base}+{commit}" if commit else base
+
+
+class ResultsStore:
+    """The records and the table of one results folder."""
+
+    def __init__(self, root: str | Path):
+        self.root = Path(root)
+        self.records_dir = self.root / "records"
+
+    def record_path(self, key: str) -> Path:
+        return self.records_dir / f"{key}.json"
+
+    def read(self, key: str) -> dict[str, Any] | None:
+        """The record of job ``key``, or None when it has not finished."""
+        path = self.record_path(key)
+        if not path.is_file():
+            return None
+        try:
+            return json.loads(path.read_text())
+        except json.JSONDecodeError as exc:
+            raise InputError(path, None, f"not a valid record ({exc}); delete it to redo") from None
+
+    def is_done(self, key: str, print_: str) -> bool:
+        """Whether job ``key`` already has a record made with fingerprint ``print_``.
+
+        A record made with other settings is an error: mixing them in one table
+        would compare unlike jobs, and replacing it would lose a finished job.
+        """
+        record = self.read(key)
+        if record is None:
+            return False
+        if record.get("fingerprint") != print_:
+            raise InputError(
+                self.record_path(key),
+                "fingerprint",
+                f"this job was run with other settings ({record.get('fingerprint')} there, "
+                f"{print_} now); use another out=, or delete the record to redo it",
+            )
+        return True
+
+    def write(self, record: Mapping[str, Any], arrays: Mapping[str, np.ndarray]) -> Path:
+        """Write one job's arrays, then its record (the record marks the job done)."""
+        key = str(record["key"])
+
+        def write_npz(tmp: Path) -> None:
+            with tmp.open("wb") as fh:
+                np.savez_compressed(fh, **arrays)
+
+        atomic_write(self.records_dir / f"{key}.npz", write_npz)
+        text = json.dumps(record, indent=2, sort_keys=True, default=_json_default)
+        return atomic_write(self.record_path(key), lambda tmp: tmp.write_text(text + "\n"))
+
+    def records(self) -> Iterator[dict[str, Any]]:
+        """Every finished record, sorted by sequence, filter and budget."""
+        if not self.records_dir.is_dir():
+            return iter(())
+        found = []
+        for path in self.records_dir.glob("*.json"):
+            if path.name.startswith("."):
+                continue  # a temporary file a killed job left behind
+            try:
+                found.append(json.loads(path.read_text()))
+            except json.JSONDecodeError as exc:
+                raise InputError(path, None, f"not a valid record ({exc})") from None
+        return iter(sorted(found, key=lambda r: (r["sequence"], r["filter"], int(r["budget"]))))
+
+    def rows(self) -> list[dict[str, Any]]:
+        """One table row per record: the key columns, every metric with its interval, timing."""
+        rows = []
+        for record in self.records():
+            row = {c: record[c] for c in KEY_COLUMNS}
+            for name in METRIC_COLUMNS:
+                for suffix in ("", "_lo", "_hi"):
+                    row[name + suffix] = record["metrics"][name + suffix]
+            row.update({c: record[c] for c in TAIL_COLUMNS})
+            rows.append(row)
+        return rows
+
+    def aggregate(self) -> list[dict[str, Any]]:
+        """Rewrite results.csv and results.json from the records, under a lock so that
+        jobs finishing at once (joblib, a cluster's shared disk) leave a whole table."""
+        self.root.mkdir(parents=True, exist_ok=True)
+        with _locked(self.root / ".results.lock"):
+            rows = self.rows()
+            columns = list(rows[0]) if rows else list(KEY_COLUMNS + METRIC_COLUMNS + TAIL_COLUMNS)
+            buffer = io.StringIO()
+            writer = csv.DictWriter(buffer, fieldnames=columns, lineterminator="\n")
+            writer.writeheader()
+            writer.writerows(rows)
+            atomic_write(self.root / "results.csv", lambda tmp: tmp.write_text(buffer.getvalue()))
+            text = json.dumps(rows, indent=2, default=_json_default)
+            atomic_write(self.root / "results.json", lambda tmp: tmp.write_text(text + "\n"))
+        return rows
+
+
+@contextmanager
+def _locked(path: Path) -> Iterator[None]:
+    with path.open("a") as fh:
+        fcntl.flock(fh, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(fh, fcntl.LOCK_UN)
+
+
+def _json_default(value: Any) -> Any:
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, Path):
+        return str(value)
+    raise TypeError(f"not JSON serialisable: {type(value).__name__}")

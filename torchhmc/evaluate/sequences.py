@@ -1,0 +1,137 @@
+"""The study's sequences: a user's folder as it is, or a named clip rendered once on first use.
+
+A study preset names its clips (conf/study/*.yaml, ``sequences:``): a motion
+(a recording or a built-in motion), where the clip starts, how long it is,
+the frame rate, the rendering preset and seed. :func:`study_sequence` renders
+a clip into the study's sequence folder the first time a job needs it, under
+a lock so that parallel jobs render it once, and checks on every later use
+that the folder was made from the same entry.
+"""
+
+from __future__ import annotations
+
+import fcntl
+import json
+import logging
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+from torchhmc.body.spec import BodySpec
+from torchhmc.camera.calibration import load_rig
+from torchhmc.errors import InputError
+from torchhmc.evaluate.records import fingerprint
+from torchhmc.render.presets import load_preset
+from torchhmc.sequence.loader import Sequence, open_sequence
+from torchhmc.synthesis import LOOPS, centre_on_floor_area, load_clip, synthesize
+
+log = logging.getLogger("torchhmc")
+
+# What a clip entry may hold, with its default.
+CLIP_FIELDS: dict[str, Any] = {
+    "motion": None,  # required: a .bvh / .amc file or a built-in motion's name
+    "skeleton": None,  # the .asf of an .amc
+    "skeleton_map": "auto",
+    "start": 0.0,  # seconds into the recording
+    "clip": None,  # seconds of the recording used (default: what `seconds` needs)
+    "seconds": 10.0,  # the sequence's length
+    "loop": "none",  # or pingpong
+    "fps": 25.0,
+    "preset": "clean",  # conf/preset/NAME.yaml or a path
+    "rig": "trinocular",  # a shipped rig name or a calibration file
+    "seed": 0,
+}
+
+
+def clip_entry(name: str, raw: Mapping[str, Any], source: str) -> dict[str, Any]:
+    """A clip entry with its defaults filled in, checked field by field."""
+    if not isinstance(raw, Mapping):
+        raise InputError(source, f"sequences.{name}", "expected a mapping of clip settings")
+    unknown = sorted(set(raw) - set(CLIP_FIELDS))
+    if unknown:
+        raise InputError(
+            source,
+            f"sequences.{name}.{unknown[0]}",
+            f"unknown; expected one of {list(CLIP_FIELDS)}",
+        )
+    entry = {**CLIP_FIELDS, **raw}
+    if not entry["motion"]:
+        raise InputError(source, f"sequences.{name}.motion", "missing: a recording or a motion")
+    for key in ("seconds", "fps"):
+        if not float(entry[key]) > 0:
+            raise InputError(source, f"sequences.{name}.{key}", f"got {entry[key]}, expected > 0")
+    if entry["loop"] not in LOOPS:
+        raise InputError(
+            source, f"sequences.{name}.loop", f"got {entry['loop']!r}, expected one of {LOOPS}"
+        )
+    return entry
+
+
+def study_sequence(
+    data: str,
+    clips: Mapping[str, Mapping[str, Any]],
+    folder: Path,
+    spec: BodySpec,
+    source: str,
+) -> tuple[str, Sequence, dict[str, Any]]:
+    """The sequence a job tracks: ``data`` is a clip named in ``clips`` (rendered into
+    ``folder/NAME`` once) or a sequence folder. Returns its name, the opened
+    sequence and what identifies it (the clip entry, or the folder's path and metadata)."""
+    if data in clips:
+        entry = clip_entry(data, clips[data], source)
+        path = folder / data
+        _render_once(data, entry, path, spec)
+        return data, open_sequence(path), {"clip": entry}
+    path = Path(data)
+    if path.is_dir():
+        seq = open_sequence(path)
+        return path.name, seq, {"folder": str(path.resolve()), "metadata": seq.metadata}
+    raise InputError(
+        source,
+        "data",
+        f"{data!r} is neither a sequence folder nor a clip of this study ({sorted(clips)})",
+    )
+
+
+def _render_once(name: str, entry: dict[str, Any], path: Path, spec: BodySpec) -> None:
+    stamp = fingerprint(entry)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with (path.parent / f".{name}.lock").open("a") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        metadata = path / "metadata.json"
+        if metadata.is_file():
+            made_from = json.loads(metadata.read_text()).get("study_clip")
+            if made_from != stamp:
+                raise InputError(
+                    path,
+                    "study_clip",
+                    f"this folder was rendered from another entry ({made_from}, now {stamp}); "
+                    "delete it to render again, or use another out=",
+                )
+            return
+        log.info("rendering the study clip %r into %s", name, path)
+        fps = float(entry["fps"])
+        joints, provenance = load_clip(
+            str(entry["motion"]),
+            spec,
+            fps,
+            float(entry["start"]),
+            float(entry["seconds"]),
+            int(entry["seed"]),
+            None if entry["skeleton"] is None else str(entry["skeleton"]),
+            str(entry["skeleton_map"]),
+            clip_s=None if entry["clip"] is None else float(entry["clip"]),
+            loop=str(entry["loop"]),
+        )
+        synthesize(
+            centre_on_floor_area(joints),
+            provenance,
+            path,
+            load_rig(str(entry["rig"])),
+            load_preset(str(entry["preset"])),
+            spec,
+            fps,
+            int(entry["seed"]),
+            progress=False,
+            extra_metadata={"study_clip": stamp, "clip": entry},
+        )
