@@ -188,3 +188,16 @@ def test_bad_options_are_named(tmp_path: Path, args: tuple[str, ...], message: s
     done = _evaluate(tmp_path / "bad", "filter=qrs", "budget=20", "runs=1", "frames=2", *args)
     assert done.returncode == 2, done.stderr[-2000:]
     assert message in done.stderr
+
+
+def test_the_report_of_a_study(study: Path) -> None:
+    from torchhmc.apps.report import main as report
+
+    assert report([str(study)]) == 0
+    text = (study / "report.md").read_text()
+    assert "walk_builtin" in text and "partitioned_qrs" in text
+    for name in ("rmse_mm", "dispersion_mm", "failure_rate", "bias_mm", "fps"):
+        assert (study / "plots" / f"{name}.png").stat().st_size > 1000
+        assert f"plots/{name}.png" in text
+    rmse = float(next(r["rmse_mm"] for r in _table(study) if r["budget"] == "60"))
+    assert f"{rmse:.1f}" in text

@@ -24,7 +24,7 @@ from torchhmc.evaluate.ranking import (
 )
 from torchhmc.evaluate.report import REQUIRED_COLUMNS, read_results, write_report
 
-METRICS = ("rmse_mm", "mpjpe_mm", "pck150", "dispersion_mm", "failure_rate", "lost_runs", "bias_mm")
+METRICS = ("rmse_mm", "mpjpe_mm", "pck", "dispersion_mm", "failure_rate", "lost_runs", "bias_mm")
 COLUMNS = [
     "sequence",
     "filter",
@@ -71,7 +71,7 @@ def _row(sequence: str, flt: str, budget: int, value: float, **over: Any) -> dic
         "code_version": "abc123",
     }
     for m in METRICS:
-        v = value / 1000.0 if m in ("pck150", "failure_rate", "lost_runs") else value
+        v = value / 1000.0 if m in ("pck", "failure_rate", "lost_runs") else value
         row[m], row[f"{m}_lo"], row[f"{m}_hi"] = v, 0.9 * v, 1.1 * v
     row.update(over)
     return row

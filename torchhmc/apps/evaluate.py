@@ -32,7 +32,7 @@ from torchhmc.evaluate.sequences import study_sequence
 from torchhmc.observe.observation import Observation
 from torchhmc.resources import CONFIG_PACKAGE
 from torchhmc.sequence.loader import Frame
-from torchhmc.tracking import FrameRecord, TrackResult, track
+from torchhmc.tracking import FrameRecord, TrackResult
 
 SOURCE = "conf/evaluate.yaml"
 
@@ -130,20 +130,7 @@ def main(cfg: DictConfig) -> None:
         bar.update()
 
     try:
-        result = track(
-            seq,
-            tracker.model,
-            tracker.likelihood,
-            tracker.particle_filter,
-            tracker.observer,
-            tracker.prior_mean,
-            tracker.prior_std,
-            runs,
-            seed,
-            start,
-            stop,
-            on_frame,
-        )
+        result = tracker.track(seq, runs, seed, start, stop, on_frame)
     finally:
         bar.close()
     truth = seq.ground_truth

@@ -8,6 +8,7 @@ the observer and the initial particles' prior.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -26,8 +27,9 @@ from torchhmc.filters.base import ParticleFilter
 from torchhmc.filters.dynamics import RandomWalk
 from torchhmc.filters.registry import make_filter
 from torchhmc.motion.retarget import retarget, subject_from_recording
-from torchhmc.observe.observation import Observer, observer_for_sequence
-from torchhmc.sequence.loader import Sequence
+from torchhmc.observe.observation import Observation, Observer, observer_for_sequence
+from torchhmc.sequence.loader import Frame, Sequence
+from torchhmc.tracking import FrameRecord, TrackResult, track
 
 
 @dataclass
@@ -44,6 +46,31 @@ class Tracker:
     observer: Observer
     prior_mean: torch.Tensor
     prior_std: torch.Tensor
+
+    def track(
+        self,
+        seq: Sequence,
+        runs: int,
+        seed: int,
+        start: int,
+        stop: int | None,
+        on_frame: Callable[[Frame, Observation, FrameRecord], None] | None = None,
+    ) -> TrackResult:
+        """:func:`torchhmc.tracking.track` of ``seq`` frames [start, stop) with this tracker."""
+        return track(
+            seq,
+            self.model,
+            self.likelihood,
+            self.particle_filter,
+            self.observer,
+            self.prior_mean,
+            self.prior_std,
+            runs,
+            seed,
+            start,
+            stop,
+            on_frame,
+        )
 
 
 def device_from_config(cfg: DictConfig, app: str) -> torch.device:

@@ -7,6 +7,7 @@ import sys
 from pathlib import Path
 
 from torchhmc.errors import InputError
+from torchhmc.evaluate.records import ResultsStore
 from torchhmc.evaluate.report import write_report
 
 
@@ -30,6 +31,9 @@ def main(argv: list[str] | None = None) -> int:
     )
     args = parser.parse_args(argv)
     try:
+        if (args.results_dir / "records").is_dir():
+            # the table from every record, for jobs that ended without rewriting it
+            ResultsStore(args.results_dir).aggregate()
         path = write_report(args.results_dir)
     except InputError as exc:
         print(f"error: {exc}", file=sys.stderr)

@@ -18,7 +18,7 @@ from torchhmc.observe.observation import Observation
 from torchhmc.resources import CONFIG_PACKAGE
 from torchhmc.sequence.loader import Frame, Sequence, open_sequence
 from torchhmc.track_outputs import LiveOutputs, write_results
-from torchhmc.tracking import FrameRecord, track
+from torchhmc.tracking import FrameRecord
 
 BUILTIN_DATA = {"default": "walking"}
 
@@ -90,20 +90,7 @@ def main(cfg: DictConfig) -> None:
         bar.update()
 
     try:
-        result = track(
-            seq,
-            tracker.model,
-            tracker.likelihood,
-            tracker.particle_filter,
-            tracker.observer,
-            tracker.prior_mean,
-            tracker.prior_std,
-            runs,
-            int(cfg.seed),
-            start,
-            stop,
-            on_frame,
-        )
+        result = tracker.track(seq, runs, int(cfg.seed), start, stop, on_frame)
     finally:
         bar.close()
         live.close()

@@ -41,7 +41,7 @@ FLOAT_COLUMNS: tuple[str, ...] = (
     "fps",
     "seconds",
 )
-#: The columns the report reads; the runner writes more (mpjpe_mm, pck150, seed, ...).
+#: The columns the report reads; the runner writes more (mpjpe_mm, pck, seed, ...).
 REQUIRED_COLUMNS: tuple[str, ...] = (*TEXT_COLUMNS, *INT_COLUMNS, *FLOAT_COLUMNS)
 
 
