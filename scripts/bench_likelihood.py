@@ -11,6 +11,7 @@ bodytrack frame with its foreground masks (grey: no skin cue).
 
 Usage: python scripts/bench_likelihood.py [--particles 100 1000 ...] [--cameras 3|4]
        [--compile] [--no-hidden] [--dual area|samples] [--repeats 5] [--along 5 --across 4]
+       [--occlusion auto|tensor]
 """
 
 from __future__ import annotations
@@ -74,6 +75,9 @@ def run_one(args: argparse.Namespace, particles: int) -> dict:
         pattern_along=args.along,
         pattern_across=args.across,
     )
+    from torchhmc.body.geometry import use_occlusion_backend
+
+    use_occlusion_backend(args.occlusion)
     likelihood = lk.Likelihood(model, rig, settings)
     prepared = likelihood.prepare(obs)
     gen = torch.Generator().manual_seed(0)
@@ -106,6 +110,7 @@ def run_one(args: argparse.Namespace, particles: int) -> dict:
         "points_per_cone": args.along * args.across,
         "skin": obs.skin_enabled,
         "threads": torch.get_num_threads(),
+        "occlusion": args.occlusion,
     }
 
 
@@ -121,6 +126,12 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--along", type=int, default=5, help="sample points along each cone")
     parser.add_argument("--across", type=int, default=4, help="sample points across each cone")
+    parser.add_argument(
+        "--occlusion",
+        choices=("auto", "tensor"),
+        default="auto",
+        help="hidden part removal: auto (the compiled CPU loop where numba is there) or tensor",
+    )
     parser.add_argument("--single", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.single:
@@ -137,6 +148,7 @@ def main() -> None:
             str(args.repeats),
         ]
         command += ["--along", str(args.along), "--across", str(args.across)]
+        command += ["--occlusion", args.occlusion]
         command += ["--compile"] * args.compile + ["--no-hidden"] * args.no_hidden
         subprocess.run(command, check=True)
 

@@ -25,6 +25,7 @@ from typing import NamedTuple
 
 import torch
 
+from torchhmc.body import occlusion_cpu
 from torchhmc.body.model import BodyModel, Kinematics
 from torchhmc.camera.rig import Rig, distort_to_pixels
 
@@ -357,6 +358,29 @@ _EAGER = {"samples": _sample_projection, "pairs": _pair_cover}
 _kernels = dict(_EAGER)
 
 
+# Hidden part removal: "auto" runs the compiled CPU loop (occlusion_cpu) on CPU
+# tensors when numba is there, the tensor version elsewhere; "tensor" always
+# runs the tensor version (for comparisons).
+OCCLUSION_BACKENDS = ("auto", "tensor")
+_occlusion = {"backend": "auto"}
+
+
+def use_occlusion_backend(name: str) -> None:
+    """Pick how hidden parts are removed: ``"auto"`` (default) or ``"tensor"``."""
+    if name not in OCCLUSION_BACKENDS:
+        raise ValueError(f"occlusion backend: got {name!r}, expected one of {OCCLUSION_BACKENDS}")
+    _occlusion["backend"] = name
+
+
+def compiled_loop_serves(tensor: torch.Tensor) -> bool:
+    """Whether the compiled CPU loops serve ``tensor``'s device under the chosen backend."""
+    return (
+        _occlusion["backend"] == "auto"
+        and tensor.device.type == "cpu"
+        and occlusion_cpu.available()
+    )
+
+
 def use_compiled_kernels(enabled: bool = True) -> None:
     """Run the sample projection and the occlusion pair test through torch.compile
     (first call 5-30 s of compilation), or back in eager mode with ``False``."""
@@ -364,6 +388,52 @@ def use_compiled_kernels(enabled: bool = True) -> None:
         _kernels.update({name: torch.compile(fn, dynamic=True) for name, fn in _EAGER.items()})
     else:
         _kernels.update(_EAGER)
+
+
+class ProjectedAxes(NamedTuple):
+    """The cones of some poses seen by every camera, without sample points.
+
+    starts, ends: (..., S, 3) axis ends, metres (world); radius_metres: (S, 2);
+    axis_pixels (..., C, S, 2, 2), axis_depth (..., C, S, 2), radius_pixels and
+    cap_pixels (..., C, S, 2) as in :class:`ProjectedCones`.
+    """
+
+    starts: torch.Tensor
+    ends: torch.Tensor
+    radius_metres: torch.Tensor
+    axis_pixels: torch.Tensor
+    axis_depth: torch.Tensor
+    radius_pixels: torch.Tensor
+    cap_pixels: torch.Tensor
+
+
+def project_axes(
+    model: BodyModel, kin: Kinematics, rig: Rig, segments: torch.Tensor | None = None
+) -> ProjectedAxes:
+    """Each cone's projected axis, radii and end-disc half-widths in every camera
+    (``segments``: (S',) indices of the segments, default all)."""
+    starts, ends = model.cone_endpoints(kin)  # (..., S, 3)
+    radius_start, radius_end = model.radius_start, model.radius_end
+    if segments is not None:
+        starts, ends = starts[..., segments, :], ends[..., segments, :]
+        radius_start, radius_end = radius_start[segments], radius_end[segments]
+    lead = starts.shape[:-2]
+    C, S = rig.num_cameras, starts.shape[-2]
+    ends_pixels, ends_depth = rig.project(
+        torch.stack([starts, ends], dim=-2).reshape(*lead, S * 2, 3)
+    )
+    axis_pixels = ends_pixels.reshape(*lead, C, S, 2, 2)
+    axis_depth = ends_depth.reshape(*lead, C, S, 2)
+    focal = 0.5 * (rig.K[:, 0, 0] + rig.K[:, 1, 1])  # (C,)
+    radius_metres = torch.stack([radius_start, radius_end], dim=-1)  # (S, 2)
+    radius_pixels = focal[:, None, None] * radius_metres / axis_depth.clamp(min=1e-6)
+    axis_unit = (ends - starts) / (ends - starts).norm(dim=-1, keepdim=True)
+    ray = 0.5 * (starts + ends).unsqueeze(-3) - rig.centres[:, None, :]  # (..., C, S, 3)
+    cos_view = ((axis_unit.unsqueeze(-3) * ray).sum(-1) / ray.norm(dim=-1)).abs()
+    cap_pixels = radius_pixels * cos_view[..., None]
+    return ProjectedAxes(
+        starts, ends, radius_metres, axis_pixels, axis_depth, radius_pixels, cap_pixels
+    )
 
 
 def project_cones(
@@ -390,27 +460,17 @@ def project_cones(
     an occluder must be nearer to hide a point; ``chunk``: poses per block of
     the occlusion test.
     """
-    starts, ends = model.cone_endpoints(kin)  # (..., S, 3)
-    radius_start, radius_end = model.radius_start, model.radius_end
-    if segments is not None:
-        starts, ends = starts[..., segments, :], ends[..., segments, :]
-        radius_start, radius_end = radius_start[segments], radius_end[segments]
+    starts, ends, radius_metres, axis_pixels, axis_depth, radius_pixels, cap_pixels = project_axes(
+        model, kin, rig, segments
+    )
     lead = starts.shape[:-2]
     C, S, K = rig.num_cameras, starts.shape[-2], pattern.shape[0]
-    ends_pixels, ends_depth = rig.project(
-        torch.stack([starts, ends], dim=-2).reshape(*lead, S * 2, 3)
-    )
-    axis_pixels = ends_pixels.reshape(*lead, C, S, 2, 2)
-    axis_depth = ends_depth.reshape(*lead, C, S, 2)
-    focal = 0.5 * (rig.K[:, 0, 0] + rig.K[:, 1, 1])  # (C,)
-    radius_metres = torch.stack([radius_start, radius_end], dim=-1)  # (S, 2)
-    radius_pixels = focal[:, None, None] * radius_metres / axis_depth.clamp(min=1e-6)
     if placement == "world":
         sample_pixels, sample_depth, z = _kernels["samples"](
             starts,
             ends,
-            radius_start,
-            radius_end,
+            radius_metres[:, 0],
+            radius_metres[:, 1],
             rig.centres,
             pattern,
             rig.R,
@@ -424,12 +484,14 @@ def project_cones(
         )
     else:
         raise ValueError(f"placement: got {placement!r}, expected 'world' or 'image'")
-    axis_unit = (ends - starts) / (ends - starts).norm(dim=-1, keepdim=True)
-    ray = 0.5 * (starts + ends).unsqueeze(-3) - rig.centres[:, None, :]  # (..., C, S, 3)
-    cos_view = ((axis_unit.unsqueeze(-3) * ray).sum(-1) / ray.norm(dim=-1)).abs()
-    cap_pixels = radius_pixels * cos_view[..., None]
     in_front = z > 0
-    if hidden_parts and S > 1:
+    if hidden_parts and S > 1 and compiled_loop_serves(sample_pixels):
+        images = cone_images(axis_pixels, axis_depth, radius_pixels, cap_pixels)
+        hidden = occlusion_cpu.hidden_by_others_cpu(
+            sample_pixels, sample_depth, images, radius_metres, margin
+        )
+        visible = in_front & ~hidden
+    elif hidden_parts and S > 1:
         per_pose = (sample_pixels, sample_depth, axis_pixels, axis_depth, radius_pixels, cap_pixels)
         flat = [x.reshape(-1, *x.shape[len(lead) :]) for x in per_pose]
         # Blocks of poses bound the memory of the gathered point-occluder pairs.

@@ -76,7 +76,15 @@ def dual_area_cost(
     """
     # where, not a product: points far behind a camera can have overflowing areas
     counted = torch.where(inside & visible, areas, torch.zeros_like(areas))
-    covered = counted.flatten(-2).sum(-1)  # (..., C)
+    return dual_area_cost_from_covered(counted.flatten(-2).sum(-1), silhouette_area, present)
+
+
+def dual_area_cost_from_covered(
+    covered: torch.Tensor, silhouette_area: torch.Tensor, present: torch.Tensor
+) -> torch.Tensor:
+    """:func:`dual_area_cost` from covered (..., C), the square pixels of the
+    silhouette that the visible points on it stand for."""
+    covered = covered.to(torch.get_default_dtype())
     share = (covered / silhouette_area.clamp(min=1.0)).clamp(max=1.0)
-    weight = (present & (silhouette_area > 0)).to(areas.dtype)
+    weight = (present & (silhouette_area > 0)).to(covered.dtype)
     return ((1.0 - share) * weight).sum(-1) / weight.sum().clamp(min=1.0)

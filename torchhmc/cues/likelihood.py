@@ -18,12 +18,18 @@ from typing import Any
 
 import torch
 
-from torchhmc.body.geometry import project_cones, stratified_pattern
-from torchhmc.body.model import BodyModel
+from torchhmc.body.geometry import (
+    compiled_loop_serves,
+    project_axes,
+    project_cones,
+    stratified_pattern,
+)
+from torchhmc.body.model import BodyModel, Kinematics
 from torchhmc.camera.rig import Rig
-from torchhmc.cues.dual import dual_area_cost, dual_cost, sample_areas
+from torchhmc.cues import samples_cpu
+from torchhmc.cues.dual import dual_area_cost, dual_area_cost_from_covered, dual_cost, sample_areas
 from torchhmc.cues.masks import MaskLookup
-from torchhmc.cues.silhouette import silhouette_cost
+from torchhmc.cues.silhouette import silhouette_cost, silhouette_cost_from_counts
 from torchhmc.cues.skin import skin_cost
 from torchhmc.errors import InputError
 from torchhmc.observe.observation import Observation
@@ -188,42 +194,78 @@ class Likelihood:
         total = s.silhouette * cost["silhouette"] + s.dual * cost["dual"] + s.skin * cost["skin"]
         return -s.sharpness * total
 
+    def _compiled_counts_serve(self, poses: torch.Tensor) -> bool:
+        """The compiled CPU pass computes the silhouette and dual costs in one go
+        (cues/samples_cpu.py) for image-placed patterns and the dual cue by area."""
+        s = self.settings
+        return (
+            compiled_loop_serves(poses)
+            and s.placement == "image"
+            and (s.dual == 0 or s.dual_method == "area")
+        )
+
     def _block_costs(
         self, poses: torch.Tensor, obs: PreparedObservation, m: int
     ) -> dict[str, torch.Tensor]:
         s = self.settings
         kin = self.model.forward(poses)
         zero = poses.new_zeros(poses.shape[0])
-        cones = None
-        if s.silhouette > 0 or s.dual > 0:
-            cones = project_cones(
-                self.model,
-                kin,
-                self.rig,
-                self.pattern,
-                segments=self._segments[m],
-                hidden_parts=s.hidden_parts,
-                chunk=s.block,
-                placement=s.placement,
-            )
         out = {"silhouette": zero, "dual": zero, "skin": zero}
-        if cones is not None:
-            inside = obs.masks.lookup(cones.sample_pixels.flatten(-3, -2)).reshape(
-                cones.visible.shape
+        if s.silhouette > 0 or s.dual > 0:
+            compiled = self._compiled_counts_serve(poses)
+            out.update(
+                (self._silhouette_compiled if compiled else self._silhouette_tensor)(kin, obs, m)
             )
-            if s.silhouette > 0:
-                out["silhouette"] = silhouette_cost(inside, cones.visible, obs.present)
-            if s.dual > 0 and s.dual_method == "samples":
-                out["dual"] = dual_cost(cones.images(), obs.samples, obs.samples_valid, obs.present)
-            elif s.dual > 0:
-                areas = sample_areas(cones.axis_pixels, cones.radius_pixels, self.pattern)
-                out["dual"] = dual_area_cost(
-                    inside, cones.visible, areas, obs.silhouette_area, obs.present
-                )
         points = self._skin_points[m]
         if s.skin > 0 and obs.skin_enabled and len(points) > 0:
             pixels, depth = self.rig.project(kin.points[:, points])
             out["skin"] = skin_cost(
                 pixels, depth, obs.blob_centres, obs.blob_valid, obs.present, s.skin_max_distance_px
+            )
+        return out
+
+    def _silhouette_compiled(
+        self, kin: Kinematics, obs: PreparedObservation, m: int
+    ) -> dict[str, torch.Tensor]:
+        """Silhouette and dual costs from the compiled CPU pass's counts."""
+        s = self.settings
+        seen, hits, covered = samples_cpu.sample_counts(
+            project_axes(self.model, kin, self.rig, self._segments[m]),
+            self.pattern,
+            obs.masks,
+            hidden_parts=s.hidden_parts,
+        )
+        out = {}
+        if s.silhouette > 0:
+            out["silhouette"] = silhouette_cost_from_counts(seen, hits, obs.present)
+        if s.dual > 0:
+            out["dual"] = dual_area_cost_from_covered(covered, obs.silhouette_area, obs.present)
+        return out
+
+    def _silhouette_tensor(
+        self, kin: Kinematics, obs: PreparedObservation, m: int
+    ) -> dict[str, torch.Tensor]:
+        """Silhouette and dual costs from the projected sample points (any device)."""
+        s = self.settings
+        cones = project_cones(
+            self.model,
+            kin,
+            self.rig,
+            self.pattern,
+            segments=self._segments[m],
+            hidden_parts=s.hidden_parts,
+            chunk=s.block,
+            placement=s.placement,
+        )
+        inside = obs.masks.lookup(cones.sample_pixels.flatten(-3, -2)).reshape(cones.visible.shape)
+        out = {}
+        if s.silhouette > 0:
+            out["silhouette"] = silhouette_cost(inside, cones.visible, obs.present)
+        if s.dual > 0 and s.dual_method == "samples":
+            out["dual"] = dual_cost(cones.images(), obs.samples, obs.samples_valid, obs.present)
+        elif s.dual > 0:
+            areas = sample_areas(cones.axis_pixels, cones.radius_pixels, self.pattern)
+            out["dual"] = dual_area_cost(
+                inside, cones.visible, areas, obs.silhouette_area, obs.present
             )
         return out

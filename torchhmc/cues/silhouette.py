@@ -16,9 +16,18 @@ def silhouette_cost(
     camera is present. A camera in which the whole model is out of sight
     scores 1 (nothing is explained).
     """
+    seen = visible.flatten(-2).sum(-1)  # (..., C)
+    hits = (inside & visible).flatten(-2).sum(-1)
+    return silhouette_cost_from_counts(seen, hits, present)
+
+
+def silhouette_cost_from_counts(
+    seen: torch.Tensor, hits: torch.Tensor, present: torch.Tensor
+) -> torch.Tensor:
+    """:func:`silhouette_cost` from the counts per camera: seen (..., C) visible
+    sample points, hits (..., C) those on the silhouette."""
     dtype = torch.get_default_dtype()
-    seen = visible.flatten(-2).sum(-1).to(dtype)  # (..., C)
-    hits = (inside & visible).flatten(-2).sum(-1).to(dtype)
+    seen, hits = seen.to(dtype), hits.to(dtype)
     per_camera = torch.where(seen > 0, 1.0 - hits / seen.clamp(min=1.0), torch.ones_like(seen))
     weight = present.to(dtype)
     return (per_camera * weight).sum(-1) / weight.sum().clamp(min=1.0)
