@@ -11,7 +11,7 @@ bodytrack frame with its foreground masks (grey: no skin cue).
 
 Usage: python scripts/bench_likelihood.py [--particles 100 1000 ...] [--cameras 3|4]
        [--compile] [--no-hidden] [--dual area|samples] [--repeats 5] [--along 5 --across 4]
-       [--occlusion auto|tensor]
+       [--loops compiled|tensor]
 """
 
 from __future__ import annotations
@@ -75,9 +75,9 @@ def run_one(args: argparse.Namespace, particles: int) -> dict:
         pattern_along=args.along,
         pattern_across=args.across,
     )
-    from torchhmc.body.geometry import use_occlusion_backend
+    from torchhmc.compiled import use_cpu_loops
 
-    use_occlusion_backend(args.occlusion)
+    use_cpu_loops(args.loops == "compiled")
     likelihood = lk.Likelihood(model, rig, settings)
     prepared = likelihood.prepare(obs)
     gen = torch.Generator().manual_seed(0)
@@ -110,7 +110,7 @@ def run_one(args: argparse.Namespace, particles: int) -> dict:
         "points_per_cone": args.along * args.across,
         "skin": obs.skin_enabled,
         "threads": torch.get_num_threads(),
-        "occlusion": args.occlusion,
+        "loops": args.loops,
     }
 
 
@@ -127,10 +127,10 @@ def main() -> None:
     parser.add_argument("--along", type=int, default=5, help="sample points along each cone")
     parser.add_argument("--across", type=int, default=4, help="sample points across each cone")
     parser.add_argument(
-        "--occlusion",
-        choices=("auto", "tensor"),
-        default="auto",
-        help="hidden part removal: auto (the compiled CPU loop where numba is there) or tensor",
+        "--loops",
+        choices=("compiled", "tensor"),
+        default="compiled",
+        help="compiled: the numba CPU loops (torchhmc.compiled), tensor: torch only",
     )
     parser.add_argument("--single", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args()
@@ -148,7 +148,7 @@ def main() -> None:
             str(args.repeats),
         ]
         command += ["--along", str(args.along), "--across", str(args.across)]
-        command += ["--occlusion", args.occlusion]
+        command += ["--loops", args.loops]
         command += ["--compile"] * args.compile + ["--no-hidden"] * args.no_hidden
         subprocess.run(command, check=True)
 

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 import torch
 
+from torchhmc import compiled
 from torchhmc.body import occlusion_cpu
 from torchhmc.body.geometry import project_cones, silhouette_points, stratified_pattern
 from torchhmc.body.model import BodyModel
@@ -201,7 +202,7 @@ def test_image_placement_matches_world_placement(model: BodyModel, rig: Rig) -> 
         project_cones(model, kin, rig, pattern, placement="screen")
 
 
-@pytest.mark.skipif(not occlusion_cpu.available(), reason="numba is not installed")
+@pytest.mark.skipif(compiled.numba is None, reason="numba is not installed")
 @pytest.mark.parametrize("placement", ["world", "image"])
 def test_compiled_occlusion_equals_the_dense_test(
     model: BodyModel, rig: Rig, placement: str

@@ -7,6 +7,8 @@ import numpy as np
 import pytest
 import torch
 
+from torchhmc import compiled
+from torchhmc.camera import projection_cpu
 from torchhmc.camera.calibration import load_rig
 from torchhmc.camera.rig import Rig, matrix_to_rodrigues
 
@@ -72,3 +74,22 @@ def test_bodytrack_projection_matches_opencv(bodytrack) -> None:
     )
     pixels, _ = rig.project(points)
     np.testing.assert_allclose(pixels.numpy(), _opencv(rig, points.numpy()), atol=1e-3)
+
+
+@pytest.mark.skipif(compiled.numba is None, reason="numba is not installed")
+def test_compiled_projection_matches_opencv_and_the_tensor_version(rig: Rig) -> None:
+    points = _points_in_view(rig, 4 * 150, seed=3)
+    expected = _opencv(rig, points.numpy())  # (C, 600, 2)
+    batched = points.float().reshape(4, 150, 3)
+    assert projection_cpu.serves(batched)
+    fast, fast_depth = rig.project(batched)
+    compiled.use_cpu_loops(False)
+    try:
+        slow, slow_depth = rig.project(batched)
+    finally:
+        compiled.use_cpu_loops(True)
+    assert fast.shape == (4, 3, 150, 2) and fast_depth.shape == (4, 3, 150)
+    torch.testing.assert_close(fast, slow, atol=1e-3, rtol=1e-5)
+    torch.testing.assert_close(fast_depth, slow_depth, atol=1e-5, rtol=1e-5)
+    got = fast.permute(1, 0, 2, 3).reshape(3, 600, 2).double().numpy()
+    np.testing.assert_allclose(got, expected, atol=2e-3)

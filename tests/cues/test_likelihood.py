@@ -8,8 +8,8 @@ import math
 import pytest
 import torch
 
+from torchhmc import compiled
 from torchhmc.body.model import BodyModel
-from torchhmc.cues import samples_cpu
 from torchhmc.cues.likelihood import CueSettings, Likelihood, cue_settings
 from torchhmc.errors import InputError
 
@@ -212,22 +212,20 @@ def test_compiled_kernels_give_the_eager_numbers(scene) -> None:
     assert torch.allclose(eager, compiled, atol=1e-4)
 
 
-@pytest.mark.skipif(not samples_cpu.available(), reason="numba is not installed")
+@pytest.mark.skipif(compiled.numba is None, reason="numba is not installed")
 @pytest.mark.parametrize("partition", [None, 0, 1])
 def test_the_compiled_cpu_pass_gives_the_tensor_costs(scene, partition: int | None) -> None:
-    from torchhmc.body.geometry import use_occlusion_backend
-
     gen = torch.Generator().manual_seed(4)
     poses = scene.pose + 0.15 * torch.randn(3, 200, 22, generator=gen)
-    compiled = scene.likelihood.costs(poses, scene.obs, partition)
-    use_occlusion_backend("tensor")
+    fast = scene.likelihood.costs(poses, scene.obs, partition)
+    compiled.use_cpu_loops(False)
     try:
         tensor = scene.likelihood.costs(poses, scene.obs, partition)
     finally:
-        use_occlusion_backend("auto")
+        compiled.use_cpu_loops(True)
     for cue in ("silhouette", "dual"):
-        assert compiled[cue].shape == (3, 200)
-        assert compiled[cue].std() > 0.01, cue  # the poses really differ
+        assert fast[cue].shape == (3, 200)
+        assert fast[cue].std() > 0.01, cue  # the poses really differ
         # a point on a pixel border may land either side: allow a stray point
-        assert torch.allclose(compiled[cue], tensor[cue], atol=2e-3), cue
-    assert torch.equal(compiled["skin"], tensor["skin"])
+        assert torch.allclose(fast[cue], tensor[cue], atol=2e-3), cue
+    assert torch.allclose(fast["skin"], tensor["skin"], atol=1e-5)

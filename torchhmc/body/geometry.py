@@ -25,6 +25,7 @@ from typing import NamedTuple
 
 import torch
 
+from torchhmc import compiled
 from torchhmc.body import occlusion_cpu
 from torchhmc.body.model import BodyModel, Kinematics
 from torchhmc.camera.rig import Rig, distort_to_pixels
@@ -358,29 +359,6 @@ _EAGER = {"samples": _sample_projection, "pairs": _pair_cover}
 _kernels = dict(_EAGER)
 
 
-# Hidden part removal: "auto" runs the compiled CPU loop (occlusion_cpu) on CPU
-# tensors when numba is there, the tensor version elsewhere; "tensor" always
-# runs the tensor version (for comparisons).
-OCCLUSION_BACKENDS = ("auto", "tensor")
-_occlusion = {"backend": "auto"}
-
-
-def use_occlusion_backend(name: str) -> None:
-    """Pick how hidden parts are removed: ``"auto"`` (default) or ``"tensor"``."""
-    if name not in OCCLUSION_BACKENDS:
-        raise ValueError(f"occlusion backend: got {name!r}, expected one of {OCCLUSION_BACKENDS}")
-    _occlusion["backend"] = name
-
-
-def compiled_loop_serves(tensor: torch.Tensor) -> bool:
-    """Whether the compiled CPU loops serve ``tensor``'s device under the chosen backend."""
-    return (
-        _occlusion["backend"] == "auto"
-        and tensor.device.type == "cpu"
-        and occlusion_cpu.available()
-    )
-
-
 def use_compiled_kernels(enabled: bool = True) -> None:
     """Run the sample projection and the occlusion pair test through torch.compile
     (first call 5-30 s of compilation), or back in eager mode with ``False``."""
@@ -485,7 +463,7 @@ def project_cones(
     else:
         raise ValueError(f"placement: got {placement!r}, expected 'world' or 'image'")
     in_front = z > 0
-    if hidden_parts and S > 1 and compiled_loop_serves(sample_pixels):
+    if hidden_parts and S > 1 and compiled.serves(sample_pixels):
         images = cone_images(axis_pixels, axis_depth, radius_pixels, cap_pixels)
         hidden = occlusion_cpu.hidden_by_others_cpu(
             sample_pixels, sample_depth, images, radius_metres, margin

@@ -10,34 +10,22 @@ shared out over torch's number of threads. On other devices the tensor
 version runs (the same code on a GPU).
 
 The first call compiles the loop (a few seconds, then cached on disk).
+Whether it runs is decided by :mod:`torchhmc.compiled`.
 """
 
 from __future__ import annotations
 
 import math
-from typing import Any
 
 import numpy as np
 import torch
 
+from torchhmc.compiled import jit, set_threads
+
 try:
     import numba
-except ImportError:  # the tensor version serves
+except ImportError:
     numba = None
-
-
-def available() -> bool:
-    """Whether the compiled loop can run here (numba installed)."""
-    return numba is not None
-
-
-def jit(**options: Any) -> Any:
-    """numba.njit(**options) where numba is installed; else the plain function (never run)."""
-
-    def wrap(fn: Any) -> Any:
-        return numba.njit(cache=True, **options)(fn) if numba is not None else fn
-
-    return wrap
 
 
 @jit()
@@ -129,11 +117,6 @@ def _hidden(
     """:func:`hide_pose` for every pose: qx, qy, depth, out (N, S, K); fields (N, 11, S)."""
     for n in numba.prange(qx.shape[0]):
         hide_pose(qx[n], qy[n], depth[n], fields[n], r_a, dr, margin, out[n])
-
-
-def set_threads() -> None:
-    """Use as many threads as torch (joblib jobs with threads=1 stay on one core)."""
-    numba.set_num_threads(max(1, min(torch.get_num_threads(), numba.config.NUMBA_NUM_THREADS)))
 
 
 def hidden_by_others_cpu(

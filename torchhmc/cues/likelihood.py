@@ -18,12 +18,8 @@ from typing import Any
 
 import torch
 
-from torchhmc.body.geometry import (
-    compiled_loop_serves,
-    project_axes,
-    project_cones,
-    stratified_pattern,
-)
+from torchhmc import compiled
+from torchhmc.body.geometry import project_axes, project_cones, stratified_pattern
 from torchhmc.body.model import BodyModel, Kinematics
 from torchhmc.camera.rig import Rig
 from torchhmc.cues import samples_cpu
@@ -199,7 +195,7 @@ class Likelihood:
         (cues/samples_cpu.py) for image-placed patterns and the dual cue by area."""
         s = self.settings
         return (
-            compiled_loop_serves(poses)
+            compiled.serves(poses)
             and s.placement == "image"
             and (s.dual == 0 or s.dual_method == "area")
         )

@@ -17,9 +17,10 @@ import math
 import numpy as np
 import torch
 
-from torchhmc.body import occlusion_cpu
+from torchhmc import compiled
 from torchhmc.body.geometry import ProjectedAxes, cone_images
-from torchhmc.body.occlusion_cpu import hide_pose, jit
+from torchhmc.body.occlusion_cpu import hide_pose
+from torchhmc.compiled import jit
 from torchhmc.cues.masks import MaskLookup
 
 try:
@@ -97,11 +98,6 @@ def _counts(
         seen[n, c], hits[n, c], covered[n, c] = n_seen, n_hits, area_sum
 
 
-def available() -> bool:
-    """Whether the compiled pass can run here (numba installed)."""
-    return occlusion_cpu.available()
-
-
 def sample_counts(
     axes: ProjectedAxes,
     pattern: torch.Tensor,
@@ -124,7 +120,7 @@ def sample_counts(
     seen = np.empty((n, C), np.int32)
     hits = np.empty((n, C), np.int32)
     covered = np.empty((n, C), np.float64)
-    occlusion_cpu.set_threads()
+    compiled.set_threads()
     _counts(
         flat(axes.axis_pixels, 4),
         flat(axes.axis_depth, 3),
