@@ -42,6 +42,16 @@ def serves(tensor: torch.Tensor) -> bool:
     return _state["enabled"] and numba is not None and tensor.device.type == "cpu"
 
 
+def serves_values(tensor: torch.Tensor) -> bool:
+    """:func:`serves`, for float32 values that need no gradient (the loops compute
+    in float32 and are not differentiable: retargeting keeps the tensor path)."""
+    return (
+        serves(tensor)
+        and tensor.dtype == torch.float32
+        and not (tensor.requires_grad and torch.is_grad_enabled())
+    )
+
+
 def set_threads() -> None:
     """Use as many threads as torch (joblib jobs with threads=1 stay on one core)."""
     numba.set_num_threads(max(1, min(torch.get_num_threads(), numba.config.NUMBA_NUM_THREADS)))

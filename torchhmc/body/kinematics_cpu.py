@@ -18,15 +18,10 @@ import numpy as np
 import torch
 
 from torchhmc import compiled
-from torchhmc.compiled import jit
+from torchhmc.compiled import jit, numba
 
 if TYPE_CHECKING:
     from torchhmc.body.model import BodyModel
-
-try:
-    import numba
-except ImportError:
-    numba = None  # compiled.serves() is then False
 
 
 @jit(parallel=True)
@@ -110,14 +105,7 @@ def _forward(
                 )
 
 
-def serves(poses: torch.Tensor) -> bool:
-    """Whether :func:`forward_cpu` can stand in for the tensor version: float32 CPU
-    poses that need no gradient, numba installed."""
-    return (
-        compiled.serves(poses)
-        and poses.dtype == torch.float32
-        and not (poses.requires_grad and torch.is_grad_enabled())
-    )
+serves = compiled.serves_values  # float32 CPU values that need no gradient
 
 
 def forward_cpu(

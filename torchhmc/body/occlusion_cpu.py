@@ -20,12 +20,7 @@ import math
 import numpy as np
 import torch
 
-from torchhmc.compiled import jit, set_threads
-
-try:
-    import numba
-except ImportError:
-    numba = None
+from torchhmc.compiled import jit, numba, set_threads
 
 
 @jit()

@@ -13,12 +13,7 @@ import numpy as np
 import torch
 
 from torchhmc import compiled
-from torchhmc.compiled import jit
-
-try:
-    import numba
-except ImportError:
-    numba = None  # compiled.serves() is then False
+from torchhmc.compiled import jit, numba
 
 
 @jit(parallel=True)
@@ -56,14 +51,7 @@ def _project(
             depth[n, c, p] = zc
 
 
-def serves(points: torch.Tensor) -> bool:
-    """Whether :func:`project_cpu` can stand in for the tensor version: float32 CPU
-    points that need no gradient, numba installed."""
-    return (
-        compiled.serves(points)
-        and points.dtype == torch.float32
-        and not (points.requires_grad and torch.is_grad_enabled())
-    )
+serves = compiled.serves_values  # float32 CPU values that need no gradient
 
 
 def project_cpu(

@@ -20,13 +20,8 @@ import torch
 from torchhmc import compiled
 from torchhmc.body.geometry import ProjectedAxes, cone_images
 from torchhmc.body.occlusion_cpu import hide_pose
-from torchhmc.compiled import jit
+from torchhmc.compiled import jit, numba
 from torchhmc.cues.masks import MaskLookup
-
-try:
-    import numba
-except ImportError:
-    numba = None
 
 
 @jit(parallel=True)
