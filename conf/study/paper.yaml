@@ -4,7 +4,7 @@
 # from the recordings in ../shared/data/mocap with the hard preset.
 # The recordings are 2.9 to 6.5 s long (fitness: 20 s): a clip is played back
 # and forth up to 10 s. 15 fps (every other frame of the 30 fps recordings)
-# keeps the whole grid to about 5 hours on two cores (docs/study.md).
+# keeps the whole grid to about 75 minutes on two cores (docs/study.md).
 runs: 30
 mocap: ../shared/data/mocap
 sequences:
