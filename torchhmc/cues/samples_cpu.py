@@ -18,7 +18,7 @@ import numpy as np
 import torch
 
 from torchhmc import compiled
-from torchhmc.body.geometry import ProjectedAxes, cone_images
+from torchhmc.body.geometry import ProjectedAxes
 from torchhmc.body.occlusion_cpu import hide_pose
 from torchhmc.compiled import jit, numba
 from torchhmc.cues.masks import MaskLookup
@@ -29,7 +29,7 @@ def _counts(
     axis_pixels: np.ndarray,
     axis_depth: np.ndarray,
     radius_pixels: np.ndarray,
-    fields: np.ndarray,
+    cap_pixels: np.ndarray,
     radius_metres: np.ndarray,
     pattern: np.ndarray,
     masks: np.ndarray,
@@ -41,9 +41,9 @@ def _counts(
     hits: np.ndarray,
     covered: np.ndarray,
 ) -> None:
-    """axis_pixels (N, C, S, 2, 2), axis_depth and radius_pixels (N, C, S, 2), fields
-    (N, C, 11, S) the ConeImages, radius_metres (S, 2), pattern (K, 2), masks the
-    MaskLookup buffer; writes seen, hits (N, C) int32 and covered (N, C) float64."""
+    """axis_pixels (N, C, S, 2, 2), axis_depth, radius_pixels and cap_pixels
+    (N, C, S, 2), radius_metres (S, 2), pattern (K, 2), masks the MaskLookup
+    buffer; writes seen, hits (N, C) int32 and covered (N, C) float64."""
     n_poses, cameras, segments = axis_pixels.shape[:3]
     points = pattern.shape[0]
     plane = (height + 2) * (width + 2)
@@ -57,6 +57,7 @@ def _counts(
         depth = np.empty((segments, points), np.float32)
         area = np.empty((segments, points), np.float32)
         hidden = np.zeros((segments, points), np.bool_)
+        fields = np.empty((11, segments), np.float32)  # the ConeImages, as cone_images
         for s in range(segments):
             ax, ay = axis_pixels[n, c, s, 0, 0], axis_pixels[n, c, s, 0, 1]
             wx, wy = axis_pixels[n, c, s, 1, 0] - ax, axis_pixels[n, c, s, 1, 1] - ay
@@ -67,6 +68,11 @@ def _counts(
                 nx, ny = np.float32(1.0), np.float32(0.0)
             rp0, rp1 = radius_pixels[n, c, s, 0], radius_pixels[n, c, s, 1]
             z0, z1 = axis_depth[n, c, s, 0], axis_depth[n, c, s, 1]
+            fields[0, s], fields[1, s], fields[2, s], fields[3, s] = ax, ay, wx, wy
+            fields[4, s] = 1.0 / max(wx * wx + wy * wy, np.float32(1e-9))
+            fields[5, s], fields[6, s] = rp0, rp1 - rp0
+            fields[7, s], fields[8, s] = cap_pixels[n, c, s, 0], cap_pixels[n, c, s, 1]
+            fields[9, s], fields[10, s] = z0, z1 - z0
             for k in range(points):
                 t, across = pattern[k, 0], pattern[k, 1]
                 rho = rp0 + t * (rp1 - rp0)
@@ -78,7 +84,7 @@ def _counts(
                 depth[s, k] = z
                 area[s, k] = length * np.float32(2.0) * rho / np.float32(points)
         if hidden_parts and segments > 1:
-            hide_pose(qx, qy, front, fields[n, c], r_a, dr, margin, hidden)
+            hide_pose(qx, qy, front, fields, r_a, dr, margin, hidden)
         n_seen, n_hits, area_sum = 0, 0, 0.0
         for s in range(segments):
             for k in range(points):
@@ -109,8 +115,6 @@ def sample_counts(
     def flat(x: torch.Tensor, tail: int) -> np.ndarray:
         return x.detach().reshape(-1, *x.shape[-tail:]).to(torch.float32).contiguous().numpy()
 
-    images = cone_images(axes.axis_pixels, axes.axis_depth, axes.radius_pixels, axes.cap_pixels)
-    fields = torch.stack(list(images), dim=-2)  # (..., C, 11, S)
     n = int(np.prod(lead)) if lead else 1
     seen = np.empty((n, C), np.int32)
     hits = np.empty((n, C), np.int32)
@@ -120,7 +124,7 @@ def sample_counts(
         flat(axes.axis_pixels, 4),
         flat(axes.axis_depth, 3),
         flat(axes.radius_pixels, 3),
-        flat(fields, 3),
+        flat(axes.cap_pixels, 3),
         axes.radius_metres.detach().to(torch.float32).contiguous().numpy(),
         pattern.detach().to(torch.float32).contiguous().numpy(),
         masks.flat.contiguous().numpy(),

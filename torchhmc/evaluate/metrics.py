@@ -102,12 +102,6 @@ class StudyMetrics:
         return row
 
 
-def joint_errors_mm(estimates: np.ndarray, truth: np.ndarray) -> np.ndarray:
-    """Euclidean error of every joint, (R, T, J) millimetres."""
-    _check_shapes(estimates, truth)
-    return np.linalg.norm(estimates - truth[None], axis=-1) * 1e3
-
-
 def lost_for_good(frame_error_mm: np.ndarray, lost_mm: float, min_frames: int) -> np.ndarray:
     """Which runs lose track for good: (R, T) mean joint error per frame -> (R,) bool.
 
@@ -158,8 +152,11 @@ def evaluate(estimates: np.ndarray, truth: np.ndarray, settings: MetricSettings)
         "failure_rate": weights @ per_run_fail,
         "lost_runs": weights @ lost.astype(np.float64),
     }
-    dispersion, bias = [], []
-    for chunk in np.array_split(weights, max(1, len(weights) // 64)):
+    # Row 0 (the figure itself) per frame and joint, then the draws in chunks.
+    point_dispersion, point_bias = (a[0] for a in across_runs(weights[:1]))  # (T, J)
+    dispersion, bias = [point_dispersion.mean()[None]], [point_bias.mean()[None]]
+    draws = weights[1:]
+    for chunk in np.array_split(draws, max(1, len(draws) // 64)):
         d, b = across_runs(chunk)
         dispersion.append(d.mean(axis=(1, 2)))
         bias.append(b.mean(axis=(1, 2)))
@@ -178,19 +175,18 @@ def evaluate(estimates: np.ndarray, truth: np.ndarray, settings: MetricSettings)
             float(values[0]), float(np.clip(lo, 0, top)), float(np.clip(hi, 0, top))
         )
 
-    mean_dispersion, mean_bias = (a[0] for a in across_runs(weights[:1]))
     return StudyMetrics(
         scalars=scalars,
         per_joint={
             "rmse_mm": np.sqrt((error**2).mean(axis=(0, 1))),
-            "dispersion_mm": mean_dispersion.mean(axis=0),
-            "bias_mm": mean_bias.mean(axis=0),
+            "dispersion_mm": point_dispersion.mean(axis=0),
+            "bias_mm": point_bias.mean(axis=0),
             "failure_rate": (error > settings.failure_mm).mean(axis=(0, 1)),
         },
         per_frame={
             "rmse_mm": np.sqrt((error**2).mean(axis=(0, 2))),
-            "dispersion_mm": mean_dispersion.mean(axis=1),
-            "bias_mm": mean_bias.mean(axis=1),
+            "dispersion_mm": point_dispersion.mean(axis=1),
+            "bias_mm": point_bias.mean(axis=1),
             "mean_error_mm": frame_error.mean(axis=0),
         },
         per_run={
