@@ -15,10 +15,11 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 # The main job on the built-in default: synthesise the default sequence (once),
-# track it with PARTITIONED QRS, print where the outputs are and the error.
+# track it with the default filter (PARTITIONED ANNEALED, torchhmc's own), print where the
+# outputs are, the error and the search diagnostic.
 demo: $(STAMP)
 	$(VENV)/bin/torchhmc-draw out=outputs/demo/model
-	$(VENV)/bin/torchhmc-track data=default filter=partitioned_qrs budget=1000 out=outputs/demo/track
+	$(VENV)/bin/torchhmc-track data=default budget=1000 out=outputs/demo/track
 
 test: $(STAMP)
 	$(PY) -m pytest -q

@@ -1,8 +1,8 @@
-# torchhmc-track: track a sequence with one of the five particle filters.
+# torchhmc-track: track a sequence with a particle filter (torchhmc's own by default).
 #   torchhmc-track data=outputs/seq/walking filter=partitioned_qrs budget=1000 out=outputs/runs/walk
 defaults:
   - body: cones22             # the tracker's model (sized to the subject with init=ground_truth)
-  - filter: partitioned_qrs   # conf/filter/NAME.yaml: condensation, qrs, partitioned, partitioned_qrs, apf
+  - filter: partitioned_annealed  # conf/filter/NAME.yaml: partitioned_annealed (torchhmc's own), or the paper's condensation, qrs, partitioned, partitioned_qrs, apf
   - cues: all                 # conf/cues/NAME.yaml: all, silhouette, dual, skin
   - observe: default          # conf/observe/default.yaml
   - override hydra/job_logging: stdout

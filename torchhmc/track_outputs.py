@@ -2,8 +2,10 @@
 
 - estimates.npz: joints (R, T, J, 3) metres, poses (R, T, D), names, dof_names, frames
 - estimates.csv: run, frame, joint, x, y, z (metres), the MMSE joints
-- diagnostics.npz: ess (T, R, stages), calls (T,), seconds (T,), exponents (APF)
-- metrics.json: fps, likelihood_calls_per_frame, mean_joint_error_mm (with ground truth), ...
+- diagnostics.npz: ess (T, R, stages), calls (T,), seconds (T,), exponents (APF),
+  truth_log_l (T,) and estimate_log_l (R, T) (with ground truth)
+- metrics.json: fps, likelihood_calls_per_frame, mean_joint_error_mm (with ground truth),
+  the search diagnostic (cue_fault_share, search_gap_nats; torchhmc.pipeline.search), ...
 - tensorboard/: per-frame joint error, ESS, likelihood calls, frames per second
 - overlay/CAM.mp4: the run-0 estimate drawn over each camera's images
 """
@@ -91,9 +93,16 @@ class LiveOutputs:
 
 
 def write_results(
-    out: Path, result: TrackResult, model: BodyModel, frames: np.ndarray, settings: dict[str, Any]
+    out: Path,
+    result: TrackResult,
+    model: BodyModel,
+    frames: np.ndarray,
+    settings: dict[str, Any],
+    sharpness: float,
 ) -> dict[str, Any]:
-    """estimates.npz and .csv, diagnostics.npz and metrics.json; returns the metrics."""
+    """estimates.npz and .csv, diagnostics.npz and metrics.json; returns the metrics.
+
+    sharpness: the likelihood's, reported beside the search gap."""
     out.mkdir(parents=True, exist_ok=True)
 
     def npz(path: Path, **arrays: Any) -> None:
@@ -114,6 +123,9 @@ def write_results(
     diagnostics = {"ess": result.ess, "calls": result.calls, "seconds": result.seconds}
     if result.exponents is not None:
         diagnostics["exponents"] = result.exponents
+    if result.truth_log_l is not None and result.estimate_log_l is not None:
+        diagnostics["truth_log_l"] = result.truth_log_l
+        diagnostics["estimate_log_l"] = result.estimate_log_l
     npz(out / "diagnostics.npz", **diagnostics)
 
     def write_csv(tmp: Path) -> None:
@@ -137,6 +149,9 @@ def write_results(
     if result.error_mm is not None:
         metrics["mean_joint_error_mm"] = round(float(result.error_mm.mean()), 2)
         metrics["mean_joint_error_mm_per_run"] = np.round(result.error_mm.mean(axis=1), 2).tolist()
+    search = result.search_diagnostic(sharpness)
+    if search is not None:
+        metrics.update(search.as_dict())
     atomic_write(
         out / "metrics.json", lambda tmp: tmp.write_text(json.dumps(metrics, indent=2) + "\n")
     )

@@ -19,10 +19,13 @@ import numpy as np
 import torch
 
 from torchhmc.body.model import BodyModel
+from torchhmc.body.spec import BodySpec
 from torchhmc.cues.likelihood import Likelihood
 from torchhmc.filters.base import ParticleFilter
 from torchhmc.filters.rng import seeded_generators
+from torchhmc.motion.retarget import retarget
 from torchhmc.observe.observation import Observation, Observer
+from torchhmc.pipeline.search import SearchDiagnostic, search_diagnostic
 from torchhmc.sequence.loader import Frame, Sequence
 
 
@@ -38,6 +41,8 @@ class FrameRecord:
     calls: int
     seconds: float
     exponents: torch.Tensor | None = None
+    estimate_log_l: torch.Tensor | None = None
+    truth_log_l: float | None = None
 
 
 @dataclass
@@ -48,7 +53,10 @@ class TrackResult:
     metres (evaluation joints, ``names``); ess: (T, R, stages); calls: (T,)
     likelihood evaluations per frame and run; seconds: (T,) wall time per
     frame, everything included (decoding, observing, filtering); error_mm:
-    (R, T) mean joint error per run and frame when ground truth exists.
+    (R, T) mean joint error per run and frame when ground truth exists;
+    estimate_log_l: (R, T) and truth_log_l: (T,) the full log-likelihood of the
+    estimate and of the truth's pose under each frame's observation, when the
+    truth's poses were given (the search diagnostic, torchhmc.pipeline.search).
     """
 
     poses: np.ndarray
@@ -59,6 +67,8 @@ class TrackResult:
     seconds: np.ndarray
     error_mm: np.ndarray | None = None
     exponents: np.ndarray | None = None
+    estimate_log_l: np.ndarray | None = None
+    truth_log_l: np.ndarray | None = None
     extra: dict[str, Any] = field(default_factory=dict)
 
     @property
@@ -69,6 +79,16 @@ class TrackResult:
     @property
     def mean_joint_error_mm(self) -> float | None:
         return None if self.error_mm is None else float(self.error_mm.mean())
+
+    def search_diagnostic(
+        self, sharpness: float, fault_mm: float = 100.0
+    ) -> SearchDiagnostic | None:
+        """Cue or search at fault (torchhmc.pipeline.search); None without the truth's poses."""
+        if self.truth_log_l is None or self.estimate_log_l is None or self.error_mm is None:
+            return None
+        return search_diagnostic(
+            self.truth_log_l, self.estimate_log_l, self.error_mm, sharpness, fault_mm
+        )
 
 
 def track(
@@ -84,12 +104,17 @@ def track(
     start: int = 0,
     stop: int | None = None,
     on_frame: Callable[[Frame, Observation, FrameRecord], None] | None = None,
+    truth_poses: torch.Tensor | None = None,
 ) -> TrackResult:
     """Track ``sequence`` frames [start, stop) with ``runs`` independent runs.
 
     prior_mean: (D,) the initial pose (radians, metres), prior_std: (D,) the
     spread of the initial particles around it. ``on_frame`` sees every frame,
     its observation and the estimates (for outputs and progress bars).
+    truth_poses: (F, D) the body model's fit to the ground truth, row f for
+    video frame f (see :func:`truth_poses`): each frame then also scores the
+    truth's pose and the estimates (two calls of R + 1 poses, outside the
+    budget and the frame's time) for the search diagnostic.
     """
     device = model.device
     generators = seeded_generators(seed, runs, device)
@@ -100,10 +125,17 @@ def track(
     for frame in sequence.frames(start, stop):
         obs = observer.observe(frame)
         with torch.inference_mode():
-            state = particle_filter.step(state, likelihood.prepare(obs), generators)
+            prepared = likelihood.prepare(obs)
+            state = particle_filter.step(state, prepared, generators)
             poses = state.mmse()  # (R, D)
             joints = model.joints(poses)  # (R, J, 3)
         now = time.perf_counter()
+        estimate_log_l = truth_log_l = None
+        if truth_poses is not None:
+            with torch.inference_mode():
+                both = torch.cat([poses, truth_poses[frame.index].to(poses)[None]])  # (R + 1, D)
+                scores = likelihood(both[None], prepared)[0].cpu()
+            estimate_log_l, truth_log_l = scores[:-1], float(scores[-1])
         diagnostics = state.diagnostics
         exponents = getattr(diagnostics, "exponents", None)
         record = FrameRecord(
@@ -114,8 +146,10 @@ def track(
             int(diagnostics.likelihood_calls),
             now - clock,
             None if exponents is None or exponents.numel() == 0 else exponents.cpu(),
+            estimate_log_l,
+            truth_log_l,
         )
-        clock = now
+        clock = time.perf_counter()
         records.append(record)
         if on_frame is not None:
             on_frame(frame, obs, record)
@@ -130,6 +164,7 @@ def track(
             joints, truth.joints[frames], model.spec.evaluation_joint_names, truth.names
         )
     exps = [r.exponents for r in records]
+    scored = truth_poses is not None
     return TrackResult(
         poses=np.stack([r.poses.numpy() for r in records], axis=1),
         joints=joints,
@@ -139,7 +174,30 @@ def track(
         seconds=np.array([r.seconds for r in records]),
         error_mm=error,
         exponents=None if any(e is None for e in exps) else np.stack([e.numpy() for e in exps]),
+        estimate_log_l=(
+            np.stack([r.estimate_log_l.numpy() for r in records], axis=1) if scored else None
+        ),
+        truth_log_l=np.array([r.truth_log_l for r in records]) if scored else None,
     )
+
+
+def truth_poses(
+    sequence: Sequence, spec: BodySpec, start: int = 0, stop: int | None = None
+) -> torch.Tensor | None:
+    """(F, D) the body ``spec``'s fit to the ground-truth joints, row f for video
+    frame f (rows outside [start, stop) are the neutral pose); None without truth.
+
+    The fit is the model's best pose for the truth (torchhmc.motion.retarget),
+    the reference the search diagnostic scores the estimates against."""
+    truth = sequence.ground_truth
+    if truth is None:
+        return None
+    stop = min(truth.joints.shape[0], sequence.num_frames if stop is None else stop)
+    poses = np.tile(np.asarray(spec.neutral_pose, np.float64), (max(stop, 1), 1))
+    if stop > start:
+        fit = retarget(spec, truth.joints[start:stop].astype(np.float64), truth.names, subject=spec)
+        poses[start:stop] = fit.poses
+    return torch.from_numpy(poses).float()
 
 
 def joint_error_mm(

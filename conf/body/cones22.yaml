@@ -125,5 +125,15 @@ partitions:
             r_shoulder_flex, r_shoulder_abd, r_shoulder_twist, r_elbow_flex, l_hip_flex, l_hip_abd,
             l_knee_flex, r_hip_flex, r_hip_abd, r_knee_flex]
 
+# Other partition sets a filter may name (`partition_set` in conf/filter; "paper" is the
+# one above). `limbs`: the torso and head first, then the legs, then each arm: limbs are
+# nearly independent given the torso, so each gets its own stage (torchhmc's filter).
+partition_sets:
+  limbs:
+    torso: [root_tx, root_ty, root_tz, root_rz, root_rx, root_ry, neck_flex, neck_yaw]
+    legs: [l_hip_flex, l_hip_abd, l_knee_flex, r_hip_flex, r_hip_abd, r_knee_flex]
+    l_arm: [l_shoulder_flex, l_shoulder_abd, l_shoulder_twist, l_elbow_flex]
+    r_arm: [r_shoulder_flex, r_shoulder_abd, r_shoulder_twist, r_elbow_flex]
+
 # Standing upright with the ankles 8 cm above the floor; DOFs not named are 0.
 neutral_pose: {root_tz: 0.95}

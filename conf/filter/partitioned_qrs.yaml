@@ -2,7 +2,7 @@
 name: partitioned_qrs
 resampler: multinomial      # multinomial (the paper's), systematic, stratified, residual
 limit_mode: clamp           # joint limits after every move: clamp or reflect
-dynamics:                   # Gaussian random walk, std per frame; tuned (docs/study.md): 2x the first guess
-  translation_m: 0.05       # root position
-  root_rotation_deg: 8.0    # torso heading and lean
-  rotation_deg: 16.0        # head and limbs
+dynamics:                   # Gaussian random walk, std per second (per frame: divided by the fps)
+  translation_m_per_s: 0.75       # root position (tuned at 15 fps, docs/study.md: 0.05 m per frame)
+  root_rotation_deg_per_s: 120.0  # torso heading and lean (8 degrees per frame at 15 fps)
+  rotation_deg_per_s: 240.0       # head and limbs (16 degrees per frame at 15 fps)

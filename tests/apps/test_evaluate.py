@@ -92,6 +92,12 @@ def test_a_record_holds_what_the_table_says(study: Path) -> None:
     assert record["metrics"]["rmse_mm"] == pytest.approx(rmse, rel=1e-5)
     assert arrays["per_joint_rmse_mm"].shape == (15,)
     assert arrays["per_frame_dispersion_mm"].shape == (6,)
+    # the search diagnostic, recomputed from the stored scores
+    gap = np.mean(arrays["truth_log_l"][None] - arrays["estimate_log_l"])
+    assert record["search"]["search_gap_nats"] == pytest.approx(gap, abs=1e-3)
+    row = next(r for r in _table(study) if r["filter"] == "partitioned_qrs" and r["budget"] == "60")
+    assert float(row["search_gap_nats"]) == pytest.approx(gap, abs=1e-3)
+    assert 0.0 <= float(row["cue_fault_share"]) <= 1.0
 
 
 def test_tensorboard_has_frames_and_hparams(study: Path) -> None:
@@ -196,7 +202,7 @@ def test_the_report_of_a_study(study: Path) -> None:
     assert report([str(study)]) == 0
     text = (study / "report.md").read_text()
     assert "walk_builtin" in text and "partitioned_qrs" in text
-    for name in ("rmse_mm", "dispersion_mm", "failure_rate", "bias_mm", "fps"):
+    for name in ("rmse_mm", "dispersion_mm", "failure_rate", "bias_mm", "fps", "search_gap_nats"):
         assert (study / "plots" / f"{name}.png").stat().st_size > 1000
         assert f"plots/{name}.png" in text
     rmse = float(next(r["rmse_mm"] for r in _table(study) if r["budget"] == "60"))

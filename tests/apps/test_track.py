@@ -46,7 +46,10 @@ def _track(*args: str) -> subprocess.CompletedProcess[str]:
     )
 
 
-@pytest.mark.parametrize("name", ["condensation", "qrs", "partitioned", "partitioned_qrs", "apf"])
+@pytest.mark.parametrize(
+    "name",
+    ["condensation", "qrs", "partitioned", "partitioned_qrs", "apf", "partitioned_annealed"],
+)
 def test_every_filter_tracks_with_its_budget(sequence: Path, tmp_path: Path, name: str) -> None:
     out = tmp_path / name
     done = _track(
@@ -60,8 +63,14 @@ def test_every_filter_tracks_with_its_budget(sequence: Path, tmp_path: Path, nam
     )  # it follows the person, if roughly at this budget
     estimates = np.load(out / "estimates.npz")
     assert estimates["joints"].shape == (2, 8, 15, 3) and estimates["poses"].shape == (2, 8, 22)
-    calls = np.load(out / "diagnostics.npz")["calls"]
-    assert (calls == 120).all()
+    diagnostics = np.load(out / "diagnostics.npz")
+    assert (diagnostics["calls"] == 120).all()
+    # the search diagnostic: the truth's pose and the estimates scored every frame
+    assert diagnostics["truth_log_l"].shape == (8,)
+    assert diagnostics["estimate_log_l"].shape == (2, 8)
+    gap = float(np.mean(diagnostics["truth_log_l"][None] - diagnostics["estimate_log_l"]))
+    assert metrics["search_gap_nats"] == pytest.approx(gap, abs=1e-3)
+    assert 0.0 <= metrics["cue_fault_share"] <= 1.0 and metrics["search_gap_sharpness"] == 30.0
 
 
 def test_outputs_and_same_seed_same_estimates(sequence: Path, tmp_path: Path) -> None:
@@ -106,3 +115,9 @@ def test_bad_options_are_named(sequence: Path, tmp_path: Path) -> None:
     assert no_file.returncode == 2 and "init_file" in no_file.stderr
     bad_budget = _track(f"data={sequence}", "budget=0", f"out={tmp_path / 'w'}")
     assert bad_budget.returncode == 2 and "budget" in bad_budget.stderr
+    bad_key = _track(f"data={sequence}", "+filter.bogus=1", f"out={tmp_path / 'v'}")
+    assert bad_key.returncode == 2 and "filter.bogus: unknown option" in bad_key.stderr
+    old_key = _track(f"data={sequence}", "+filter.dynamics.rotation_deg=8", f"out={tmp_path / 'u'}")
+    assert old_key.returncode == 2 and "per-frame settings were replaced" in old_key.stderr
+    bad_set = _track(f"data={sequence}", "filter.partition_set=arms", f"out={tmp_path / 't'}")
+    assert bad_set.returncode == 2 and "no partition set 'arms'" in bad_set.stderr

@@ -28,6 +28,21 @@ def test_partition_places_segments(model: BodyModel) -> None:
     assert spec.segments_placed_by(1) == tuple(range(len(spec.segments)))
 
 
+def test_partition_sets_switch_the_partitions_and_back(model: BodyModel) -> None:
+    spec = model.spec
+    assert spec.partition_set_names == ("paper", "limbs")
+    limbs = spec.with_partition_set("limbs")
+    assert [name for name, _ in limbs.partitions] == ["torso", "legs", "l_arm", "r_arm"]
+    # the torso stage places torso and head; the legs stage adds both thighs and shins
+    names = limbs.segment_names
+    assert {names[i] for i in limbs.segments_placed_by(0)} == {"torso", "head"}
+    assert len(limbs.segments_placed_by(1)) == 6
+    assert limbs.with_partition_set("paper") == spec
+    assert spec.root_dofs == tuple(range(6))
+    with pytest.raises(BodySpecError, match="no partition set 'arms'"):
+        spec.with_partition_set("arms")
+
+
 def _write(tmp_path: Path, mutate) -> Path:
     raw = yaml.safe_load(config_file("body", "cones22").read_text())
     mutate(raw)
@@ -72,6 +87,16 @@ def _segment(raw: dict, name: str) -> dict:
         ),
         (lambda r: r["partitions"]["members"].pop(), "partitions", "every DOF exactly once"),
         (lambda r: r["evaluation_joints"].append("nose"), "evaluation_joints[15]", "unknown point"),
+        (
+            lambda r: r["partition_sets"]["limbs"]["legs"].pop(),
+            "partition_sets.limbs",
+            "every DOF exactly once",
+        ),
+        (
+            lambda r: r["partition_sets"].update(paper={"all": []}),
+            "partition_sets.paper",
+            "reserved",
+        ),
     ],
 )
 def test_bad_body_files_name_file_and_field(tmp_path: Path, mutate, field: str, words: str) -> None:

@@ -1,4 +1,4 @@
-"""A linear-Gaussian toy model with exact answers: Kalman means and APF's Gaussian limit.
+"""A linear-Gaussian toy model with exact answers: Kalman means, the annealed filters' limits.
 
 x_k = x_{k-1} + N(0, diag(q^2)), z_k = x_k + N(0, diag(r^2)), D = 4 independent
 DOFs; partitions {0, 1} and {2, 3}. The likelihood factorises over DOFs, so
@@ -52,42 +52,74 @@ def kalman_means(zs: np.ndarray, r_std: np.ndarray = R_STD) -> np.ndarray:
     return np.array(out)
 
 
+def _tempered_update(
+    mu: np.ndarray, v: np.ndarray, z: np.ndarray, dofs: np.ndarray, target: float | None
+) -> None:
+    """Weight the Gaussian cloud N(mu, diag v) on ``dofs`` by the likelihood factor of those
+    DOFs raised to beta, in place: beta solves the population survival rate
+    (E w)^2 / E w^2 = target for w = prod_d exp(-a_d (x_d - z_d)^2 / 2), a_d = beta / r_d^2,
+    or beta = 1 when target is None."""
+    r2, vd, delta = R_STD[dofs] ** 2, v[dofs], mu[dofs] - z[dofs]
+
+    def log_rate(beta: float) -> float:
+        a = beta / r2
+        av = a * vd
+        return float(
+            np.sum(
+                0.5 * np.log1p(2 * av)
+                - np.log1p(av)
+                - a * delta**2 / (1 + av)
+                + a * delta**2 / (1 + 2 * av)
+            )
+        )
+
+    beta = 1.0
+    if target is not None:
+        lo, hi = -25.0, 10.0
+        for _ in range(200):
+            mid = 0.5 * (lo + hi)
+            if log_rate(math.exp(mid)) > math.log(target):
+                lo = mid
+            else:
+                hi = mid
+        beta = math.exp(0.5 * (lo + hi))
+    a = beta / r2
+    mu[dofs] = mu[dofs] + (z[dofs] - mu[dofs]) * a * vd / (1 + a * vd)
+    v[dofs] = vd / (1 + a * vd)
+
+
 def apf_limit_means(zs: np.ndarray, layers: int = 3, target: float = 0.5) -> np.ndarray:
     """APF's means (T, D) as N -> infinity: the cloud stays Gaussian N(mu, diag v).
 
-    Per layer l: v += q^2 0.5^l (the diffusion), beta solves the population
-    survival rate (E w)^2 / E w^2 = target for w = prod_d exp(-a_d (x_d - z_d)^2 / 2),
-    a_d = beta / r_d^2, and the tempered product gives the new mean and variance.
+    Per layer l: v += q^2 0.5^l (the diffusion), then the cloud is weighted by the
+    whole likelihood tempered for the survival ``target`` (:func:`_tempered_update`).
     """
     mu, v = PRIOR_MEAN.copy(), PRIOR_STD**2
+    every = np.arange(D)
     out = []
     for z in zs:
         for layer in range(layers):
             v = v + Q_STD**2 * 0.5**layer
-            delta = mu - z
+            _tempered_update(mu, v, z, every, target)
+        out.append(mu.copy())
+    return np.array(out)
 
-            def log_rate(beta: float, v: np.ndarray = v, delta: np.ndarray = delta) -> float:
-                a = beta / R_STD**2
-                av = a * v
-                return float(
-                    np.sum(
-                        0.5 * np.log1p(2 * av)
-                        - np.log1p(av)
-                        - a * delta**2 / (1 + av)
-                        + a * delta**2 / (1 + 2 * av)
-                    )
-                )
 
-            lo, hi = -25.0, 10.0
-            for _ in range(200):
-                mid = 0.5 * (lo + hi)
-                if log_rate(math.exp(mid)) > math.log(target):
-                    lo = mid
-                else:
-                    hi = mid
-            a = math.exp(0.5 * (lo + hi)) / R_STD**2
-            mu = mu + (z - mu) * a * v / (1 + a * v)
-            v = v / (1 + a * v)
+def partitioned_annealed_limit_means(
+    zs: np.ndarray, layers: int = 2, target: float = 0.5
+) -> np.ndarray:
+    """PARTITIONED ANNEALED's means (T, D) as N -> infinity, the same way: per partition
+    and layer l, partition m's variance grows by q^2 0.5^l, then the cloud is weighted by
+    partition m's factor, tempered for ``target`` except in the last layer (beta = 1).
+    With one layer this is the Kalman filter."""
+    mu, v = PRIOR_MEAN.copy(), PRIOR_STD**2
+    out = []
+    for z in zs:
+        for part in PARTITIONS:
+            dofs = part.numpy()
+            for layer in range(layers):
+                v[dofs] = v[dofs] + Q_STD[dofs] ** 2 * 0.5**layer
+                _tempered_update(mu, v, z, dofs, None if layer == layers - 1 else target)
         out.append(mu.copy())
     return np.array(out)
 

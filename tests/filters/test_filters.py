@@ -39,7 +39,8 @@ def test_likelihood_calls_equal_the_budget(name: str) -> None:
         counter.calls = 0
         state = flt.step(state, torch.tensor(z, dtype=torch.float32), gens)
         assert state.diagnostics.likelihood_calls == BUDGET == counter.calls
-    expected_n = {"partitioned": 60, "partitioned_qrs": 60, "apf": 40}.get(name, BUDGET)
+    expected_n = {"partitioned": 60, "partitioned_qrs": 60, "apf": 40, "partitioned_annealed": 20}
+    expected_n = expected_n.get(name, BUDGET)
     assert state.particles.shape == (3, expected_n, 4)
     assert torch.allclose(torch.logsumexp(state.log_weights, -1), torch.zeros(3), atol=1e-5)
     assert state.mmse().shape == state.best().shape == (3, 4)
@@ -68,6 +69,20 @@ def test_same_seed_same_estimates(name: str) -> None:
     c = run_filter(make(), zs, seed=4)
     np.testing.assert_array_equal(a, b)
     assert not np.array_equal(a, c)
+
+
+def test_partitioned_annealed_tempers_all_but_the_last_layer_of_each_partition() -> None:
+    flt = make_filter("partitioned_annealed", 1200, dynamics(), log_likelihood, PARTITIONS, 5)
+    assert flt.n == 1200 // (2 * 3)
+    gens = make_generators(0, 5)
+    state = flt.init(torch.tensor(PRIOR_MEAN), torch.tensor(PRIOR_STD), gens)
+    for z in simulate(3):
+        state = flt.step(state, torch.tensor(z, dtype=torch.float32), gens)
+        rate = state.diagnostics.ess / flt.n  # (R, M L): layers 0, 1 tempered, 2 not
+        assert rate.shape == (5, 6) and state.diagnostics.exponents.shape == (5, 4)
+        tempered = rate.reshape(5, 2, 3)[..., :2]
+        assert torch.allclose(tempered, torch.full_like(tempered, 0.5), atol=1e-3)
+        assert (state.diagnostics.exponents > 0).all()
 
 
 def test_apf_survival_rate_is_one_half_per_layer() -> None:

@@ -1,8 +1,9 @@
 """Every filter against an exact answer on the linear-Gaussian toy model.
 
 CONDENSATION, QRS and the partitioned filters must approach the Kalman mean
-as N grows; APF targets an annealed density instead, so it must approach its
-own N -> infinity limit (computed in closed form in filter_toy.py). Run with
+as N grows; APF and PARTITIONED ANNEALED target annealed densities instead, so
+each must approach its own N -> infinity limit (computed in closed form in
+filter_toy.py); with one layer PARTITIONED ANNEALED is the Kalman filter. Run with
 ``-s`` to see the measured errors.
 """
 
@@ -17,6 +18,7 @@ from filter_toy import (
     dynamics,
     kalman_means,
     log_likelihood,
+    partitioned_annealed_limit_means,
     simulate,
 )
 from filter_toy import track as run_filter
@@ -36,7 +38,8 @@ def rms(est: np.ndarray, exact: np.ndarray) -> float:
 @pytest.mark.parametrize("name", list(FILTERS))
 def test_mmse_approaches_the_exact_mean(name: str) -> None:
     zs = simulate(FRAMES)
-    exact = apf_limit_means(zs) if name == "apf" else kalman_means(zs)
+    limits = {"apf": apf_limit_means, "partitioned_annealed": partitioned_annealed_limit_means}
+    exact = limits.get(name, kalman_means)(zs)
     errs = {}
     for n in (SMALL, LARGE):
         flt = FILTERS[name](dynamics(), log_likelihood, PARTITIONS, "multinomial", n, RUNS)
@@ -79,3 +82,16 @@ def test_cumulative_weighting_converges_to_the_wrong_posterior(name: str) -> Non
     )
     assert inc["true"] < 0.5 * inc["wrong"]
     assert cum["wrong"] < 0.5 * cum["true"]
+
+
+def test_partitioned_annealed_with_one_layer_is_bayesian() -> None:
+    """One layer per partition: PARTITIONED's incremental weighting, so the Kalman mean;
+    two layers: its own limit, which is not the Kalman mean (the test has power)."""
+    zs = simulate(FRAMES)
+    flt = FILTERS["partitioned_annealed"](
+        dynamics(), log_likelihood, PARTITIONS, "multinomial", LARGE, RUNS, layers=1
+    )
+    one = rms(run_filter(flt, zs, seed=1), kalman_means(zs))
+    gap = rms(partitioned_annealed_limit_means(zs, layers=2)[:, None], kalman_means(zs))
+    print(f"\npartitioned_annealed L=1 vs Kalman {one:.4f}; L=2 limit vs Kalman {gap:.4f}")
+    assert one < 0.03 and gap > 3 * one

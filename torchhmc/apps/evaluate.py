@@ -27,7 +27,13 @@ from torchhmc.apps.pipeline import build_tracker, device_from_config
 from torchhmc.body.spec import parse_body_spec
 from torchhmc.errors import InputError
 from torchhmc.evaluate.metrics import MetricSettings, StudyMetrics, evaluate
-from torchhmc.evaluate.records import ResultsStore, code_version, fingerprint, job_key
+from torchhmc.evaluate.records import (
+    SEARCH_COLUMNS,
+    ResultsStore,
+    code_version,
+    fingerprint,
+    job_key,
+)
 from torchhmc.evaluate.sequences import study_sequence
 from torchhmc.observe.observation import Observation
 from torchhmc.resources import CONFIG_PACKAGE
@@ -50,7 +56,11 @@ def metric_settings(raw: dict[str, Any], seed: int) -> MetricSettings:
 
 
 def log_tensorboard(
-    folder: Path, result: TrackResult, metrics: StudyMetrics, hparams: dict[str, Any]
+    folder: Path,
+    result: TrackResult,
+    metrics: StudyMetrics,
+    hparams: dict[str, Any],
+    search: dict[str, float] | None = None,
 ) -> None:
     """Per-frame joint error, RMSE, dispersion, bias and ESS, and the final metrics as hparams."""
     from torch.utils.tensorboard import SummaryWriter
@@ -66,7 +76,9 @@ def log_tensorboard(
                 writer.add_scalar(f"frame/{name}", float(values[t]), t)
         writer.add_hparams(
             hparams,
-            {f"study/{k}": v.value for k, v in metrics.scalars.items()} | {"study/fps": result.fps},
+            {f"study/{k}": v.value for k, v in metrics.scalars.items()}
+            | {"study/fps": result.fps}
+            | {f"study/{k}": search[k] for k in SEARCH_COLUMNS if search and k in search},
             run_name=".",
         )
     finally:
@@ -137,6 +149,8 @@ def main(cfg: DictConfig) -> None:
     frames = np.arange(start, start + result.joints.shape[1])
     index = [truth.names.index(n) for n in result.names]
     metrics = evaluate(result.joints, truth.joints[frames][:, index], measure)
+    search = result.search_diagnostic(tracker.likelihood.settings.sharpness, measure.failure_mm)
+    search_values = {} if search is None else search.as_dict()
     hparams = {
         "sequence": name,
         "filter": filter_name,
@@ -145,7 +159,7 @@ def main(cfg: DictConfig) -> None:
         "dynamics_scale": float(cfg.dynamics_scale),
     }
     if bool(cfg.tensorboard):
-        log_tensorboard(store.root / "tensorboard" / key, result, metrics, hparams)
+        log_tensorboard(store.root / "tensorboard" / key, result, metrics, hparams, search_values)
     record = {
         "key": key,
         "sequence": name,
@@ -163,6 +177,7 @@ def main(cfg: DictConfig) -> None:
         "fingerprint": stamp,
         "settings": settings,
         "metrics": metrics.flat(),
+        "search": search_values,
         "fps": result.fps,
         "track_seconds": float(result.seconds.sum()),
         "seconds": time.time() - started,
@@ -175,6 +190,11 @@ def main(cfg: DictConfig) -> None:
         "frames": frames,
         "ess": result.ess,
         "frame_seconds": result.seconds,
+        **(
+            {"truth_log_l": result.truth_log_l, "estimate_log_l": result.estimate_log_l}
+            if search is not None
+            else {}
+        ),
         **{f"per_joint_{k}": v for k, v in metrics.per_joint.items()},
         **{f"per_frame_{k}": v for k, v in metrics.per_frame.items()},
         **{f"per_run_{k}": v for k, v in metrics.per_run.items()},
@@ -186,6 +206,12 @@ def main(cfg: DictConfig) -> None:
         f"{key}: RMSE {m['rmse_mm'].value:.1f} mm [{m['rmse_mm'].lo:.1f}, {m['rmse_mm'].hi:.1f}], "
         f"dispersion {m['dispersion_mm'].value:.1f} mm, failure {m['failure_rate'].value:.1%}, "
         f"bias {m['bias_mm'].value:.1f} mm, {result.fps:.2f} fps"
+        + (
+            f", search gap {search.search_gap_nats:.1f} nats, cue at fault "
+            f"{search.cue_fault_share:.0%}"
+            if search is not None
+            else ""
+        )
     )
 
 

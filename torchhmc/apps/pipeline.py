@@ -7,6 +7,7 @@ the observer and the initial particles' prior.
 
 from __future__ import annotations
 
+import inspect
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -25,11 +26,11 @@ from torchhmc.cues.likelihood import Likelihood, cue_settings
 from torchhmc.errors import InputError
 from torchhmc.filters.base import ParticleFilter
 from torchhmc.filters.dynamics import RandomWalk
-from torchhmc.filters.registry import make_filter
+from torchhmc.filters.registry import FILTERS, make_filter
 from torchhmc.motion.retarget import retarget, subject_from_recording
 from torchhmc.observe.observation import Observation, Observer, observer_for_sequence
 from torchhmc.sequence.loader import Frame, Sequence
-from torchhmc.tracking import FrameRecord, TrackResult, track
+from torchhmc.tracking import FrameRecord, TrackResult, track, truth_poses
 
 
 @dataclass
@@ -55,8 +56,11 @@ class Tracker:
         start: int,
         stop: int | None,
         on_frame: Callable[[Frame, Observation, FrameRecord], None] | None = None,
+        diagnose: bool = True,
     ) -> TrackResult:
-        """:func:`torchhmc.tracking.track` of ``seq`` frames [start, stop) with this tracker."""
+        """:func:`torchhmc.tracking.track` of ``seq`` frames [start, stop) with this tracker;
+        with ground truth and ``diagnose``, the search diagnostic's scores too."""
+        reference = truth_poses(seq, self.model.spec, start, stop) if diagnose else None
         return track(
             seq,
             self.model,
@@ -70,6 +74,7 @@ class Tracker:
             start,
             stop,
             on_frame,
+            reference,
         )
 
 
@@ -94,13 +99,18 @@ def build_tracker(
     """The tracker for ``seq`` from the body, filter, cues and observe groups of ``cfg``."""
     if budget < 1 or runs < 1:
         raise InputError("config", "budget" if budget < 1 else "runs", "expected an integer >= 1")
-    subject, pose = initial_pose(cfg, spec, seq, start)
-    model = BodyModel.from_spec(subject, device=device)
     filter_cfg = plain(cfg.filter, "filter")
+    filter_source = group_source("filter", choices)
+    options = filter_options(filter_cfg, filter_source)
+    subject, pose = initial_pose(cfg, spec, seq, start)
+    # The filter's partition set decides the partition-aware likelihood's stages too.
+    subject = subject.with_partition_set(str(filter_cfg.get("partition_set", "paper")))
+    model = BodyModel.from_spec(subject, device=device)
     dynamics = dynamics_from_config(
         {**filter_cfg.get("dynamics", {}), "limit_mode": filter_cfg.get("limit_mode", "clamp")},
         model,
         group_source("filter", choices),
+        fps=float(seq.fps),
         scale=float(cfg.get("dynamics_scale", 1.0)),
     )
     likelihood = Likelihood(
@@ -120,6 +130,7 @@ def build_tracker(
         runs=runs,
         resampler=str(filter_cfg.get("resampler", "multinomial")),
         layers=int(filter_cfg.get("layers", 3)),
+        **options,
     )
     observer = observer_for_sequence(
         plain(cfg.observe, "observe"), seq, device=device, source=group_source("observe", choices)
@@ -129,30 +140,77 @@ def build_tracker(
     )
 
 
-def dynamics_from_config(
-    raw: dict[str, Any], model: BodyModel, source: str, scale: float = 1.0
-) -> RandomWalk:
-    """The random walk's per-DOF std from conf/filter's `dynamics` (metres, degrees),
-    times ``scale``."""
-    if not scale > 0:
-        raise InputError(source, "dynamics_scale", f"got {scale}, expected > 0")
-    try:
-        translation = float(raw["translation_m"])
-        root = math.radians(float(raw["root_rotation_deg"]))
-        limbs = math.radians(float(raw["rotation_deg"]))
-    except (KeyError, TypeError, ValueError) as exc:
+#: conf/filter's `dynamics` keys: the random walk's std per second of motion.
+DYNAMICS_KEYS = ("translation_m_per_s", "root_rotation_deg_per_s", "rotation_deg_per_s")
+
+
+#: conf/filter keys every filter reads; the rest are its constructor's own options.
+COMMON_FILTER_KEYS = ("name", "resampler", "limit_mode", "dynamics", "layers", "partition_set")
+
+
+def filter_options(raw: dict[str, Any], source: str) -> dict[str, Any]:
+    """The filter's own options in conf/filter (``weighting``, ``sobol_seed``,
+    ``survival``, ``noise_decay``, ...), checked against its constructor:
+    an unknown key is refused, naming it and the keys the filter takes."""
+    name = str(raw.get("name", ""))
+    if name not in FILTERS:
+        raise InputError(source, "filter.name", f"got {name!r}, expected one of {list(FILTERS)}")
+    own = [
+        p
+        for p in inspect.signature(FILTERS[name].__init__).parameters
+        if p
+        not in ("self", "dynamics", "likelihood", "partitions", "n", "runs", *COMMON_FILTER_KEYS)
+    ]
+    unknown = sorted(set(raw) - set(COMMON_FILTER_KEYS) - set(own))
+    if unknown:
         raise InputError(
             source,
-            "filter.dynamics",
-            f"{exc}: expected translation_m, root_rotation_deg, rotation_deg",
+            f"filter.{unknown[0]}",
+            f"unknown option of {name}, expected one of {[*COMMON_FILTER_KEYS, *own]}",
+        )
+    return {k: raw[k] for k in own if k in raw}
+
+
+def dynamics_from_config(
+    raw: dict[str, Any], model: BodyModel, source: str, fps: float, scale: float = 1.0
+) -> RandomWalk:
+    """The random walk from conf/filter's `dynamics`, in physical units per second
+    (translation_m_per_s, root_rotation_deg_per_s, rotation_deg_per_s), turned into
+    the per-frame std (D,) of a sequence at ``fps`` frames per second, times ``scale``.
+
+    std per frame = rate / fps: the walk must cover how far a part moves between
+    two frames, which is its speed times the frame interval, so one setting holds
+    at 15, 25 and 50 fps.
+    """
+    if not scale > 0:
+        raise InputError(source, "dynamics_scale", f"got {scale}, expected > 0")
+    if not fps > 0:
+        raise InputError(source, "fps", f"got {fps}, expected the sequence's frame rate > 0")
+    old = sorted({"translation_m", "root_rotation_deg", "rotation_deg"} & set(raw))
+    if old:
+        raise InputError(
+            source,
+            f"filter.dynamics.{old[0]}",
+            f"per-frame settings were replaced by rates per second, expected {list(DYNAMICS_KEYS)}",
+        )
+    try:
+        translation, root, limbs = (float(raw[k]) for k in DYNAMICS_KEYS)
+    except (KeyError, TypeError, ValueError) as exc:
+        raise InputError(
+            source, "filter.dynamics", f"{exc}: expected numbers {list(DYNAMICS_KEYS)}"
         ) from None
-    torso = set(model.spec.partitions[0][1])
+    for key, value in zip(DYNAMICS_KEYS, (translation, root, limbs), strict=True):
+        if not (math.isfinite(value) and value >= 0):
+            raise InputError(source, f"filter.dynamics.{key}", f"got {value}, expected >= 0")
+    per_frame = scale / fps
+    root, limbs = math.radians(root), math.radians(limbs)
+    torso = set(model.spec.root_dofs)
     std = [
         translation if d.kind == "translation" else (root if i in torso else limbs)
         for i, d in enumerate(model.spec.dofs)
     ]
     return RandomWalk(
-        torch.tensor(std, device=model.device) * scale,
+        torch.tensor(std, device=model.device) * per_frame,
         model.lower,
         model.upper,
         limit_mode=str(raw.get("limit_mode", "clamp")),

@@ -108,9 +108,15 @@ def main(cfg: DictConfig) -> None:
             "seed": int(cfg.seed),
             "device": str(device),
         },
+        tracker.likelihood.settings.sharpness,
     )
     error = metrics.get("mean_joint_error_mm")
     summary = f", mean joint error {error:.1f} mm" if error is not None else ""
+    if "cue_fault_share" in metrics:
+        summary += (
+            f" (search gap {metrics['search_gap_nats']:.1f} nats, "
+            f"cue at fault in {metrics['cue_fault_share']:.0%} of frames)"
+        )
     print(f"tracked {len(frames)} frames at {metrics['fps']:.1f} fps{summary}; outputs in {out}")
 
 

@@ -17,6 +17,9 @@ import yaml
 
 from torchhmc.errors import BodySpecError
 
+#: The name of the body YAML's `partitions` (the paper's two) among its partition sets.
+DEFAULT_PARTITION_SET = "paper"
+
 _AXES = {
     "x": (1.0, 0.0, 0.0),
     "y": (0.0, 1.0, 0.0),
@@ -102,6 +105,35 @@ class BodySpec:
     skin_points: tuple[int, ...]  # indices into points
     partitions: tuple[tuple[str, tuple[int, ...]], ...]  # (name, DOF indices) in filter order
     neutral_pose: tuple[float, ...]  # (D,) radians and metres
+    # Every partition set by name, "paper" (the YAML's ``partitions``) first, and the
+    # name of the set ``partitions`` holds now (see with_partition_set).
+    partition_sets: tuple[tuple[str, tuple[tuple[str, tuple[int, ...]], ...]], ...] = ()
+    partition_set: str = "paper"
+
+    @property
+    def partition_set_names(self) -> tuple[str, ...]:
+        return tuple(name for name, _ in self.partition_sets) or (DEFAULT_PARTITION_SET,)
+
+    def with_partition_set(self, name: str) -> BodySpec:
+        """The same body whose ``partitions`` are the set ``name`` (``partition_sets``
+        in the YAML; "paper" is its ``partitions``), so that the likelihood's
+        partition-aware scoring and a filter's stages follow that set."""
+        if name == self.partition_set:
+            return self
+        for known, parts in self.partition_sets:
+            if known == name:
+                return replace(self, partitions=parts, partition_set=name)
+        raise BodySpecError(
+            self.source,
+            "partition_sets",
+            f"no partition set {name!r}, expected one of {list(self.partition_set_names)}",
+        )
+
+    @property
+    def root_dofs(self) -> tuple[int, ...]:
+        """The DOFs of the root segment (its translation and rotation: the torso's pose)."""
+        root = next(s for s in self.segments if s.parent < 0)
+        return (*root.translation, *(dof for dof, _ in root.rotation))
 
     @property
     def dof_names(self) -> tuple[str, ...]:
@@ -411,17 +443,43 @@ def parse_body_spec(raw: dict[str, Any], source: str = "<body spec>") -> BodySpe
                 )
         return tuple(point_names.index(n) for n in listed)
 
-    partitions = []
-    seen_in_partitions: list[int] = []
-    for name, members in _need(raw, "partitions", source, "").items():
-        indices = tuple(dof(n, f"partitions.{name}") for n in members)
-        partitions.append((str(name), indices))
-        seen_in_partitions.extend(indices)
-    if sorted(seen_in_partitions) != list(range(len(dofs))):
-        missing = [n for i, n in enumerate(dof_names) if i not in seen_in_partitions]
+    def partition_list(entry: Any, field: str) -> tuple[tuple[str, tuple[int, ...]], ...]:
+        if not isinstance(entry, dict) or not entry:
+            raise BodySpecError(source, field, "expected a mapping of partition name to DOF names")
+        parts = []
+        seen_in_partitions: list[int] = []
+        for name, members in entry.items():
+            if not isinstance(members, list):
+                raise BodySpecError(source, f"{field}.{name}", "expected a list of DOF names")
+            indices = tuple(dof(n, f"{field}.{name}") for n in members)
+            parts.append((str(name), indices))
+            seen_in_partitions.extend(indices)
+        if sorted(seen_in_partitions) != list(range(len(dofs))):
+            missing = [n for i, n in enumerate(dof_names) if i not in seen_in_partitions]
+            raise BodySpecError(
+                source, field, f"must hold every DOF exactly once; missing {missing} or repeated"
+            )
+        return tuple(parts)
+
+    partitions = partition_list(_need(raw, "partitions", source, ""), "partitions")
+    sets_raw = raw.get("partition_sets") or {}
+    if not isinstance(sets_raw, dict):
         raise BodySpecError(
-            source, "partitions", f"must hold every DOF exactly once; missing {missing} or repeated"
+            source, "partition_sets", "expected a mapping of set name to partitions"
         )
+    if DEFAULT_PARTITION_SET in sets_raw:
+        raise BodySpecError(
+            source,
+            f"partition_sets.{DEFAULT_PARTITION_SET}",
+            "reserved: the name of `partitions`, expected another name",
+        )
+    partition_sets = (
+        (DEFAULT_PARTITION_SET, partitions),
+        *(
+            (str(name), partition_list(entry, f"partition_sets.{name}"))
+            for name, entry in sets_raw.items()
+        ),
+    )
 
     neutral = [0.0] * len(dofs)
     for name, value in (raw.get("neutral_pose") or {}).items():
@@ -434,8 +492,9 @@ def parse_body_spec(raw: dict[str, Any], source: str = "<body spec>") -> BodySpe
         points=tuple(points),
         evaluation_joints=point_list("evaluation_joints"),
         skin_points=point_list("skin_points"),
-        partitions=tuple(partitions),
+        partitions=partitions,
         neutral_pose=tuple(neutral),
+        partition_sets=partition_sets,
     )
     for i, (value, d) in enumerate(zip(spec.neutral_pose, spec.dofs, strict=True)):
         if not d.lower <= value <= d.upper:

@@ -42,6 +42,8 @@ METRIC_COLUMNS = (
     "lost_runs",
     "bias_mm",
 )
+#: The search diagnostic (torchhmc.pipeline.search), NaN in records made before it.
+SEARCH_COLUMNS = ("cue_fault_share", "search_gap_nats")
 TAIL_COLUMNS = ("fps", "seconds", "seed", "label", "device", "code_version", "fingerprint")
 
 
@@ -150,6 +152,8 @@ class ResultsStore:
             for name in METRIC_COLUMNS:
                 for suffix in ("", "_lo", "_hi"):
                     row[name + suffix] = record["metrics"][name + suffix]
+            search = record.get("search") or {}
+            row.update({c: search.get(c, float("nan")) for c in SEARCH_COLUMNS})
             row.update({c: record[c] for c in TAIL_COLUMNS})
             rows.append(row)
         return rows
@@ -160,7 +164,11 @@ class ResultsStore:
         self.root.mkdir(parents=True, exist_ok=True)
         with _locked(self.root / ".results.lock"):
             rows = self.rows()
-            columns = list(rows[0]) if rows else list(KEY_COLUMNS + METRIC_COLUMNS + TAIL_COLUMNS)
+            columns = (
+                list(rows[0])
+                if rows
+                else list(KEY_COLUMNS + METRIC_COLUMNS + SEARCH_COLUMNS + TAIL_COLUMNS)
+            )
             buffer = io.StringIO()
             writer = csv.DictWriter(buffer, fieldnames=columns, lineterminator="\n")
             writer.writeheader()

@@ -60,7 +60,12 @@ METRICS: dict[str, Metric] = {
     "failure_rate": Metric("failure rate (%)", 100.0),
     "lost_runs": Metric("lost runs (%)", 100.0),
     "bias_mm": Metric("bias (mm)", 1.0),
+    # the search diagnostic (torchhmc.pipeline.search): no intervals
+    "search_gap_nats": Metric("search gap, truth - estimate (nats)", 1.0),
+    "cue_fault_share": Metric("cue at fault (% of run-frames)", 100.0),
 }
+#: Plotted when results.csv has them (records made before the diagnostic do not).
+SEARCH_METRICS: tuple[str, ...] = ("search_gap_nats", "cue_fault_share")
 
 #: The paper's names, for legends.
 FILTER_LABELS: dict[str, str] = {
@@ -145,6 +150,13 @@ def read_results(results_dir: Path) -> Results:
             for line, r in zip(lines, rows, strict=True)
         ]
         columns[c] = np.array(values, dtype=np.int64 if integer else float)
+    for c in SEARCH_METRICS:  # optional: older tables lack them
+        if c in header:
+            values = [
+                _parse_number(r[c] or "", path, c, line, False)
+                for line, r in zip(lines, rows, strict=True)
+            ]
+            columns[c] = np.array(values, dtype=float)
     bad = np.flatnonzero(columns["budget"] <= 0)
     if bad.size:
         raise InputError(
@@ -464,6 +476,20 @@ def write_report(results_dir: Path) -> Path:
                 METRICS[m].label,
                 path,
                 f"{METRICS[m].label} against the budget (lower is better).",
+            )
+        )
+    for m in SEARCH_METRICS:
+        if m not in results or not np.isfinite(results[m]).any():
+            continue
+        path = _plot_criterion(
+            plots / f"{m}.png", m, grid(m), grid(m), grid(m), sequences, filters, budgets
+        )
+        figures.append(
+            (
+                METRICS[m].label,
+                path,
+                f"{METRICS[m].label} against the budget: a large error with a low cue-at-fault "
+                "share is the search's fault, with a high one the cue's.",
             )
         )
     fps_path = _plot_fps(plots / "fps.png", grid("fps"), sequences, filters, budgets)

@@ -1,5 +1,6 @@
-"""The five particle filters, batched over runs: CONDENSATION, QRS, PARTITIONED,
-PARTITIONED QRS (the paper's Table 1) and APF.
+"""The particle filters, batched over runs: the paper's five (CONDENSATION, QRS,
+PARTITIONED, PARTITIONED QRS of its Table 1, APF) and torchhmc's own,
+PARTITIONED ANNEALED.
 
 Each filter is built from plain pieces: a :class:`RandomWalk` (dynamics and
 joint limits), a likelihood callable
@@ -16,9 +17,10 @@ from torchhmc.filters.base import Likelihood, ParticleFilter
 from torchhmc.filters.condensation import Condensation
 from torchhmc.filters.dynamics import RandomWalk
 from torchhmc.filters.partitioned import Partitioned
+from torchhmc.filters.partitioned_annealed import PartitionedAnnealed
 from torchhmc.filters.partitioned_qrs import PartitionedQRS
 from torchhmc.filters.qrs import QRS
-from torchhmc.filters.registry import FILTERS, make_filter, particles_for_budget
+from torchhmc.filters.registry import FILTERS, PAPER_FILTERS, make_filter, particles_for_budget
 from torchhmc.filters.resampling import RESAMPLERS, get_resampler
 from torchhmc.filters.rng import seeded_generators
 from torchhmc.filters.sobol import RandomisedSobol
@@ -27,6 +29,7 @@ from torchhmc.filters.state import Diagnostics, FilterState
 __all__ = [
     "APF",
     "FILTERS",
+    "PAPER_FILTERS",
     "QRS",
     "RESAMPLERS",
     "Condensation",
@@ -35,6 +38,7 @@ __all__ = [
     "Likelihood",
     "ParticleFilter",
     "Partitioned",
+    "PartitionedAnnealed",
     "PartitionedQRS",
     "RandomWalk",
     "RandomisedSobol",

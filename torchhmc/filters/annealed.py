@@ -100,6 +100,10 @@ class APF(ParticleFilter):
         self.survival = survival
         self.noise_decay = noise_decay
 
+    @classmethod
+    def stages_per_frame(cls, partitions: int, layers: int) -> int:
+        return layers
+
     def step(self, state: FilterState, observation: Any, generators: Generators) -> FilterState:
         """L annealing layers for one frame; diagnostics hold beta_l and the ESS per layer."""
         gens = check_generators(generators, self.runs)

@@ -79,6 +79,12 @@ class ParticleFilter(abc.ABC):
         self.n = n
         self.runs = runs
 
+    @classmethod
+    def stages_per_frame(cls, partitions: int, layers: int) -> int:
+        """Likelihood evaluations per particle and frame with M ``partitions`` and
+        ``layers`` (the budget rule: N = budget // stages); 1 for CONDENSATION and QRS."""
+        return 1
+
     def _prior_normals(self, generators: Generators, device: torch.device) -> torch.Tensor:
         """Standard normals (R, N, D) for the prior draw; QRS variants override it (Sobol)."""
         return per_run_randn(

@@ -38,6 +38,14 @@ from torchhmc.filters.state import (
 Weighting = Literal["incremental", "cumulative"]
 
 
+def incremental_log_weights(log_l: torch.Tensor, parent_log_l: torch.Tensor) -> torch.Tensor:
+    """log l_m(x) - log l_{m-1}(parent) (R, N): the factor partition m adds, from the
+    stage's log l_m (R, N) and each particle's parent's log l_{m-1} (R, N), already
+    gathered. A parent that was impossible (-inf) keeps its children impossible."""
+    finite = torch.isfinite(parent_log_l)
+    return torch.where(finite, log_l - parent_log_l, torch.full_like(log_l, -torch.inf))
+
+
 class Partitioned(ParticleFilter):
     """Partitioned filter; arguments as :class:`ParticleFilter` plus ``weighting``
     ("incremental" or "cumulative", see the module docstring)."""
@@ -61,6 +69,10 @@ class Partitioned(ParticleFilter):
             )
         self.weighting: Weighting = weighting
 
+    @classmethod
+    def stages_per_frame(cls, partitions: int, layers: int) -> int:
+        return partitions
+
     def _draw_parents(self, log_w: torch.Tensor, generators: Generators) -> torch.Tensor:
         """Parent indices (R, N) drawn by the log-weights (R, N) of the previous stage."""
         return self.resample(log_w, generators, self.n)
@@ -82,8 +94,7 @@ class Partitioned(ParticleFilter):
         if self.weighting == "cumulative" or prev_log_l is None:
             return log_l
         # l_m / l_{m-1}: the parent's l_{m-1} still holds, partition m moved nothing it reads.
-        prev = torch.gather(prev_log_l, 1, parents)
-        return torch.where(torch.isfinite(prev), log_l - prev, torch.full_like(log_l, -torch.inf))
+        return incremental_log_weights(log_l, torch.gather(prev_log_l, 1, parents))
 
     def step(self, state: FilterState, observation: Any, generators: Generators) -> FilterState:
         """One frame through all partitions; see the module docstring."""

@@ -1,9 +1,9 @@
 """Filters by name, and the particle count a likelihood budget buys each of them.
 
 ``budget`` = likelihood evaluations per frame per run (the paper's
-normalisation): CONDENSATION and QRS use N = budget; PARTITIONED and
-PARTITIONED QRS with M partitions N = budget // M; APF with L layers
-N = budget // L.
+normalisation): N = budget // the filter's ``stages_per_frame``: 1 for
+CONDENSATION and QRS; M partitions for PARTITIONED and PARTITIONED QRS; L
+layers for APF; M L for PARTITIONED ANNEALED.
 """
 
 from __future__ import annotations
@@ -19,6 +19,7 @@ from torchhmc.filters.base import Likelihood, ParticleFilter
 from torchhmc.filters.condensation import Condensation
 from torchhmc.filters.dynamics import RandomWalk
 from torchhmc.filters.partitioned import Partitioned
+from torchhmc.filters.partitioned_annealed import PartitionedAnnealed
 from torchhmc.filters.partitioned_qrs import PartitionedQRS
 from torchhmc.filters.qrs import QRS
 
@@ -28,7 +29,10 @@ FILTERS: dict[str, type[ParticleFilter]] = {
     "partitioned": Partitioned,
     "partitioned_qrs": PartitionedQRS,
     "apf": APF,
+    "partitioned_annealed": PartitionedAnnealed,
 }
+#: The paper's five, the baselines of the study (section 4).
+PAPER_FILTERS = ("condensation", "qrs", "partitioned", "partitioned_qrs", "apf")
 
 
 def _check_name(name: str) -> None:
@@ -39,15 +43,11 @@ def _check_name(name: str) -> None:
 def particles_for_budget(name: str, budget: int, partitions: int = 1, layers: int = 3) -> int:
     """N that spends ``budget`` likelihood evaluations per frame for filter ``name``.
 
-    partitions: M (used by the partitioned filters); layers: L (used by APF).
+    partitions: M (used by the partitioned filters); layers: L (APF's, and
+    PARTITIONED ANNEALED's per partition).
     """
     _check_name(name)
-    if name in ("partitioned", "partitioned_qrs"):
-        n = budget // partitions
-    elif name == "apf":
-        n = budget // layers
-    else:
-        n = budget
+    n = budget // FILTERS[name].stages_per_frame(partitions, layers)
     if n < 1:
         raise InputError(
             "filter", "budget", f"got {budget}, expected enough for 1 particle per stage ({name})"
@@ -75,6 +75,6 @@ def make_filter(
     m = 1 if partitions is None else len(partitions)
     n = particles_for_budget(name, budget, m, layers)
     cls = FILTERS[name]
-    if name == "apf":
+    if name in ("apf", "partitioned_annealed"):
         options = {"layers": layers, **options}
     return cls(dynamics, likelihood, partitions, resampler, n, runs, **options)

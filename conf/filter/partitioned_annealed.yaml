@@ -1,0 +1,14 @@
+# PARTITIONED ANNEALED, torchhmc's own filter (docs/filters.md): partitioned sampling
+# along the body's `limbs` partition set (torso and head, legs, left arm, right arm)
+# with `layers` annealing layers inside each partition. N = budget / (partitions x layers).
+name: partitioned_annealed
+partition_set: limbs        # a partition set of the body YAML (conf/body/cones22.yaml)
+layers: 1                   # annealing layers per partition (1 tuned best, docs/benchmarks.md; 2+ anneal)
+survival: 0.5               # survival rate the tempered layers aim at
+noise_decay: 0.7071         # random-walk std factor per layer (sqrt(0.5))
+resampler: systematic       # multinomial, systematic, stratified, residual
+limit_mode: clamp           # joint limits after every move: clamp or reflect
+dynamics:                   # Gaussian random walk, std per second (per frame: divided by the fps)
+  translation_m_per_s: 0.75       # root position
+  root_rotation_deg_per_s: 120.0  # torso heading and lean
+  rotation_deg_per_s: 240.0       # head and limbs
