@@ -1,7 +1,8 @@
 """Accuracy benchmark: mean joint error and the search diagnostic, per sequence and filter.
 
-    python scripts/bench_accuracy.py SEQ_DIR [SEQ_DIR ...] --filters partitioned_annealed,partitioned_qrs \
-        [--budget 1000] [--runs 1] [--frames N] [--override KEY=VALUE ...]
+    python scripts/bench_accuracy.py SEQ_DIR [SEQ_DIR ...] \
+        --filters partitioned_annealed,partitioned_qrs [--budget 1000] [--runs 1] \
+        [--frames N] [--override KEY=VALUE ...]
 
 Each (sequence, filter) is tracked as ``torchhmc-track`` would (the same config,
 observation included, no outputs written) and prints one JSON line: mean joint

@@ -26,7 +26,14 @@ def main() -> None:
     parser.add_argument(
         "--filters",
         nargs="+",
-        default=["condensation", "qrs", "partitioned", "partitioned_qrs", "apf", "partitioned_annealed"],
+        default=[
+            "condensation",
+            "qrs",
+            "partitioned",
+            "partitioned_qrs",
+            "apf",
+            "partitioned_annealed",
+        ],
     )
     parser.add_argument("--device", default="cpu")
     parser.add_argument("--compile", action="store_true")

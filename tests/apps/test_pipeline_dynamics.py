@@ -35,3 +35,13 @@ def test_per_frame_keys_and_bad_values_are_named(model: BodyModel) -> None:
         dynamics_from_config({"translation_m_per_s": 1.0}, model, "f.yaml", fps=25.0)
     with pytest.raises(InputError, match="fps"):
         dynamics_from_config(RATES, model, "f.yaml", fps=0.0)
+
+
+def test_the_heading_can_have_its_own_rate(model: BodyModel) -> None:
+    raw = {**RATES, "heading_deg_per_s": 60.0}
+    std = dynamics_from_config(raw, model, "f.yaml", fps=15.0).std
+    spec = model.spec
+    assert std[spec.dof_index("root_rz")].item() == pytest.approx(math.radians(4.0))
+    assert std[spec.dof_index("root_rx")].item() == pytest.approx(math.radians(8.0))
+    with pytest.raises(InputError, match="heading_deg_per_s"):
+        dynamics_from_config({**RATES, "heading_deg_per_s": "fast"}, model, "f.yaml", fps=15.0)

@@ -130,3 +130,53 @@ def test_random_walk_moves_only_the_given_dofs_and_keeps_limits() -> None:
         reflect.from_uniform(torch.full((1, 1, 1), 0.9), torch.full((1, 1, 1), 0.6)),
         reflect.limit(0.9 + torch.special.ndtri(torch.full((1, 1, 1), 0.6))),
     )
+
+
+def _flat(particles: torch.Tensor, z: Any, partition: int | None) -> torch.Tensor:
+    return torch.zeros(particles.shape[:2])
+
+
+def test_partitioned_annealed_children_search_at_each_scale() -> None:
+    """scales (0.5, 2): children alternate between half and twice the walk's std.
+    Flat weights and systematic resampling keep child i on parent i, so the moves show it."""
+    flt = FILTERS["partitioned_annealed"](
+        dynamics(), _flat, [torch.arange(4)], "systematic", 4000, 1, layers=1, scales=(0.5, 2.0)
+    )
+    gens = make_generators(0, 1)
+    state = flt.init(torch.zeros(4), torch.zeros(4), gens)
+    moved = flt.step(state, None, gens).particles[0] - state.particles[0]  # (N, D)
+    q = dynamics().std
+    torch.testing.assert_close(moved[0::2].std(0) / q, torch.full((4,), 0.5), atol=0.03, rtol=0)
+    torch.testing.assert_close(moved[1::2].std(0) / q, torch.full((4,), 2.0), atol=0.12, rtol=0)
+
+
+def test_partitioned_annealed_exponent_sharpens_the_final_weights() -> None:
+    z = torch.tensor(simulate(1)[0], dtype=torch.float32)
+    states = {}
+    for exponent in (1.0, 2.0):
+        flt = FILTERS["partitioned_annealed"](
+            dynamics(), log_likelihood, None, "systematic", 300, 2, layers=1, exponent=exponent
+        )
+        gens = make_generators(5, 2)
+        states[exponent] = flt.step(flt.init(torch.zeros(4), torch.ones(4), gens), z, gens)
+    one, two = states[1.0], states[2.0]
+    torch.testing.assert_close(one.particles, two.particles)  # the same draws
+    # one partition: its likelihood is the toy's partition 0 (the filter asks for partition=0)
+    expected = torch.log_softmax(2.0 * log_likelihood(two.particles, z, 0), dim=-1)
+    torch.testing.assert_close(two.log_weights, expected, atol=1e-4, rtol=0)
+    assert (two.ess() < one.ess()).all()
+
+
+@pytest.mark.parametrize(
+    ("option", "value", "words"),
+    [
+        ("scales", (0.5, -1.0), "expected a list of numbers > 0"),
+        ("scales", "wide", "expected a list"),
+        ("exponent", 0.0, "expected a number > 0"),
+        ("survival", "half", "expected a number in"),
+        ("layers", 1.5, "expected an integer"),
+    ],
+)
+def test_partitioned_annealed_refuses_bad_options(option: str, value: Any, words: str) -> None:
+    with pytest.raises(InputError, match=words):
+        FILTERS["partitioned_annealed"](dynamics(), log_likelihood, None, n=10, **{option: value})

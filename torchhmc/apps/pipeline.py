@@ -142,6 +142,8 @@ def build_tracker(
 
 #: conf/filter's `dynamics` keys: the random walk's std per second of motion.
 DYNAMICS_KEYS = ("translation_m_per_s", "root_rotation_deg_per_s", "rotation_deg_per_s")
+#: Optional: the heading's own rate (the root's turn about the vertical), else the root's.
+HEADING_KEY = "heading_deg_per_s"
 
 
 #: conf/filter keys every filter reads; the rest are its constructor's own options.
@@ -175,7 +177,8 @@ def dynamics_from_config(
     raw: dict[str, Any], model: BodyModel, source: str, fps: float, scale: float = 1.0
 ) -> RandomWalk:
     """The random walk from conf/filter's `dynamics`, in physical units per second
-    (translation_m_per_s, root_rotation_deg_per_s, rotation_deg_per_s), turned into
+    (translation_m_per_s, root_rotation_deg_per_s, rotation_deg_per_s, and optionally
+    heading_deg_per_s for the root's turn about the vertical), turned into
     the per-frame std (D,) of a sequence at ``fps`` frames per second, times ``scale``.
 
     std per frame = rate / fps: the walk must cover how far a part moves between
@@ -199,14 +202,25 @@ def dynamics_from_config(
         raise InputError(
             source, "filter.dynamics", f"{exc}: expected numbers {list(DYNAMICS_KEYS)}"
         ) from None
-    for key, value in zip(DYNAMICS_KEYS, (translation, root, limbs), strict=True):
+    try:
+        heading = float(raw.get(HEADING_KEY, root))
+    except (TypeError, ValueError):
+        raise InputError(
+            source, f"filter.dynamics.{HEADING_KEY}", f"got {raw[HEADING_KEY]!r}, expected a number"
+        ) from None
+    for key, value in zip(
+        (*DYNAMICS_KEYS, HEADING_KEY), (translation, root, limbs, heading), strict=True
+    ):
         if not (math.isfinite(value) and value >= 0):
             raise InputError(source, f"filter.dynamics.{key}", f"got {value}, expected >= 0")
     per_frame = scale / fps
-    root, limbs = math.radians(root), math.radians(limbs)
+    root, limbs, heading = math.radians(root), math.radians(limbs), math.radians(heading)
     torso = set(model.spec.root_dofs)
+    yaw = model.spec.root_heading_dof
     std = [
-        translation if d.kind == "translation" else (root if i in torso else limbs)
+        translation
+        if d.kind == "translation"
+        else (heading if i == yaw else root if i in torso else limbs)
         for i, d in enumerate(model.spec.dofs)
     ]
     return RandomWalk(

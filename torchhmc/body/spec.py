@@ -130,6 +130,12 @@ class BodySpec:
         )
 
     @property
+    def root_heading_dof(self) -> int | None:
+        """The root's first rotation about the world vertical (z), the heading; None if none."""
+        root = next(s for s in self.segments if s.parent < 0)
+        return next((dof for dof, axis in root.rotation if axis == (0.0, 0.0, 1.0)), None)
+
+    @property
     def root_dofs(self) -> tuple[int, ...]:
         """The DOFs of the root segment (its translation and rotation: the torso's pose)."""
         root = next(s for s in self.segments if s.parent < 0)

@@ -66,9 +66,10 @@ class RandomWalk:
         particles: torch.Tensor,
         normals: torch.Tensor,
         dofs: torch.Tensor | None,
-        scale: float,
+        scale: float | torch.Tensor,
     ) -> torch.Tensor:
-        """Add scale * std * normals on ``dofs`` (all if None), then apply the limits."""
+        """Add scale * std * normals on ``dofs`` (all if None), then apply the limits;
+        ``scale`` a number or a tensor that broadcasts against (N, K), e.g. (N, 1) per particle."""
         if dofs is None:
             moved = particles + scale * self.std * normals.to(particles.dtype)
         else:
@@ -83,12 +84,12 @@ class RandomWalk:
         particles: torch.Tensor,
         generators: Sequence[torch.Generator],
         dofs: torch.Tensor | None = None,
-        scale: float = 1.0,
+        scale: float | torch.Tensor = 1.0,
     ) -> torch.Tensor:
         """Particles (R, N, D) moved by Gaussian noise on ``dofs`` (K,) (all if None).
 
         Run r's noise comes from ``generators[r]``; ``scale`` multiplies the std
-        (APF's per-layer shrinking).
+        (APF's per-layer shrinking; a tensor (N, 1) scales each particle's own).
         """
         k = self.dim if dofs is None else int(dofs.numel())
         normals = per_run_randn(

@@ -11,7 +11,11 @@ Per frame, for each partition m in order and each layer l = 0 .. L-1:
 1. resample by the current weights (the first layer of partition 0 by the
    previous frame's final weights);
 2. move partition m's DOFs by the random walk, its std scaled by
-   ``noise_decay ** l`` (the search narrows layer by layer, as in an APF);
+   ``noise_decay ** l`` (the search narrows layer by layer, as in an APF) and
+   by the child's entry of ``scales``: child i uses ``scales[i % S]``, so the
+   children of one parent search near it (a small scale refines a pose that
+   is nearly right) and far from it (a large one follows a fast limb or finds
+   a lost one) in the same stage;
 3. evaluate the intermediate likelihood l_m (the segments partitions 0..m
    place) and take its increment over the parent's l_{m-1}, the factor that
    partition m adds (MacCormick & Isard's weighting, as PARTITIONED's
@@ -19,8 +23,9 @@ Per frame, for each partition m in order and each layer l = 0 .. L-1:
 4. weight by that increment raised to beta_l, where beta_l is found by
    bisection so that the survival rate ``(sum w)^2 / (N sum w^2)`` is
    ``survival`` (Deutscher & Reid), except in the last layer of a partition,
-   which weights by the increment itself (beta = 1) so that the stage ends
-   with the partition's own likelihood factor.
+   which weights by the increment times ``exponent`` (a fixed tempering: 1
+   keeps the partition's own likelihood factor, 2 squares it, sharpening the
+   selection where the cue's peak is shallow).
 
 N evaluations per layer and partition, so N = budget / (M L). The estimate is
 the weighted mean of the final set (FilterState.mmse), as for the paper's filters.
@@ -51,7 +56,10 @@ from torchhmc.filters.state import (
 class PartitionedAnnealed(ParticleFilter):
     """Partitioned annealed filter; arguments as :class:`ParticleFilter` plus
     ``layers`` (L per partition), ``survival`` (the target rate of the tempered
-    layers) and ``noise_decay`` (std factor per layer); see the module docstring."""
+    layers), ``noise_decay`` (std factor per layer), ``scales`` (the children's
+    std factors, in turn) and ``exponent`` (the last layer's tempering); see the
+    module docstring. The defaults are the plain annealed form; conf/filter holds
+    the tuned settings."""
 
     name = "partitioned_annealed"
 
@@ -66,17 +74,37 @@ class PartitionedAnnealed(ParticleFilter):
         layers: int = 2,
         survival: float = 0.5,
         noise_decay: float = math.sqrt(0.5),
+        scales: Sequence[float] = (1.0,),
+        exponent: float = 1.0,
     ) -> None:
         super().__init__(dynamics, likelihood, partitions, resampler, n, runs)
-        if layers < 1:
-            raise InputError("filter", "layers", f"got {layers}, expected at least 1")
-        if not 0.0 < survival < 1.0:
-            raise InputError("filter", "survival", f"got {survival}, expected in (0, 1)")
-        if not 0.0 < noise_decay <= 1.0:
-            raise InputError("filter", "noise_decay", f"got {noise_decay}, expected in (0, 1]")
-        self.layers = layers
-        self.survival = survival
-        self.noise_decay = noise_decay
+        for key, value, ok, expected in (
+            ("layers", layers, lambda v: v >= 1 and v == int(v), "an integer >= 1"),
+            ("survival", survival, lambda v: 0.0 < v < 1.0, "a number in (0, 1)"),
+            ("noise_decay", noise_decay, lambda v: 0.0 < v <= 1.0, "a number in (0, 1]"),
+            ("exponent", exponent, lambda v: math.isfinite(v) and v > 0, "a number > 0"),
+        ):
+            if isinstance(value, bool) or not isinstance(value, int | float) or not ok(value):
+                raise InputError("filter", key, f"got {value!r}, expected {expected}")
+        if (
+            isinstance(scales, str)
+            or not isinstance(scales, Sequence)
+            or not scales
+            or any(
+                isinstance(v, bool) or not isinstance(v, int | float) or not v > 0 for v in scales
+            )
+        ):
+            raise InputError("filter", "scales", f"got {scales!r}, expected a list of numbers > 0")
+        self.layers = int(layers)
+        self.survival = float(survival)
+        self.noise_decay = float(noise_decay)
+        self.exponent = float(exponent)
+        # Child i moves with std x scales[i % S]: parents' children are contiguous after
+        # resampling, so a parent with several children searches near and far at once.
+        pattern = torch.tensor(
+            [float(v) for v in scales], dtype=dynamics.std.dtype, device=dynamics.std.device
+        )
+        self.child_scale = pattern.repeat(n // len(scales) + 1)[:n].unsqueeze(-1)  # (N, 1)
 
     @classmethod
     def stages_per_frame(cls, partitions: int, layers: int) -> int:
@@ -93,7 +121,9 @@ class PartitionedAnnealed(ParticleFilter):
             for layer in range(self.layers):
                 parents = self.resample(log_w, gens, self.n)
                 x = gather_particles(x, parents)
-                x = self.dynamics.propagate(x, gens, dofs, self.noise_decay**layer)
+                x = self.dynamics.propagate(
+                    x, gens, dofs, self.child_scale * self.noise_decay**layer
+                )
                 if base is not None:
                     base = torch.gather(base, 1, parents)
                 log_l = self._evaluate(x, observation, m)
@@ -102,6 +132,8 @@ class PartitionedAnnealed(ParticleFilter):
                     beta = find_exponent(increment, self.survival)
                     increment = (beta.unsqueeze(-1) * increment.double()).to(log_l.dtype)
                     betas.append(beta.to(log_l.dtype))
+                elif self.exponent != 1.0:
+                    increment = self.exponent * increment
                 log_w = normalise_log_weights(increment)
                 ess.append(effective_sample_size(log_w))
             base = log_l
