@@ -47,7 +47,7 @@ def _write(tmp_path: Path, mutate) -> Path:
     raw = yaml.safe_load(config_file("body", "cones22").read_text())
     mutate(raw)
     path = tmp_path / "body.yaml"
-    path.write_text(yaml.safe_dump(raw))
+    path.write_text(yaml.safe_dump(raw, sort_keys=False))  # partitions keep their order
     return path
 
 
@@ -91,6 +91,14 @@ def _segment(raw: dict, name: str) -> dict:
             lambda r: r["partition_sets"]["limbs"]["legs"].pop(),
             "partition_sets.limbs",
             "every DOF exactly once",
+        ),
+        (
+            lambda r: (
+                r["partition_sets"]["limbs"]["torso"].remove("root_rz"),
+                r["partition_sets"]["limbs"]["legs"].append("root_rz"),
+            ),
+            "partition_sets.limbs.torso",
+            "places no segment",
         ),
         (
             lambda r: r["partition_sets"].update(paper={"all": []}),

@@ -108,7 +108,7 @@ class BodySpec:
     # Every partition set by name, "paper" (the YAML's ``partitions``) first, and the
     # name of the set ``partitions`` holds now (see with_partition_set).
     partition_sets: tuple[tuple[str, tuple[tuple[str, tuple[int, ...]], ...]], ...] = ()
-    partition_set: str = "paper"
+    partition_set: str = DEFAULT_PARTITION_SET
 
     @property
     def partition_set_names(self) -> tuple[str, ...]:
@@ -130,15 +130,20 @@ class BodySpec:
         )
 
     @property
+    def root_segment(self) -> Segment:
+        """The segment without a parent (the torso)."""
+        return next(s for s in self.segments if s.parent < 0)
+
+    @property
     def root_heading_dof(self) -> int | None:
         """The root's first rotation about the world vertical (z), the heading; None if none."""
-        root = next(s for s in self.segments if s.parent < 0)
-        return next((dof for dof, axis in root.rotation if axis == (0.0, 0.0, 1.0)), None)
+        rotations = self.root_segment.rotation
+        return next((dof for dof, axis in rotations if axis == (0.0, 0.0, 1.0)), None)
 
     @property
     def root_dofs(self) -> tuple[int, ...]:
         """The DOFs of the root segment (its translation and rotation: the torso's pose)."""
-        root = next(s for s in self.segments if s.parent < 0)
+        root = self.root_segment
         return (*root.translation, *(dof for dof, _ in root.rotation))
 
     @property
@@ -502,6 +507,15 @@ def parse_body_spec(raw: dict[str, Any], source: str = "<body spec>") -> BodySpe
         neutral_pose=tuple(neutral),
         partition_sets=partition_sets,
     )
+    for name, parts in partition_sets:
+        # The partition-aware likelihood scores, at stage 0, the segments it places.
+        if not replace(spec, partitions=parts).segments_placed_by(0):
+            field = "partitions" if name == DEFAULT_PARTITION_SET else f"partition_sets.{name}"
+            raise BodySpecError(
+                source,
+                f"{field}.{parts[0][0]}",
+                "places no segment (the root segment's DOFs must all be in the first partition)",
+            )
     for i, (value, d) in enumerate(zip(spec.neutral_pose, spec.dofs, strict=True)):
         if not d.lower <= value <= d.upper:
             raise BodySpecError(source, f"neutral_pose.{dof_names[i]}", "outside the DOF's limits")
