@@ -38,6 +38,7 @@ metrics:
 device: cpu                   # cpu or cuda
 threads: null                 # torch threads per job (null: torch's default); 1 with joblib n_jobs=cores
 compile: false
+search_diagnostic: true       # score the truth's pose against the estimates (cue_fault_share, search_gap_nats)
 tensorboard: true             # per-frame error, dispersion, ESS and the final metrics as hparams
 progress: true
 

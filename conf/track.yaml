@@ -19,6 +19,7 @@ init_file: null               # with init=file: a YAML of DOF values (degrees, m
 init_noise: 1.0               # the initial particles' spread, in units of the dynamics' std
 start: 0                      # first frame
 frames: null                  # how many frames (null: to the end)
+search_diagnostic: true       # with ground truth: score the truth's pose against the estimate (docs/tracking.md)
 overlay: true                 # overlay videos of the estimate
 tensorboard: true             # a TensorBoard log
 compile: false                # torch.compile the likelihood's hot kernels

@@ -173,6 +173,7 @@ def test_joblib_runs_jobs_in_parallel_processes(tmp_path: Path) -> None:
         "runs=2",
         "frames=3",
         "tensorboard=false",
+        "search_diagnostic=false",
     )
     assert done.returncode == 0, done.stderr[-3000:]
     assert "Joblib" in done.stdout + done.stderr

@@ -7,7 +7,7 @@ import math
 import pytest
 import torch
 
-from torchhmc.apps.pipeline import dynamics_from_config
+from torchhmc.apps.pipeline import dynamics_from_config, filter_options
 from torchhmc.body.model import BodyModel
 from torchhmc.errors import InputError
 
@@ -45,3 +45,15 @@ def test_the_heading_can_have_its_own_rate(model: BodyModel) -> None:
     assert std[spec.dof_index("root_rx")].item() == pytest.approx(math.radians(8.0))
     with pytest.raises(InputError, match="heading_deg_per_s"):
         dynamics_from_config({**RATES, "heading_deg_per_s": "fast"}, model, "f.yaml", fps=15.0)
+
+
+def test_filter_options_are_the_filters_own_and_unknown_keys_are_refused() -> None:
+    raw = {"name": "partitioned_annealed", "layers": 1, "scales": [0.7, 2.0], "exponent": 2.5}
+    assert filter_options(raw, "f.yaml") == {"scales": [0.7, 2.0], "exponent": 2.5}
+    assert filter_options({"name": "partitioned", "weighting": "cumulative"}, "f.yaml") == {
+        "weighting": "cumulative"
+    }
+    with pytest.raises(InputError, match=r"filter\.sobol_seed: unknown option of partitioned"):
+        filter_options({"name": "partitioned", "sobol_seed": 3}, "f.yaml")
+    with pytest.raises(InputError, match=r"filter\.name"):
+        filter_options({"name": "kalman"}, "f.yaml")

@@ -76,7 +76,14 @@ def test_every_filter_tracks_with_its_budget(sequence: Path, tmp_path: Path, nam
 def test_outputs_and_same_seed_same_estimates(sequence: Path, tmp_path: Path) -> None:
     first, second, other = tmp_path / "a", tmp_path / "b", tmp_path / "c"
     for out, seed in ((first, 3), (second, 3), (other, 4)):
-        done = _track(f"data={sequence}", "budget=100", "frames=4", f"seed={seed}", f"out={out}")
+        done = _track(
+            f"data={sequence}",
+            "budget=100",
+            "frames=4",
+            f"seed={seed}",
+            f"out={out}",
+            "search_diagnostic=false",
+        )
         assert done.returncode == 0, done.stderr
         assert "mean joint error" in done.stdout
     a, b, c = (np.load(p / "estimates.npz")["joints"] for p in (first, second, other))
@@ -102,6 +109,7 @@ def test_init_from_a_pose_file(sequence: Path, tmp_path: Path) -> None:
         "frames=2",
         f"out={tmp_path / 'f'}",
         "overlay=false",
+        "search_diagnostic=false",
     )
     assert done.returncode == 0, done.stderr
 
@@ -115,9 +123,6 @@ def test_bad_options_are_named(sequence: Path, tmp_path: Path) -> None:
     assert no_file.returncode == 2 and "init_file" in no_file.stderr
     bad_budget = _track(f"data={sequence}", "budget=0", f"out={tmp_path / 'w'}")
     assert bad_budget.returncode == 2 and "budget" in bad_budget.stderr
+    # the filter's own options are checked (in-process checks: tests/apps/test_pipeline_dynamics.py)
     bad_key = _track(f"data={sequence}", "+filter.bogus=1", f"out={tmp_path / 'v'}")
     assert bad_key.returncode == 2 and "filter.bogus: unknown option" in bad_key.stderr
-    old_key = _track(f"data={sequence}", "+filter.dynamics.rotation_deg=8", f"out={tmp_path / 'u'}")
-    assert old_key.returncode == 2 and "per-frame settings were replaced" in old_key.stderr
-    bad_set = _track(f"data={sequence}", "filter.partition_set=arms", f"out={tmp_path / 't'}")
-    assert bad_set.returncode == 2 and "no partition set 'arms'" in bad_set.stderr

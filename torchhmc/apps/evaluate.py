@@ -142,7 +142,7 @@ def main(cfg: DictConfig) -> None:
         bar.update()
 
     try:
-        result = tracker.track(seq, runs, seed, start, stop, on_frame)
+        result = tracker.track(seq, runs, seed, start, stop, on_frame, bool(cfg.search_diagnostic))
     finally:
         bar.close()
     truth = seq.ground_truth

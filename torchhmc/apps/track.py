@@ -90,7 +90,9 @@ def main(cfg: DictConfig) -> None:
         bar.update()
 
     try:
-        result = tracker.track(seq, runs, int(cfg.seed), start, stop, on_frame)
+        result = tracker.track(
+            seq, runs, int(cfg.seed), start, stop, on_frame, bool(cfg.search_diagnostic)
+        )
     finally:
         bar.close()
         live.close()
