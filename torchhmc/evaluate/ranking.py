@@ -15,12 +15,14 @@ from typing import Any
 
 import numpy as np
 
+from torchhmc.filters.registry import PAPER_FILTERS
+
 #: The study's criteria, all "lower is better": RMSE (mm), dispersion (mm),
 #: failure rate (share of frames in [0, 1]), bias (mm).
 CRITERIA: tuple[str, ...] = ("rmse_mm", "dispersion_mm", "failure_rate", "bias_mm")
 
 #: The five filters in the paper's order, as ``make_filter`` names them.
-FILTERS: tuple[str, ...] = ("condensation", "qrs", "partitioned", "partitioned_qrs", "apf")
+FILTERS: tuple[str, ...] = PAPER_FILTERS
 
 #: The paper's Table 2: the rank (1 = best) of each filter on each criterion.
 PAPER_RANKS: dict[str, dict[str, int]] = {

@@ -8,6 +8,7 @@ layers for APF; M L for PARTITIONED ANNEALED.
 
 from __future__ import annotations
 
+import inspect
 from collections.abc import Sequence
 from typing import Any
 
@@ -75,6 +76,6 @@ def make_filter(
     m = 1 if partitions is None else len(partitions)
     n = particles_for_budget(name, budget, m, layers)
     cls = FILTERS[name]
-    if name in ("apf", "partitioned_annealed"):
+    if "layers" in inspect.signature(cls.__init__).parameters:  # the annealed filters
         options = {"layers": layers, **options}
     return cls(dynamics, likelihood, partitions, resampler, n, runs, **options)
