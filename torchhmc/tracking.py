@@ -10,6 +10,7 @@ call :func:`track` without any of it.
 
 from __future__ import annotations
 
+import hashlib
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -188,16 +189,28 @@ def truth_poses(
     frame f (rows outside [start, stop) are the neutral pose); None without truth.
 
     The fit is the model's best pose for the truth (torchhmc.motion.retarget),
-    the reference the search diagnostic scores the estimates against."""
+    the reference the search diagnostic scores the estimates against. It takes
+    seconds, so the last few fits are kept (a study's jobs on one clip share one)."""
     truth = sequence.ground_truth
     if truth is None:
         return None
     stop = min(truth.joints.shape[0], sequence.num_frames if stop is None else stop)
-    poses = np.tile(np.asarray(spec.neutral_pose, np.float64), (max(stop, 1), 1))
-    if stop > start:
-        fit = retarget(spec, truth.joints[start:stop].astype(np.float64), truth.names, subject=spec)
-        poses[start:stop] = fit.poses
-    return torch.from_numpy(poses).float()
+    digest = hashlib.sha1(np.ascontiguousarray(truth.joints).tobytes()).hexdigest()
+    key = (digest, truth.names, spec, start, stop)
+    if key not in _TRUTH_FITS:
+        poses = np.tile(np.asarray(spec.neutral_pose, np.float64), (max(stop, 1), 1))
+        if stop > start:
+            joints = truth.joints[start:stop].astype(np.float64)
+            poses[start:stop] = retarget(spec, joints, truth.names, subject=spec).poses
+        while len(_TRUTH_FITS) >= _TRUTH_FITS_KEPT:
+            _TRUTH_FITS.pop(next(iter(_TRUTH_FITS)))
+        _TRUTH_FITS[key] = torch.from_numpy(poses).float()
+    return _TRUTH_FITS[key].clone()
+
+
+# Fits of the truth by (joints digest, names, body, start, stop), oldest first.
+_TRUTH_FITS: dict[tuple[Any, ...], torch.Tensor] = {}
+_TRUTH_FITS_KEPT = 8
 
 
 def joint_error_mm(
