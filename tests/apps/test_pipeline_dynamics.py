@@ -7,7 +7,7 @@ import math
 import pytest
 import torch
 
-from torchhmc.apps.pipeline import dynamics_from_config, filter_options
+from torchhmc.apps.pipeline import dynamics_from_config, filter_options, refine_std_from_config
 from torchhmc.body.model import BodyModel
 from torchhmc.errors import InputError
 
@@ -57,3 +57,28 @@ def test_filter_options_are_the_filters_own_and_unknown_keys_are_refused() -> No
         filter_options({"name": "partitioned", "sobol_seed": 3}, "f.yaml")
     with pytest.raises(InputError, match=r"filter\.name"):
         filter_options({"name": "kalman"}, "f.yaml")
+
+
+def test_refine_stage_rates_become_per_frame_stds(model: BodyModel) -> None:
+    """conf/filter's refine_stage: deg/s for a rotation, m/s for a translation, over the
+    fps and times dynamics_scale; 0 for every other DOF; only where the filter takes it."""
+    spec = model.spec
+    std = refine_std_from_config({"root_rz": 240.0, "root_tx": 0.5}, model, "f.yaml", fps=25.0)
+    expected = torch.zeros(len(spec.dofs))
+    expected[spec.dof_index("root_rz")] = math.radians(240.0) / 25.0
+    expected[spec.dof_index("root_tx")] = 0.02
+    torch.testing.assert_close(std, expected)
+    half = refine_std_from_config({"root_rz": 240.0}, model, "f.yaml", fps=25.0, scale=0.5)
+    assert half[spec.dof_index("root_rz")].item() == pytest.approx(math.radians(4.8))
+    with pytest.raises(InputError, match=r"refine_stage\.root_yaw: no such DOF"):
+        refine_std_from_config({"root_yaw": 240.0}, model, "f.yaml", fps=25.0)
+    with pytest.raises(InputError, match=r"refine_stage\.root_rz: got -1"):
+        refine_std_from_config({"root_rz": -1}, model, "f.yaml", fps=25.0)
+    with pytest.raises(InputError, match="expected a mapping"):
+        refine_std_from_config([240.0], model, "f.yaml", fps=25.0)
+    raw = {"name": "partitioned_annealed", "refine_stage": {"root_rz": 240.0}}
+    assert filter_options(raw, "f.yaml") == {}  # converted by build_tracker, not passed raw
+    with pytest.raises(InputError, match=r"filter\.refine_stage: unknown option of partitioned"):
+        filter_options({"name": "partitioned", "refine_stage": {"root_rz": 1.0}}, "f.yaml")
+    with pytest.raises(InputError, match=r"filter\.refine_std: unknown option"):
+        filter_options({"name": "partitioned_annealed", "refine_std": [0.1]}, "f.yaml")

@@ -36,15 +36,17 @@ def simulate(frames: int, seed: int = 7) -> np.ndarray:
     return np.array(zs)
 
 
-def kalman_means(zs: np.ndarray, r_std: np.ndarray = R_STD) -> np.ndarray:
+def kalman_means(
+    zs: np.ndarray, r_std: np.ndarray = R_STD, q_std: np.ndarray = Q_STD
+) -> np.ndarray:
     """Exact posterior means E[x_k | z_1..k] (T, D), per DOF scalar Kalman filter.
 
-    r_std: the observation noise std (D,) assumed (R_STD: the model's).
+    r_std, q_std: the observation and process noise std (D,) assumed (the model's).
     """
     m, p = PRIOR_MEAN.copy(), PRIOR_STD**2
     out = []
     for z in zs:
-        p = p + Q_STD**2
+        p = p + q_std**2
         gain = p / (p + r_std**2)
         m = m + gain * (z - m)
         p = (1.0 - gain) * p

@@ -150,6 +150,32 @@ def test_partitioned_annealed_children_search_at_each_scale() -> None:
     torch.testing.assert_close(moved[1::2].std(0) / q, torch.full((4,), 2.0), atol=0.12, rtol=0)
 
 
+def test_partitioned_annealed_refine_stage_moves_its_dofs_and_costs_one_stage() -> None:
+    """refine_std on DOF 1 only: N = budget / (M L + 1), the ESS has one more entry, and
+    the stage moves DOF 1 alone, by its own std (flat weights keep child i on parent i)."""
+    refine = [0.0, 0.5, 0.0, 0.0]
+    flt = make_filter(
+        "partitioned_annealed",
+        1500,
+        dynamics(),
+        _flat,
+        PARTITIONS,
+        2,
+        "systematic",
+        layers=1,
+        refine_std=refine,
+    )
+    assert flt.n == 500 and particles_for_budget("partitioned_annealed", 1500, 2, 1) == 750
+    gens = make_generators(0, 2)
+    state = flt.init(torch.zeros(4), torch.zeros(4), gens)
+    out = flt.step(state, None, gens)
+    assert out.diagnostics.ess.shape == (2, 3) and out.diagnostics.likelihood_calls == 1500
+    moved = out.particles - state.particles  # partition moves + the refine move, (R, N, D)
+    q = dynamics().std
+    expected = torch.sqrt(q**2 + torch.tensor(refine) ** 2)
+    torch.testing.assert_close(moved.flatten(0, 1).std(0), expected, atol=0.03, rtol=0)
+
+
 def test_partitioned_annealed_exponent_sharpens_the_final_weights() -> None:
     z = torch.tensor(simulate(1)[0], dtype=torch.float32)
     states = {}
@@ -175,6 +201,9 @@ def test_partitioned_annealed_exponent_sharpens_the_final_weights() -> None:
         ("exponent", 0.0, "expected a number > 0"),
         ("survival", "half", "expected a number in"),
         ("layers", 1.5, "expected an integer"),
+        ("refine_std", [0.1, -0.1, 0.0, 0.0], "refine_std: got"),
+        ("refine_std", [0.1, 0.1], "expected 4 finite numbers"),
+        ("refine_std", "wide", "expected numbers"),
     ],
 )
 def test_partitioned_annealed_refuses_bad_options(option: str, value: Any, words: str) -> None:

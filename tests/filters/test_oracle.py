@@ -11,8 +11,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import torch
 from filter_toy import (
     PARTITIONS,
+    Q_STD,
     R_STD,
     apf_limit_means,
     dynamics,
@@ -95,3 +97,32 @@ def test_partitioned_annealed_with_one_layer_is_bayesian() -> None:
     gap = rms(partitioned_annealed_limit_means(zs, layers=2)[:, None], kalman_means(zs))
     print(f"\npartitioned_annealed L=1 vs Kalman {one:.4f}; L=2 limit vs Kalman {gap:.4f}")
     assert one < 0.03 and gap > 3 * one
+
+
+def test_partitioned_annealed_refine_stage_adds_its_diffusion_before_the_update() -> None:
+    """The whole-body refine stage, weighted by l(x') / l(x) over its parent, leaves the
+    posterior of a Kalman filter whose process noise on the refined DOFs is
+    q^2 + refine_std^2 (the parents' l(x) cancels their weight). The plain Kalman mean
+    is far from that limit, so a stage that moved nothing, or weighted by l(x') alone,
+    would fail. The refined DOFs (one of each partition) are those whose observation
+    noise exceeds the predicted spread: elsewhere the ratio weights have infinite
+    variance and N = 2000 is far from the limit (a property of the weight, not a bug)."""
+    zs = simulate(FRAMES)
+    refine = np.array([0.0, 0.3, 0.0, 0.4])
+    flt = FILTERS["partitioned_annealed"](
+        dynamics(),
+        log_likelihood,
+        PARTITIONS,
+        "multinomial",
+        LARGE,
+        RUNS,
+        layers=1,
+        refine_std=torch.tensor(refine, dtype=torch.float32),
+    )
+    exact = kalman_means(zs, q_std=np.sqrt(Q_STD**2 + refine**2))
+    err = rms(run_filter(flt, zs, seed=1), exact)
+    gap = rms(kalman_means(zs)[:, None], exact)
+    print(
+        f"\npartitioned_annealed refine stage vs its Kalman limit {err:.4f}; plain Kalman {gap:.4f}"
+    )
+    assert err < 0.03 and gap > 3 * err

@@ -120,6 +120,15 @@ def build_tracker(
         from torchhmc.body.geometry import use_compiled_kernels
 
         use_compiled_kernels()
+    for key, option in CONVERTED_FILTER_KEYS.items():
+        if key in filter_cfg:
+            options[option] = refine_std_from_config(
+                filter_cfg[key],
+                model,
+                filter_source,
+                fps=float(seq.fps),
+                scale=float(cfg.get("dynamics_scale", 1.0)),
+            )
     partitions = [torch.tensor(dofs, device=device) for _, dofs in subject.partitions]
     particle_filter = make_filter(
         str(filter_cfg.get("name", choices.get("filter"))),
@@ -148,6 +157,9 @@ HEADING_KEY = "heading_deg_per_s"
 
 #: conf/filter keys every filter reads; the rest are its constructor's own options.
 COMMON_FILTER_KEYS = ("name", "resampler", "limit_mode", "dynamics", "layers", "partition_set")
+#: conf/filter keys in physical units per second, turned into the constructor option
+#: named here (per frame) by the sequence's frame rate; allowed where the filter takes it.
+CONVERTED_FILTER_KEYS = {"refine_stage": "refine_std"}
 
 
 def filter_options(raw: dict[str, Any], source: str) -> dict[str, Any]:
@@ -157,20 +169,62 @@ def filter_options(raw: dict[str, Any], source: str) -> dict[str, Any]:
     name = str(raw.get("name", ""))
     if name not in FILTERS:
         raise InputError(source, "filter.name", f"got {name!r}, expected one of {list(FILTERS)}")
+    takes = inspect.signature(FILTERS[name].__init__).parameters
+    converted = [k for k, option in CONVERTED_FILTER_KEYS.items() if option in takes]
     own = [
         p
-        for p in inspect.signature(FILTERS[name].__init__).parameters
+        for p in takes
         if p
-        not in ("self", "dynamics", "likelihood", "partitions", "n", "runs", *COMMON_FILTER_KEYS)
+        not in (
+            "self",
+            "dynamics",
+            "likelihood",
+            "partitions",
+            "n",
+            "runs",
+            *COMMON_FILTER_KEYS,
+            *CONVERTED_FILTER_KEYS.values(),
+        )
     ]
-    unknown = sorted(set(raw) - set(COMMON_FILTER_KEYS) - set(own))
+    known = [*COMMON_FILTER_KEYS, *own, *converted]
+    unknown = sorted(set(raw) - set(known))
     if unknown:
         raise InputError(
-            source,
-            f"filter.{unknown[0]}",
-            f"unknown option of {name}, expected one of {[*COMMON_FILTER_KEYS, *own]}",
+            source, f"filter.{unknown[0]}", f"unknown option of {name}, expected one of {known}"
         )
     return {k: raw[k] for k in own if k in raw}
+
+
+def refine_std_from_config(
+    raw: Any, model: BodyModel, source: str, fps: float, scale: float = 1.0
+) -> torch.Tensor:
+    """PARTITIONED ANNEALED's refine stage from conf/filter's ``refine_stage``, a
+    mapping of DOF name to its rate per second (deg/s for a rotation, m/s for a
+    translation), as the per-frame std (D,) its constructor takes (``refine_std``):
+    rate / fps x ``scale`` (dynamics_scale), 0 for the DOFs the stage leaves."""
+    if not isinstance(raw, dict):
+        raise InputError(
+            source, "filter.refine_stage", f"got {raw!r}, expected a mapping of DOF name to rate"
+        )
+    names = [d.name for d in model.spec.dofs]
+    std = [0.0] * len(names)
+    for dof, rate in raw.items():
+        if dof not in names:
+            raise InputError(
+                source, f"filter.refine_stage.{dof}", f"no such DOF, expected one of {names}"
+            )
+        try:
+            value = float(rate)
+        except (TypeError, ValueError):
+            value = math.nan
+        if not (math.isfinite(value) and value >= 0):
+            raise InputError(
+                source, f"filter.refine_stage.{dof}", f"got {rate!r}, expected a rate >= 0"
+            )
+        i = names.index(str(dof))
+        per_second = value if model.spec.dofs[i].kind == "translation" else math.radians(value)
+        std[i] = per_second * scale / fps
+    return torch.tensor(std, device=model.device)
 
 
 def dynamics_from_config(

@@ -101,7 +101,7 @@ class APF(ParticleFilter):
         self.noise_decay = noise_decay
 
     @classmethod
-    def stages_per_frame(cls, partitions: int, layers: int) -> int:
+    def stages_per_frame(cls, partitions: int, layers: int, **options: Any) -> int:
         return layers
 
     def step(self, state: FilterState, observation: Any, generators: Generators) -> FilterState:

@@ -80,9 +80,11 @@ class ParticleFilter(abc.ABC):
         self.runs = runs
 
     @classmethod
-    def stages_per_frame(cls, partitions: int, layers: int) -> int:
+    def stages_per_frame(cls, partitions: int, layers: int, **options: Any) -> int:
         """Likelihood evaluations per particle and frame with M ``partitions`` and
-        ``layers`` (the budget rule: N = budget // stages); 1 for CONDENSATION and QRS."""
+        ``layers`` (the budget rule: N = budget // stages); ``options`` are the
+        filter's own constructor options, for a rule that depends on them; 1 for
+        CONDENSATION and QRS."""
         return 1
 
     def _prior_normals(self, generators: Generators, device: torch.device) -> torch.Tensor:

@@ -70,7 +70,7 @@ class Partitioned(ParticleFilter):
         self.weighting: Weighting = weighting
 
     @classmethod
-    def stages_per_frame(cls, partitions: int, layers: int) -> int:
+    def stages_per_frame(cls, partitions: int, layers: int, **options: Any) -> int:
         return partitions
 
     def _draw_parents(self, log_w: torch.Tensor, generators: Generators) -> torch.Tensor:

@@ -27,8 +27,22 @@ Per frame, for each partition m in order and each layer l = 0 .. L-1:
    keeps the partition's own likelihood factor, 2 squares it, sharpening the
    selection where the cue's peak is shallow).
 
-N evaluations per layer and partition, so N = budget / (M L). The estimate is
-the weighted mean of the final set (FilterState.mmse), as for the paper's filters.
+Then, with ``refine_std`` (D,) set, one refine stage over the whole body:
+
+5. resample by the last weights, move the DOFs whose ``refine_std`` is > 0 by a
+   random walk of that std (per frame; times the child's scale), score the whole
+   body and weight by the increment l(x') / l(x) over the parent, untempered.
+   It is there for the heading: the torso stage scores the torso and head, two
+   cones that look nearly the same from every side, so it cannot see the body
+   turn; the whole body can (legs, arms, the face's skin blob). On the toy
+   linear-Gaussian model the stage's limit is the Kalman filter whose process
+   noise on the refined DOFs is q^2 + refine_std^2: the parents' l(x) cancels
+   their own weight, so the stage acts as more diffusion before the update.
+
+N evaluations per layer and partition, and N in the refine stage, so
+N = budget / (M L + 1) with the refine stage, budget / (M L) without. The
+estimate is the weighted mean of the final set (FilterState.mmse), as for the
+paper's filters.
 """
 
 from __future__ import annotations
@@ -57,9 +71,11 @@ class PartitionedAnnealed(ParticleFilter):
     """Partitioned annealed filter; arguments as :class:`ParticleFilter` plus
     ``layers`` (L per partition), ``survival`` (the target rate of the tempered
     layers), ``noise_decay`` (std factor per layer), ``scales`` (the children's
-    std factors, in turn) and ``exponent`` (the last layer's tempering); see the
-    module docstring. The defaults are the plain annealed form; conf/filter holds
-    the tuned settings."""
+    std factors, in turn), ``exponent`` (the last layer's tempering) and
+    ``refine_std`` ((D,) per-frame std of the whole-body refine stage, radians
+    and metres, 0 for a DOF it leaves; None: no such stage); see the module
+    docstring. The defaults are the plain annealed form; conf/filter holds the
+    tuned settings."""
 
     name = "partitioned_annealed"
 
@@ -76,6 +92,7 @@ class PartitionedAnnealed(ParticleFilter):
         noise_decay: float = math.sqrt(0.5),
         scales: Sequence[float] = (1.0,),
         exponent: float = 1.0,
+        refine_std: Sequence[float] | torch.Tensor | None = None,
     ) -> None:
         super().__init__(dynamics, likelihood, partitions, resampler, n, runs)
         for key, value, ok, expected in (
@@ -105,14 +122,28 @@ class PartitionedAnnealed(ParticleFilter):
             [float(v) for v in scales], dtype=dynamics.std.dtype, device=dynamics.std.device
         )
         self.child_scale = pattern.repeat(n // len(scales) + 1)[:n].unsqueeze(-1)  # (N, 1)
+        self.refine_walk: RandomWalk | None = None
+        self.refine_dofs: torch.Tensor | None = None
+        if refine_stage_wanted(refine_std):
+            std = torch.as_tensor(refine_std, dtype=dynamics.std.dtype, device=dynamics.std.device)
+            if std.shape != dynamics.std.shape or not bool(torch.isfinite(std).all()):
+                raise InputError(
+                    "filter",
+                    "refine_std",
+                    f"got shape {tuple(std.shape)}, expected {dynamics.dim} finite numbers >= 0",
+                )
+            self.refine_walk = RandomWalk(std, dynamics.lower, dynamics.upper, dynamics.limit_mode)
+            self.refine_dofs = torch.nonzero(std > 0).flatten()
 
     @classmethod
-    def stages_per_frame(cls, partitions: int, layers: int) -> int:
-        return partitions * layers
+    def stages_per_frame(cls, partitions: int, layers: int, **options: Any) -> int:
+        refine = refine_stage_wanted(options.get("refine_std"))
+        return partitions * layers + int(refine)
 
     def step(self, state: FilterState, observation: Any, generators: Generators) -> FilterState:
-        """One frame: L layers in each partition; diagnostics hold the ESS of every
-        layer (R, M L) and the tempered layers' exponents (R, M (L - 1))."""
+        """One frame: L layers in each partition, then the refine stage if any;
+        diagnostics hold the ESS of every stage (R, M L [+ 1]) and the tempered
+        layers' exponents (R, M (L - 1))."""
         gens = check_generators(generators, self.runs)
         x, log_w = state.particles, state.log_weights
         base: torch.Tensor | None = None  # (R, N) log l_{m-1} of each particle
@@ -137,11 +168,38 @@ class PartitionedAnnealed(ParticleFilter):
                 log_w = normalise_log_weights(increment)
                 ess.append(effective_sample_size(log_w))
             base = log_l
+        if self.refine_walk is not None and base is not None:
+            parents = self.resample(log_w, gens, self.n)
+            x = gather_particles(x, parents)
+            x = self.refine_walk.propagate(x, gens, self.refine_dofs, self.child_scale)
+            # The last partition's l_m is the whole body's, so the parents' scores serve.
+            log_l = self._evaluate(x, observation, None)
+            log_w = normalise_log_weights(
+                incremental_log_weights(log_l, torch.gather(base, 1, parents))
+            )
+            ess.append(effective_sample_size(log_w))
         diag = Diagnostics(
             ess=torch.stack(ess, dim=-1),
             exponents=(
                 torch.stack(betas, dim=-1) if betas else torch.zeros(self.runs, 0, device=x.device)
             ),
-            likelihood_calls=self.n * len(self.partitions) * self.layers,
+            likelihood_calls=self.n * len(ess),
         )
         return FilterState(x, log_w, diag)
+
+
+def refine_stage_wanted(refine_std: Sequence[float] | torch.Tensor | None) -> bool:
+    """Whether ``refine_std`` asks for the refine stage: some DOF's std is > 0.
+
+    A negative or non-numeric entry is refused (InputError naming ``refine_std``)."""
+    if refine_std is None:
+        return False
+    try:
+        std = torch.as_tensor(refine_std, dtype=torch.float64)
+    except (TypeError, ValueError, RuntimeError):
+        raise InputError(
+            "filter", "refine_std", f"got {refine_std!r}, expected numbers >= 0"
+        ) from None
+    if std.ndim != 1 or bool((std < 0).any()) or bool(torch.isnan(std).any()):
+        raise InputError("filter", "refine_std", f"got {refine_std!r}, expected (D,) numbers >= 0")
+    return bool((std > 0).any())

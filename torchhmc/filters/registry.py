@@ -3,7 +3,7 @@
 ``budget`` = likelihood evaluations per frame per run (the paper's
 normalisation): N = budget // the filter's ``stages_per_frame``: 1 for
 CONDENSATION and QRS; M partitions for PARTITIONED and PARTITIONED QRS; L
-layers for APF; M L for PARTITIONED ANNEALED.
+layers for APF; M L for PARTITIONED ANNEALED, plus 1 with its refine stage.
 """
 
 from __future__ import annotations
@@ -41,14 +41,17 @@ def _check_name(name: str) -> None:
         raise InputError("filter", "filter", f"got {name!r}, expected one of {', '.join(FILTERS)}")
 
 
-def particles_for_budget(name: str, budget: int, partitions: int = 1, layers: int = 3) -> int:
+def particles_for_budget(
+    name: str, budget: int, partitions: int = 1, layers: int = 3, **options: Any
+) -> int:
     """N that spends ``budget`` likelihood evaluations per frame for filter ``name``.
 
     partitions: M (used by the partitioned filters); layers: L (APF's, and
-    PARTITIONED ANNEALED's per partition).
+    PARTITIONED ANNEALED's per partition); options: the filter's own options
+    (PARTITIONED ANNEALED's ``refine_std`` adds a stage).
     """
     _check_name(name)
-    n = budget // FILTERS[name].stages_per_frame(partitions, layers)
+    n = budget // FILTERS[name].stages_per_frame(partitions, layers, **options)
     if n < 1:
         raise InputError(
             "filter", "budget", f"got {budget}, expected enough for 1 particle per stage ({name})"
@@ -74,7 +77,7 @@ def make_filter(
     """
     _check_name(name)
     m = 1 if partitions is None else len(partitions)
-    n = particles_for_budget(name, budget, m, layers)
+    n = particles_for_budget(name, budget, m, layers, **options)
     cls = FILTERS[name]
     if "layers" in inspect.signature(cls.__init__).parameters:  # the annealed filters
         options = {"layers": layers, **options}
