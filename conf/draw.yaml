@@ -7,6 +7,7 @@ defaults:
   - _self_
 
 out: outputs/draw        # folder for model.png (and Hydra's .hydra/ record)
+threads: null            # threads of every pool (torch, numba, OpenCV); null: OMP_NUM_THREADS if set, else the cores this process may use
 show_samples: false      # overlay the cone sample points (white visible, red hidden)
 pattern:                 # sample points per segment: along × across the cone
   along: 5

@@ -36,7 +36,7 @@ metrics:
   bootstrap: 1000             # draws for the 95 % intervals over runs
   confidence: 0.95
 device: cpu                   # cpu or cuda
-threads: null                 # torch threads per job (null: torch's default); 1 with joblib n_jobs=cores
+threads: null                 # threads of every pool per job (torch, numba, OpenCV); null: OMP_NUM_THREADS if set, else the cores this process may use; 1 with joblib n_jobs=cores
 compile: false
 search_diagnostic: true       # score the truth's pose against the estimates (cue_fault_share, search_gap_nats)
 tensorboard: true             # per-frame error, dispersion, ESS and the final metrics as hparams

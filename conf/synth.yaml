@@ -25,6 +25,7 @@ overwrite: false           # replace a sequence already in `out`
 fit_fps: 5                 # rate of the body-model fit stored beside the ground truth (0: none)
 centre: true               # move the motion's median pelvis over the floor area's centre
 progress: true             # a progress bar
+threads: null              # threads of every pool (torch, numba, OpenCV); null: OMP_NUM_THREADS if set, else the cores this process may use
 
 # No Hydra run folder: the sequence folder is the output, and metadata.json
 # records the settings.

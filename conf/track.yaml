@@ -14,6 +14,7 @@ budget: 1000                  # likelihood evaluations per frame and run
 runs: 1                       # independent runs, one tensor
 seed: 0
 device: cpu                   # cpu or cuda
+threads: null                 # threads of every pool (torch, numba, OpenCV); null: OMP_NUM_THREADS if set, else the cores this process may use
 init: ground_truth            # ground_truth (fit to the first frame of the truth) or file
 init_file: null               # with init=file: a YAML of DOF values (degrees, metres) or an .npz with `pose`
 init_noise: 1.0               # the initial particles' spread, in units of the dynamics' std

@@ -11,6 +11,7 @@ from omegaconf import DictConfig, OmegaConf
 from omegaconf.errors import MissingMandatoryValue
 
 from torchhmc.errors import InputError
+from torchhmc.threads import default_threads, set_threads
 
 
 def plain(node: Any, field: str = "config") -> dict[str, Any]:
@@ -42,3 +43,18 @@ def user_errors_exit(task: Callable[..., Any]) -> Callable[..., Any]:
             sys.exit(2)
 
     return wrapper
+
+
+def apply_threads(cfg: DictConfig, app: str) -> int:
+    """Size the process's thread pools from the ``threads`` option (null: the cores
+    this process may use, or ``OMP_NUM_THREADS`` where set) and return the count;
+    see :mod:`torchhmc.threads`."""
+    value = cfg.get("threads")
+    if value is None:
+        count = default_threads()
+    elif isinstance(value, int) and not isinstance(value, bool) and value >= 1:
+        count = value
+    else:
+        raise InputError(app, "threads", f"got {value!r}, expected a whole number >= 1 or null")
+    set_threads(count)
+    return count

@@ -10,7 +10,7 @@ import torch
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig
 
-from torchhmc.apps.common import group_source, plain, user_errors_exit
+from torchhmc.apps.common import apply_threads, group_source, plain, user_errors_exit
 from torchhmc.body.geometry import project_cones, stratified_pattern
 from torchhmc.body.model import BodyModel
 from torchhmc.body.spec import BodySpec, parse_body_spec
@@ -44,6 +44,7 @@ def draw_pose(
 @hydra.main(config_path=CONFIG_PACKAGE, config_name="draw", version_base="1.3")
 @user_errors_exit
 def main(cfg: DictConfig) -> None:
+    apply_threads(cfg, "draw")
     choices = HydraConfig.get().runtime.choices
     spec = parse_body_spec(plain(cfg.body, "body"), group_source("body", choices))
     rig = rig_from_config(plain(cfg.rig, "rig"), group_source("rig", choices))

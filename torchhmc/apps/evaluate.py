@@ -22,7 +22,7 @@ from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig
 from tqdm import tqdm
 
-from torchhmc.apps.common import group_source, plain, user_errors_exit
+from torchhmc.apps.common import apply_threads, group_source, plain, user_errors_exit
 from torchhmc.apps.pipeline import build_tracker, device_from_config
 from torchhmc.body.spec import parse_body_spec
 from torchhmc.errors import InputError
@@ -94,8 +94,7 @@ def main(cfg: DictConfig) -> None:
         raise InputError(SOURCE, "out", "must be set: out=FOLDER for the results")
     if cfg.data is None:
         raise InputError(SOURCE, "data", "no sequence: pick a study= preset or pass data=NAME|DIR")
-    if cfg.threads is not None:
-        torch.set_num_threads(int(cfg.threads))
+    apply_threads(cfg, "evaluate")
     store = ResultsStore(Path(str(cfg.out)))
     spec = parse_body_spec(plain(cfg.body, "body"), group_source("body", choices))
     device = device_from_config(cfg, "evaluate")

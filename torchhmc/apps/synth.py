@@ -9,7 +9,7 @@ import hydra
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig
 
-from torchhmc.apps.common import group_source, plain, user_errors_exit
+from torchhmc.apps.common import apply_threads, group_source, plain, user_errors_exit
 from torchhmc.body.spec import parse_body_spec
 from torchhmc.camera.calibration import rig_from_config
 from torchhmc.errors import InputError
@@ -22,6 +22,7 @@ from torchhmc.synthesis import centre_on_floor_area, load_clip, synthesize
 @user_errors_exit
 def main(cfg: DictConfig) -> None:
     started = time.time()
+    apply_threads(cfg, "synth")
     choices = HydraConfig.get().runtime.choices
     spec = parse_body_spec(plain(cfg.body, "body"), group_source("body", choices))
     rig = rig_from_config(plain(cfg.rig, "rig"), group_source("rig", choices))

@@ -10,7 +10,7 @@ from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig
 from tqdm import tqdm
 
-from torchhmc.apps.common import group_source, plain, user_errors_exit
+from torchhmc.apps.common import apply_threads, group_source, plain, user_errors_exit
 from torchhmc.apps.pipeline import build_tracker, device_from_config
 from torchhmc.body.spec import BodySpec, parse_body_spec
 from torchhmc.errors import InputError
@@ -62,6 +62,7 @@ def resolve_data(data: str, out: Path, spec: BodySpec) -> Sequence:
 @hydra.main(config_path=CONFIG_PACKAGE, config_name="track", version_base="1.3")
 @user_errors_exit
 def main(cfg: DictConfig) -> None:
+    apply_threads(cfg, "track")
     choices = HydraConfig.get().runtime.choices
     spec = parse_body_spec(plain(cfg.body, "body"), group_source("body", choices))
     device = device_from_config(cfg, "track")
