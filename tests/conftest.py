@@ -1,13 +1,24 @@
-"""Shared fixtures: the shipped model and rig, and the shared data folder (skipped when absent)."""
+"""Shared fixtures: the shipped model and rig, the shared data folder (skipped when
+absent), and the device and dtype a test runs on.
+
+``device`` and ``dtype`` follow kornia's conftest: a test that takes them runs once
+per device of ``--device`` (cpu by default; cuda, a comma list, or all) and dtype of
+``--dtype`` (float32 by default; float64, a comma list, or all). Tests on a CUDA
+device carry the ``cuda`` marker, so the GPU machine runs just those with
+``pytest --device cuda --dtype float32,float64 -m cuda``. ``tensor_path`` turns the
+compiled CPU loops off for one test, so that CPU runs the tensor code a GPU runs.
+"""
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
 import torch
 
+from torchhmc import compiled
 from torchhmc.body.model import BodyModel
 from torchhmc.camera.calibration import load_rig
 from torchhmc.camera.rig import Rig
@@ -16,6 +27,92 @@ from torchhmc.scenes import rendered_scene
 
 SHARED_DATA = Path(__file__).resolve().parents[1] / ".." / "shared" / "data"
 BODYTRACK = SHARED_DATA / "multiview" / "parsec-bodytrack-sequenceB_1"
+
+DEVICES = ("cpu", "cuda")
+DTYPES = {"float32": torch.float32, "float64": torch.float64}
+
+
+def pytest_addoption(parser: pytest.Parser) -> None:
+    parser.addoption(
+        "--device",
+        default="cpu",
+        help="devices for tests taking `device`: cpu, cuda, a comma list, or all (default cpu)",
+    )
+    parser.addoption(
+        "--dtype",
+        default="float32",
+        help="dtypes for tests taking `dtype`: float32, float64, a comma list, or all "
+        "(default float32)",
+    )
+
+
+def _chosen(config: pytest.Config, option: str, known: tuple[str, ...]) -> list[str]:
+    """The values of ``--device``/``--dtype``; ``all`` is every known one (every
+    device that is there); one that is not known or not there is a usage error."""
+    raw = str(config.getoption(option))
+    if raw == "all":
+        return [v for v in known if v != "cuda" or torch.cuda.is_available()]
+    names = [v.strip() for v in raw.split(",") if v.strip()]
+    for name in names:
+        if name not in known:
+            raise pytest.UsageError(f"{option} {raw}: {name!r} is not one of {list(known)}")
+        if name == "cuda" and not torch.cuda.is_available():
+            raise pytest.UsageError(f"{option} {raw}: no CUDA device is visible to torch")
+    return names
+
+
+def _set_by_the_test(metafunc: pytest.Metafunc, name: str) -> bool:
+    """Whether the test's own ``parametrize`` gives ``name`` (it then keeps its values)."""
+    for mark in metafunc.definition.iter_markers("parametrize"):
+        names = mark.args[0]
+        if name in ([n.strip() for n in names.split(",")] if isinstance(names, str) else names):
+            return True
+    return False
+
+
+CHOSEN = pytest.StashKey[dict[str, list[str]]]()
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    # checked once, before collection: a bad value is one usage error, not one per file
+    config.stash[CHOSEN] = {
+        "device": _chosen(config, "--device", DEVICES),
+        "dtype": _chosen(config, "--dtype", tuple(DTYPES)),
+    }
+
+
+def pytest_generate_tests(metafunc: pytest.Metafunc) -> None:
+    chosen = metafunc.config.stash[CHOSEN]
+    if "device" in metafunc.fixturenames and not _set_by_the_test(metafunc, "device"):
+        names = chosen["device"]
+        metafunc.parametrize(
+            "device",
+            [
+                pytest.param(torch.device(n), id=n, marks=[pytest.mark.cuda] if n == "cuda" else [])
+                for n in names
+            ],
+        )
+    if "dtype" in metafunc.fixturenames and not _set_by_the_test(metafunc, "dtype"):
+        metafunc.parametrize("dtype", [pytest.param(DTYPES[n], id=n) for n in chosen["dtype"]])
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    if torch.cuda.is_available():
+        return
+    skip = pytest.mark.skip(reason="needs a CUDA device (the `cuda` marker)")
+    for item in items:
+        if item.get_closest_marker("cuda") is not None:
+            item.add_marker(skip)
+
+
+@pytest.fixture
+def tensor_path() -> Iterator[None]:
+    """The tensor code only, as on a GPU: the compiled CPU loops off for this test."""
+    compiled.use_cpu_loops(False)
+    try:
+        yield
+    finally:
+        compiled.use_cpu_loops(True)
 
 
 @pytest.fixture(scope="session")
@@ -47,6 +144,7 @@ class Scene:
     obs: PreparedObservation  # frame FRAME
     pose: torch.Tensor  # (D,) the fitted pose at frame FRAME
     observations: list  # Observation per frame
+    frame: int = FRAME  # the frame of obs and pose
 
 
 @pytest.fixture(scope="session")

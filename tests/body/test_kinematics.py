@@ -62,6 +62,23 @@ def test_one_rotation_per_dof_by_hand(model: BodyModel, dofs, point, reference, 
     np.testing.assert_allclose(p[point] - p[reference], expected, atol=1e-9)
 
 
+def test_hand_cases_on_the_device(
+    model: BodyModel, device: torch.device, dtype: torch.dtype, tensor_path: None
+) -> None:
+    """The hand cases in one batch, through the tensor code, on --device and --dtype."""
+    on_device = BodyModel.from_spec(model.spec, device, dtype)
+    poses = torch.tensor(
+        [model.spec.pose_from_dict(dofs) for dofs, *_ in HAND_CASES], dtype=dtype, device=device
+    )  # (cases, D)
+    assert not kinematics_cpu.serves(poses)  # on CPU too: the code a GPU runs
+    points = on_device.forward(poses).points
+    assert points.device.type == device.type and points.dtype == dtype
+    index = {name: i for i, name in enumerate(model.spec.point_names)}
+    for case, (_, point, reference, expected) in enumerate(HAND_CASES):
+        moved = points[case, index[point]] - points[case, index[reference]]
+        np.testing.assert_allclose(moved.cpu().double().numpy(), expected, atol=1e-6)
+
+
 def test_every_rotation_dof_is_covered_by_a_hand_case(model: BodyModel) -> None:
     covered = {name for dofs, *_ in HAND_CASES for name in dofs}
     rotations = {d.name for d in model.spec.dofs if d.kind == "rotation"}

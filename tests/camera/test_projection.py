@@ -48,6 +48,21 @@ def test_fast_path_matches_opencv(rig: Rig, dtype: torch.dtype) -> None:
     np.testing.assert_allclose(pixels.double().numpy(), expected, atol=tolerance)
 
 
+def test_projection_on_the_device_matches_opencv(
+    rig: Rig, device: torch.device, dtype: torch.dtype, tensor_path: None
+) -> None:
+    """The tensor code (what a GPU runs), on --device and --dtype, distortion included."""
+    points = _points_in_view(rig, 4 * 50, seed=4)
+    expected = _opencv(rig, points.numpy())  # (C, 200, 2)
+    batched = points.to(device, dtype).reshape(4, 50, 3)
+    assert not projection_cpu.serves(batched)  # on CPU too
+    pixels, depth = rig.to(device, dtype).project(batched)
+    assert pixels.shape == (4, 3, 50, 2) and depth.shape == (4, 3, 50)
+    assert pixels.device.type == device.type and pixels.dtype == dtype
+    got = pixels.permute(1, 0, 2, 3).reshape(3, 200, 2).cpu().double().numpy()
+    np.testing.assert_allclose(got, expected, atol=2e-3)
+
+
 def test_fast_path_matches_kornia_on_batches(rig: Rig) -> None:
     rig64 = rig.to(dtype=torch.float64)
     points = _points_in_view(rig, 4 * 6 * 15, seed=2).reshape(4, 6, 15, 3)

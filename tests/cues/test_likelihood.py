@@ -213,6 +213,35 @@ def test_compiled_kernels_give_the_eager_numbers(scene) -> None:
 
 
 @pytest.mark.skipif(compiled.numba is None, reason="numba is not installed")
+def test_likelihood_on_the_device_gives_the_cpu_loops_costs(
+    scene, device: torch.device, dtype: torch.dtype, tensor_path: None
+) -> None:
+    """The tensor code (what a GPU runs) on --device and --dtype against the compiled CPU
+    pass (an implementation of its own, float32) on the same frame."""
+    gen = torch.Generator().manual_seed(5)
+    poses = scene.pose + 0.15 * torch.randn(2, 100, 22, generator=gen)
+    compiled.use_cpu_loops(True)
+    try:
+        expected = scene.likelihood.costs(poses, scene.obs)
+    finally:
+        compiled.use_cpu_loops(False)
+    model = BodyModel.from_spec(scene.model.spec, device, dtype)
+    likelihood = Likelihood(model, scene.likelihood.rig, scene.likelihood.settings)
+    moved = poses.to(device, dtype)
+    assert not compiled.serves(moved)  # on CPU too
+    prepared = likelihood.prepare(scene.observations[scene.frame])
+    got = likelihood.costs(moved, prepared)
+    log_l = likelihood(moved, prepared)
+    assert log_l.shape == (2, 100) and log_l.dtype == dtype and log_l.device.type == device.type
+    for cue in ("silhouette", "dual", "skin"):
+        # (the silhouette cues' costs are in torch's default dtype, whatever the poses')
+        assert got[cue].shape == (2, 100) and got[cue].device.type == device.type, cue
+        assert expected[cue].std() > 0.01, cue  # the poses really differ
+        # a point on a pixel border may land either side: allow a stray point
+        torch.testing.assert_close(got[cue].cpu().float(), expected[cue], atol=2e-3, rtol=0)
+
+
+@pytest.mark.skipif(compiled.numba is None, reason="numba is not installed")
 @pytest.mark.parametrize("partition", [None, 0, 1])
 def test_the_compiled_cpu_pass_gives_the_tensor_costs(scene, partition: int | None) -> None:
     gen = torch.Generator().manual_seed(4)

@@ -126,7 +126,7 @@ def partitioned_annealed_limit_means(
 
 def log_likelihood(particles: torch.Tensor, z: Any, partition: int | None) -> torch.Tensor:
     """log N(z; x, diag r^2) (R, N) of particles (R, N, D), over partitions 0..partition."""
-    r = torch.as_tensor(R_STD, dtype=particles.dtype)
+    r = torch.as_tensor(R_STD, dtype=particles.dtype, device=particles.device)
     terms = -0.5 * ((particles - z) / r) ** 2 - torch.log(r) - 0.5 * math.log(2 * math.pi)
     if partition is not None:
         dofs = torch.cat(PARTITIONS[: partition + 1])

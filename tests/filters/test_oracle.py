@@ -11,9 +11,14 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import torch
 from filter_toy import (
     PARTITIONS,
+    PRIOR_MEAN,
+    PRIOR_STD,
+    Q_STD,
     R_STD,
+    WIDE,
     apf_limit_means,
     dynamics,
     kalman_means,
@@ -23,7 +28,8 @@ from filter_toy import (
 )
 from filter_toy import track as run_filter
 
-from torchhmc.filters import FILTERS
+from torchhmc.filters import FILTERS, RandomWalk
+from torchhmc.filters.rng import seeded_generators
 
 FRAMES = 8
 RUNS = 16
@@ -51,6 +57,26 @@ def test_mmse_approaches_the_exact_mean(name: str) -> None:
     assert errs[LARGE] < 0.4 * errs[SMALL]
     # The posterior std is about 0.2; N = 2000 leaves a Monte Carlo error near 0.01.
     assert errs[LARGE] < 0.03
+
+
+@pytest.mark.parametrize("name", ["condensation", "partitioned_qrs"])
+def test_one_step_on_the_device(name: str, device: torch.device, dtype: torch.dtype) -> None:
+    """One step on --device and --dtype, as the tracker runs it there: generators on the
+    device, the particles and weights stay there, the estimate is the Kalman mean."""
+    z = simulate(1)  # (1, D)
+    exact = kalman_means(z)
+    std = torch.tensor(Q_STD, dtype=dtype, device=device)
+    walk = RandomWalk(std, torch.full_like(std, -WIDE), torch.full_like(std, WIDE))
+    flt = FILTERS[name](walk, log_likelihood, PARTITIONS, "systematic", 4000, RUNS)
+    gens = seeded_generators(0, RUNS, device)
+    state = flt.init(torch.tensor(PRIOR_MEAN), torch.tensor(PRIOR_STD), gens)
+    state = flt.step(state, torch.tensor(z[0], dtype=dtype, device=device), gens)
+    for tensor in (state.particles, state.log_weights):
+        assert tensor.device.type == device.type and tensor.dtype == dtype
+    assert state.particles.shape == (RUNS, 4000, 4)
+    est = state.mmse()[None].cpu().double().numpy()  # (1, R, D)
+    print(f"\n{name} on {device}, {dtype}: RMS error vs the Kalman mean {rms(est, exact):.4f}")
+    assert rms(est, exact) < 0.03  # the posterior std is about 0.2; N = 4000 leaves about 0.01
 
 
 @pytest.mark.parametrize("name", ["partitioned", "partitioned_qrs"])
