@@ -11,6 +11,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
+from app_runner import Finished, run_app
 
 from torchhmc.apps.draw import draw_pose
 from torchhmc.body.spec import load_body_spec
@@ -36,9 +37,15 @@ def test_draw_pose_paints_a_person_in_every_panel(tmp_path: Path) -> None:
         assert ys.max() - ys.min() > 150, f"panel {c}: the figure should stand over 150 px tall"
 
 
+def _draw(args: list[str], cwd: Path) -> Finished:
+    """torchhmc-draw in this process (tests/apps/app_runner.py)."""
+    return run_app("torchhmc.apps.draw", *args, cwd=cwd)
+
+
 def _run(
     args: list[str], cwd: Path, env: dict[str, str] | None = None
 ) -> subprocess.CompletedProcess[str]:
+    """torchhmc-draw as a process of its own: the entry point itself."""
     return subprocess.run(
         [sys.executable, "-m", "torchhmc.apps.draw", *args],
         cwd=cwd,
@@ -53,15 +60,15 @@ def test_cli_writes_the_picture_and_rejects_bad_options(tmp_path: Path) -> None:
     done = _run([f"out={tmp_path / 'ok'}"], cwd=tmp_path)
     assert done.returncode == 0, done.stderr
     assert (tmp_path / "ok" / "model.png").exists()
-    bad_dof = _run([f"out={tmp_path / 'bad'}", "+pose.l_wing=10"], cwd=tmp_path)
+    bad_dof = _draw([f"out={tmp_path / 'bad'}", "+pose.l_wing=10"], cwd=tmp_path)
     assert bad_dof.returncode == 2
     assert "pose.l_wing: unknown DOF" in bad_dof.stderr and "Traceback" not in bad_dof.stderr
-    bad_rig = _run([f"out={tmp_path / 'bad'}", "rig=pentagon"], cwd=tmp_path)
+    bad_rig = _draw([f"out={tmp_path / 'bad'}", "rig=pentagon"], cwd=tmp_path)
     assert bad_rig.returncode != 0
     assert (
         "rig/pentagon" in bad_rig.stderr and "trinocular" in bad_rig.stderr
     )  # Hydra lists the choices
-    no_path = _run([f"out={tmp_path / 'bad'}", "rig=calibration"], cwd=tmp_path)
+    no_path = _draw([f"out={tmp_path / 'bad'}", "rig=calibration"], cwd=tmp_path)
     assert no_path.returncode == 2
     assert "rig.calibration: must be set" in no_path.stderr
     assert not (tmp_path / "bad" / "model.png").exists()
@@ -69,14 +76,14 @@ def test_cli_writes_the_picture_and_rejects_bad_options(tmp_path: Path) -> None:
 
 def test_cli_reads_a_users_calibration_file(tmp_path: Path) -> None:
     calib = save_rig(load_rig("trinocular"), tmp_path / "mine.toml")
-    done = _run(
+    done = _draw(
         [f"out={tmp_path / 'pic'}", "rig=calibration", f"rig.calibration={calib}"], cwd=tmp_path
     )
     assert done.returncode == 0, done.stderr
     assert (tmp_path / "pic" / "model.png").exists()
     broken = tmp_path / "broken.toml"
     broken.write_text("[cam_0]\nname = 'a'\n")
-    failed = _run(
+    failed = _draw(
         [f"out={tmp_path / 'pic2'}", "rig=calibration", f"rig.calibration={broken}"], cwd=tmp_path
     )
     assert failed.returncode == 2

@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from app_runner import Finished, run_app
 
 from torchhmc.sequence.loader import open_sequence
 
@@ -32,19 +33,21 @@ INTERFACE_COLUMNS = (
 TIMING = {"fps", "seconds", "code_version"}
 
 
+def _arguments(out: Path, *args: str) -> list[str]:
+    return ["study=quick", f"out={out}", "progress=false", *args]
+
+
 def _command(out: Path, *args: str) -> list[str]:
-    return [
-        sys.executable,
-        "-m",
-        "torchhmc.apps.evaluate",
-        "study=quick",
-        f"out={out}",
-        "progress=false",
-        *args,
-    ]
+    return [sys.executable, "-m", "torchhmc.apps.evaluate", *_arguments(out, *args)]
 
 
-def _evaluate(out: Path, *args: str) -> subprocess.CompletedProcess[str]:
+def _evaluate(out: Path, *args: str) -> Finished:
+    """torchhmc-evaluate in this process (tests/apps/app_runner.py)."""
+    return run_app("torchhmc.apps.evaluate", *_arguments(out, *args))
+
+
+def _evaluate_process(out: Path, *args: str) -> subprocess.CompletedProcess[str]:
+    """torchhmc-evaluate as a process of its own: the entry point itself."""
     return subprocess.run(_command(out, *args), capture_output=True, text=True, timeout=600)
 
 
@@ -163,7 +166,7 @@ def test_changed_settings_are_refused_not_mixed_in(study: Path) -> None:
 
 def test_joblib_runs_jobs_in_parallel_processes(tmp_path: Path) -> None:
     out = tmp_path / "joblib"
-    done = _evaluate(
+    done = _evaluate_process(
         out,
         "hydra/launcher=joblib",
         "hydra.launcher.n_jobs=2",
@@ -191,8 +194,19 @@ def test_joblib_runs_jobs_in_parallel_processes(tmp_path: Path) -> None:
         (("+sequences.walk_builtin.speed=2",), "sequences.walk_builtin.speed: unknown"),
     ],
 )
-def test_bad_options_are_named(tmp_path: Path, args: tuple[str, ...], message: str) -> None:
-    done = _evaluate(tmp_path / "bad", "filter=qrs", "budget=20", "runs=1", "frames=2", *args)
+def test_bad_options_are_named(
+    study: Path, tmp_path: Path, args: tuple[str, ...], message: str
+) -> None:
+    # the clip the study fixture rendered, reused (a bad option is found after it is ready)
+    done = _evaluate(
+        tmp_path / "bad",
+        f"sequences_dir={study / 'sequences'}",
+        "filter=qrs",
+        "budget=20",
+        "runs=1",
+        "frames=2",
+        *args,
+    )
     assert done.returncode == 2, done.stderr[-2000:]
     assert message in done.stderr
 

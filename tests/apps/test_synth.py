@@ -10,13 +10,20 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
+from app_runner import Finished, run_app
 
 from torchhmc.sequence.loader import open_sequence
 
 MOCAP = Path(__file__).resolve().parents[2] / ".." / "shared" / "data" / "mocap"
 
 
-def _synth(*args: str) -> subprocess.CompletedProcess[str]:
+def _synth(*args: str) -> Finished:
+    """torchhmc-synth in this process (tests/apps/app_runner.py)."""
+    return run_app("torchhmc.apps.synth", "progress=false", *args)
+
+
+def _synth_process(*args: str) -> subprocess.CompletedProcess[str]:
+    """torchhmc-synth as a process of its own: the entry point itself."""
     return subprocess.run(
         [sys.executable, "-m", "torchhmc.apps.synth", "progress=false", *args],
         capture_output=True,
@@ -27,7 +34,7 @@ def _synth(*args: str) -> subprocess.CompletedProcess[str]:
 
 def test_builtin_motion_to_sequence_and_back(tmp_path: Path) -> None:
     out = tmp_path / "walk"
-    done = _synth("motion=walking", f"out={out}", "seconds=1.2", "seed=4", "video=png")
+    done = _synth_process("motion=walking", f"out={out}", "seconds=1.2", "seed=4", "video=png")
     assert done.returncode == 0, done.stderr
     assert f"wrote {out}: 30 frames at 25 fps" in done.stdout
     seq = open_sequence(out)

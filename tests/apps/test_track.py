@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from app_runner import Finished, run_app
 
 from torchhmc.body.model import BodyModel
 from torchhmc.camera.calibration import load_rig
@@ -37,7 +38,13 @@ def sequence(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return out
 
 
-def _track(*args: str) -> subprocess.CompletedProcess[str]:
+def _track(*args: str) -> Finished:
+    """torchhmc-track in this process (tests/apps/app_runner.py)."""
+    return run_app("torchhmc.apps.track", "progress=false", *args)
+
+
+def _track_process(*args: str) -> subprocess.CompletedProcess[str]:
+    """torchhmc-track as a process of its own: the entry point itself."""
     return subprocess.run(
         [sys.executable, "-m", "torchhmc.apps.track", "progress=false", *args],
         capture_output=True,
@@ -75,8 +82,10 @@ def test_every_filter_tracks_with_its_budget(sequence: Path, tmp_path: Path, nam
 
 def test_outputs_and_same_seed_same_estimates(sequence: Path, tmp_path: Path) -> None:
     first, second, other = tmp_path / "a", tmp_path / "b", tmp_path / "c"
+    # the first run in a process of its own, the others in this one: the same seed gives
+    # the same numbers either way (nothing leaks from one run into the next)
     for out, seed in ((first, 3), (second, 3), (other, 4)):
-        done = _track(
+        done = (_track_process if out == first else _track)(
             f"data={sequence}",
             "budget=100",
             "frames=4",
@@ -126,3 +135,6 @@ def test_bad_options_are_named(sequence: Path, tmp_path: Path) -> None:
     # the filter's own options are checked (in-process checks: tests/apps/test_pipeline_dynamics.py)
     bad_key = _track(f"data={sequence}", "+filter.bogus=1", f"out={tmp_path / 'v'}")
     assert bad_key.returncode == 2 and "filter.bogus: unknown option" in bad_key.stderr
+    # a process of its own: the status reaches the shell
+    no_threads = _track_process(f"data={sequence}", "threads=0", f"out={tmp_path / 'u'}")
+    assert no_threads.returncode == 2 and "track: threads: got 0" in no_threads.stderr
