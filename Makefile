@@ -18,8 +18,8 @@ $(STAMP): pyproject.toml
 # track it with the default filter (PARTITIONED ANNEALED, torchhmc's own), print where the
 # outputs are, the error and the search diagnostic.
 demo: $(STAMP)
-	$(VENV)/bin/torchhmc-draw out=outputs/demo/model
-	$(VENV)/bin/torchhmc-track data=default budget=1000 out=outputs/demo/track
+	$(VENV)/bin/torchhmc-draw out=outputs/demo/model overwrite=true
+	$(VENV)/bin/torchhmc-track data=default budget=1000 out=outputs/demo/track overwrite=true
 
 test: $(STAMP)
 	$(PY) -m pytest -q

@@ -4,9 +4,11 @@
 defaults:
   - body: cones22        # conf/body/NAME.yaml
   - rig: trinocular      # conf/rig/NAME.yaml; rig=calibration rig.calibration=PATH for a file
+  - override hydra/job_logging: stdout
   - _self_
 
-out: outputs/draw        # folder for model.png (and Hydra's .hydra/ record)
+out: outputs/draw        # folder for model.png and the config record .hydra/ (written whole)
+overwrite: false         # replace a folder torchhmc-draw made before
 show_samples: false      # overlay the cone sample points (white visible, red hidden)
 pattern:                 # sample points per segment: along × across the cone
   along: 5
@@ -34,7 +36,7 @@ pose:
 
 hydra:
   run:
-    dir: ${out}
-  output_subdir: .hydra
+    dir: .
+  output_subdir: null
   job:
     chdir: false

@@ -9,7 +9,8 @@ defaults:
   - _self_
 
 data: default                 # a sequence folder, a bodytrack folder, or a built-in name (default, walking, ...)
-out: outputs/track            # the run folder
+out: outputs/track            # the run folder (written whole, or not at all: docs/tracking.md)
+overwrite: false              # replace a run folder torchhmc made before (never a mix of runs)
 budget: 1000                  # likelihood evaluations per frame and run
 runs: 1                       # independent runs, one tensor
 seed: 0
@@ -25,9 +26,11 @@ tensorboard: true             # a TensorBoard log
 compile: false                # torch.compile the likelihood's hot kernels
 progress: true
 
+# Hydra writes nothing itself: the run folder is staged and renamed into place
+# whole, with the composed config in its .hydra/ (torchhmc.apps.common.save_config).
 hydra:
   run:
-    dir: ${out}
-  output_subdir: .hydra
+    dir: .
+  output_subdir: null
   job:
     chdir: false

@@ -1,11 +1,35 @@
-"""Write files so that a failure never leaves a half-written file in place of a good one."""
+"""Write files and folders so that a failure never leaves a half-written one in place of a good one.
+
+Files: :func:`atomic_write` writes beside the target and renames over it.
+
+Folders (a sequence, a track run, a drawing, a study): one policy for every app.
+
+- A folder torchhmc makes holds a marker file, :data:`MARKER`, saying which
+  kind of output it is. torchhmc deletes or replaces only marked folders:
+  anything unmarked is the user's, whatever its name.
+- :class:`StagedFolder` builds an output in a temporary sibling
+  ``OUT.partial/`` (marked) and renames it to ``OUT`` when complete, so
+  ``OUT`` is either the old output or the whole new one, never a mix.
+- An existing non-empty ``OUT`` is refused unless ``overwrite``; with it, a
+  marked ``OUT`` is replaced whole, an unmarked one is still refused.
+"""
 
 from __future__ import annotations
 
+import json
 import os
+import shutil
 import tempfile
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
+
+from torchhmc.errors import InputError
+
+#: The file that marks a folder as made by torchhmc (JSON: kind, state).
+MARKER = ".torchhmc"
+#: Suffixes of the siblings a staged folder uses while it is being written and swapped.
+PARTIAL, OLD = ".partial", ".old"
 
 
 def atomic_write(path: str | Path, write: Callable[[Path], None]) -> Path:
@@ -27,3 +51,202 @@ def atomic_write(path: str | Path, write: Callable[[Path], None]) -> Path:
         if os.path.exists(tmp):
             os.unlink(tmp)
     return path
+
+
+def marker_of(folder: Path) -> dict[str, Any] | None:
+    """The marker record of ``folder`` ({"kind": ..., "state": ...}), or None when unmarked."""
+    path = folder / MARKER
+    if not path.is_file():
+        return None
+    try:
+        record = json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError):
+        return None
+    return record if isinstance(record, dict) and "kind" in record else None
+
+
+def is_ours(folder: Path) -> bool:
+    """``folder`` is a directory torchhmc made (it holds a valid marker)."""
+    return folder.is_dir() and marker_of(folder) is not None
+
+
+def mark(folder: Path, kind: str, state: str = "complete") -> None:
+    """Mark ``folder`` as torchhmc's own output of ``kind`` (sequence, track, draw, study)."""
+    record = {"kind": kind, "state": state, "note": "made by torchhmc; it may replace this folder"}
+    atomic_write(folder / MARKER, lambda tmp: tmp.write_text(json.dumps(record) + "\n"))
+
+
+def is_empty_dir(folder: Path) -> bool:
+    return folder.is_dir() and not any(folder.iterdir())
+
+
+def check_writable_parent(folder: Path, field: str = "out") -> None:
+    """Refuse ``folder`` when it, or the nearest existing folder above it, cannot be written."""
+    if folder.exists() and not folder.is_dir():
+        raise InputError(folder, field, "is a file, expected a folder (new or empty)")
+    parent = folder.parent
+    while not parent.exists():
+        parent = parent.parent
+    if not parent.is_dir():
+        raise InputError(folder, field, f"{parent} is a file, expected a folder above it")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise InputError(folder, field, f"{parent} is read-only, expected a writable place")
+
+
+def _clear_ours(path: Path, out: Path, field: str) -> None:
+    """Remove a staging sibling left by an earlier run, if and only if torchhmc marked it."""
+    if not path.exists() and not path.is_symlink():
+        return
+    if path.is_dir() and not path.is_symlink() and is_ours(path):
+        shutil.rmtree(path)
+        return
+    raise InputError(
+        out,
+        field,
+        f"{path.name} beside it is not torchhmc's (no {MARKER} marker), so it is left alone; "
+        "move it away or choose another out=",
+    )
+
+
+class StagedFolder:
+    """An output folder built in ``out.partial/`` and renamed into place by :meth:`commit`.
+
+    Construction checks everything before any work: ``out`` is new, empty, or
+    (with ``overwrite``) a marked torchhmc output; the place is writable; the
+    staging siblings are free or torchhmc's own. ``path`` is the folder to
+    write into. Leaving without :meth:`commit` keeps ``out`` as it was and
+    leaves ``out.partial`` (marked unfinished) for inspection; the next run
+    with the same ``out`` removes it.
+    """
+
+    def __init__(
+        self,
+        out: str | Path,
+        kind: str,
+        overwrite: bool,
+        field: str = "out",
+        error: type[InputError] = InputError,
+    ) -> None:
+        self.out, self.kind = Path(out), kind
+        self.check(self.out, overwrite, field, error, kind)
+        self.partial = self.out.with_name(self.out.name + PARTIAL)
+        self.old = self.out.with_name(self.out.name + OLD)
+        try:
+            _clear_ours(self.partial, self.out, field)
+            _clear_ours(self.old, self.out, field)
+        except InputError as exc:
+            raise error(exc.source, exc.field, exc.problem) from None
+        self.partial.mkdir(parents=True)
+        mark(self.partial, kind, state="unfinished")
+        self.path = self.partial
+        self.committed = False
+
+    @staticmethod
+    def check(
+        out: Path,
+        overwrite: bool,
+        field: str = "out",
+        error: type[InputError] = InputError,
+        kind: str | None = None,
+    ) -> None:
+        """The checks of the constructor, with nothing made: refuse ``out`` (as ``error``)
+        where the policy would (for apps that check before long work). ``kind``: what
+        may be replaced (a track run never replaces a sequence)."""
+        try:
+            check_writable_parent(out, field)
+            if out.exists() and not is_empty_dir(out):
+                if not overwrite:
+                    raise InputError(
+                        out,
+                        field,
+                        "exists and is not empty; pass overwrite=true to replace it, "
+                        "or choose another out=",
+                    )
+                if not is_ours(out):
+                    raise InputError(
+                        out,
+                        field,
+                        f"exists and was not made by torchhmc (no {MARKER} marker), so "
+                        "overwrite=true does not delete it; choose another out=",
+                    )
+                held = (marker_of(out) or {}).get("kind")
+                if kind is not None and held != kind:
+                    raise InputError(
+                        out,
+                        field,
+                        f"holds a torchhmc {held}, not a {kind}: overwrite=true replaces "
+                        f"only a {kind}; choose another out=",
+                    )
+            for sibling in (out.with_name(out.name + PARTIAL), out.with_name(out.name + OLD)):
+                if (sibling.exists() or sibling.is_symlink()) and not (
+                    sibling.is_dir() and not sibling.is_symlink() and is_ours(sibling)
+                ):
+                    _clear_ours(sibling, out, field)  # raises: it is the user's
+        except InputError as exc:
+            raise error(exc.source, exc.field, exc.problem) from None
+
+    def discard(self) -> None:
+        """Remove the staged folder (ours) without touching ``out``: a user mistake found
+        after staging leaves nothing behind."""
+        if not self.committed and is_ours(self.partial):
+            shutil.rmtree(self.partial)
+
+    def __enter__(self) -> StagedFolder:
+        return self
+
+    def __exit__(self, kind: type[BaseException] | None, *rest: object) -> None:
+        # a user's mistake: nothing to inspect; anything else (a crash, a kill) keeps
+        # the unfinished folder, marked, for a look and for the next run to clear
+        if kind is not None and issubclass(kind, InputError):
+            self.discard()
+
+    def commit(self) -> Path:
+        """Mark the staged folder complete and swap it in for ``out`` (the old one is removed)."""
+        mark(self.partial, self.kind, state="complete")
+        if self.out.exists():
+            # out was checked to be empty or ours; it goes aside whole, then away
+            self.out.rename(self.old)
+            self.partial.rename(self.out)
+            shutil.rmtree(self.old)
+        else:
+            self.partial.rename(self.out)
+        self.committed = True
+        self.path = self.out
+        return self.out
+
+
+def claim_folder(
+    out: str | Path, kind: str, allowed: tuple[str, ...] = (), field: str = "out"
+) -> Path:
+    """Use ``out`` in place as a resumable output of ``kind`` (the study): new, empty, or
+    already marked as this kind; anything else is refused. ``allowed``: entries that
+    may be there unmarked (what the launcher made for this very run, e.g. Hydra's ``hydra/``)."""
+    out = Path(out)
+    check_writable_parent(out, field)
+    record = marker_of(out) if out.is_dir() else None
+    if record is not None:
+        if record.get("kind") != kind:
+            raise InputError(
+                out, field, f"holds a torchhmc {record.get('kind')}, expected a {kind} folder"
+            )
+        return out
+    stray = (
+        [
+            p.name
+            for p in out.iterdir()
+            if p.name not in allowed
+            and not p.name.startswith(f".{MARKER}.")  # a marker being written
+        ]
+        if out.is_dir()
+        else []
+    )
+    if out.exists() and (stray or not out.is_dir()):
+        raise InputError(
+            out,
+            field,
+            f"exists, is not empty and is not a torchhmc {kind} folder (no {MARKER} marker); "
+            "choose a new or empty folder",
+        )
+    out.mkdir(parents=True, exist_ok=True)
+    mark(out, kind)
+    return out

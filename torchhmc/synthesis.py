@@ -22,7 +22,7 @@ from torchhmc.camera.rig import Rig
 from torchhmc.errors import InputError
 from torchhmc.motion.builtin import BUILTIN_MOTIONS, builtin_motion
 from torchhmc.motion.readers import read_motion
-from torchhmc.motion.resample import resample
+from torchhmc.motion.resample import resample, resampled_length
 from torchhmc.motion.retarget import retarget
 from torchhmc.motion.skeleton_map import MAPPED_JOINTS, load_skeleton_map, map_joints
 from torchhmc.motion.types import Motion
@@ -37,6 +37,10 @@ from torchhmc.sequence.writer import SequenceWriter
 log = logging.getLogger("torchhmc")
 
 DEFAULT_BUILTIN_SECONDS = 10.0
+#: Longest sequence made (seconds) and highest frame rate: a typo such as
+#: seconds=1e6 is refused at once instead of asking for gigabytes.
+MAX_SECONDS = 3600.0
+MAX_FPS = 1000.0
 
 
 @dataclass(frozen=True)
@@ -86,6 +90,11 @@ def load_joints(
     """The motion's 18 mapped joints (T, 18, 3), metres, in :data:`MAPPED_JOINTS` order,
     resampled to ``fps`` and cut to [start_s, start_s + seconds); plus provenance."""
     path = Path(motion)
+    for key, value, limit in (("fps", fps, MAX_FPS), ("seconds", seconds, MAX_SECONDS)):
+        if value is not None and not 0 < value <= limit:
+            raise InputError(motion, key, f"got {value:g}, expected > 0 and <= {limit:g}")
+    if not 0 <= start_s <= MAX_SECONDS:
+        raise InputError(motion, "start", f"got {start_s:g} s, expected 0 to {MAX_SECONDS:g}")
     if not path.exists() and motion in BUILTIN_MOTIONS:
         length = DEFAULT_BUILTIN_SECONDS if seconds is None else seconds
         recorded = builtin_motion(spec, motion, start_s + length, fps, seed)
@@ -96,6 +105,7 @@ def load_joints(
         }
         index = [recorded.names.index(n) for n in MAPPED_JOINTS]
         joints = recorded.positions[:, index]
+        first = round(start_s * fps)
     else:
         if not path.exists():
             raise InputError(
@@ -107,19 +117,31 @@ def load_joints(
         joint_map = (
             _auto_map(recorded, path) if skeleton_map == "auto" else load_skeleton_map(skeleton_map)
         )
-        joints = map_joints(resample(recorded, fps), joint_map)
+        # Only the clip is resampled: memory follows the clip, not the recording.
+        total = resampled_length(recorded, fps)
+        first, last = _clip_bounds(motion, total, fps, start_s, seconds)
+        joints = map_joints(resample(recorded, fps, first, last - first), joint_map)
         names = {
             "source": str(path),
             "licence": joint_map.get("licence", "unknown: see where the recording came from"),
             "skeleton_map": str(joint_map.get("family", joint_map.get("source"))),
         }
+        return joints, names
+    first, last = _clip_bounds(motion, len(joints), fps, start_s, seconds)
+    return joints[first:last], names
+
+
+def _clip_bounds(
+    motion: str, total: int, fps: float, start_s: float, seconds: float | None
+) -> tuple[int, int]:
+    """Frames [first, last) of a recording of ``total`` frames at ``fps`` that make the clip."""
     first = round(start_s * fps)
-    last = len(joints) if seconds is None else min(len(joints), first + round(seconds * fps))
-    if seconds is not None and first + round(seconds * fps) > len(joints):
+    last = total if seconds is None else min(total, first + round(seconds * fps))
+    if seconds is not None and first + round(seconds * fps) > total:
         log.warning(
             "%s holds %.1f s from %.1f s on, not %.1f s: the sequence is shorter",
             motion,
-            (len(joints) - first) / fps,
+            max(0, total - first) / fps,
             start_s,
             seconds,
         )
@@ -129,7 +151,14 @@ def load_joints(
             "start",
             f"{start_s} s leaves {max(0, last - first)} frames, expected at least 2",
         )
-    return joints[first:last], names
+    if last - first > MAX_SECONDS * fps:
+        raise InputError(
+            motion,
+            "seconds",
+            f"the clip would last {(last - first) / fps:.0f} s, expected at most "
+            f"{MAX_SECONDS:g} s: pass seconds=",
+        )
+    return first, last
 
 
 LOOPS = ("none", "pingpong")

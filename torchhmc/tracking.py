@@ -106,6 +106,7 @@ def track(
     stop: int | None = None,
     on_frame: Callable[[Frame, Observation, FrameRecord], None] | None = None,
     truth_poses: torch.Tensor | None = None,
+    should_stop: Callable[[], bool] | None = None,
 ) -> TrackResult:
     """Track ``sequence`` frames [start, stop) with ``runs`` independent runs.
 
@@ -116,6 +117,8 @@ def track(
     video frame f (see :func:`truth_poses`): each frame then also scores the
     truth's pose and the estimates (two calls of R + 1 poses, outside the
     budget and the frame's time) for the search diagnostic.
+    should_stop: asked after every frame (and its ``on_frame``); True ends the
+    loop there and the result holds the frames done (an interrupted run's work).
     """
     device = model.device
     generators = seeded_generators(seed, runs, device)
@@ -155,6 +158,8 @@ def track(
         if on_frame is not None:
             on_frame(frame, obs, record)
             clock = time.perf_counter()  # outputs are not the tracker's time
+        if should_stop is not None and should_stop():
+            break
     if not records:
         raise ValueError(f"no frames between {start} and {stop} in {sequence.path}")
     joints = np.stack([r.joints.numpy() for r in records], axis=1)

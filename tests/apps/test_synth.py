@@ -63,7 +63,7 @@ def test_refuses_overwrite_and_bad_options(tmp_path: Path) -> None:
     assert _synth("motion=jumping_jacks", f"out={out}", "seconds=0.4", "fit_fps=0").returncode == 0
     before = (out / "metadata.json").read_text()
     again = _synth("motion=jumping_jacks", f"out={out}", "seconds=0.4", "fit_fps=0")
-    assert again.returncode == 2 and "already holds a sequence; pass overwrite=true" in again.stderr
+    assert again.returncode == 2 and "exists and is not empty; pass overwrite=true" in again.stderr
     assert (out / "metadata.json").read_text() == before
     replaced = _synth("motion=pointing", f"out={out}", "seconds=0.4", "fit_fps=0", "overwrite=true")
     assert replaced.returncode == 0

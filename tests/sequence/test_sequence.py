@@ -77,7 +77,7 @@ def test_round_trip(tmp_path: Path, rig: Rig, video: str) -> None:
 def test_refuses_to_overwrite_and_leaves_nothing_half_done(tmp_path: Path, rig: Rig) -> None:
     _write(tmp_path / "seq", rig, "png")
     before = (tmp_path / "seq" / "metadata.json").read_text()
-    with pytest.raises(SequenceError, match="already holds a sequence; pass overwrite=true"):
+    with pytest.raises(SequenceError, match="exists and is not empty; pass overwrite=true"):
         _write(tmp_path / "seq", rig, "png")
     assert (tmp_path / "seq" / "metadata.json").read_text() == before
     _write(tmp_path / "seq", rig, "png", count=4, overwrite=True)
@@ -85,8 +85,31 @@ def test_refuses_to_overwrite_and_leaves_nothing_half_done(tmp_path: Path, rig: 
     assert not (tmp_path / "seq.partial").exists() and not (tmp_path / "seq.old").exists()
     (tmp_path / "other").mkdir()
     (tmp_path / "other" / "notes.txt").write_text("mine")
-    with pytest.raises(SequenceError, match="not a torchhmc sequence"):
+    with pytest.raises(SequenceError, match="not empty; pass overwrite=true"):
         _write(tmp_path / "other", rig, "png")
+    # overwrite=true replaces only what torchhmc marked as its own
+    with pytest.raises(SequenceError, match="was not made by torchhmc"):
+        _write(tmp_path / "other", rig, "png", overwrite=True)
+    assert (tmp_path / "other" / "notes.txt").read_text() == "mine"
+
+
+def test_a_users_partial_or_old_folder_is_never_deleted(tmp_path: Path, rig: Rig) -> None:
+    for suffix in (".partial", ".old"):
+        user = tmp_path / f"work{suffix}"
+        user.mkdir()
+        (user / "thesis.txt").write_text("years of it")
+        with pytest.raises(SequenceError, match=f"work{suffix} beside it is not torchhmc's"):
+            _write(tmp_path / "work", rig, "png")
+        assert (user / "thesis.txt").read_text() == "years of it"
+        assert not (tmp_path / "work").exists()
+        user.rename(tmp_path / f"kept{suffix}")
+    # an unfinished folder torchhmc itself left is cleared by the next run
+    with pytest.raises(RuntimeError), SequenceWriter(tmp_path / "work", rig, 25.0, "png"):
+        raise RuntimeError("killed")
+    assert (tmp_path / "work.partial").is_dir()
+    _write(tmp_path / "work", rig, "png")
+    assert open_sequence(tmp_path / "work").num_frames == 6
+    assert not (tmp_path / "work.partial").exists()
 
 
 def test_interrupted_write_does_not_look_complete(tmp_path: Path, rig: Rig) -> None:

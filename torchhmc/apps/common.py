@@ -1,16 +1,34 @@
-"""What every Hydra entry point shares: plain values out of configs, clean exits on user errors."""
+"""What every Hydra entry point shares: plain values out of configs, checked options, the
+run folder's policy, and clean exits on user errors and interruptions.
+
+Every option an app reads goes through one of the readers here (:func:`integer`,
+:func:`number`, :func:`flag`, ...), so a mistaken value (``budget=abc``,
+``budget=150.7``, ``frames=0``) ends as one line naming the option and what was
+expected, with exit status 2. Output folders follow torchhmc.atomic's policy.
+"""
 
 from __future__ import annotations
 
+import math
+import re
+import signal
 import sys
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterator, Mapping
+from contextlib import contextmanager
 from functools import wraps
+from pathlib import Path
 from typing import Any
 
+import yaml
 from omegaconf import DictConfig, OmegaConf
-from omegaconf.errors import MissingMandatoryValue
+from omegaconf.errors import MissingMandatoryValue, OmegaConfBaseException
 
+from torchhmc.atomic import StagedFolder, atomic_write
 from torchhmc.errors import InputError
+from torchhmc.resources import config_dir
+
+#: Exit status of a run stopped by Ctrl-C or SIGTERM (128 + SIGINT, the shell's convention).
+INTERRUPTED_STATUS = 130
 
 
 def plain(node: Any, field: str = "config") -> dict[str, Any]:
@@ -25,13 +43,287 @@ def plain(node: Any, field: str = "config") -> dict[str, Any]:
         ) from None
 
 
+def group_node(cfg: DictConfig, group: str) -> dict[str, Any]:
+    """The config group ``group``'s node as a plain dict; a removed (``~group``) or empty
+    (``group=[]``) group is refused, naming it."""
+    node = cfg.get(group)
+    if node is None or (isinstance(node, DictConfig) and len(node) == 0):
+        raise InputError(
+            "config", group, f"is empty or removed, expected one of conf/{group}/*.yaml"
+        )
+    return plain(node, group)
+
+
 def group_source(group: str, choices: Mapping[str, Any]) -> str:
-    """How error messages name a config group's file, e.g. ``conf/rig/trinocular.yaml``."""
-    return f"conf/{group}/{choices.get(group)}.yaml"
+    """The file a config group's choice was read from, for error messages: the real path
+    of ``GROUP/NAME.yaml`` on Hydra's search path when it can be found there (a user's
+    ``--config-dir`` or ``hydra.searchpath`` first), else ``conf/GROUP/NAME.yaml``."""
+    choice = choices.get(group)
+    fallback = f"conf/{group}/{choice}.yaml"
+    try:
+        from hydra.core.hydra_config import HydraConfig
+
+        sources = HydraConfig.get().runtime.config_sources
+    except (ImportError, ValueError, OmegaConfBaseException):
+        sources = []
+    for source in sources:
+        path = str(source.get("path", ""))
+        if source.get("schema") == "file":
+            folder = Path(path)
+        elif source.get("schema") == "pkg" and path == "torchhmc.conf":
+            folder = config_dir()
+        else:
+            continue
+        candidate = folder / group / f"{choice}.yaml"
+        if candidate.is_file():
+            return str(candidate)
+    return fallback
+
+
+# -- options -------------------------------------------------------------------------------
+
+
+def _value(cfg: DictConfig, key: str) -> Any:
+    try:
+        return OmegaConf.select(cfg, key, throw_on_missing=True)
+    except MissingMandatoryValue:
+        raise InputError("config", key, "must be set on the command line") from None
+
+
+def integer(
+    cfg: DictConfig,
+    key: str,
+    source: str,
+    minimum: int | None = None,
+    optional: bool = False,
+) -> Any:
+    """Option ``key`` as an int (``150.7``, ``abc`` and ``true`` are refused), at least
+    ``minimum``; None when ``optional`` and unset."""
+    value = _value(cfg, key)
+    if value is None and optional:
+        return None
+    expected = "an integer" + ("" if minimum is None else f" >= {minimum}")
+    if isinstance(value, bool) or not isinstance(value, int):
+        if isinstance(value, float) and value.is_integer():
+            value = int(value)
+        else:
+            raise InputError(source, key, f"got {value!r}, expected {expected}")
+    if minimum is not None and value < minimum:
+        raise InputError(source, key, f"got {value}, expected {expected}")
+    return value
+
+
+def number(
+    cfg: DictConfig,
+    key: str,
+    source: str,
+    minimum: float | None = None,
+    above: float | None = None,
+    maximum: float | None = None,
+    optional: bool = False,
+) -> Any:
+    """Option ``key`` as a finite float, ``>= minimum``, ``> above`` and ``<= maximum``
+    where given; None when ``optional`` and unset."""
+    value = _value(cfg, key)
+    if value is None and optional:
+        return None
+    bounds = [
+        f"{op} {bound:g}"
+        for op, bound in ((">=", minimum), (">", above), ("<=", maximum))
+        if bound is not None
+    ]
+    expected = "a number" + (" " + " and ".join(bounds) if bounds else "")
+    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+        raise InputError(source, key, f"got {value!r}, expected {expected}")
+    value = float(value)
+    if (
+        (minimum is not None and value < minimum)
+        or (above is not None and value <= above)
+        or (maximum is not None and value > maximum)
+    ):
+        raise InputError(source, key, f"got {value:g}, expected {expected}")
+    return value
+
+
+def flag(cfg: DictConfig, key: str, source: str) -> bool:
+    """Option ``key`` as true or false (``yes``, ``1`` and ``abc`` are refused)."""
+    value = _value(cfg, key)
+    if not isinstance(value, bool):
+        raise InputError(source, key, f"got {value!r}, expected true or false")
+    return value
+
+
+def choice(cfg: DictConfig, key: str, source: str, allowed: tuple[str, ...]) -> str:
+    """Option ``key``, one of ``allowed``."""
+    value = _value(cfg, key)
+    if not isinstance(value, str) or value not in allowed:
+        raise InputError(source, key, f"got {value!r}, expected one of {list(allowed)}")
+    return value
+
+
+def text(cfg: DictConfig, key: str, source: str, what: str) -> str:
+    """Option ``key`` as a non-empty string (``what`` says what it names)."""
+    value = _value(cfg, key)
+    if value is None or isinstance(value, bool) or str(value).strip() in ("", "???"):
+        raise InputError(source, key, f"must be set: {key}={what}")
+    if isinstance(value, list | dict | DictConfig) or OmegaConf.is_config(value):
+        raise InputError(source, key, f"got {value!r}, expected {what}")
+    return str(value)
+
+
+_DEVICE = re.compile(r"(cpu|cuda(:\d+)?)")
+
+
+def device_name(cfg: DictConfig, source: str) -> str:
+    """``device=cpu|cuda|cuda:N``, checked against the GPUs that are visible."""
+    value = _value(cfg, "device")
+    if not isinstance(value, str) or not _DEVICE.fullmatch(value):
+        raise InputError(source, "device", f"got {value!r}, expected cpu, cuda or cuda:N")
+    if value.startswith("cuda"):
+        import torch
+
+        if not torch.cuda.is_available():
+            raise InputError(
+                source, "device", "cuda asked for but no GPU is visible; use device=cpu"
+            )
+        index = int(value.partition(":")[2] or 0)
+        if index >= torch.cuda.device_count():
+            raise InputError(
+                source, "device", f"got {value}, but {torch.cuda.device_count()} GPU(s) are visible"
+            )
+    return value
+
+
+def frame_range(
+    start: int, frames: int | None, num_frames: int, source: str, where: str | Path
+) -> tuple[int, int]:
+    """[start, stop) of a sequence of ``num_frames`` frames, from the ``start`` and ``frames``
+    options (already checked as integers >= 0 and >= 1); out of range is refused."""
+    if start >= num_frames:
+        raise InputError(
+            source,
+            "start",
+            f"got {start}, but {where} has {num_frames} frames (0..{num_frames - 1})",
+        )
+    if frames is None:
+        return start, num_frames
+    if start + frames > num_frames:
+        raise InputError(
+            source,
+            "frames",
+            f"got {frames} from start={start}, but {where} has {num_frames} frames "
+            f"(at most frames={num_frames - start})",
+        )
+    return start, start + frames
+
+
+def read_yaml(path: Path) -> Any:
+    """A user's YAML file; undecodable bytes or a syntax error name the file."""
+    try:
+        return yaml.safe_load(path.read_text(encoding="utf-8"))
+    except UnicodeDecodeError:
+        raise InputError(path, None, "not a text file, expected YAML") from None
+    except yaml.YAMLError as exc:
+        where = getattr(exc, "problem_mark", None)
+        line = f" at line {where.line + 1}" if where is not None else ""
+        raise InputError(path, None, f"not valid YAML{line}") from None
+
+
+def pose_values(values: Any, source: str | Path, field: str = "") -> dict[str, float]:
+    """DOF values by name (degrees and metres) checked as finite numbers."""
+    if values is None:
+        return {}
+    if not isinstance(values, dict):
+        raise InputError(source, field or None, "expected a mapping of DOF name to value")
+    for name, value in values.items():
+        if (
+            isinstance(value, bool)
+            or not isinstance(value, int | float)
+            or not math.isfinite(value)
+        ):
+            raise InputError(
+                source,
+                f"{field}.{name}" if field else str(name),
+                f"got {value!r}, expected a number",
+            )
+    return values
+
+
+# -- run folders ----------------------------------------------------------------------------
+
+
+def output_option(cfg: DictConfig, source: str) -> tuple[Path, bool]:
+    """The ``out`` and ``overwrite`` options, checked."""
+    out = text(cfg, "out", source, "FOLDER")
+    return Path(out), flag(cfg, "overwrite", source) if "overwrite" in cfg else False
+
+
+def staged_output(cfg: DictConfig, source: str, kind: str) -> StagedFolder:
+    """The run folder ``out`` staged by torchhmc.atomic's policy, checked before any work:
+    an existing non-empty ``out`` is refused unless ``overwrite=true``, which replaces a
+    torchhmc-made folder whole; a read-only place is refused."""
+    out, overwrite = output_option(cfg, source)
+    return StagedFolder(out, kind, overwrite)
+
+
+def save_config(cfg: DictConfig, folder: Path) -> None:
+    """The composed config and the command-line overrides as ``.hydra/config.yaml`` and
+    ``.hydra/overrides.yaml`` in ``folder`` (Hydra's own names: the run folder is written
+    by torchhmc, staged, so Hydra itself writes nothing there)."""
+    from hydra.core.hydra_config import HydraConfig
+
+    record = folder / ".hydra"
+    text_ = OmegaConf.to_yaml(cfg, resolve=False)
+    atomic_write(record / "config.yaml", lambda tmp: tmp.write_text(text_))
+    try:
+        overrides = list(HydraConfig.get().overrides.task)
+    except ValueError:
+        overrides = []
+    atomic_write(
+        record / "overrides.yaml",
+        lambda tmp: tmp.write_text(OmegaConf.to_yaml(OmegaConf.create(overrides))),
+    )
+
+
+# -- exits ----------------------------------------------------------------------------------
+
+
+class StopRequest:
+    """Set by the first Ctrl-C or SIGTERM while :func:`stop_requests` is active: the work
+    finishes its current step and stops cleanly. A second signal stops at once."""
+
+    def __init__(self) -> None:
+        self.signal: int | None = None
+
+    def __bool__(self) -> bool:
+        return self.signal is not None
+
+    @property
+    def name(self) -> str:
+        return "" if self.signal is None else signal.Signals(self.signal).name
+
+
+@contextmanager
+def stop_requests() -> Iterator[StopRequest]:
+    """Turn SIGINT and SIGTERM into a :class:`StopRequest` for the body of the ``with``."""
+    request = StopRequest()
+
+    def handle(signum: int, _frame: Any) -> None:
+        if request:
+            raise KeyboardInterrupt  # asked twice: the user means now
+        request.signal = signum
+
+    previous = {s: signal.signal(s, handle) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield request
+    finally:
+        for s, handler in previous.items():
+            signal.signal(s, handler)
 
 
 def user_errors_exit(task: Callable[..., Any]) -> Callable[..., Any]:
-    """Turn an :class:`InputError` raised by ``task`` into one clear line and exit status 2."""
+    """Turn an :class:`InputError` (or a config the user broke, e.g. ``~cues``) raised by
+    ``task`` into one clear line and exit status 2; Ctrl-C into one line and 130."""
 
     @wraps(task)
     def wrapper(*args: Any, **kwargs: Any) -> Any:
@@ -40,5 +332,13 @@ def user_errors_exit(task: Callable[..., Any]) -> Callable[..., Any]:
         except InputError as exc:
             print(f"error: {exc}", file=sys.stderr)
             sys.exit(2)
+        except OmegaConfBaseException as exc:
+            key = getattr(exc, "full_key", None) or getattr(exc, "key", None)
+            message = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+            print(f"error: config: {key}: {message}", file=sys.stderr)
+            sys.exit(2)
+        except KeyboardInterrupt:
+            print("interrupted: nothing was completed or replaced", file=sys.stderr)
+            sys.exit(INTERRUPTED_STATUS)
 
     return wrapper

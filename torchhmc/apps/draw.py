@@ -3,14 +3,23 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
 
 import hydra
 import torch
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig
 
-from torchhmc.apps.common import group_source, plain, user_errors_exit
+from torchhmc.apps.common import (
+    flag,
+    group_node,
+    group_source,
+    integer,
+    plain,
+    pose_values,
+    save_config,
+    staged_output,
+    user_errors_exit,
+)
 from torchhmc.body.geometry import project_cones, stratified_pattern
 from torchhmc.body.model import BodyModel
 from torchhmc.body.spec import BodySpec, parse_body_spec
@@ -41,24 +50,26 @@ def draw_pose(
     return write_png(out / "model.png", tile_views(views, rig.names))
 
 
+SOURCE = "draw"
+
+
 @hydra.main(config_path=CONFIG_PACKAGE, config_name="draw", version_base="1.3")
 @user_errors_exit
 def main(cfg: DictConfig) -> None:
     choices = HydraConfig.get().runtime.choices
-    spec = parse_body_spec(plain(cfg.body, "body"), group_source("body", choices))
-    rig = rig_from_config(plain(cfg.rig, "rig"), group_source("rig", choices))
-    pose: dict[str, Any] = plain(cfg.pose, "pose")
-    out = Path(str(cfg.out))
-    path = draw_pose(
-        spec,
-        rig,
-        pose,
-        out,
-        int(cfg.pattern.along),
-        int(cfg.pattern.across),
-        bool(cfg.show_samples),
+    along = integer(cfg, "pattern.along", SOURCE, minimum=1)
+    across = integer(cfg, "pattern.across", SOURCE, minimum=1)
+    show_samples = flag(cfg, "show_samples", SOURCE)
+    spec = parse_body_spec(group_node(cfg, "body"), group_source("body", choices))
+    rig = rig_from_config(group_node(cfg, "rig"), group_source("rig", choices))
+    pose = pose_values(
+        plain(cfg.pose, "pose") if cfg.get("pose") is not None else {}, SOURCE, "pose"
     )
-    print(f"wrote {path}")
+    staged = staged_output(cfg, SOURCE, "draw")
+    save_config(cfg, staged.path)
+    draw_pose(spec, rig, pose, staged.path, along, across, show_samples)
+    out = staged.commit()
+    print(f"wrote {out / 'model.png'}")
 
 
 if __name__ == "__main__":

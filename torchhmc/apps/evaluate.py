@@ -22,8 +22,19 @@ from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig
 from tqdm import tqdm
 
-from torchhmc.apps.common import group_source, plain, user_errors_exit
+from torchhmc.apps.common import (
+    flag,
+    frame_range,
+    group_node,
+    group_source,
+    integer,
+    number,
+    plain,
+    text,
+    user_errors_exit,
+)
 from torchhmc.apps.pipeline import build_tracker, device_from_config
+from torchhmc.atomic import claim_folder
 from torchhmc.body.spec import parse_body_spec
 from torchhmc.errors import InputError
 from torchhmc.evaluate.metrics import MetricSettings, StudyMetrics, evaluate
@@ -90,38 +101,55 @@ def log_tensorboard(
 def main(cfg: DictConfig) -> None:
     started = time.time()
     choices = HydraConfig.get().runtime.choices
-    if cfg.get("out") in (None, "", "???"):
-        raise InputError(SOURCE, "out", "must be set: out=FOLDER for the results")
+    # Every option is checked, and the study folder claimed, before any work.
+    out = text(cfg, "out", SOURCE, "FOLDER for the results")
     if cfg.data is None:
         raise InputError(SOURCE, "data", "no sequence: pick a study= preset or pass data=NAME|DIR")
-    if cfg.threads is not None:
-        torch.set_num_threads(int(cfg.threads))
-    store = ResultsStore(Path(str(cfg.out)))
-    spec = parse_body_spec(plain(cfg.body, "body"), group_source("body", choices))
-    device = device_from_config(cfg, "evaluate")
+    data = text(cfg, "data", SOURCE, "a clip's name or a sequence folder")
+    budget = integer(cfg, "budget", SOURCE, minimum=1)
+    runs = integer(cfg, "runs", SOURCE, minimum=1)
+    seed = integer(cfg, "seed", SOURCE, minimum=0)
+    start = integer(cfg, "start", SOURCE, minimum=0)
+    count = integer(cfg, "frames", SOURCE, minimum=1, optional=True)
+    threads = integer(cfg, "threads", SOURCE, minimum=1, optional=True)
+    number(cfg, "init_noise", SOURCE, minimum=0.0)
+    dynamics_scale = number(cfg, "dynamics_scale", SOURCE, above=0.0)
+    tensorboard, progress, diagnose = (
+        flag(cfg, k, SOURCE) for k in ("tensorboard", "progress", "search_diagnostic")
+    )
+    if cfg.get("label") is not None:
+        text(cfg, "label", SOURCE, "a name suffix")
+    device = device_from_config(cfg, SOURCE)
+    # The study folder is used in place and resumed (its jobs add records to it): a new,
+    # empty or marked study folder; Hydra's own hydra/ folder for this launch may be there.
+    store = ResultsStore(claim_folder(Path(out), "study", allowed=("hydra",)))
+    if threads is not None:
+        torch.set_num_threads(threads)
+    spec = parse_body_spec(group_node(cfg, "body"), group_source("body", choices))
     clips = plain(cfg.sequences, "sequences")
     name, seq, identity = study_sequence(
-        str(cfg.data), clips, Path(str(cfg.sequences_dir)), spec, group_source("study", choices)
+        data, clips, Path(str(cfg.sequences_dir)), spec, group_source("study", choices)
     )
     if seq.ground_truth is None:
         raise InputError(seq.path, "ground_truth", "the study needs sequences with ground truth")
-    filter_cfg = plain(cfg.filter, "filter")
+    start, stop = frame_range(start, count, seq.num_frames, SOURCE, seq.path)
+    seq.check_truth_covers(start, stop)
+    filter_cfg = group_node(cfg, "filter")
     filter_name = str(filter_cfg.get("name", choices.get("filter")))
-    budget, runs, start, seed = int(cfg.budget), int(cfg.runs), int(cfg.start), int(cfg.seed)
     key = job_key(name, filter_name, budget) + ("" if cfg.label is None else f"__{cfg.label}")
     settings = {
         "sequence": identity,
         "filter": filter_cfg,
-        "cues": plain(cfg.cues, "cues"),
-        "observe": plain(cfg.observe, "observe"),
-        "body": plain(cfg.body, "body"),
+        "cues": group_node(cfg, "cues"),
+        "observe": group_node(cfg, "observe"),
+        "body": group_node(cfg, "body"),
         "metrics": plain(cfg.metrics, "metrics"),
         **{
             k: cfg.get(k)
             for k in ("budget", "runs", "seed", "start", "frames", "init", "init_noise")
         },
         "init_file": None if cfg.init_file is None else str(cfg.init_file),
-        "dynamics_scale": float(cfg.dynamics_scale),
+        "dynamics_scale": dynamics_scale,
     }
     stamp = fingerprint(settings)
     if store.is_done(key, stamp):
@@ -130,19 +158,13 @@ def main(cfg: DictConfig) -> None:
         return
     measure = metric_settings(settings["metrics"], seed)
     tracker = build_tracker(cfg, choices, spec, seq, budget, runs, start, device)
-    stop = None if cfg.frames is None else start + int(cfg.frames)
-    bar = tqdm(
-        total=(stop or seq.num_frames) - start,
-        desc=key,
-        unit="frame",
-        disable=not bool(cfg.progress),
-    )
+    bar = tqdm(total=stop - start, desc=key, unit="frame", disable=not progress)
 
     def on_frame(frame: Frame, obs: Observation, record: FrameRecord) -> None:
         bar.update()
 
     try:
-        result = tracker.track(seq, runs, seed, start, stop, on_frame, bool(cfg.search_diagnostic))
+        result = tracker.track(seq, runs, seed, start, stop, on_frame, diagnose)
     finally:
         bar.close()
     truth = seq.ground_truth
@@ -156,9 +178,9 @@ def main(cfg: DictConfig) -> None:
         "filter": filter_name,
         "budget": budget,
         "runs": runs,
-        "dynamics_scale": float(cfg.dynamics_scale),
+        "dynamics_scale": dynamics_scale,
     }
-    if bool(cfg.tensorboard):
+    if tensorboard:
         log_tensorboard(store.root / "tensorboard" / key, result, metrics, hparams, search_values)
     record = {
         "key": key,

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import inspect
 import math
+import zipfile
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -16,10 +17,17 @@ from typing import Any
 
 import numpy as np
 import torch
-import yaml
 from omegaconf import DictConfig
 
-from torchhmc.apps.common import group_source, plain
+from torchhmc.apps.common import (
+    device_name,
+    flag,
+    group_node,
+    group_source,
+    number,
+    pose_values,
+    read_yaml,
+)
 from torchhmc.body.model import BodyModel
 from torchhmc.body.spec import BodySpec
 from torchhmc.cues.likelihood import Likelihood, cue_settings
@@ -57,9 +65,11 @@ class Tracker:
         stop: int | None,
         on_frame: Callable[[Frame, Observation, FrameRecord], None] | None = None,
         diagnose: bool = True,
+        should_stop: Callable[[], bool] | None = None,
     ) -> TrackResult:
         """:func:`torchhmc.tracking.track` of ``seq`` frames [start, stop) with this tracker;
-        with ground truth and ``diagnose``, the search diagnostic's scores too."""
+        with ground truth and ``diagnose``, the search diagnostic's scores too;
+        ``should_stop`` ends it early (see there)."""
         reference = truth_poses(seq, self.model.spec, start, stop) if diagnose else None
         return track(
             seq,
@@ -75,15 +85,13 @@ class Tracker:
             stop,
             on_frame,
             reference,
+            should_stop,
         )
 
 
 def device_from_config(cfg: DictConfig, app: str) -> torch.device:
-    """``device=cpu|cuda``, with a clear error when no GPU is there."""
-    device = torch.device(str(cfg.device))
-    if device.type == "cuda" and not torch.cuda.is_available():
-        raise InputError(app, "device", "cuda asked for but no GPU is visible; use device=cpu")
-    return device
+    """``device=cpu|cuda|cuda:N``, with a clear error when no such GPU is there."""
+    return torch.device(device_name(cfg, app))
 
 
 def build_tracker(
@@ -99,9 +107,15 @@ def build_tracker(
     """The tracker for ``seq`` from the body, filter, cues and observe groups of ``cfg``."""
     if budget < 1 or runs < 1:
         raise InputError("config", "budget" if budget < 1 else "runs", "expected an integer >= 1")
-    filter_cfg = plain(cfg.filter, "filter")
+    filter_cfg = group_node(cfg, "filter")
     filter_source = group_source("filter", choices)
     options = filter_options(filter_cfg, filter_source)
+    cues = cue_settings(group_node(cfg, "cues"), group_source("cues", choices))
+    init_noise = number(cfg, "init_noise", "config", minimum=0.0)
+    dynamics_scale = (
+        number(cfg, "dynamics_scale", "config", above=0.0) if "dynamics_scale" in cfg else 1.0
+    )
+    compiled = flag(cfg, "compile", "config")
     subject, pose = initial_pose(cfg, spec, seq, start)
     # The filter's partition set decides the partition-aware likelihood's stages too.
     subject = subject.with_partition_set(str(filter_cfg.get("partition_set", "paper")))
@@ -111,12 +125,10 @@ def build_tracker(
         model,
         group_source("filter", choices),
         fps=float(seq.fps),
-        scale=float(cfg.get("dynamics_scale", 1.0)),
+        scale=dynamics_scale,
     )
-    likelihood = Likelihood(
-        model, seq.rig, cue_settings(plain(cfg.cues, "cues"), group_source("cues", choices))
-    )
-    if bool(cfg.compile):
+    likelihood = Likelihood(model, seq.rig, cues)
+    if compiled:
         from torchhmc.body.geometry import use_compiled_kernels
 
         use_compiled_kernels()
@@ -133,11 +145,9 @@ def build_tracker(
         **options,
     )
     observer = observer_for_sequence(
-        plain(cfg.observe, "observe"), seq, device=device, source=group_source("observe", choices)
+        group_node(cfg, "observe"), seq, device=device, source=group_source("observe", choices)
     )
-    return Tracker(
-        model, likelihood, particle_filter, observer, pose, dynamics.std * float(cfg.init_noise)
-    )
+    return Tracker(model, likelihood, particle_filter, observer, pose, dynamics.std * init_noise)
 
 
 #: conf/filter's `dynamics` keys: the random walk's std per second of motion.
@@ -257,21 +267,23 @@ def initial_pose(
         if not path.is_file():
             raise InputError(path, "init_file", "no such file")
         if path.suffix == ".npz":
-            with np.load(path) as data:
-                if "pose" not in data:
-                    raise InputError(
-                        path, "pose", "missing, expected a (D,) array in radians and metres"
-                    )
-                pose = torch.from_numpy(np.asarray(data["pose"], np.float32))
-            if pose.shape != (len(spec.dofs),):
+            try:
+                with np.load(path, allow_pickle=False) as data:
+                    if "pose" not in data:
+                        raise InputError(
+                            path, "pose", "missing, expected a (D,) array in radians and metres"
+                        )
+                    pose = torch.from_numpy(np.asarray(data["pose"], np.float32))
+            except (OSError, ValueError, zipfile.BadZipFile, EOFError) as exc:
+                raise InputError(path, None, f"not a readable .npz ({exc})") from None
+            if pose.shape != (len(spec.dofs),) or not torch.isfinite(pose).all():
                 raise InputError(
-                    path, "pose", f"shape {tuple(pose.shape)}, expected ({len(spec.dofs)},)"
+                    path,
+                    "pose",
+                    f"shape {tuple(pose.shape)}, expected ({len(spec.dofs)},) finite numbers",
                 )
             return spec, pose
-        values = yaml.safe_load(path.read_text()) or {}
-        if not isinstance(values, dict):
-            raise InputError(
-                path, None, "expected a mapping of DOF name to value (degrees, metres)"
-            )
-        return spec, torch.tensor(spec.pose_from_dict(values), dtype=torch.float32)
+        return spec, torch.tensor(
+            spec.pose_from_dict(pose_values(read_yaml(path), path)), dtype=torch.float32
+        )
     raise InputError("track", "init", f"got {cfg.init!r}, expected ground_truth or file")

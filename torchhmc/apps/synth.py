@@ -9,13 +9,32 @@ import hydra
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig
 
-from torchhmc.apps.common import group_source, plain, user_errors_exit
+from torchhmc.apps.common import (
+    choice,
+    flag,
+    group_node,
+    group_source,
+    integer,
+    number,
+    text,
+    user_errors_exit,
+)
+from torchhmc.atomic import StagedFolder
 from torchhmc.body.spec import parse_body_spec
 from torchhmc.camera.calibration import rig_from_config
-from torchhmc.errors import InputError
+from torchhmc.errors import SequenceError
 from torchhmc.render.presets import knobs_from_mapping
 from torchhmc.resources import CONFIG_PACKAGE
-from torchhmc.synthesis import centre_on_floor_area, load_clip, synthesize
+from torchhmc.synthesis import (
+    LOOPS,
+    MAX_FPS,
+    MAX_SECONDS,
+    centre_on_floor_area,
+    load_clip,
+    synthesize,
+)
+
+SOURCE = "synth"
 
 
 @hydra.main(config_path=CONFIG_PACKAGE, config_name="synth", version_base="1.3")
@@ -23,52 +42,50 @@ from torchhmc.synthesis import centre_on_floor_area, load_clip, synthesize
 def main(cfg: DictConfig) -> None:
     started = time.time()
     choices = HydraConfig.get().runtime.choices
-    spec = parse_body_spec(plain(cfg.body, "body"), group_source("body", choices))
-    rig = rig_from_config(plain(cfg.rig, "rig"), group_source("rig", choices))
-    knobs = knobs_from_mapping(plain(cfg.preset, "preset"), group_source("preset", choices))
-    if cfg.get("out") is None or str(cfg.out) in ("", "???"):
-        raise InputError("synth", "out", "must be set: out=FOLDER for the sequence")
-    fps = float(cfg.fps)
-    if fps <= 0:
-        raise InputError("synth", "fps", f"got {fps}, expected > 0")
-    seconds = None if cfg.seconds is None else float(cfg.seconds)
-    if seconds is not None and seconds <= 0:
-        raise InputError("synth", "seconds", f"got {seconds}, expected > 0")
-    clip = None if cfg.get("clip") is None else float(cfg.clip)
-    if clip is not None and clip <= 0:
-        raise InputError("synth", "clip", f"got {clip}, expected > 0")
-    joints, provenance = load_clip(
-        str(cfg.motion),
-        spec,
-        fps,
-        float(cfg.start),
-        seconds,
-        int(cfg.seed),
-        None if cfg.skeleton is None else str(cfg.skeleton),
-        str(cfg.skeleton_map),
-        clip_s=clip,
-        loop=str(cfg.get("loop", "none")),
+    # Every option is checked, and the sequence folder claimed, before any work.
+    out = text(cfg, "out", SOURCE, "FOLDER for the sequence")
+    fps = number(cfg, "fps", SOURCE, above=0.0, maximum=MAX_FPS)
+    seconds = number(cfg, "seconds", SOURCE, above=0.0, maximum=MAX_SECONDS, optional=True)
+    start_s = number(cfg, "start", SOURCE, minimum=0.0)
+    clip = number(cfg, "clip", SOURCE, above=0.0, maximum=MAX_SECONDS, optional=True)
+    seed = integer(cfg, "seed", SOURCE, minimum=0)
+    fit_fps = number(cfg, "fit_fps", SOURCE, minimum=0.0)
+    overwrite, centre, progress = (
+        flag(cfg, k, SOURCE) for k in ("overwrite", "centre", "progress")
     )
-    if bool(cfg.centre):
+    video = choice(cfg, "video", SOURCE, ("mp4", "png"))
+    loop = choice(cfg, "loop", SOURCE, LOOPS)
+    motion = text(cfg, "motion", SOURCE, "a built-in motion or a .bvh / .amc file")
+    skeleton = None if cfg.get("skeleton") is None else text(cfg, "skeleton", SOURCE, "an .asf")
+    skeleton_map = text(cfg, "skeleton_map", SOURCE, "auto, a conf/joint_map name or a path")
+    spec = parse_body_spec(group_node(cfg, "body"), group_source("body", choices))
+    rig = rig_from_config(group_node(cfg, "rig"), group_source("rig", choices))
+    knobs = knobs_from_mapping(group_node(cfg, "preset"), group_source("preset", choices))
+    # refused now, not after loading and fitting the motion (the writer checks again)
+    StagedFolder.check(Path(out), overwrite, error=SequenceError, kind="sequence")
+    joints, provenance = load_clip(
+        motion, spec, fps, start_s, seconds, seed, skeleton, skeleton_map, clip_s=clip, loop=loop
+    )
+    if centre:
         joints = centre_on_floor_area(joints)
     result = synthesize(
         joints,
         provenance,
-        Path(str(cfg.out)),
+        Path(out),
         rig,
         knobs,
         spec,
         fps,
-        int(cfg.seed),
-        video=str(cfg.video),
-        overwrite=bool(cfg.overwrite),
-        fit_fps=float(cfg.fit_fps),
-        progress=bool(cfg.progress),
+        seed,
+        video=video,
+        overwrite=overwrite,
+        fit_fps=fit_fps,
+        progress=progress,
         extra_metadata={
-            "motion": str(cfg.motion),
+            "motion": motion,
             "preset": choices.get("preset"),
             "rig": choices.get("rig"),
-            "start_s": float(cfg.start),
+            "start_s": start_s,
             "seconds": round(len(joints) / fps, 3),
         },
     )

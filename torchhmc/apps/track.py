@@ -2,16 +2,33 @@
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
+from typing import Any
 
 import hydra
 import numpy as np
+import torch
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig
 from tqdm import tqdm
 
-from torchhmc.apps.common import group_source, plain, user_errors_exit
-from torchhmc.apps.pipeline import build_tracker, device_from_config
+from torchhmc.apps.common import (
+    INTERRUPTED_STATUS,
+    flag,
+    frame_range,
+    group_node,
+    group_source,
+    integer,
+    number,
+    output_option,
+    save_config,
+    stop_requests,
+    text,
+    user_errors_exit,
+)
+from torchhmc.apps.pipeline import Tracker, build_tracker, device_from_config
+from torchhmc.atomic import PARTIAL, StagedFolder
 from torchhmc.body.spec import BodySpec, parse_body_spec
 from torchhmc.errors import InputError
 from torchhmc.observe.observation import Observation
@@ -23,11 +40,11 @@ from torchhmc.tracking import FrameRecord
 BUILTIN_DATA = {"default": "walking"}
 
 
-def resolve_data(data: str, out: Path, spec: BodySpec) -> Sequence:
+def resolve_data(data: str, spec: BodySpec) -> Sequence:
     """A sequence folder, or a built-in motion's name synthesised once under outputs/sequences/."""
     path = Path(data)
-    if path.is_dir():
-        return open_sequence(path)
+    if path.is_dir() or path.with_name(path.name + PARTIAL).is_dir():
+        return open_sequence(path)  # it names an unfinished DIR.partial beside a missing DIR
     from torchhmc.motion.builtin import BUILTIN_MOTIONS
 
     motion = BUILTIN_DATA.get(data, data)
@@ -59,29 +76,59 @@ def resolve_data(data: str, out: Path, spec: BodySpec) -> Sequence:
     return open_sequence(folder)
 
 
+SOURCE = "track"
+FLAGS = ("overlay", "tensorboard", "progress", "search_diagnostic")
+
+
 @hydra.main(config_path=CONFIG_PACKAGE, config_name="track", version_base="1.3")
 @user_errors_exit
 def main(cfg: DictConfig) -> None:
     choices = HydraConfig.get().runtime.choices
-    spec = parse_body_spec(plain(cfg.body, "body"), group_source("body", choices))
-    device = device_from_config(cfg, "track")
-    out = Path(str(cfg.out))
-    seq = resolve_data(str(cfg.data), out, spec)
-    budget, runs, start = int(cfg.budget), int(cfg.runs), int(cfg.start)
+    # Every option is checked, and the run folder claimed, before any work.
+    budget = integer(cfg, "budget", SOURCE, minimum=1)
+    runs = integer(cfg, "runs", SOURCE, minimum=1)
+    seed = integer(cfg, "seed", SOURCE, minimum=0)
+    start = integer(cfg, "start", SOURCE, minimum=0)
+    count = integer(cfg, "frames", SOURCE, minimum=1, optional=True)
+    number(cfg, "init_noise", SOURCE, minimum=0.0)
+    for key in FLAGS:
+        flag(cfg, key, SOURCE)  # read again as plain bools below
+    data = text(cfg, "data", SOURCE, "FOLDER or a built-in name")
+    device = device_from_config(cfg, SOURCE)
+    spec = parse_body_spec(group_node(cfg, "body"), group_source("body", choices))
+    out, overwrite = output_option(cfg, SOURCE)
+    StagedFolder.check(out, overwrite, kind="track")
+    seq = resolve_data(data, spec)
+    start, stop = frame_range(start, count, seq.num_frames, SOURCE, seq.path)
+    seq.check_truth_covers(start, stop)
     tracker = build_tracker(cfg, choices, spec, seq, budget, runs, start, device)
-    stop = None if cfg.frames is None else start + int(cfg.frames)
-    total = (stop or seq.num_frames) - start
+    with StagedFolder(out, "track", overwrite) as staged:
+        track_into(staged, cfg, seq, tracker, choices, (start, stop), runs, seed, device)
+
+
+def track_into(
+    staged: StagedFolder,
+    cfg: DictConfig,
+    seq: Sequence,
+    tracker: Tracker,
+    choices: Any,
+    span: tuple[int, int],
+    runs: int,
+    seed: int,
+    device: torch.device,
+) -> None:
+    """Track frames [span) into the staged run folder and swap it into place; on Ctrl-C
+    or SIGTERM, the frames done are kept (metrics.json: partial) and the exit is 130."""
+    start, stop = span
+    budget = int(cfg.budget)
+    overlay, tensorboard, progress, diagnose = (bool(cfg[k]) for k in FLAGS)
+    run_dir = staged.path
+    save_config(cfg, run_dir)
     live = LiveOutputs(
-        out,
-        tracker.model,
-        seq.rig,
-        seq.fps,
-        seq.ground_truth,
-        bool(cfg.overlay),
-        bool(cfg.tensorboard),
+        run_dir, tracker.model, seq.rig, seq.fps, seq.ground_truth, overlay, tensorboard
     )
     bar = tqdm(
-        total=total, desc=f"track {seq.path.name}", unit="frame", disable=not bool(cfg.progress)
+        total=stop - start, desc=f"track {seq.path.name}", unit="frame", disable=not progress
     )
 
     def on_frame(frame: Frame, obs: Observation, record: FrameRecord) -> None:
@@ -89,29 +136,37 @@ def main(cfg: DictConfig) -> None:
         bar.set_postfix(fps=f"{1.0 / max(record.seconds, 1e-9):.1f}", refresh=False)
         bar.update()
 
-    try:
-        result = tracker.track(
-            seq, runs, int(cfg.seed), start, stop, on_frame, bool(cfg.search_diagnostic)
-        )
-    finally:
-        bar.close()
-        live.close()
-    frames = np.arange(start, start + result.joints.shape[1])
-    metrics = write_results(
-        out,
-        result,
-        tracker.model,
-        frames,
-        {
+    with stop_requests() as stopped:
+        try:
+            result = tracker.track(
+                seq, runs, seed, start, stop, on_frame, diagnose, should_stop=lambda: bool(stopped)
+            )
+        finally:
+            bar.close()
+            live.close()  # the videos end properly even when the run ends early
+        frames = np.arange(start, start + result.joints.shape[1])
+        settings = {
             "filter": choices.get("filter"),
             "budget": budget,
             "particles": tracker.particle_filter.n,
             "sequence": str(seq.path),
-            "seed": int(cfg.seed),
+            "seed": seed,
             "device": str(device),
-        },
-        tracker.likelihood.settings.sharpness,
-    )
+            "partial": bool(stopped),
+        }
+        if stopped:
+            settings |= {"stopped_by": stopped.name, "frames_asked": stop - start}
+        metrics = write_results(
+            run_dir, result, tracker.model, frames, settings, tracker.likelihood.settings.sharpness
+        )
+        out = staged.commit()
+    if stopped:
+        print(
+            f"interrupted ({stopped.name}): kept the {len(frames)} of {stop - start} frames done "
+            f"in {out} (metrics.json says partial)",
+            file=sys.stderr,
+        )
+        sys.exit(INTERRUPTED_STATUS)
     error = metrics.get("mean_joint_error_mm")
     summary = f", mean joint error {error:.1f} mm" if error is not None else ""
     if "cue_fault_share" in metrics:

@@ -147,6 +147,13 @@ def check_rig(rig: Rig, source: str = "<rig>") -> Rig:
         raise CalibrationError(source, "cameras", "no camera found, expected at least one")
     if len(rig.image_sizes) != c:
         raise CalibrationError(source, "image_sizes", f"got {len(rig.image_sizes)}, expected {c}")
+    repeated = sorted({n for n in rig.names if rig.names.count(n) > 1})
+    if repeated:
+        # files, videos and masks are found by camera name: two cameras of one name
+        # would read one camera's images twice
+        raise CalibrationError(
+            source, "names", f"camera name {repeated[0]!r} repeats, expected unique names"
+        )
     for key, shape in shapes.items():
         got = tuple(getattr(rig, key).shape)
         if got != shape:

@@ -94,6 +94,17 @@ def cue_settings(raw: dict[str, Any], source: str = "conf/cues") -> CueSettings:
     settings = CueSettings(**values)
     if settings.skin_max_distance_px <= 0:
         raise InputError(source, "cues.skin_max_distance_px", "expected a number > 0")
+    # Either would make every particle score the same: a tracker that only diffuses.
+    if settings.sharpness <= 0:
+        raise InputError(
+            source, "cues.sharpness", f"got {settings.sharpness}, expected a number > 0"
+        )
+    if settings.silhouette == settings.dual == settings.skin == 0:
+        raise InputError(
+            source,
+            "cues",
+            "the weights silhouette, dual and skin are all 0, expected at least one > 0",
+        )
     return settings
 
 

@@ -177,6 +177,10 @@ def _read_header_value(line: str, key: str, number: int, source: str) -> str:
     return line[len(key) :].strip()
 
 
+#: The frame times accepted, seconds (10 kHz to one frame in ten seconds).
+MIN_FRAME_TIME, MAX_FRAME_TIME = 1e-4, 10.0
+
+
 def _frame_rate(frame_time: float) -> float:
     """Frames per second from a Frame Time printed with a few digits.
 
@@ -225,6 +229,14 @@ def _parse(path: Path) -> tuple[list[_Joint], np.ndarray, float]:
     if not np.isfinite(frame_time) or frame_time <= 0:
         raise MotionFormatError(
             source, f"line {time_line}", f"found {time_word!r}, expected a positive frame time"
+        )
+    if not MIN_FRAME_TIME <= frame_time <= MAX_FRAME_TIME:
+        # a frame time of hours (or of nanoseconds) is a broken file; resampled, it
+        # would ask for gigabytes
+        raise MotionFormatError(
+            source,
+            f"line {time_line}",
+            f"Frame Time {time_word} s, expected {MIN_FRAME_TIME:g} to {MAX_FRAME_TIME:g} s",
         )
     num_frames = int(frames_word)
     data_lines = [(n, line) for n, line in enumerate(lines[time_line:], start=time_line + 1)]

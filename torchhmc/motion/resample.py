@@ -12,14 +12,24 @@ from torchhmc.errors import InputError
 from torchhmc.motion.types import Motion
 
 
-def resample(motion: Motion, fps: float) -> Motion:
+def resampled_length(motion: Motion, fps: float) -> int:
+    """How many frames :func:`resample` makes at ``fps``: floor(duration * fps) + 1."""
+    if motion.num_frames < 2:
+        return motion.num_frames
+    # The small slack keeps a last frame that falls exactly on the end, up to rounding.
+    return math.floor(motion.duration * fps + 1e-9) + 1
+
+
+def resample(motion: Motion, fps: float, first: int = 0, count: int | None = None) -> Motion:
     """The same motion sampled at ``fps`` frames per second.
 
     New frame k is at time k / fps after the first frame (which is kept as
     it is) and lies inside the original duration: there are
     floor(duration * fps) + 1 frames. Positions (T', J, 3), metres, are
     interpolated linearly between the two nearest original frames; fps must
-    be finite and > 0.
+    be finite and > 0. ``first``, ``count``: only new frames first ..
+    first + count - 1 are made (the clip, so memory follows the clip and not
+    the recording's length); the same numbers as those rows of the whole.
     """
     # numbers.Real takes numpy scalars too, and keeps "30" (a string) out
     rate = float(fps) if isinstance(fps, numbers.Real) else math.nan
@@ -28,9 +38,10 @@ def resample(motion: Motion, fps: float) -> Motion:
     positions = motion.positions
     if motion.num_frames < 2:
         return replace(motion, positions=positions.copy(), fps=rate)
-    # The small slack keeps a last frame that falls exactly on the end, up to rounding.
-    count = math.floor(motion.duration * rate + 1e-9) + 1
-    source_index = np.arange(count) * (motion.fps / rate)  # fractional original frame
+    total = resampled_length(motion, rate)
+    first = min(max(first, 0), total)
+    stop = total if count is None else min(total, first + max(count, 0))
+    source_index = np.arange(first, stop) * (motion.fps / rate)  # fractional original frame
     lower = np.minimum(np.floor(source_index).astype(np.int64), motion.num_frames - 2)
     weight = (source_index - lower)[:, None, None]
     out = (1.0 - weight) * positions[lower] + weight * positions[lower + 1]

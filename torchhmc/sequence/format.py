@@ -14,20 +14,21 @@ DIR/
 
 A writer builds everything in ``DIR.partial/`` and renames it to ``DIR`` only
 when all is written, so an interrupted run never leaves a folder that looks
-complete. See docs/sequences.md.
+complete (torchhmc.atomic.StagedFolder: the folder policy of every app).
+See docs/sequences.md.
 """
 
 from __future__ import annotations
 
 import json
-import shutil
+import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from torchhmc.atomic import atomic_write
+from torchhmc.atomic import StagedFolder, atomic_write
 from torchhmc.errors import SequenceError
 
 FORMAT_NAME = "torchhmc-sequence"
@@ -66,43 +67,10 @@ def is_sequence(folder: Path) -> bool:
     return (folder / METADATA).is_file()
 
 
-def prepare_output(folder: Path, overwrite: bool) -> Path:
-    """The scratch folder to write a sequence into, beside ``folder``.
-
-    Refuses a ``folder`` that already holds a sequence unless ``overwrite``, or
-    that holds anything else at all (it is never ours to delete).
-    """
-    if folder.exists():
-        if is_sequence(folder) and not overwrite:
-            raise SequenceError(
-                folder, "out", "already holds a sequence; pass overwrite=true to replace it"
-            )
-        if not is_sequence(folder) and any(folder.iterdir()):
-            raise SequenceError(
-                folder,
-                "out",
-                "exists and is not a torchhmc sequence; choose an empty or new folder",
-            )
-    scratch = folder.with_name(folder.name + ".partial")
-    if scratch.exists():
-        shutil.rmtree(scratch)  # a previous run that died: nothing in it is complete
-    scratch.mkdir(parents=True)
-    return scratch
-
-
-def finish_output(scratch: Path, folder: Path, metadata: dict[str, Any]) -> Path:
-    """Write metadata.json last, then swap the scratch folder into place."""
-    write_json(scratch / METADATA, metadata)
-    if folder.exists():
-        old = folder.with_name(folder.name + ".old")
-        if old.exists():
-            shutil.rmtree(old)
-        folder.rename(old)
-        scratch.rename(folder)
-        shutil.rmtree(old)
-    else:
-        scratch.rename(folder)
-    return folder
+def finish_output(staged: StagedFolder, metadata: dict[str, Any]) -> Path:
+    """Write metadata.json last, then swap the staged folder into place."""
+    write_json(staged.path / METADATA, metadata)
+    return staged.commit()
 
 
 def write_json(path: Path, data: dict[str, Any]) -> None:
@@ -127,9 +95,13 @@ def read_metadata(folder: Path) -> dict[str, Any]:
         hint = unfinished_hint(folder)
         raise SequenceError(folder, METADATA, f"missing: not a complete torchhmc sequence{hint}")
     try:
-        data = json.loads(path.read_text())
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except UnicodeDecodeError:
+        raise SequenceError(path, None, "not a text file, expected JSON") from None
     except json.JSONDecodeError as exc:
         raise SequenceError(path, None, f"not valid JSON ({exc})") from None
+    if not isinstance(data, dict):
+        raise SequenceError(path, None, "expected a JSON object")
     if data.get("format") != FORMAT_NAME:
         raise SequenceError(path, "format", f"got {data.get('format')!r}, expected {FORMAT_NAME!r}")
     for key in ("cameras", "num_frames", "fps", "video"):
@@ -168,11 +140,18 @@ def read_ground_truth(path: Path) -> GroundTruth:
             fit_poses = data.get("fit_poses")
             fit_frames = data.get("fit_frames")
             dof_names = tuple(str(n) for n in data["dof_names"]) if "dof_names" in data else None
-    except (OSError, ValueError) as exc:
-        raise SequenceError(path, None, f"unreadable ({exc})") from None
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
+        raise SequenceError(path, None, f"unreadable, expected an .npz ({exc})") from None
     except KeyError as exc:
         raise SequenceError(path, str(exc.args[0]), "missing") from None
-    if joints.ndim != 3 or joints.shape[1:] != (len(names), 3) or len(frames) != len(joints):
+    if (
+        joints.dtype.kind not in "fiu"
+        or np.asarray(frames).dtype.kind not in "iu"
+        or joints.ndim != 3
+        or joints.shape[1:] != (len(names), 3)
+        or np.ndim(frames) != 1
+        or len(frames) != len(joints)
+    ):
         raise SequenceError(
             path, "joints", f"shape {joints.shape} with {len(names)} names and {len(frames)} frames"
         )

@@ -8,6 +8,7 @@ decodes one instant of every camera at a time.
 
 from __future__ import annotations
 
+import logging
 import re
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -21,6 +22,8 @@ from torchhmc.camera.calibration import load_rig
 from torchhmc.camera.rig import Rig
 from torchhmc.errors import SequenceError
 from torchhmc.sequence import format as fmt
+
+log = logging.getLogger("torchhmc")
 
 
 @dataclass(frozen=True)
@@ -65,6 +68,34 @@ class Sequence:
         if len(set(self.rig.image_sizes)) != 1:
             sizes = self.rig.image_sizes
             raise SequenceError(self.path, "cameras", f"image sizes {sizes} differ, expected one")
+        truth = self.ground_truth
+        if truth is not None:
+            source = self.path / fmt.GROUND_TRUTH
+            if len(truth.joints) > self.num_frames:
+                raise SequenceError(
+                    source,
+                    "joints",
+                    f"{len(truth.joints)} frames for {self.num_frames} video frames, "
+                    "expected no more than the videos",
+                )
+            if not np.array_equal(truth.frames, np.arange(len(truth.joints))):
+                raise SequenceError(
+                    source, "frames", f"expected 0..{len(truth.joints) - 1} in order (row = frame)"
+                )
+            if not np.isfinite(truth.joints).all():
+                raise SequenceError(source, "joints", "non-finite values, expected metres")
+
+    def check_truth_covers(self, start: int, stop: int) -> None:
+        """Refuse to track frames [start, stop) past the end of a shorter ground truth
+        (found now, before any work, not after the last frame)."""
+        truth = self.ground_truth
+        if truth is not None and stop > len(truth.joints):
+            raise SequenceError(
+                self.path / fmt.GROUND_TRUTH,
+                "joints",
+                f"{len(truth.joints)} frames of ground truth for frames {start}..{stop - 1} "
+                f"of {self.num_frames}; pass frames=N with start + N <= {len(truth.joints)}",
+            )
 
     @property
     def has_masks(self) -> bool:
@@ -85,6 +116,7 @@ class Sequence:
             _open_video(source, start) if isinstance(source, Path) else None
             for source in self._images
         ]
+        warned: set[int] = set()
         try:
             for index in range(start, stop):
                 images = np.zeros((len(sizes), sizes[0][1], sizes[0][0], 3), np.uint8)
@@ -92,7 +124,24 @@ class Sequence:
                 for c, source in enumerate(self._images):
                     image = _next_image(captures[c], source, index)
                     if image is not None:
+                        if image.shape != images[c].shape:
+                            raise SequenceError(
+                                source if isinstance(source, Path) else source[index],
+                                "size",
+                                f"image {image.shape[1]}x{image.shape[0]} at frame {index}, "
+                                f"calibration says {sizes[c][0]}x{sizes[c][1]}",
+                            )
                         images[c], present[c] = image, True
+                        if c not in warned and _blank(image):
+                            warned.add(c)
+                            log.warning(
+                                "%s: camera %s, frame %d: the image is one flat colour "
+                                "(white, black or empty); nothing can be tracked in it "
+                                "(warned once per camera)",
+                                self.path,
+                                self.rig.names[c],
+                                index,
+                            )
                 yield Frame(
                     index,
                     images,
@@ -125,16 +174,42 @@ def _open_torchhmc(path: Path) -> Sequence:
             "cameras",
             f"{meta['cameras']} but calibration has {list(rig.names)}",
         )
-    count = int(meta["num_frames"])
+    try:
+        count = int(meta["num_frames"])
+    except (TypeError, ValueError):
+        raise SequenceError(
+            path / fmt.METADATA, "num_frames", f"got {meta['num_frames']!r}, expected an integer"
+        ) from None
+    if count < 1:
+        raise SequenceError(path / fmt.METADATA, "num_frames", f"got {count}, expected >= 1")
+    if meta["video"] not in ("mp4", "png"):
+        raise SequenceError(
+            path / fmt.METADATA, "video", f"got {meta['video']!r}, expected mp4 or png"
+        )
     images: list[list[Path] | Path] = []
     for name in rig.names:
         if meta["video"] == "mp4":
             video = path / fmt.VIDEO / f"{name}.mp4"
             if not video.is_file():
                 raise SequenceError(video, None, "missing video file")
-            frames = int(cv2.VideoCapture(str(video)).get(cv2.CAP_PROP_FRAME_COUNT))
+            capture = cv2.VideoCapture(str(video))
+            if not capture.isOpened():
+                raise SequenceError(video, None, "OpenCV cannot open this video")
+            frames = int(capture.get(cv2.CAP_PROP_FRAME_COUNT))
+            size = (
+                int(capture.get(cv2.CAP_PROP_FRAME_WIDTH)),
+                int(capture.get(cv2.CAP_PROP_FRAME_HEIGHT)),
+            )
+            capture.release()
             if frames != count:
                 raise SequenceError(video, "frames", f"{frames} frames, metadata says {count}")
+            expected = rig.image_sizes[rig.names.index(name)]
+            if size != tuple(expected):
+                raise SequenceError(
+                    video,
+                    "size",
+                    f"{size[0]}x{size[1]}, calibration says {expected[0]}x{expected[1]}",
+                )
             images.append(video)
         else:
             files = sorted((path / fmt.FRAMES / name).glob("*.png"))
@@ -150,10 +225,13 @@ def _open_torchhmc(path: Path) -> Sequence:
         if (path / fmt.GROUND_TRUTH).is_file()
         else None
     )
+    fps = meta["fps"]
+    if isinstance(fps, bool) or not isinstance(fps, int | float) or not 0 < fps < 1e4:
+        raise SequenceError(path / fmt.METADATA, "fps", f"got {fps!r}, expected a number > 0")
     return Sequence(
         path=path,
         rig=rig,
-        fps=float(meta["fps"]),
+        fps=float(fps),
         num_frames=count,
         colour=bool(meta.get("colour", True)),
         ground_truth=truth,
@@ -197,6 +275,12 @@ def _open_bodytrack(path: Path) -> Sequence:
         _masks=tuple(masks) if has_masks else None,
         _skin=None,
     )
+
+
+def _blank(image: np.ndarray) -> bool:
+    """A flat image: every pixel of a coarse grid within 2 grey levels (white, black, empty)."""
+    grid = image[::8, ::8]
+    return int(grid.max()) - int(grid.min()) <= 2
 
 
 def _number(name: str) -> int:
@@ -252,5 +336,11 @@ def _read_masks(
         image = cv2.imread(str(files[index]), cv2.IMREAD_GRAYSCALE)
         if image is None:
             raise SequenceError(files[index], None, "unreadable mask")
+        if image.shape != masks[c].shape:
+            raise SequenceError(
+                files[index],
+                "size",
+                f"{image.shape[1]}x{image.shape[0]}, expected {sizes[c][0]}x{sizes[c][1]}",
+            )
         masks[c] = image > 127
     return masks

@@ -10,6 +10,7 @@ import cv2
 import numpy as np
 
 from torchhmc import __version__
+from torchhmc.atomic import StagedFolder
 from torchhmc.camera.calibration import save_rig
 from torchhmc.camera.rig import Rig
 from torchhmc.errors import SequenceError
@@ -25,6 +26,8 @@ class SequenceWriter:
     (lossless image frames). Masks are always lossless PNG.
     Use as a context manager: leaving it by an exception leaves ``out`` as it
     was (the .partial folder stays, marked unfinished, for inspection).
+    An existing non-empty ``out`` is refused unless ``overwrite``, which
+    replaces a torchhmc-made folder whole (torchhmc.atomic.StagedFolder).
     """
 
     def __init__(
@@ -33,7 +36,8 @@ class SequenceWriter:
         if video not in ("mp4", "png"):
             raise SequenceError(out, "video", f"got {video!r}, expected mp4 or png")
         self.out, self.rig, self.fps, self.video = Path(out), rig, float(fps), video
-        self.scratch = fmt.prepare_output(self.out, overwrite)
+        self.staged = StagedFolder(self.out, "sequence", overwrite, error=SequenceError)
+        self.scratch = self.staged.path
         self.count = 0
         self._writers: list[cv2.VideoWriter] = []
         self._started = time.time()
@@ -56,9 +60,10 @@ class SequenceWriter:
     def __enter__(self) -> SequenceWriter:
         return self
 
-    def __exit__(self, *exc: object) -> None:
+    def __exit__(self, kind: type[BaseException] | None, *rest: object) -> None:
         for writer in self._writers:
             writer.release()
+        self.staged.__exit__(kind, *rest)
 
     def write_background(self, plates: np.ndarray) -> None:
         """plates: (C, H, W, 3) uint8 BGR, the empty scene per camera."""
@@ -112,4 +117,4 @@ class SequenceWriter:
             "seconds_to_write": round(time.time() - self._started, 3),
             **metadata,
         }
-        return fmt.finish_output(self.scratch, self.out, record)
+        return fmt.finish_output(self.staged, record)
