@@ -89,8 +89,14 @@ def check_writable_parent(folder: Path, field: str = "out") -> None:
         parent = parent.parent
     if not parent.is_dir():
         raise InputError(folder, field, f"{parent} is a file, expected a folder above it")
-    if not os.access(parent, os.W_OK | os.X_OK):
-        raise InputError(folder, field, f"{parent} is read-only, expected a writable place")
+    try:  # the real test (root passes os.access on a read-only mount)
+        fd, probe = tempfile.mkstemp(dir=parent, prefix=".torchhmc-probe.")
+    except OSError as exc:
+        raise InputError(
+            folder, field, f"{parent} cannot be written ({exc.strerror}), expected a writable place"
+        ) from None
+    os.close(fd)
+    os.unlink(probe)
 
 
 def _clear_ours(path: Path, out: Path, field: str) -> None:

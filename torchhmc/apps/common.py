@@ -10,6 +10,7 @@ expected, with exit status 2. Output folders follow torchhmc.atomic's policy.
 from __future__ import annotations
 
 import math
+import os
 import re
 import signal
 import sys
@@ -319,6 +320,64 @@ def stop_requests() -> Iterator[StopRequest]:
     finally:
         for s, handler in previous.items():
             signal.signal(s, handler)
+
+
+def _config_dirs() -> list[Path]:
+    """Where this command line's config files come from: ``--config-dir``/``-cd``, then ours."""
+    dirs, argv = [], sys.argv[1:]
+    for i, arg in enumerate(argv):
+        if arg in ("--config-dir", "-cd") and i + 1 < len(argv):
+            dirs.append(Path(argv[i + 1]))
+        elif arg.startswith("--config-dir="):
+            dirs.append(Path(arg.partition("=")[2]))
+    return [*dirs, config_dir()]
+
+
+def _undecodable_config() -> str:
+    """The config file that is not UTF-8 text (Python's error does not say which)."""
+    for folder in _config_dirs():
+        for path in sorted(folder.rglob("*.yaml")):
+            try:
+                path.read_text(encoding="utf-8")
+            except (OSError, UnicodeDecodeError):
+                return str(path)
+    return "a config file"
+
+
+def hydra_entry(hydra_main: Callable[..., Any]) -> Callable[..., Any]:
+    """The console script around a ``@hydra.main`` function: what goes wrong while Hydra
+    reads the configs (a YAML syntax error or a binary file in a body or rig file, an
+    unknown group choice, a malformed override) ends as one line naming the real file,
+    and exit status 2, instead of Hydra's traceback."""
+    import yaml
+    from hydra.errors import HydraException
+
+    @wraps(hydra_main)
+    def entry(*args: Any, **kwargs: Any) -> Any:
+        previous = os.environ.get("HYDRA_FULL_ERROR")
+        os.environ["HYDRA_FULL_ERROR"] = "1"  # Hydra re-raises instead of printing
+        try:
+            return hydra_main(*args, **kwargs)
+        except yaml.YAMLError as exc:
+            mark_ = getattr(exc, "problem_mark", None)
+            where = f"{mark_.name}: line {mark_.line + 1}" if mark_ is not None else "config"
+            problem = getattr(exc, "problem", None) or "syntax error"
+            print(f"error: {where}: not valid YAML ({problem})", file=sys.stderr)
+        except UnicodeDecodeError:
+            print(
+                f"error: {_undecodable_config()}: not a text file, expected YAML", file=sys.stderr
+            )
+        except (HydraException, OmegaConfBaseException) as exc:
+            message = " ".join(str(exc).split())
+            print(f"error: config: {message}", file=sys.stderr)
+        finally:
+            if previous is None:
+                os.environ.pop("HYDRA_FULL_ERROR", None)
+            else:
+                os.environ["HYDRA_FULL_ERROR"] = previous
+        sys.exit(2)
+
+    return entry
 
 
 def user_errors_exit(task: Callable[..., Any]) -> Callable[..., Any]:

@@ -13,6 +13,7 @@ from torchhmc.apps.common import (
     flag,
     group_node,
     group_source,
+    hydra_entry,
     integer,
     plain,
     pose_values,
@@ -53,6 +54,7 @@ def draw_pose(
 SOURCE = "draw"
 
 
+@hydra_entry
 @hydra.main(config_path=CONFIG_PACKAGE, config_name="draw", version_base="1.3")
 @user_errors_exit
 def main(cfg: DictConfig) -> None:

@@ -27,6 +27,7 @@ from torchhmc.apps.common import (
     frame_range,
     group_node,
     group_source,
+    hydra_entry,
     integer,
     number,
     plain,
@@ -96,6 +97,7 @@ def log_tensorboard(
         writer.close()
 
 
+@hydra_entry
 @hydra.main(config_path=CONFIG_PACKAGE, config_name="evaluate", version_base="1.3")
 @user_errors_exit
 def main(cfg: DictConfig) -> None:

@@ -14,6 +14,7 @@ from torchhmc.apps.common import (
     flag,
     group_node,
     group_source,
+    hydra_entry,
     integer,
     number,
     text,
@@ -37,6 +38,7 @@ from torchhmc.synthesis import (
 SOURCE = "synth"
 
 
+@hydra_entry
 @hydra.main(config_path=CONFIG_PACKAGE, config_name="synth", version_base="1.3")
 @user_errors_exit
 def main(cfg: DictConfig) -> None:

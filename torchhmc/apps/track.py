@@ -19,6 +19,7 @@ from torchhmc.apps.common import (
     frame_range,
     group_node,
     group_source,
+    hydra_entry,
     integer,
     number,
     output_option,
@@ -80,6 +81,7 @@ SOURCE = "track"
 FLAGS = ("overlay", "tensorboard", "progress", "search_diagnostic")
 
 
+@hydra_entry
 @hydra.main(config_path=CONFIG_PACKAGE, config_name="track", version_base="1.3")
 @user_errors_exit
 def main(cfg: DictConfig) -> None:

@@ -284,6 +284,11 @@ def _parse_dofs(raw: list[Any], source: str) -> list[Dof]:
         limits = _need(entry, key, source, where)
         if not (isinstance(limits, list | tuple) and len(limits) == 2):
             raise BodySpecError(source, f"{where}{key}", "expected [lower, upper]")
+        if not all(
+            isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
+            for v in limits
+        ):
+            raise BodySpecError(source, f"{where}{key}", f"got {limits!r}, expected two numbers")
         lower, upper = float(limits[0]), float(limits[1])
         if lower > upper:
             raise BodySpecError(
@@ -338,6 +343,18 @@ def _topological_order(raw: list[dict[str, Any]], source: str) -> list[int]:
 
 def parse_body_spec(raw: dict[str, Any], source: str = "<body spec>") -> BodySpec:
     """Check a body model given as a mapping (the parsed YAML) and build its spec."""
+    if not isinstance(raw, dict):
+        raise BodySpecError(source, None, f"got {type(raw).__name__}, expected a mapping")
+    try:
+        return _parse_body_spec(raw, source)
+    except BodySpecError:
+        raise
+    except (TypeError, ValueError, AttributeError) as exc:
+        # a string or a list where a number or a mapping belongs, deep in the file
+        raise BodySpecError(source, None, f"malformed: {exc}") from None
+
+
+def _parse_body_spec(raw: dict[str, Any], source: str) -> BodySpec:
     dofs = _parse_dofs(_need(raw, "dofs", source, ""), source)
     dof_names = [d.name for d in dofs]
 

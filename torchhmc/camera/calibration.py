@@ -58,10 +58,27 @@ def _unit_scale(unit: str, source: Path) -> float:
     return UNITS[unit]
 
 
+def _numbers(value: Any, source: Path | str, field: str) -> np.ndarray:
+    """A flat array of finite numbers (strings and nested odd shapes are refused)."""
+    items = value if isinstance(value, list | tuple) else [value]
+    for item in items:
+        if isinstance(item, str | bytes | bool | dict | None):
+            raise CalibrationError(source, field, f"got {item!r}, expected numbers")
+    try:
+        array = np.asarray(value, dtype=np.float64).reshape(-1)
+    except (TypeError, ValueError, OverflowError):
+        raise CalibrationError(source, field, "expected numbers") from None
+    if not np.isfinite(array).all():
+        raise CalibrationError(source, field, "non-finite number, expected finite numbers")
+    return array
+
+
 def _matrix(value: Any, shape: tuple[int, ...], source: Path | str, field: str) -> np.ndarray:
+    if isinstance(value, str | bytes):
+        raise CalibrationError(source, field, f"got {value!r}, expected numbers of shape {shape}")
     try:
         array = np.asarray(value, dtype=np.float64)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         raise CalibrationError(source, field, f"expected numbers of shape {shape}") from None
     if (
         array.size == math.prod(shape)
@@ -250,7 +267,9 @@ def read_toml(path: Path, translation_unit: str = "m", dtype: torch.dtype = torc
     """An anipose / Pose2Sim calibration; translations are in ``translation_unit``."""
     scale = _unit_scale(translation_unit, path)
     try:
-        data = tomllib.loads(path.read_text())
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except UnicodeDecodeError:
+        raise CalibrationError(path, None, "not a text file, expected TOML") from None
     except tomllib.TOMLDecodeError as exc:
         raise CalibrationError(path, None, f"not valid TOML ({exc})") from None
     tables = [(k, v) for k, v in data.items() if isinstance(v, dict) and k != "metadata"]
@@ -264,7 +283,7 @@ def read_toml(path: Path, translation_unit: str = "m", dtype: torch.dtype = torc
         names.append(str(cam.get("name", key)))
         sizes.append(tuple(int(v) for v in _matrix(cam["size"], (2,), path, f"{key}.size")))
         K.append(_matrix(cam["matrix"], (3, 3), path, f"{key}.matrix"))
-        coeffs = np.asarray(cam["distortions"], dtype=np.float64).reshape(-1)
+        coeffs = _numbers(cam["distortions"], path, f"{key}.distortions")
         if coeffs.size not in (4, 5):
             raise CalibrationError(
                 path, f"{key}.distortions", f"{coeffs.size} numbers, expected 4 or 5"
@@ -317,7 +336,9 @@ def read_bouguet(
     names, K, dist, R, t = [], [], [], [], []
     for file in files:
         try:
-            numbers = [float(v) for v in file.read_text().split()]
+            numbers = [float(v) for v in file.read_text(encoding="utf-8").split()]
+        except UnicodeDecodeError:
+            raise CalibrationError(file, None, "not a text file, expected 25 numbers") from None
         except ValueError as exc:
             raise CalibrationError(file, None, f"not a list of numbers ({exc})") from None
         if len(numbers) != 25:
@@ -347,7 +368,9 @@ def read_bouguet(
 def read_rig_yaml(path: Path, dtype: torch.dtype = torch.float32) -> Rig:
     """A rig YAML file (conf/rig/*.yaml): look-at cameras or a pointer to a calibration."""
     try:
-        raw = yaml.safe_load(path.read_text())
+        raw = yaml.safe_load(path.read_text(encoding="utf-8"))
+    except UnicodeDecodeError:
+        raise CalibrationError(path, None, "not a text file, expected YAML") from None
     except yaml.YAMLError as exc:
         raise CalibrationError(path, None, f"not valid YAML ({exc})") from None
     return rig_from_config(raw, str(path), dtype, base=path.parent)
@@ -377,13 +400,20 @@ def rig_from_config(
     names, K, dist, R, t, sizes = [], [], [], [], [], []
     for i, cam in enumerate(raw["cameras"]):
         where = f"cameras[{i}]"
+        if not isinstance(cam, dict):
+            raise CalibrationError(source, where, f"got {cam!r}, expected a mapping")
         for field in ("position", "look_at", "focal_px"):
             if field not in cam:
                 raise CalibrationError(source, f"{where}.{field}", "missing")
         size = _matrix(cam.get("image_size", default_size), (2,), source, f"{where}.image_size")
         position = torch.from_numpy(_matrix(cam["position"], (3,), source, f"{where}.position"))
         target = torch.from_numpy(_matrix(cam["look_at"], (3,), source, f"{where}.look_at"))
-        focal = np.broadcast_to(np.asarray(cam["focal_px"], dtype=np.float64), (2,))
+        focal = _numbers(cam["focal_px"], source, f"{where}.focal_px")
+        if focal.size not in (1, 2):
+            raise CalibrationError(
+                source, f"{where}.focal_px", f"{focal.size} numbers, expected 1 or 2"
+            )
+        focal = np.broadcast_to(focal, (2,))
         centre = cam.get("principal_point", [(size[0] - 1) / 2, (size[1] - 1) / 2])
         cx, cy = _matrix(centre, (2,), source, f"{where}.principal_point")
         try:

@@ -1,0 +1,489 @@
+"""The bad-input matrix: every user mistake through the real entry points.
+
+Each case runs an app's ``main`` (the console script, Hydra included) with a
+mistaken option or file and asserts: exit status 2, exactly one line on
+stderr naming the file or option, and every file that was there before
+byte-identical afterwards (nothing lost, nothing half-written, nothing new
+beside the mistaken output). The fast suite runs the cases in-process (a
+subprocess costs seconds here for torch's import); ``-m slow`` runs the same
+cases as subprocesses, as a user would.
+"""
+
+from __future__ import annotations
+
+import copy
+import hashlib
+import importlib
+import io
+import json
+import os
+import shutil
+import subprocess
+import sys
+from contextlib import redirect_stderr
+from dataclasses import dataclass
+from pathlib import Path
+from unittest import mock
+
+import numpy as np
+import pytest
+from omegaconf import DictConfig, OmegaConf, open_dict
+
+from torchhmc.atomic import mark
+from torchhmc.body.model import BodyModel
+from torchhmc.camera.calibration import load_rig
+from torchhmc.sequence import format as fmt
+from torchhmc.sequence.writer import SequenceWriter
+
+FRAMES = 4
+
+
+def _write_sequence(out: Path) -> None:
+    """A small, consistent torchhmc sequence: noise images, masks, 4 frames of truth."""
+    rig = load_rig("trinocular")
+    spec = BodyModel.load("cones22").spec
+    rng = np.random.default_rng(0)
+    w, h = rig.image_sizes[0]
+    plates = np.zeros((3, h, w, 3), np.uint8)
+    plates[..., 1] = np.arange(w, dtype=np.uint8)  # small PNGs: the snapshots stay cheap
+    with SequenceWriter(out, rig, 25.0, video="png") as writer:
+        writer.write_background(plates)
+        for t in range(FRAMES):
+            images, masks = plates.copy(), np.zeros((3, h, w), bool)
+            masks[:, 100:300, 200 + 10 * t : 300 + 10 * t] = True
+            images[masks] = 200
+            writer.write_frame(images, masks)
+        names = spec.evaluation_joint_names
+        truth = fmt.GroundTruth(
+            joints=rng.normal(0, 0.3, (FRAMES, len(names), 3)).astype(np.float32),
+            names=names,
+            fps=25.0,
+            frames=np.arange(FRAMES),
+        )
+        writer.finish(truth, {"source": "test"})
+
+
+BVH_HEADER = """HIERARCHY
+ROOT Hips
+{
+  OFFSET 0 0 0
+  CHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation
+  End Site
+  {
+    OFFSET 0 10 0
+  }
+}
+MOTION
+Frames: 2
+Frame Time: FRAME_TIME
+0 90 0 0 0 0
+1 90 0 0 0 0
+"""
+
+
+@pytest.fixture(scope="module")
+def ws(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A workspace holding every bad file the cases name (made once per module)."""
+    root = tmp_path_factory.mktemp("bad_input")
+    seq = root / "seq"
+    _write_sequence(seq)
+    # ground truth shorter than the videos
+    shutil.copytree(seq, root / "short_truth")
+    truth = fmt.read_ground_truth(seq / fmt.GROUND_TRUTH)
+    fmt.write_ground_truth(
+        root / "short_truth" / fmt.GROUND_TRUTH,
+        fmt.GroundTruth(truth.joints[:2], truth.names, truth.fps, np.arange(2)),
+    )
+    # a corrupt ground truth (a zip header, then garbage)
+    shutil.copytree(seq, root / "bad_truth")
+    (root / "bad_truth" / fmt.GROUND_TRUTH).write_bytes(b"PK\x03\x04" + b"\x17" * 200)
+    # two cameras of one name in the calibration
+    shutil.copytree(seq, root / "dup_cams")
+    intri = root / "dup_cams" / fmt.CALIBRATION / "intri.yml"
+    intri.write_text(intri.read_text().replace("   - cam2\n", "   - cam1\n", 1))
+    # a synth that died: only its marked .partial lies there
+    (root / "died.partial").mkdir()
+    mark(root / "died.partial", "sequence", state="unfinished")
+    # a user's folders: a non-empty out, and a name.partial holding their work
+    (root / "mine").mkdir()
+    (root / "mine" / "notes.txt").write_text("my notes")
+    (root / "work.partial").mkdir()
+    (root / "work.partial" / "thesis.txt").write_text("years of it")
+    # init files
+    (root / "broken.yaml").write_text("root_tx: [1, 2\nneck_flex: 3\n")
+    (root / "binary.yaml").write_bytes(bytes(range(256)) * 4)
+    (root / "strings.yaml").write_text("root_tx: abc\n")
+    (root / "corrupt.npz").write_bytes(b"PK\x03\x04" + b"\x00" * 64)
+    # calibrations and rigs
+    (root / "binary.toml").write_bytes(b"\xff\xfe\x00\x81" * 50)
+    (root / "strings.toml").write_text(
+        "[cam_0]\nname = 'a'\nsize = [640, 480]\n"
+        "matrix = [[500, 0, 320], [0, 500, 240], [0, 0, 1]]\n"
+        "distortions = ['x', 0, 0, 0]\nrotation = [0, 0, 0]\ntranslation = [0, 0, 3]\n"
+    )
+    (root / "dup.toml").write_text(
+        "".join(
+            f"[cam_{i}]\nname = 'a'\nsize = [640, 480]\n"
+            "matrix = [[500, 0, 320], [0, 500, 240], [0, 0, 1]]\n"
+            "distortions = [0, 0, 0, 0]\nrotation = [0, 0, 0]\ntranslation = [0, 0, 3]\n"
+            for i in range(2)
+        )
+    )
+    (root / "focal.yaml").write_text(
+        "cameras:\n  - {name: a, position: [3, 0, 1], look_at: [0, 0, 1], focal_px: abc}\n"
+    )
+    # a motion whose frame time is a day
+    (root / "slow.bvh").write_text(BVH_HEADER.replace("FRAME_TIME", "100000"))
+    # a user's config folder: a body file with a YAML syntax error, one with a string limit
+    (root / "confs" / "body").mkdir(parents=True)
+    (root / "confs" / "body" / "broken.yaml").write_text("dofs: [\n  - a: 1\n")
+    cones = (Path(__file__).resolve().parents[2] / "conf" / "body" / "cones22.yaml").read_text()
+    (root / "confs" / "body" / "limits.yaml").write_text(
+        cones.replace("limits_deg: [-40, 60]", "limits_deg: [-40, sixty]", 1)
+    )
+    return root
+
+
+@dataclass(frozen=True)
+class Case:
+    """One mistake: the app, its arguments ({ws} is the workspace) and what stderr must say."""
+
+    id: str
+    app: str
+    args: tuple[str, ...]
+    says: str
+
+
+def _track(*args: str) -> tuple[str, ...]:
+    return ("data={ws}/seq", "out={ws}/run", "progress=false", *args)
+
+
+CASES = [
+    # track: options
+    Case("budget-text", "track", _track("budget=abc"), "track: budget: got 'abc'"),
+    Case("budget-fraction", "track", _track("budget=150.7"), "track: budget: got 150.7"),
+    Case("seed-text", "track", _track("seed=abc"), "track: seed: got 'abc'"),
+    Case("frames-zero", "track", _track("frames=0"), "track: frames: got 0"),
+    Case("frames-negative", "track", _track("frames=-5"), "track: frames: got -5"),
+    Case("frames-too-many", "track", _track("frames=9"), "track: frames: got 9 from start=0"),
+    Case("start-past-end", "track", _track("start=999"), "track: start: got 999, but"),
+    Case("start-negative", "track", _track("start=-3"), "track: start: got -3"),
+    Case("device-tpu", "track", _track("device=tpu"), "track: device: got 'tpu'"),
+    Case("cues-empty", "track", _track("cues=[]"), "config: cues: is empty or removed"),
+    Case("cues-removed", "track", _track("~cues"), "config: cues: is empty or removed"),
+    Case("sharpness-zero", "track", _track("cues.sharpness=0"), "cues.sharpness: got 0.0"),
+    Case(
+        "weights-zero",
+        "track",
+        _track("cues.silhouette=0", "cues.dual=0", "cues.skin=0"),
+        "the weights silhouette, dual and skin are all 0",
+    ),
+    Case("noise-negative", "track", _track("init_noise=-1"), "track: init_noise: got -1"),
+    Case("overlay-text", "track", _track("overlay=maybe"), "track: overlay: got 'maybe'"),
+    # track: the run folder
+    Case(
+        "out-not-empty",
+        "track",
+        ("data={ws}/seq", "out={ws}/mine", "progress=false"),
+        "mine: out: exists and is not empty; pass overwrite=true",
+    ),
+    Case(
+        "overwrite-users-folder",
+        "track",
+        ("data={ws}/seq", "out={ws}/mine", "overwrite=true", "progress=false"),
+        "mine: out: exists and was not made by torchhmc",
+    ),
+    Case(
+        "overwrite-a-sequence",
+        "track",
+        ("data={ws}/seq", "out={ws}/seq", "overwrite=true", "progress=false"),
+        "seq: out: holds a torchhmc sequence, not a track",
+    ),
+    Case(
+        "out-read-only",
+        "track",
+        ("data={ws}/seq", "out=/proc/torchhmc-run", "progress=false"),
+        "/proc/torchhmc-run: out: /proc cannot be written",
+    ),
+    # track: the sequence, checked when opened
+    Case(
+        "truth-shorter",
+        "track",
+        ("data={ws}/short_truth", "out={ws}/run", "progress=false"),
+        "short_truth/ground_truth.npz: joints: 2 frames of ground truth for frames 0..3",
+    ),
+    Case(
+        "truth-corrupt",
+        "track",
+        ("data={ws}/bad_truth", "out={ws}/run", "progress=false"),
+        "bad_truth/ground_truth.npz: unreadable",
+    ),
+    Case(
+        "cameras-same-name",
+        "track",
+        ("data={ws}/dup_cams", "out={ws}/run", "progress=false"),
+        "camera name 'cam1' repeats",
+    ),
+    Case(
+        "data-interrupted-synth",
+        "track",
+        ("data={ws}/died", "out={ws}/run", "progress=false"),
+        "died: data: no such folder (an unfinished died.partial",
+    ),
+    # track: init files
+    Case(
+        "init-yaml-syntax",
+        "track",
+        _track("init=file", "init_file={ws}/broken.yaml"),
+        "broken.yaml: not valid YAML at line",
+    ),
+    Case(
+        "init-binary",
+        "track",
+        _track("init=file", "init_file={ws}/binary.yaml"),
+        "binary.yaml: not a text file",
+    ),
+    Case(
+        "init-string-value",
+        "track",
+        _track("init=file", "init_file={ws}/strings.yaml"),
+        "strings.yaml: root_tx: got 'abc', expected a number",
+    ),
+    Case(
+        "init-corrupt-npz",
+        "track",
+        _track("init=file", "init_file={ws}/corrupt.npz"),
+        "corrupt.npz: not a readable .npz",
+    ),
+    # body files named by their real path
+    Case(
+        "body-yaml-syntax",
+        "track",
+        ("--config-dir", "{ws}/confs", "body=broken", *_track()),
+        "confs/body/broken.yaml: line 2: not valid YAML",
+    ),
+    Case(
+        "body-string-limit",
+        "draw",
+        ("--config-dir", "{ws}/confs", "body=limits", "out={ws}/pic"),
+        "confs/body/limits.yaml: dofs[6].limits_deg: got [-40, 'sixty']",
+    ),
+    # synth
+    Case(
+        "synth-start-negative",
+        "synth",
+        ("out={ws}/new", "start=-5"),
+        "synth: start: got -5",
+    ),
+    Case("synth-seconds-huge", "synth", ("out={ws}/new", "seconds=1e6"), "seconds: got 1e+06"),
+    Case("synth-fps-text", "synth", ("out={ws}/new", "fps=abc"), "synth: fps: got 'abc'"),
+    Case("synth-fps-zero", "synth", ("out={ws}/new", "fps=0"), "synth: fps: got 0"),
+    Case(
+        "synth-users-partial",
+        "synth",
+        ("out={ws}/work", "seconds=0.4"),
+        "work.partial beside it is not torchhmc's",
+    ),
+    Case(
+        "synth-out-not-empty",
+        "synth",
+        ("out={ws}/mine", "seconds=0.4"),
+        "mine: out: exists and is not empty",
+    ),
+    Case(
+        "synth-bvh-frame-time",
+        "synth",
+        ("motion={ws}/slow.bvh", "out={ws}/new"),
+        "slow.bvh: line 13: Frame Time 100000 s",
+    ),
+    Case(
+        "synth-binary-toml",
+        "synth",
+        ("rig=calibration", "rig.calibration={ws}/binary.toml", "out={ws}/new"),
+        "binary.toml: not a text file, expected TOML",
+    ),
+    # draw
+    Case(
+        "draw-toml-distortion-text",
+        "draw",
+        ("rig=calibration", "rig.calibration={ws}/strings.toml", "out={ws}/pic"),
+        "strings.toml: cam_0.distortions: got 'x'",
+    ),
+    Case(
+        "draw-toml-same-name",
+        "draw",
+        ("rig=calibration", "rig.calibration={ws}/dup.toml", "out={ws}/pic"),
+        "camera name 'a' repeats",
+    ),
+    Case(
+        "draw-rig-focal-text",
+        "draw",
+        ("rig=calibration", "rig.calibration={ws}/focal.yaml", "out={ws}/pic"),
+        "focal.yaml: cameras[0].focal_px: got 'abc'",
+    ),
+    Case("draw-pattern-zero", "draw", ("out={ws}/pic", "pattern.along=0"), "pattern.along: got 0"),
+    Case(
+        "draw-pose-text",
+        "draw",
+        ("out={ws}/pic", "pose.l_elbow_flex=abc"),
+        "draw: pose.l_elbow_flex: got 'abc'",
+    ),
+    Case("draw-out-not-empty", "draw", ("out={ws}/mine",), "mine: out: exists and is not empty"),
+    # evaluate
+    Case(
+        "evaluate-budget-text",
+        "evaluate",
+        ("data={ws}/seq", "out={ws}/study", "budget=abc", "runs=2"),
+        "evaluate.yaml: budget: got 'abc'",
+    ),
+    Case(
+        "evaluate-users-folder",
+        "evaluate",
+        ("data={ws}/seq", "out={ws}/mine", "runs=2", "progress=false"),
+        "mine: out: exists, is not empty and is not a torchhmc study folder",
+    ),
+]
+
+
+def _snapshot(root: Path) -> dict[str, str]:
+    """Every file under ``root`` by relative path: its content's hash (folders as 'dir')."""
+    found = {}
+    for path in sorted(root.rglob("*")):
+        key = str(path.relative_to(root))
+        found[key] = "dir" if path.is_dir() else hashlib.sha1(path.read_bytes()).hexdigest()
+    return found
+
+
+def _allowed_new(key: str) -> bool:
+    """What a refused run may leave: Hydra's own sweep folder of a multirun (evaluate)."""
+    return key.startswith("mine/hydra") or key.startswith("study/hydra") or key == "study"
+
+
+def _args(case: Case, ws: Path) -> list[str]:
+    return [a.replace("{ws}", str(ws)) for a in case.args]
+
+
+def _in_process(app: str, args: list[str]) -> tuple[object, str]:
+    """The console script ``torchhmc-APP args`` run in this process (Hydra included)."""
+    module = importlib.import_module(f"torchhmc.apps.{app}")
+    stderr = io.StringIO()
+    with (
+        mock.patch.object(sys, "argv", [f"torchhmc-{app}", *args]),
+        redirect_stderr(stderr),
+        pytest.raises(SystemExit) as stopped,
+    ):
+        module.main()
+    return stopped.value.code, stderr.getvalue()
+
+
+_BASE: dict[str, DictConfig] = {}
+
+
+def _composed(app: str, args: list[str]) -> tuple[object, str]:
+    """The same run through the app's task with a config from Hydra's compose API.
+
+    Composing costs most of a run here (0.5-1 s on a busy machine), so the
+    default config of each app is composed once and plain ``key=value``
+    overrides, parsed by Hydra's own override parser, are set on a copy; a case
+    that picks a config group, removes one or names a config folder is composed
+    in full, as Hydra would."""
+    from hydra import compose, initialize_config_dir, initialize_config_module
+    from hydra.core.global_hydra import GlobalHydra
+    from hydra.core.hydra_config import HydraConfig
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+
+    module = importlib.import_module(f"torchhmc.apps.{app}")
+    task = module.main.__wrapped__.__wrapped__  # hydra_entry -> hydra.main -> the task
+    config_dir = args[args.index("--config-dir") + 1] if "--config-dir" in args else None
+    overrides = [a for a in args if a not in ("--config-dir", config_dir)]
+    parsed = OverridesParser.create().parse_overrides(overrides)
+
+    def full(extra: list[str]) -> DictConfig:
+        GlobalHydra.instance().clear()
+        if config_dir is None:
+            context = initialize_config_module("torchhmc.conf", version_base="1.3")
+        else:
+            context = initialize_config_dir(config_dir, version_base="1.3")
+        with context:
+            return compose(app, extra, return_hydra_config=True)
+
+    groups = ("body", "rig", "cues", "filter", "observe", "preset", "study", "hydra")
+    simple = config_dir is None and all(
+        (not o.is_delete() and o.key_or_group.split(".")[0] not in groups) or "." in o.key_or_group
+        for o in parsed
+    )
+    if simple:
+        if app not in _BASE:
+            _BASE[app] = full([])
+        cfg = copy.deepcopy(_BASE[app])
+        for o in parsed:
+            OmegaConf.update(cfg, o.key_or_group, o.value(), force_add=True)
+    else:
+        cfg = full(overrides)
+    HydraConfig.instance().set_config(cfg)
+    with open_dict(cfg):
+        del cfg["hydra"]
+    stderr = io.StringIO()
+    with redirect_stderr(stderr), pytest.raises(SystemExit) as stopped:
+        task(cfg)
+    return stopped.value.code, stderr.getvalue()
+
+
+def _check(case: Case, ws: Path, code: object, stderr: str, before: dict[str, str]) -> None:
+    lines = [line for line in stderr.splitlines() if line.strip()]
+    assert code == 2, f"{case.id}: exit {code}, stderr:\n{stderr}"
+    assert len(lines) == 1, f"{case.id}: expected one line, got:\n{stderr}"
+    assert lines[0].startswith("error: ") and case.says in lines[0], lines[0]
+    after = _snapshot(ws)
+    changed = [k for k in before if after.get(k) != before[k]]
+    added = [k for k in after if k not in before and not _allowed_new(k)]
+    assert not changed and not added, f"{case.id}: changed {changed}, added {added}"
+
+
+#: Failing while Hydra itself reads the configs: only the console script shows these.
+HYDRA_TIME = ("body-yaml-syntax", "body-string-limit")
+#: Run through the whole console script in-process in the fast suite too (one per app).
+WHOLE = ("budget-text", "synth-users-partial", "draw-pose-text")
+
+
+@pytest.mark.parametrize("case", CASES, ids=[c.id for c in CASES])
+def test_mistake_in_process(case: Case, ws: Path) -> None:
+    if case.id == "out-read-only" and not Path("/proc/self").exists():
+        pytest.skip("no /proc here")
+    before = _snapshot(ws)
+    whole = case.id in HYDRA_TIME or case.id in WHOLE
+    code, stderr = (_in_process if whole else _composed)(case.app, _args(case, ws))
+    _check(case, ws, code, stderr, before)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("case", CASES, ids=[c.id for c in CASES])
+def test_mistake_as_a_subprocess(case: Case, ws: Path) -> None:
+    before = _snapshot(ws)
+    env = {**os.environ, "OMP_NUM_THREADS": "1", "NUMBA_NUM_THREADS": "1"}
+    done = subprocess.run(
+        [sys.executable, "-m", f"torchhmc.apps.{case.app}", *_args(case, ws)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        env=env,
+    )
+    _check(case, ws, done.returncode, done.stderr, before)
+
+
+@pytest.mark.skipif(os.geteuid() == 0, reason="root writes into read-only folders")
+def test_a_read_only_folder_is_refused(ws: Path, tmp_path: Path) -> None:
+    locked = tmp_path / "locked"
+    locked.mkdir()
+    locked.chmod(0o555)
+    try:
+        code, stderr = _in_process("draw", [f"out={locked / 'pic'}"])
+    finally:
+        locked.chmod(0o755)
+    assert code == 2 and "cannot be written" in stderr and not any(locked.iterdir())
+
+
+def test_the_record_of_a_refused_study_is_not_a_study(ws: Path) -> None:
+    """A refused study leaves no marker: the user's folder is not claimed."""
+    assert not (ws / "mine" / ".torchhmc").exists()
+    assert json.loads((ws / "seq" / ".torchhmc").read_text())["kind"] == "sequence"
