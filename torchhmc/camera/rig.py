@@ -204,7 +204,14 @@ def make_rig(
         t=torch.as_tensor(t, dtype=torch.float64),
         image_sizes=tuple((int(w), int(h)) for w, h in image_sizes),
     )
-    return check_rig(rig, source).to(dtype=dtype)
+    converted = check_rig(rig, source).to(dtype=dtype)
+    for key in ("K", "dist", "R", "t"):
+        if not bool(torch.isfinite(getattr(converted, key)).all()):
+            # finite in float64 but not in the rig's dtype (e.g. a focal of 1e308)
+            raise CalibrationError(
+                source, key, f"a value is not finite in {dtype}, expected sensible numbers"
+            )
+    return converted
 
 
 def look_at_rotation(position: torch.Tensor, target: torch.Tensor) -> torch.Tensor:

@@ -450,7 +450,12 @@ def read_amc(
         bone = (skeleton.lengths[j] + stretch)[:, None] * skeleton.directions[j]
         bone = bone + np.einsum("ij,tj->ti", frame, shift)
         positions[j] = positions[parent] + np.einsum("tij,tj->ti", rotations[j], bone)
-    world = turn_to_z_up(positions.transpose(1, 0, 2) * metres, up, path)
+    with np.errstate(all="ignore"):  # overflow is reported below, as the file's fault
+        world = turn_to_z_up(positions.transpose(1, 0, 2) * metres, up, path)
+    if not np.isfinite(world).all():
+        raise MotionFormatError(
+            path, None, "values not finite or so large that the joint positions overflow"
+        )
     return Motion(
         positions=np.ascontiguousarray(world),
         names=skeleton.names,

@@ -317,7 +317,12 @@ def read_bvh(path: str | Path, scale: float = 0.01, up: str = "y") -> Motion:
             positions[index] = positions[joint.parent] + np.einsum(
                 "tij,tj->ti", parent_rotation, translation
             )
-    world = turn_to_z_up(positions.transpose(1, 0, 2) * scale, up, path)
+    with np.errstate(all="ignore"):  # overflow is reported below, as the file's fault
+        world = turn_to_z_up(positions.transpose(1, 0, 2) * scale, up, path)
+    if not np.isfinite(world).all():
+        raise MotionFormatError(
+            path, None, "values so large that the joint positions overflow, expected mocap values"
+        )
     return Motion(
         positions=np.ascontiguousarray(world),
         names=tuple(j.name for j in joints),

@@ -1,0 +1,181 @@
+"""The output policy (torchhmc.atomic) and interrupted runs: nothing lost, nothing mixed.
+
+A staged folder replaces ``out`` whole or not at all; torchhmc removes only
+folders it marked; a study folder is claimed once and resumed; Ctrl-C or
+SIGTERM during ``torchhmc-track`` keeps the frames done (a subprocess test,
+marked slow; the signal handling itself is tested in-process).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from torchhmc.apps.common import stop_requests
+from torchhmc.atomic import MARKER, StagedFolder, claim_folder, is_ours, marker_of
+from torchhmc.errors import InputError
+
+
+def _stage(out: Path, files: dict[str, str], overwrite: bool = False) -> Path:
+    staged = StagedFolder(out, "track", overwrite)
+    for name, text in files.items():
+        (staged.path / name).parent.mkdir(parents=True, exist_ok=True)
+        (staged.path / name).write_text(text)
+    return staged.commit()
+
+
+def test_overwrite_replaces_the_whole_folder_never_a_mix(tmp_path: Path) -> None:
+    out = tmp_path / "run"
+    _stage(out, {"estimates.npz": "first", "overlay/cam0.mp4": "old video"})
+    assert marker_of(out) == {
+        "kind": "track",
+        "state": "complete",
+        "note": "made by torchhmc; it may replace this folder",
+    }
+    with pytest.raises(InputError, match="exists and is not empty; pass overwrite=true"):
+        StagedFolder(out, "track", overwrite=False)
+    _stage(out, {"estimates.npz": "second"}, overwrite=True)  # a rerun with overlay=false
+    assert (out / "estimates.npz").read_text() == "second"
+    assert not (out / "overlay").exists()  # the old run's overlays went with it
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["run"]  # no .partial, no .old
+
+
+def test_a_staged_folder_not_committed_leaves_out_as_it_was(tmp_path: Path) -> None:
+    out = tmp_path / "run"
+    _stage(out, {"a.txt": "kept"})
+    staged = StagedFolder(out, "track", overwrite=True)
+    (staged.path / "a.txt").write_text("half")
+    assert (out / "a.txt").read_text() == "kept"  # a crash here changes nothing in out
+    assert marker_of(staged.path)["state"] == "unfinished"
+    # a user's mistake found after staging leaves nothing behind
+    with pytest.raises(InputError), StagedFolder(out, "track", overwrite=True):
+        raise InputError("x", "y", "z")
+    assert not staged.path.exists() and (out / "a.txt").read_text() == "kept"
+
+
+def test_only_marked_folders_are_ever_removed(tmp_path: Path) -> None:
+    user = tmp_path / "mine"
+    user.mkdir()
+    (user / "notes.txt").write_text("mine")
+    with pytest.raises(InputError, match="was not made by torchhmc"):
+        StagedFolder(user, "track", overwrite=True)
+    fake = tmp_path / "fake"
+    fake.mkdir()
+    (fake / MARKER).write_text("not json")  # a marker must be torchhmc's own record
+    assert not is_ours(fake)
+    with pytest.raises(InputError, match="was not made by torchhmc"):
+        StagedFolder(fake, "track", overwrite=True)
+    for suffix in (".partial", ".old"):
+        sibling = tmp_path / f"run{suffix}"
+        sibling.mkdir()
+        (sibling / "thesis.txt").write_text("years")
+        with pytest.raises(InputError, match=f"run{suffix} beside it is not torchhmc's"):
+            StagedFolder(tmp_path / "run", "track", overwrite=False)
+        assert (sibling / "thesis.txt").read_text() == "years"
+        sibling.rename(tmp_path / f"kept{suffix}")
+    (tmp_path / "afile").write_text("x")
+    with pytest.raises(InputError, match="is a file"):
+        StagedFolder(tmp_path / "afile", "track", overwrite=True)
+    assert (user / "notes.txt").read_text() == "mine" and (tmp_path / "afile").read_text() == "x"
+
+
+def test_overwrite_replaces_only_its_own_kind(tmp_path: Path) -> None:
+    seq = tmp_path / "seq"
+    staged = StagedFolder(seq, "sequence", overwrite=False)
+    (staged.path / "metadata.json").write_text("{}")
+    staged.commit()
+    with pytest.raises(InputError, match="holds a torchhmc sequence, not a track"):
+        StagedFolder(seq, "track", overwrite=True)
+    assert (seq / "metadata.json").exists()
+
+
+def test_a_study_folder_is_claimed_once_and_resumed(tmp_path: Path) -> None:
+    study = tmp_path / "study"
+    (study / "hydra").mkdir(parents=True)  # what Hydra made for this launch
+    assert claim_folder(study, "study", allowed=("hydra",)) == study
+    (study / "records").mkdir()
+    (study / "records" / "a.json").write_text("{}")
+    claim_folder(study, "study", allowed=("hydra",))  # resumed: nothing removed
+    assert (study / "records" / "a.json").read_text() == "{}"
+    user = tmp_path / "mine"
+    user.mkdir()
+    (user / "notes.txt").write_text("mine")
+    with pytest.raises(InputError, match="is not empty and is not a torchhmc study"):
+        claim_folder(user, "study", allowed=("hydra",))
+    assert not (user / MARKER).exists()
+    run = _stage(tmp_path / "run", {"a": "b"})
+    with pytest.raises(InputError, match="holds a torchhmc track, expected a study"):
+        claim_folder(run, "study")
+
+
+def test_the_first_signal_asks_to_stop_the_second_stops_at_once() -> None:
+    before = signal.getsignal(signal.SIGINT)
+    with stop_requests() as stopped:
+        assert not stopped
+        os.kill(os.getpid(), signal.SIGTERM)
+        time.sleep(0.05)
+        assert stopped and stopped.name == "SIGTERM"
+        with pytest.raises(KeyboardInterrupt):
+            os.kill(os.getpid(), signal.SIGINT)
+            time.sleep(0.05)
+    assert signal.getsignal(signal.SIGINT) is before
+
+
+SYNTH = ("seconds=4", "fit_fps=0", "progress=false")
+TRACK = ("budget=60", "progress=false")
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_an_interrupted_track_keeps_the_frames_done(tmp_path: Path, sig: signal.Signals) -> None:
+    env = {**os.environ, "OMP_NUM_THREADS": "1", "NUMBA_NUM_THREADS": "1"}
+    seq, out = tmp_path / "seq", tmp_path / "run"
+    made = subprocess.run(
+        [sys.executable, "-m", "torchhmc.apps.synth", "motion=walking", f"out={seq}", *SYNTH],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=600,
+    )
+    assert made.returncode == 0, made.stderr
+    run = subprocess.Popen(
+        [sys.executable, "-m", "torchhmc.apps.track", f"data={seq}", f"out={out}", *TRACK],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=env,
+    )
+    partial = out.with_name("run.partial")
+    deadline = time.time() + 300
+    while not (partial / "overlay").is_dir() and time.time() < deadline:
+        time.sleep(0.2)
+    time.sleep(4.0)  # a few frames
+    run.send_signal(sig)
+    _, stderr = run.communicate(timeout=300)
+    assert run.returncode == 130, stderr
+    lines = [line for line in stderr.splitlines() if line.strip()]
+    assert len(lines) == 1 and lines[0].startswith(f"interrupted ({sig.name})"), stderr
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["partial"] is True and metrics["stopped_by"] == sig.name
+    done = metrics["frames"]
+    assert 1 <= done < metrics["frames_asked"] == 100
+    estimates = np.load(out / "estimates.npz")
+    assert estimates["joints"].shape[1] == done
+    np.testing.assert_array_equal(estimates["frames"], np.arange(done))
+    for name in ("cam0", "cam1", "cam2"):  # closed properly: readable to the last frame
+        video = cv2.VideoCapture(str(out / "overlay" / f"{name}.mp4"))
+        assert int(video.get(cv2.CAP_PROP_FRAME_COUNT)) == done
+        count = 0
+        while video.read()[0]:
+            count += 1
+        assert count == done
+    assert not partial.exists()
