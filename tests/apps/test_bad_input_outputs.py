@@ -179,3 +179,82 @@ def test_an_interrupted_track_keeps_the_frames_done(tmp_path: Path, sig: signal.
             count += 1
         assert count == done
     assert not partial.exists()
+
+
+def _tiny_sequence(out: Path, frames: int, white_camera: int | None = None) -> None:
+    from torchhmc.camera.calibration import load_rig
+    from torchhmc.sequence import format as fmt
+    from torchhmc.sequence.writer import SequenceWriter
+
+    rig = load_rig("trinocular")
+    w, h = rig.image_sizes[0]
+    with SequenceWriter(out, rig, 25.0, video="png") as writer:
+        for t in range(frames):
+            images = np.zeros((3, h, w, 3), np.uint8)
+            images[..., 1] = np.arange(w, dtype=np.uint8)
+            images[:, 100:200, 100 + t : 200 + t] = 250
+            if white_camera is not None:
+                images[white_camera] = 255
+            writer.write_frame(images)
+        truth = fmt.GroundTruth(
+            np.zeros((frames, 2, 3), np.float32), ("a", "b"), 25.0, np.arange(frames)
+        )
+        writer.finish(truth, {})
+
+
+def test_blank_frames_are_warned_about_once_per_camera(
+    tmp_path: Path, caplog: pytest.LogCaptureFixture
+) -> None:
+    from torchhmc.sequence.loader import open_sequence
+
+    _tiny_sequence(tmp_path / "seq", 3, white_camera=1)
+    with caplog.at_level("WARNING", logger="torchhmc"):
+        frames = list(open_sequence(tmp_path / "seq").frames())
+    assert len(frames) == 3
+    warned = [r.getMessage() for r in caplog.records if "one flat colour" in r.getMessage()]
+    assert len(warned) == 1 and "camera cam1, frame 0" in warned[0], warned
+
+
+def test_a_shorter_truth_is_refused_unless_the_frames_fit_inside_it(tmp_path: Path) -> None:
+    from torchhmc.errors import SequenceError
+    from torchhmc.sequence import format as fmt
+    from torchhmc.sequence.loader import open_sequence
+
+    _tiny_sequence(tmp_path / "seq", 4)
+    truth = fmt.read_ground_truth(tmp_path / "seq" / fmt.GROUND_TRUTH)
+    fmt.write_ground_truth(
+        tmp_path / "seq" / fmt.GROUND_TRUTH,
+        fmt.GroundTruth(truth.joints[:3], truth.names, 25.0, np.arange(3)),
+    )
+    seq = open_sequence(tmp_path / "seq")
+    seq.check_truth_covers(0, 3)  # frames=3 fits inside the truth
+    seq.check_truth_covers(1, 3)
+    with pytest.raises(SequenceError, match=r"ground_truth.npz: joints: 3 frames .* frames=N"):
+        seq.check_truth_covers(0, 4)
+    # a truth longer than the videos, or out of order, is an error at open
+    fmt.write_ground_truth(
+        tmp_path / "seq" / fmt.GROUND_TRUTH,
+        fmt.GroundTruth(np.zeros((5, 2, 3), np.float32), truth.names, 25.0, np.arange(5)),
+    )
+    with pytest.raises(SequenceError, match="5 frames for 4 video frames"):
+        open_sequence(tmp_path / "seq")
+    fmt.write_ground_truth(
+        tmp_path / "seq" / fmt.GROUND_TRUTH,
+        fmt.GroundTruth(truth.joints, truth.names, 25.0, np.array([0, 2, 1, 3])),
+    )
+    with pytest.raises(SequenceError, match=r"frames: expected 0\.\.3 in order"):
+        open_sequence(tmp_path / "seq")
+
+
+def test_the_clip_is_resampled_alone_with_the_numbers_of_the_whole() -> None:
+    """Bounded memory: only the clip's frames are made, equal to those rows of the whole."""
+    from torchhmc.motion.resample import resample, resampled_length
+    from torchhmc.motion.types import Motion
+
+    rng = np.random.default_rng(3)
+    motion = Motion(rng.normal(size=(241, 4, 3)), ("a", "b", "c", "d"), (-1, 0, 1, 2), 120.0, "m")
+    whole = resample(motion, 25.0)
+    assert len(whole.positions) == resampled_length(motion, 25.0) == 51
+    for first, count in ((0, 51), (7, 10), (40, 100), (51, 3)):
+        part = resample(motion, 25.0, first, count)
+        np.testing.assert_array_equal(part.positions, whole.positions[first : first + count])
