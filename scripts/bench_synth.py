@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import shutil
 import subprocess
 import sys
 import time
@@ -33,8 +32,6 @@ def main() -> None:
     for motion in args.motion:
         for preset in args.preset:
             target = out / f"{Path(motion).stem}-{preset}"
-            if target.exists():
-                shutil.rmtree(target)
             command = [
                 sys.executable,
                 "-m",
@@ -45,6 +42,7 @@ def main() -> None:
                 f"seconds={args.seconds}",
                 f"fps={args.fps}",
                 "progress=false",
+                "overwrite=true",  # replaces only a sequence torchhmc made there
             ]
             if motion.endswith(".amc") and args.skeleton:
                 command.append(f"skeleton={args.skeleton}")

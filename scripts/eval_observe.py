@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import shutil
 from pathlib import Path
 
 import cv2
@@ -46,8 +45,6 @@ def main() -> None:
     joints = centre_on_floor_area(joints)
     for preset in args.preset:
         out = Path(args.out) / preset
-        if out.exists():
-            shutil.rmtree(out)
         synthesize(
             joints,
             provenance,
@@ -59,6 +56,7 @@ def main() -> None:
             0,
             fit_fps=0,
             progress=False,
+            overwrite=True,  # replaces only a sequence torchhmc made there
         )
         seq = open_sequence(out)
         observer = observer_for_sequence({}, seq)
