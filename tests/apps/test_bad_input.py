@@ -137,6 +137,7 @@ def ws(tmp_path_factory: pytest.TempPathFactory) -> Path:
     # a user's config folder: a body file with a YAML syntax error, one with a string limit
     (root / "confs" / "body").mkdir(parents=True)
     (root / "confs" / "body" / "broken.yaml").write_text("dofs: [\n  - a: 1\n")
+    (root / "confs" / "body" / "binary.yaml").write_bytes(b"\xff\xfe\x00\x81" * 64)
     cones = (Path(__file__).resolve().parents[2] / "conf" / "body" / "cones22.yaml").read_text()
     (root / "confs" / "body" / "limits.yaml").write_text(
         cones.replace("limits_deg: [-40, 60]", "limits_deg: [-40, sixty]", 1)
@@ -261,6 +262,12 @@ CASES = [
         "track",
         ("--config-dir", "{ws}/confs", "body=broken", *_track()),
         "confs/body/broken.yaml: line 2: not valid YAML",
+    ),
+    Case(
+        "body-binary",
+        "track",
+        ("--config-dir", "{ws}/confs", "body=binary", *_track()),
+        "confs/body/binary.yaml: not a text file, expected YAML",
     ),
     Case(
         "body-string-limit",
@@ -441,7 +448,7 @@ def _check(case: Case, ws: Path, code: object, stderr: str, before: dict[str, st
 
 
 #: Failing while Hydra itself reads the configs: only the console script shows these.
-HYDRA_TIME = ("body-yaml-syntax", "body-string-limit")
+HYDRA_TIME = ("body-yaml-syntax", "body-binary", "body-string-limit")
 #: Run through the whole console script in-process in the fast suite too (one per app).
 WHOLE = ("budget-text", "synth-users-partial", "draw-pose-text")
 

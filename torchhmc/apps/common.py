@@ -370,6 +370,9 @@ def hydra_entry(hydra_main: Callable[..., Any]) -> Callable[..., Any]:
         except (HydraException, OmegaConfBaseException) as exc:
             message = " ".join(str(exc).split())
             print(f"error: config: {message}", file=sys.stderr)
+        except KeyboardInterrupt:  # while Hydra reads the configs: nothing started yet
+            print("interrupted: nothing was started", file=sys.stderr)
+            sys.exit(INTERRUPTED_STATUS)
         finally:
             if previous is None:
                 os.environ.pop("HYDRA_FULL_ERROR", None)
