@@ -147,6 +147,13 @@ def check_rig(rig: Rig, source: str = "<rig>") -> Rig:
         raise CalibrationError(source, "cameras", "no camera found, expected at least one")
     if len(rig.image_sizes) != c:
         raise CalibrationError(source, "image_sizes", f"got {len(rig.image_sizes)}, expected {c}")
+    repeated = sorted({n for n in rig.names if rig.names.count(n) > 1})
+    if repeated:
+        # files, videos and masks are found by camera name: two cameras of one name
+        # would read one camera's images twice
+        raise CalibrationError(
+            source, "names", f"camera name {repeated[0]!r} repeats, expected unique names"
+        )
     for key, shape in shapes.items():
         got = tuple(getattr(rig, key).shape)
         if got != shape:
@@ -197,7 +204,14 @@ def make_rig(
         t=torch.as_tensor(t, dtype=torch.float64),
         image_sizes=tuple((int(w), int(h)) for w, h in image_sizes),
     )
-    return check_rig(rig, source).to(dtype=dtype)
+    converted = check_rig(rig, source).to(dtype=dtype)
+    for key in ("K", "dist", "R", "t"):
+        if not bool(torch.isfinite(getattr(converted, key)).all()):
+            # finite in float64 but not in the rig's dtype (e.g. a focal of 1e308)
+            raise CalibrationError(
+                source, key, f"a value is not finite in {dtype}, expected sensible numbers"
+            )
+    return converted
 
 
 def look_at_rotation(position: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
