@@ -1,13 +1,18 @@
 """What ``torchhmc-track`` writes to its run folder, frame by frame and at the end.
 
-- estimates.npz: joints (R, T, J, 3) metres, poses (R, T, D), names, dof_names, frames
+- estimates.npz: joints (R, T, J, 3) metres, poses (R, T, D), names, dof_names, frames,
+  fps, and the subject's body (segment_names, segment_lengths, segment_origins)
 - estimates.csv: run, frame, joint, x, y, z (metres), the MMSE joints
 - diagnostics.npz: ess (T, R, stages), calls (T,), seconds (T,), exponents (APF),
   truth_log_l (T,) and estimate_log_l (R, T) (with ground truth)
 - metrics.json: fps, likelihood_calls_per_frame, mean_joint_error_mm (with ground truth),
   the search diagnostic (cue_fault_share, search_gap_nats; torchhmc.pipeline.search), ...
-- tensorboard/: per-frame joint error, ESS, likelihood calls, frames per second
-- overlay/CAM.mp4: the run-0 estimate drawn over each camera's images
+- errors.png: joint error per frame and per joint (with ground truth)
+- export/: joints.trc, joints.c3d, motion.bvh, joints.json (torchhmc.export)
+- tensorboard/: per-frame joint error (mean and per joint), ESS, likelihood calls,
+  frames per second, and the run's hparams (torchhmc.viz.tensorboard)
+- overlay/CAM.mp4 and overlay/mosaic.mp4: H.264, run 0's estimate and the truth
+  drawn over each camera's images, every camera in the mosaic
 """
 
 from __future__ import annotations
@@ -17,21 +22,39 @@ import json
 from pathlib import Path
 from typing import Any
 
-import cv2
 import numpy as np
+import torch
 
 from torchhmc.atomic import atomic_write
 from torchhmc.body.geometry import project_cones, stratified_pattern
 from torchhmc.body.model import BodyModel
 from torchhmc.camera.rig import Rig
+from torchhmc.export.run_folder import RunMotion, body_arrays, write_exports
 from torchhmc.observe.observation import Observation
+from torchhmc.sequence.format import GroundTruth
 from torchhmc.sequence.loader import Frame
-from torchhmc.tracking import FrameRecord, TrackResult
+from torchhmc.tracking import FrameRecord, TrackResult, joint_errors_mm
 from torchhmc.viz.draw import draw_cones
+from torchhmc.viz.error_plot import plot_errors
+from torchhmc.viz.overlay import (
+    ESTIMATE_COLOUR,
+    TRUTH_COLOUR,
+    caption,
+    draw_stick_figure,
+    mosaic,
+)
+from torchhmc.viz.tensorboard import TrackingLog
+from torchhmc.viz.video import H264Writer
+
+_WHITE = (255, 255, 255)
 
 
 class LiveOutputs:
-    """Per-frame outputs: TensorBoard scalars and the overlay videos."""
+    """Per-frame outputs: TensorBoard scalars and the overlay videos (H.264).
+
+    truth: the sequence's ground truth or None; its joints are drawn and
+    scored where it has the frame.
+    """
 
     def __init__(
         self,
@@ -39,57 +62,92 @@ class LiveOutputs:
         model: BodyModel,
         rig: Rig,
         fps: float,
-        truth: Any,
+        truth: GroundTruth | None,
         overlay: bool,
         tensorboard: bool,
     ):
         self.out, self.model, self.rig, self.truth = out, model, rig.to("cpu"), truth
         self.cpu_model = BodyModel.from_spec(model.spec)
+        self.names = model.spec.evaluation_joint_names
         self.pattern = stratified_pattern(2, 2)
-        self.writer = None
-        if tensorboard:
-            from torch.utils.tensorboard import SummaryWriter
-
-            self.writer = SummaryWriter(str(out / "tensorboard"))
-        self.videos: list[cv2.VideoWriter] = []
+        self.log = TrackingLog(out / "tensorboard") if tensorboard else None
+        self.videos: list[H264Writer] = []
         if overlay:
-            (out / "overlay").mkdir(parents=True, exist_ok=True)
-            for name, (w, h) in zip(rig.names, rig.image_sizes, strict=True):
-                video = cv2.VideoWriter(
-                    str(out / "overlay" / f"{name}.mp4"),
-                    cv2.VideoWriter_fourcc(*"mp4v"),
-                    fps,
-                    (w, h),
-                )
-                self.videos.append(video)
+            self.videos = [H264Writer(out / "overlay" / f"{name}.mp4", fps) for name in rig.names]
+            self.videos.append(H264Writer(out / "overlay" / "mosaic.mp4", fps))
+
+    def _truth_joints(self, index: int) -> np.ndarray | None:
+        """(J, 3) the truth's evaluation joints at video frame ``index``, or None."""
+        truth = self.truth
+        if truth is None or index >= len(truth.joints):
+            return None
+        return truth.joints[index][[truth.names.index(n) for n in self.names]]
 
     def __call__(self, frame: Frame, obs: Observation, record: FrameRecord) -> None:
-        if self.writer is not None:
-            step = record.index
-            if self.truth is not None:
-                names = self.model.spec.evaluation_joint_names
-                index = [self.truth.names.index(n) for n in names]
-                error = np.linalg.norm(
-                    record.joints.numpy() - self.truth.joints[record.index][index], axis=-1
-                )
-                self.writer.add_scalar("joint_error_mm/mean", float(error.mean() * 1e3), step)
-            ess = record.ess.float()
-            for stage in range(ess.shape[1]):
-                self.writer.add_scalar(f"ess/stage{stage}", float(ess[:, stage].mean()), step)
-            self.writer.add_scalar("likelihood_calls", record.calls, step)
-            self.writer.add_scalar("fps", 1.0 / max(record.seconds, 1e-9), step)
+        truth = self._truth_joints(record.index)
+        errors = None
+        if truth is not None:
+            errors = joint_errors_mm(
+                record.joints.numpy()[:, None], truth[None], self.names, self.names
+            )[:, 0]  # (R, J)
+        if self.log is not None:
+            self.log.frame(
+                record.index,
+                record.ess.float().mean(dim=0).numpy(),
+                record.calls,
+                record.seconds,
+                None if errors is None else errors.mean(axis=0),
+                self.names,
+            )
         if self.videos:
-            pose = record.poses[0].float()
-            kin = self.cpu_model.forward(pose)
-            cones = project_cones(self.cpu_model, kin, self.rig, self.pattern, hidden_parts=False)
-            for c, video in enumerate(self.videos):
-                video.write(draw_cones(frame.images[c], cones, c, alpha=0.55))
+            self._draw(frame, record, truth, None if errors is None else float(errors[0].mean()))
 
-    def close(self) -> None:
+    def _draw(
+        self, frame: Frame, record: FrameRecord, truth: np.ndarray | None, error: float | None
+    ) -> None:
+        """Run 0's cones and joints, the truth's stick figure and a caption, per camera."""
+        pose = record.poses[0].float()
+        kin = self.cpu_model.forward(pose)
+        cones = project_cones(self.cpu_model, kin, self.rig, self.pattern, hidden_parts=False)
+        estimate_px, estimate_depth = self.rig.project(record.joints[0].float())
+        truth_px = truth_depth = None
+        if truth is not None:
+            truth_px, truth_depth = self.rig.project(torch.from_numpy(truth.astype(np.float32)))
+        views = []
+        for c, name in enumerate(self.rig.names):
+            view = draw_cones(frame.images[c], cones, c, alpha=0.55)
+            lines = [
+                (f"{name}  frame {record.index}", _WHITE),
+                ("estimate (run 0): cones, red joints", ESTIMATE_COLOUR),
+            ]
+            if truth_px is not None and truth_depth is not None:
+                view = draw_stick_figure(
+                    view, truth_px[c].numpy(), truth_depth[c].numpy(), self.names, TRUTH_COLOUR
+                )
+                lines.append((f"truth: green (error {error:.0f} mm)", TRUTH_COLOUR))
+            view = draw_stick_figure(
+                view, estimate_px[c].numpy(), estimate_depth[c].numpy(), self.names,
+                ESTIMATE_COLOUR, thickness=1,
+            )  # fmt: skip
+            view = caption(view, lines)
+            self.videos[c].write(view)
+            views.append(view)
+        self.videos[-1].write(mosaic(views))
+
+    def finish(self, hparams: dict[str, Any], fps: float, error_mm: float | None) -> None:
+        """Log the run's settings and results as TensorBoard hparams."""
+        if self.log is not None:
+            self.log.hparams(hparams, fps, error_mm)
+
+    def close(self, completed: bool = True) -> None:
+        """Put the videos in place, or drop them when the run did not complete."""
         for video in self.videos:
-            video.release()
-        if self.writer is not None:
-            self.writer.close()
+            if completed:
+                video.close()
+            else:
+                video.abort()
+        if self.log is not None:
+            self.log.close()
 
 
 def write_results(
@@ -99,10 +157,12 @@ def write_results(
     frames: np.ndarray,
     settings: dict[str, Any],
     sharpness: float,
+    fps: float,
 ) -> dict[str, Any]:
     """estimates.npz and .csv, diagnostics.npz and metrics.json; returns the metrics.
 
-    sharpness: the likelihood's, reported beside the search gap."""
+    sharpness: the likelihood's, reported beside the search gap; fps: the
+    recording's frame rate (kept in estimates.npz for the exports)."""
     out.mkdir(parents=True, exist_ok=True)
 
     def npz(path: Path, **arrays: Any) -> None:
@@ -119,6 +179,8 @@ def write_results(
         names=np.array(result.names),
         dof_names=np.array(model.spec.dof_names),
         frames=frames,
+        fps=np.float64(fps),
+        **body_arrays(model.spec),
     )
     diagnostics = {"ess": result.ess, "calls": result.calls, "seconds": result.seconds}
     if result.exponents is not None:
@@ -156,3 +218,29 @@ def write_results(
         out / "metrics.json", lambda tmp: tmp.write_text(json.dumps(metrics, indent=2) + "\n")
     )
     return metrics
+
+
+def write_error_plot(
+    out: Path, result: TrackResult, frames: np.ndarray, truth: GroundTruth | None, title: str
+) -> Path | None:
+    """errors.png: joint error per frame and per joint, when there is ground truth."""
+    if truth is None or frames.max() >= len(truth.joints):
+        return None
+    errors = joint_errors_mm(result.joints, truth.joints[frames], result.names, truth.names)
+    return plot_errors(out / "errors.png", errors, frames, result.names, title)
+
+
+def write_run_exports(
+    out: Path, result: TrackResult, model: BodyModel, frames: np.ndarray, fps: float
+) -> list[Path]:
+    """export/: run 0's estimate as TRC, C3D, BVH and JSON (torchhmc.export)."""
+    motion = RunMotion(
+        spec=model.spec,
+        poses=result.poses[0].astype(np.float64),
+        joints=result.joints[0].astype(np.float64),
+        names=tuple(result.names),
+        frames=frames,
+        fps=fps,
+        run=0,
+    )
+    return write_exports(out / "export", motion)

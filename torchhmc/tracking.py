@@ -213,10 +213,18 @@ _TRUTH_FITS: dict[tuple[Any, ...], torch.Tensor] = {}
 _TRUTH_FITS_KEPT = 8
 
 
+def joint_errors_mm(
+    estimates: np.ndarray, truth: np.ndarray, names: tuple[str, ...], truth_names: tuple[str, ...]
+) -> np.ndarray:
+    """Euclidean error of every joint, millimetres: estimates (R, T, J, 3) and
+    truth (T, J', 3), metres, matched by joint name. Returns (R, T, J)."""
+    index = [truth_names.index(n) for n in names]
+    return np.linalg.norm(estimates - truth[None, :, index], axis=-1) * 1e3
+
+
 def joint_error_mm(
     estimates: np.ndarray, truth: np.ndarray, names: tuple[str, ...], truth_names: tuple[str, ...]
 ) -> np.ndarray:
     """Mean Euclidean joint error per run and frame, millimetres: estimates (R, T, J, 3)
     and truth (T, J', 3), matched by joint name. Returns (R, T)."""
-    index = [truth_names.index(n) for n in names]
-    return np.linalg.norm(estimates - truth[None, :, index], axis=-1).mean(-1) * 1e3
+    return joint_errors_mm(estimates, truth, names, truth_names).mean(-1)

@@ -106,9 +106,21 @@ def test_tensorboard_has_frames_and_hparams(study: Path) -> None:
     log = EventAccumulator(str(study / "tensorboard" / "walk_builtin__condensation__b30"))
     log.Reload()
     tags = log.Tags()["scalars"]
-    for tag in ("frame/rmse_mm", "frame/dispersion_mm", "frame/ess", "study/rmse_mm"):
+    # the study's own tags, and those torchhmc-track logs too (torchhmc.viz.tensorboard)
+    for tag in ("frame/rmse_mm", "frame/dispersion_mm", "study/rmse_mm", "ess/stage0"):
+        assert tag in tags, tags
+    for tag in ("joint_error_mm/mean", "joint_error_mm/l_wrist", "likelihood_calls", "fps"):
         assert tag in tags, tags
     assert len(log.Scalars("frame/rmse_mm")) == 6
+    arrays = np.load(study / "records" / "walk_builtin__condensation__b30.npz")
+    mean_error = [e.value for e in log.Scalars("joint_error_mm/mean")]
+    np.testing.assert_allclose(mean_error, arrays["per_frame_mean_error_mm"], rtol=1e-5)
+    from tensorboard.plugins.hparams import plugin_data_pb2
+
+    content = log.PluginTagToContent("hparams")["_hparams_/session_start_info"]
+    hparams = plugin_data_pb2.HParamsPluginData.FromString(content).session_start_info.hparams
+    assert {"filter", "budget", "sequence", "runs"} <= set(hparams)  # as torchhmc-track's
+    assert hparams["filter"].string_value == "condensation"
     assert log.Scalars("study/rmse_mm")[0].value == pytest.approx(
         float(
             next(

@@ -6,6 +6,7 @@ import json
 import subprocess
 import sys
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -94,8 +95,66 @@ def test_outputs_and_same_seed_same_estimates(sequence: Path, tmp_path: Path) ->
         "cam0.mp4",
         "cam1.mp4",
         "cam2.mp4",
+        "mosaic.mp4",
     ]
-    assert any((first / "tensorboard").iterdir())
+    _check_views(first)
+    _check_exports(first)
+
+
+def _check_views(run: Path) -> None:
+    """H.264 overlays that another decoder (OpenCV's) reads, the error plot, TensorBoard tags."""
+    import cv2
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    from torchhmc.viz.video import video_codec
+
+    for name, width in (("cam0", 640), ("mosaic", 3 * 640)):
+        assert video_codec(run / "overlay" / f"{name}.mp4") == ("h264", 4, (width, 480))
+        capture = cv2.VideoCapture(str(run / "overlay" / f"{name}.mp4"))
+        frames = []
+        while True:
+            ok, image = capture.read()
+            if not ok:
+                break
+            frames.append(image)
+        assert len(frames) == 4 and frames[0].shape == (480, width, 3)
+        assert frames[0].std() > 10  # a picture, not a blank
+    assert (run / "errors.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    log = EventAccumulator(str(run / "tensorboard"))
+    log.Reload()
+    tags = log.Tags()["scalars"]
+    for tag in ("joint_error_mm/mean", "joint_error_mm/r_ankle", "ess/stage0", "fps"):
+        assert tag in tags, tags
+    metrics = json.loads((run / "metrics.json").read_text())
+    mean = np.mean([e.value for e in log.Scalars("joint_error_mm/mean")])
+    assert mean == pytest.approx(metrics["mean_joint_error_mm"], abs=0.01)
+    assert _hparams(log) == {"filter", "budget", "sequence", "runs", "seed"}
+
+
+def _hparams(log: Any) -> set[str]:
+    """The hparam names a TensorBoard log holds (the study logs the same: test_evaluate)."""
+    from tensorboard.plugins.hparams import plugin_data_pb2
+
+    content = log.PluginTagToContent("hparams")["_hparams_/session_start_info"]
+    return set(plugin_data_pb2.HParamsPluginData.FromString(content).session_start_info.hparams)
+
+
+def _check_exports(run: Path) -> None:
+    """export/: the BVH's joints (torchhmc's reader) and the TRC give run 0's estimate back."""
+    from torchhmc.motion.bvh import read_bvh
+
+    estimates = np.load(run / "estimates.npz")
+    joints = estimates["joints"][0].astype(np.float64)  # (T, J, 3) metres
+    record = json.loads((run / "export" / "joints.json").read_text())
+    assert record["fps"] == 25.0 and record["names"] == list(estimates["names"])
+    motion = read_bvh(run / "export" / "motion.bvh", scale=0.01, up="y")
+    bvh = np.stack([motion.joint(record["bvh_points"][n]) for n in record["names"]], axis=1)
+    np.testing.assert_allclose(bvh, joints, atol=1e-4)
+    trc = np.loadtxt(run / "export" / "joints.trc", skiprows=6, delimiter="\t")
+    np.testing.assert_allclose(
+        trc[:, 2:].reshape(joints.shape), joints[..., [1, 2, 0]] * 1e3, atol=1e-2
+    )
+    assert (run / "export" / "joints.c3d").read_bytes()[1] == 0x50
 
 
 def test_init_from_a_pose_file(sequence: Path, tmp_path: Path) -> None:

@@ -38,7 +38,8 @@ from torchhmc.evaluate.sequences import study_sequence
 from torchhmc.observe.observation import Observation
 from torchhmc.resources import CONFIG_PACKAGE
 from torchhmc.sequence.loader import Frame
-from torchhmc.tracking import FrameRecord, TrackResult
+from torchhmc.tracking import FrameRecord, TrackResult, joint_errors_mm
+from torchhmc.viz.tensorboard import TrackingLog
 
 SOURCE = "conf/evaluate.yaml"
 
@@ -60,29 +61,32 @@ def log_tensorboard(
     result: TrackResult,
     metrics: StudyMetrics,
     hparams: dict[str, Any],
+    frames: np.ndarray,
+    errors_mm: np.ndarray,
     search: dict[str, float] | None = None,
 ) -> None:
-    """Per-frame joint error, RMSE, dispersion, bias and ESS, and the final metrics as hparams."""
-    from torch.utils.tensorboard import SummaryWriter
-
+    """Per frame the tags ``torchhmc-track`` logs too (torchhmc.viz.tensorboard: joint
+    error mean and per joint, ESS, likelihood calls, fps) and the study's RMSE,
+    dispersion and bias; the final metrics as hparams. errors_mm: (R, T, J)."""
     if folder.exists():
         shutil.rmtree(folder)  # what a killed attempt of this job left
-    writer = SummaryWriter(str(folder))
+    log = TrackingLog(folder)
     try:
-        ess = result.ess.mean(axis=(1, 2))  # (T,) over runs and stages
-        per_frame = {**metrics.per_frame, "ess": ess}
-        for t in range(len(ess)):
-            for name, values in per_frame.items():
-                writer.add_scalar(f"frame/{name}", float(values[t]), t)
-        writer.add_hparams(
+        per_joint = errors_mm.mean(axis=0)  # (T, J) over runs
+        ess = result.ess.mean(axis=1)  # (T, stages) over runs
+        for t, frame in enumerate(int(f) for f in frames):
+            log.frame(frame, ess[t], result.calls[t], result.seconds[t], per_joint[t], result.names)
+            for name in ("rmse_mm", "dispersion_mm", "bias_mm"):
+                log.scalar(f"frame/{name}", metrics.per_frame[name][t], frame)
+        log.hparams(
             hparams,
+            result.fps,
+            float(errors_mm.mean()),
             {f"study/{k}": v.value for k, v in metrics.scalars.items()}
-            | {"study/fps": result.fps}
             | {f"study/{k}": search[k] for k in SEARCH_COLUMNS if search and k in search},
-            run_name=".",
         )
     finally:
-        writer.close()
+        log.close()
 
 
 @hydra.main(config_path=CONFIG_PACKAGE, config_name="evaluate", version_base="1.3")
@@ -159,7 +163,16 @@ def main(cfg: DictConfig) -> None:
         "dynamics_scale": float(cfg.dynamics_scale),
     }
     if bool(cfg.tensorboard):
-        log_tensorboard(store.root / "tensorboard" / key, result, metrics, hparams, search_values)
+        errors = joint_errors_mm(result.joints, truth.joints[frames], result.names, truth.names)
+        log_tensorboard(
+            store.root / "tensorboard" / key,
+            result,
+            metrics,
+            hparams,
+            frames,
+            errors,
+            search_values,
+        )
     record = {
         "key": key,
         "sequence": name,

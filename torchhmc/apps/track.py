@@ -17,7 +17,12 @@ from torchhmc.errors import InputError
 from torchhmc.observe.observation import Observation
 from torchhmc.resources import CONFIG_PACKAGE
 from torchhmc.sequence.loader import Frame, Sequence, open_sequence
-from torchhmc.track_outputs import LiveOutputs, write_results
+from torchhmc.track_outputs import (
+    LiveOutputs,
+    write_error_plot,
+    write_results,
+    write_run_exports,
+)
 from torchhmc.tracking import FrameRecord
 
 BUILTIN_DATA = {"default": "walking"}
@@ -93,25 +98,46 @@ def main(cfg: DictConfig) -> None:
         result = tracker.track(
             seq, runs, int(cfg.seed), start, stop, on_frame, bool(cfg.search_diagnostic)
         )
+    except BaseException:
+        live.close(completed=False)  # no overlay of a run that did not finish
+        raise
     finally:
         bar.close()
-        live.close()
     frames = np.arange(start, start + result.joints.shape[1])
-    metrics = write_results(
-        out,
-        result,
-        tracker.model,
-        frames,
-        {
-            "filter": choices.get("filter"),
-            "budget": budget,
-            "particles": tracker.particle_filter.n,
-            "sequence": str(seq.path),
-            "seed": int(cfg.seed),
-            "device": str(device),
-        },
-        tracker.likelihood.settings.sharpness,
-    )
+    settings = {
+        "filter": choices.get("filter"),
+        "budget": budget,
+        "particles": tracker.particle_filter.n,
+        "sequence": str(seq.path),
+        "seed": int(cfg.seed),
+        "device": str(device),
+    }
+    try:
+        metrics = write_results(
+            out,
+            result,
+            tracker.model,
+            frames,
+            settings,
+            tracker.likelihood.settings.sharpness,
+            seq.fps,
+        )
+        title = f"{seq.path.name}, {choices.get('filter')}"
+        write_error_plot(out, result, frames, seq.ground_truth, title)
+        write_run_exports(out, result, tracker.model, frames, seq.fps)
+        live.finish(
+            {
+                "filter": str(choices.get("filter")),
+                "budget": budget,
+                "sequence": seq.path.name,
+                "runs": runs,
+                "seed": int(cfg.seed),
+            },
+            result.fps,
+            metrics.get("mean_joint_error_mm"),
+        )
+    finally:
+        live.close()
     error = metrics.get("mean_joint_error_mm")
     summary = f", mean joint error {error:.1f} mm" if error is not None else ""
     if "cue_fault_share" in metrics:

@@ -1,0 +1,209 @@
+"""A tracked run's estimate, as the exports need it, and the run folder's export/.
+
+:func:`write_exports` writes ``export/`` (joints.trc, joints.c3d, motion.bvh,
+joints.json) from a :class:`RunMotion`; ``torchhmc-track`` calls it at the end
+of every run, and :func:`load_run` rebuilds the :class:`RunMotion` of a run
+folder written before (``torchhmc-export RUN_DIR``).
+
+The BVH needs the subject's body (segment lengths and origins, which
+``init=ground_truth`` measures on the subject); ``estimates.npz`` keeps them
+(``segment_names``, ``segment_lengths``, ``segment_origins``). For a run
+folder older than that they are measured again on the estimated joints
+(:func:`torchhmc.motion.retarget.subject_from_recording`, exact for a body
+whose segments the joints span, as cones22's), and in every case the body is
+checked: its forward kinematics of the estimated poses must give the
+estimated joints back.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+import yaml
+
+from torchhmc.body.model import BodyModel
+from torchhmc.body.spec import BodySpec, load_body_spec, parse_body_spec
+from torchhmc.errors import InputError
+from torchhmc.export.bvh import write_bvh
+from torchhmc.export.c3d import write_c3d
+from torchhmc.export.joints_json import write_joints_json
+from torchhmc.export.trc import write_trc
+from torchhmc.resources import config_file
+
+#: The files of export/, in the order they are written.
+EXPORT_FILES = ("joints.trc", "joints.c3d", "motion.bvh", "joints.json")
+#: Largest gap, metres, between the estimated joints and the body's kinematics of the poses.
+BODY_TOLERANCE_M = 1e-3
+
+
+@dataclass(frozen=True)
+class RunMotion:
+    """One run's estimate: the subject's ``spec``, poses (T, D) radians and
+    metres, joints (T, J, 3) metres in torchhmc's world (z up) named ``names``,
+    the recording's 0-based ``frames`` (T,) and frame rate ``fps``, the run's index."""
+
+    spec: BodySpec
+    poses: np.ndarray
+    joints: np.ndarray
+    names: tuple[str, ...]
+    frames: np.ndarray
+    fps: float
+    run: int = 0
+
+
+def body_arrays(spec: BodySpec) -> dict[str, np.ndarray]:
+    """The subject's body as arrays for estimates.npz: segment names, cone
+    lengths (S,) and origins (S, 3), metres."""
+    return {
+        "segment_names": np.array(spec.segment_names),
+        "segment_lengths": np.array([s.cone.length for s in spec.segments], np.float64),
+        "segment_origins": np.array([s.origin for s in spec.segments], np.float64),
+    }
+
+
+def write_exports(folder: str | Path, motion: RunMotion) -> list[Path]:
+    """Write joints.trc, joints.c3d, motion.bvh and joints.json into ``folder``;
+    returns their paths. Each file is written atomically."""
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    names = list(motion.names)
+    write_trc(folder / "joints.trc", motion.joints, names, motion.frames, motion.fps)
+    write_c3d(folder / "joints.c3d", motion.joints, names, motion.frames, motion.fps)
+    layout = write_bvh(folder / "motion.bvh", motion.spec, motion.poses, motion.fps, names)
+    write_joints_json(
+        folder / "joints.json",
+        motion.joints,
+        names,
+        motion.frames,
+        motion.fps,
+        motion.poses,
+        motion.spec.dof_names,
+        [d.unit for d in motion.spec.dofs],
+        motion.run,
+        layout.points,
+    )
+    return [folder / name for name in EXPORT_FILES]
+
+
+def _base_body(run_dir: Path) -> BodySpec:
+    """The body the run was configured with: .hydra/config.yaml's ``body``, else cones22."""
+    config = run_dir / ".hydra" / "config.yaml"
+    if config.is_file():
+        try:
+            raw = yaml.safe_load(config.read_text()) or {}
+        except yaml.YAMLError as exc:
+            raise InputError(config, None, f"not valid YAML ({exc})") from None
+        if isinstance(raw, dict) and isinstance(raw.get("body"), dict):
+            return parse_body_spec(raw["body"], f"{config}: body")
+    return load_body_spec(config_file("body", "cones22"))
+
+
+def _subject(base: BodySpec, arrays: Any, joints: np.ndarray, names: tuple[str, ...]) -> BodySpec:
+    """The subject's body: stored in estimates.npz, else measured on the joints."""
+    if "segment_lengths" in arrays and "segment_origins" in arrays:
+        segments = [str(s) for s in arrays["segment_names"]]
+        lengths = dict(zip(segments, np.asarray(arrays["segment_lengths"], float), strict=True))
+        origins = {
+            s: tuple(float(v) for v in o)
+            for s, o in zip(segments, np.asarray(arrays["segment_origins"]), strict=True)
+        }
+        return base.resized(lengths=lengths, origins=origins)
+    from torchhmc.motion.retarget import subject_from_recording
+
+    flat = joints.reshape(-1, *joints.shape[-2:]).astype(np.float64)
+    try:
+        return subject_from_recording(base, {n: flat[:, j] for j, n in enumerate(names)})
+    except KeyError:
+        return base  # joints that do not span this body's segments: the body as configured
+
+
+def _fps(run_dir: Path, arrays: Any, fps: float | None) -> float:
+    """The recording's frame rate: given, else estimates.npz's, else the sequence's."""
+    if fps is not None:
+        if not fps > 0:
+            raise InputError("torchhmc-export", "--fps", f"got {fps}, expected > 0")
+        return float(fps)
+    if "fps" in arrays:
+        return float(arrays["fps"])
+    metrics = run_dir / "metrics.json"
+    sequence = None
+    if metrics.is_file():
+        sequence = json.loads(metrics.read_text()).get("sequence")
+    if sequence and Path(sequence).is_dir():
+        from torchhmc.sequence.loader import open_sequence
+
+        return float(open_sequence(sequence).fps)
+    raise InputError(
+        run_dir / "estimates.npz",
+        "fps",
+        f"missing, and the run's sequence ({sequence}) is not there to read it from; "
+        "expected --fps FRAMES_PER_SECOND",
+    )
+
+
+def load_run(run_dir: str | Path, run: int = 0, fps: float | None = None) -> RunMotion:
+    """The :class:`RunMotion` of run ``run`` of a ``torchhmc-track`` run folder.
+
+    fps: the recording's frame rate, for run folders that do not record it.
+    Raises :class:`InputError` naming the folder or file and what was expected.
+    """
+    run_dir = Path(run_dir)
+    if not run_dir.is_dir():
+        raise InputError(run_dir, None, "no such folder, expected a torchhmc-track run folder")
+    path = run_dir / "estimates.npz"
+    if not path.is_file():
+        raise InputError(
+            run_dir, "estimates.npz", "missing, expected a torchhmc-track run folder holding it"
+        )
+    try:
+        arrays = dict(np.load(path, allow_pickle=False))
+    except (OSError, ValueError) as exc:
+        raise InputError(path, None, f"unreadable ({exc}), expected a NumPy .npz") from None
+    for key in ("joints", "poses", "names", "dof_names", "frames"):
+        if key not in arrays:
+            raise InputError(path, key, "missing, expected torchhmc-track's estimates")
+    joints, poses = np.asarray(arrays["joints"]), np.asarray(arrays["poses"])
+    names = tuple(str(n) for n in arrays["names"])
+    if joints.ndim != 4 or poses.ndim != 3 or joints.shape[:2] != poses.shape[:2]:
+        raise InputError(
+            path, "joints", f"shape {joints.shape} with poses {poses.shape}, expected (R, T, J, 3)"
+        )
+    if not 0 <= run < joints.shape[0]:
+        raise InputError(
+            "torchhmc-export", "--run", f"got {run}, expected 0..{joints.shape[0] - 1}"
+        )
+    base = _base_body(run_dir)
+    dof_names = tuple(str(n) for n in arrays["dof_names"])
+    if dof_names != base.dof_names:
+        raise InputError(
+            path, "dof_names", f"{list(dof_names)} differ from the body {base.name}'s DOFs"
+        )
+    spec = _subject(base, arrays, joints, names)
+    check = BodyModel.from_spec(spec, dtype=torch.float64)
+    unknown = [n for n in names if n not in spec.point_names]
+    if unknown:
+        raise InputError(path, "names", f"{unknown} are no points of the body {spec.name}")
+    index = [spec.point_names.index(n) for n in names]
+    points = check.forward(torch.from_numpy(poses[run].astype(np.float64))).points[:, index]
+    gap = float(np.abs(points.numpy() - joints[run]).max())
+    if gap > BODY_TOLERANCE_M:
+        raise InputError(
+            path,
+            "poses",
+            f"the body's kinematics of the poses miss the joints by {gap * 1e3:.1f} mm, "
+            f"expected the body the run was tracked with ({spec.source})",
+        )
+    return RunMotion(
+        spec=spec,
+        poses=poses[run].astype(np.float64),
+        joints=joints[run].astype(np.float64),
+        names=names,
+        frames=np.asarray(arrays["frames"], np.int64),
+        fps=_fps(run_dir, arrays, fps),
+        run=run,
+    )
