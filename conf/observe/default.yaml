@@ -5,8 +5,11 @@
 
 # Where silhouettes come from: "background" (a background model learned
 # from the sequence's background plates, or from its first frames when it
-# has none) or "given" (the sequence's own foreground masks, e.g. bodytrack's FG*).
-segmentation: background
+# has none), "given" (the sequence's own foreground masks, e.g. bodytrack's FG*),
+# or "auto": "given" for a sequence that has its own masks (bodytrack's FG*,
+# with one logged line), else "background" (a rendered sequence's masks are
+# ground truth, never observed).
+segmentation: auto
 # Frames the background model learns from when the sequence has no plates;
 # the person should move through them (each pixel takes its median).
 learn_frames: 25

@@ -249,3 +249,36 @@ def test_observer_for_a_sequence_with_and_without_plates(tmp_path: Path) -> None
     # Where the person stands in two of the seven frames and a shadow falls
     # in a third, the median is no longer the background: a few frames lose some.
     assert min(scores) > 0.85 and np.mean(scores) > 0.93
+
+
+def test_given_masks_by_default_only_where_the_sequence_has_its_own(
+    tmp_path: Path, bodytrack: Path, caplog: pytest.LogCaptureFixture
+) -> None:
+    """segmentation=auto: bodytrack's FG* masks observed (one logged line); a rendered
+    sequence's masks are ground truth, so a background model is learned instead."""
+    rig = load_rig("trinocular")
+    room = [make_scene(40 + c, room=50 + c) for c in range(3)]
+    with SequenceWriter(tmp_path / "rendered", rig, 25.0, video="png") as writer:
+        writer.write_background(np.stack([s.plate for s in room]))
+        writer.write_frame(
+            np.stack([s.image for s in room]), masks=np.stack([s.foreground for s in room])
+        )
+        writer.finish(None, {"source": "test"})
+    rendered = open_sequence(tmp_path / "rendered")
+    assert rendered.has_masks and not rendered.has_foreground_masks
+    with caplog.at_level(logging.INFO, logger="torchhmc"):
+        assert observer_for_sequence({}, rendered).segmentation == "background"
+        assert not [r for r in caplog.records if "foreground masks" in r.getMessage()]
+        seq = open_sequence(bodytrack)
+        observer = observer_for_sequence({}, seq)
+        assert observer.segmentation == "given"
+        notes = [r for r in caplog.records if "foreground masks" in r.getMessage()]
+        assert len(notes) == 1 and "observe.segmentation=background" in notes[0].getMessage()
+    obs = observer.observe(next(seq.frames()))
+    fg = cv2.imread(str(bodytrack / "FG1" / "image0000.bmp"), cv2.IMREAD_GRAYSCALE)
+    assert np.array_equal(obs.silhouette[0].numpy(), fg > 127)
+    # asked for by name, a background model is learned from bodytrack's frames
+    assert (
+        observer_for_sequence({"segmentation": "background", "learn_frames": 2}, seq).segmentation
+        == "background"
+    )

@@ -231,7 +231,7 @@ class Observer:
 
 # kind, lowest, highest allowed value (inclusive).
 _RULES: dict[str, tuple[str, Any, Any]] = {
-    "segmentation": ("choice", SEGMENTATIONS, None),
+    "segmentation": ("choice", ("auto", *SEGMENTATIONS), None),
     "learn_frames": ("int", 1, 100_000),
     "model": ("choice", MODELS, None),
     "threshold": ("float", 0.1, 200.0),
@@ -336,6 +336,8 @@ def observer_from_config(
     ``observe.segmentation`` when "background" has nothing to learn from.
     """
     k = check_config(cfg, source)
+    if k["segmentation"] == "auto":  # no sequence to ask for masks: learn a background
+        k["segmentation"] = "background"
     model = None
     if k["segmentation"] == "background":
         knobs = SegmentKnobs(**{f.name: k[f.name] for f in fields(SegmentKnobs)})
@@ -381,8 +383,20 @@ def observer_for_sequence(
     device: str | torch.device = "cpu",
     source: str = DEFAULT_SOURCE,
 ) -> Observer:
-    """:func:`observer_from_config` for a sequence: its plates, else its first ``learn_frames``."""
+    """:func:`observer_from_config` for a sequence: its plates, else its first ``learn_frames``.
+
+    segmentation "auto" (the default) is "given" for a sequence with its own
+    foreground masks (bodytrack's FG*; said in one logged line), else "background".
+    """
     k = check_config(cfg, source)
+    if k["segmentation"] == "auto":
+        k["segmentation"] = "given" if sequence.has_foreground_masks else "background"
+        if k["segmentation"] == "given":
+            logger.info(
+                "observe: silhouettes from the sequence's own foreground masks (FG*); "
+                "observe.segmentation=background learns a background model instead"
+            )
+    cfg = {**cfg, "segmentation": k["segmentation"]}
     background: np.ndarray | list[Frame] | None = None
     if k["segmentation"] == "background":
         background = sequence.background()

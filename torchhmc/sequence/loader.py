@@ -41,6 +41,10 @@ class Frame:
     skin: np.ndarray | None
 
 
+#: metadata["format"] of a PARSEC bodytrack folder.
+BODYTRACK_FORMAT = "parsec-bodytrack"
+
+
 @dataclass(frozen=True)
 class Sequence:
     """A multi-camera sequence on disk.
@@ -69,6 +73,12 @@ class Sequence:
     @property
     def has_masks(self) -> bool:
         return self._masks is not None
+
+    @property
+    def has_foreground_masks(self) -> bool:
+        """Masks recorded with the sequence as its own segmentation (bodytrack's FG*),
+        which a tracker may observe; a rendered sequence's masks/ are ground truth."""
+        return self.has_masks and self.metadata.get("format") == BODYTRACK_FORMAT
 
     def background(self) -> np.ndarray | None:
         """(C, H, W, 3) uint8 background plates, when the sequence has them."""
@@ -192,7 +202,7 @@ def _open_bodytrack(path: Path) -> Sequence:
         num_frames=count,
         colour=False,
         ground_truth=None,
-        metadata={"format": "parsec-bodytrack", "cameras": list(rig.names), "num_frames": count},
+        metadata={"format": BODYTRACK_FORMAT, "cameras": list(rig.names), "num_frames": count},
         _images=tuple(images),
         _masks=tuple(masks) if has_masks else None,
         _skin=None,
