@@ -104,4 +104,3 @@ def test_bad_input_is_one_line(tmp_path: Path, capsys: pytest.CaptureFixture) ->
     _refused([str(broken)], capsys, "miss the joints by")
     for folder in (old, broken):
         assert not (folder / "export").exists()  # nothing written on a refusal
-
