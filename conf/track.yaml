@@ -20,7 +20,8 @@ init_noise: 1.0               # the initial particles' spread, in units of the d
 start: 0                      # first frame
 frames: null                  # how many frames (null: to the end)
 search_diagnostic: true       # with ground truth: score the truth's pose against the estimate (docs/tracking.md)
-overlay: true                 # overlay videos of the estimate
+overlay: true                 # overlay videos of the estimate (H.264, one per camera and a mosaic)
+plot: true                    # errors.png: joint error per frame and per joint (with ground truth)
 tensorboard: true             # a TensorBoard log
 compile: false                # torch.compile the likelihood's hot kernels
 progress: true

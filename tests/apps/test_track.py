@@ -54,7 +54,13 @@ def _track(*args: str) -> subprocess.CompletedProcess[str]:
 def test_every_filter_tracks_with_its_budget(sequence: Path, tmp_path: Path, name: str) -> None:
     out = tmp_path / name
     done = _track(
-        f"data={sequence}", f"filter={name}", "budget=120", "runs=2", f"out={out}", "overlay=false"
+        f"data={sequence}",
+        f"filter={name}",
+        "budget=120",
+        "runs=2",
+        f"out={out}",
+        "overlay=false",
+        "plot=false",
     )
     assert done.returncode == 0, done.stderr
     metrics = json.loads((out / "metrics.json").read_text())
@@ -84,6 +90,8 @@ def test_outputs_and_same_seed_same_estimates(sequence: Path, tmp_path: Path) ->
             f"seed={seed}",
             f"out={out}",
             "search_diagnostic=false",
+            # the pictures once: the seeds' runs need only their estimates
+            *(() if out == first else ("overlay=false", "plot=false", "tensorboard=false")),
         )
         assert done.returncode == 0, done.stderr
         assert "mean joint error" in done.stdout
@@ -168,6 +176,7 @@ def test_init_from_a_pose_file(sequence: Path, tmp_path: Path) -> None:
         "frames=2",
         f"out={tmp_path / 'f'}",
         "overlay=false",
+        "plot=false",
         "search_diagnostic=false",
     )
     assert done.returncode == 0, done.stderr

@@ -122,8 +122,9 @@ def main(cfg: DictConfig) -> None:
             tracker.likelihood.settings.sharpness,
             seq.fps,
         )
-        title = f"{seq.path.name}, {choices.get('filter')}"
-        write_error_plot(out, result, frames, seq.ground_truth, title)
+        if bool(cfg.plot):
+            title = f"{seq.path.name}, {choices.get('filter')}"
+            write_error_plot(out, result, frames, seq.ground_truth, title)
         write_run_exports(out, result, tracker.model, frames, seq.fps)
         live.finish(
             {
