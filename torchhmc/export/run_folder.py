@@ -133,7 +133,10 @@ def _fps(run_dir: Path, arrays: Any, fps: float | None) -> float:
     metrics = run_dir / "metrics.json"
     sequence = None
     if metrics.is_file():
-        sequence = json.loads(metrics.read_text()).get("sequence")
+        try:
+            sequence = json.loads(metrics.read_text()).get("sequence")
+        except (ValueError, AttributeError):
+            sequence = None  # a damaged metrics.json: ask for --fps below
     if sequence and Path(sequence).is_dir():
         from torchhmc.sequence.loader import open_sequence
 

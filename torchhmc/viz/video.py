@@ -34,7 +34,8 @@ class H264Writer:
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._tmp = self.path.with_name(f".{self.path.stem}.partial{self.path.suffix}")
-        self._container = av.open(str(self._tmp), mode="w")
+        # faststart: the index up front, so a browser plays the file while it loads
+        self._container = av.open(str(self._tmp), mode="w", options={"movflags": "+faststart"})
         self._rate = Fraction(fps).limit_denominator(1001)
         self._stream = self._container.add_stream(CODEC, rate=self._rate)
         self._stream.pix_fmt = "yuv420p"
