@@ -62,6 +62,10 @@ def test_trc_by_its_specification(tmp_path: Path) -> None:
     assert columns[:2] == ["Frame#", "Time"]
     assert [columns[2 + 3 * k] for k in range(3)] == list(NAMES)
     assert lines[4].split("\t")[2:5] == ["X1", "Y1", "Z1"] and lines[5] == ""
+    # OpenSim's reader: N + 2 labels once blanks are dropped, rows of exactly 2 + 3N fields
+    assert len([c for c in columns if c]) == 3 + 2
+    assert all(len(row.split("\t")) == 2 + 9 and "" not in row.split("\t") for row in lines[6:10])
+    assert lines[10:] == [""]
     data = np.loadtxt(path, skiprows=6, delimiter="\t")
     assert data.shape == (4, 2 + 9)
     np.testing.assert_array_equal(data[:, 0], frames + 1)  # Frame# counts from 1
