@@ -36,7 +36,12 @@ from torchhmc.errors import InputError
 from torchhmc.observe.observation import Observation
 from torchhmc.resources import CONFIG_PACKAGE
 from torchhmc.sequence.loader import Frame, Sequence, open_sequence
-from torchhmc.track_outputs import LiveOutputs, write_results
+from torchhmc.track_outputs import (
+    LiveOutputs,
+    write_error_plot,
+    write_results,
+    write_run_exports,
+)
 from torchhmc.tracking import FrameRecord
 
 BUILTIN_DATA = {"default": "walking"}
@@ -79,7 +84,7 @@ def resolve_data(data: str, spec: BodySpec) -> Sequence:
 
 
 SOURCE = "track"
-FLAGS = ("overlay", "tensorboard", "progress", "search_diagnostic")
+FLAGS = ("overlay", "plot", "tensorboard", "progress", "search_diagnostic")
 
 
 @hydra_entry
@@ -125,7 +130,7 @@ def track_into(
     or SIGTERM, the frames done are kept (metrics.json: partial) and the exit is 130."""
     start, stop = span
     budget = int(cfg.budget)
-    overlay, tensorboard, progress, diagnose = (bool(cfg[k]) for k in FLAGS)
+    overlay, plot, tensorboard, progress, diagnose = (bool(cfg[k]) for k in FLAGS)
     run_dir = staged.path
     save_config(cfg, run_dir)
     live = LiveOutputs(
@@ -145,9 +150,11 @@ def track_into(
             result = tracker.track(
                 seq, runs, seed, start, stop, on_frame, diagnose, should_stop=lambda: bool(stopped)
             )
+        except BaseException:
+            live.close(completed=False)  # no overlay of a run that failed
+            raise
         finally:
             bar.close()
-            live.close()  # the videos end properly even when the run ends early
         frames = np.arange(start, start + result.joints.shape[1])
         settings = {
             "filter": choices.get("filter"),
@@ -160,9 +167,33 @@ def track_into(
         }
         if stopped:
             settings |= {"stopped_by": stopped.name, "frames_asked": stop - start}
-        metrics = write_results(
-            run_dir, result, tracker.model, frames, settings, tracker.likelihood.settings.sharpness
-        )
+        try:
+            metrics = write_results(
+                run_dir,
+                result,
+                tracker.model,
+                frames,
+                settings,
+                tracker.likelihood.settings.sharpness,
+                seq.fps,
+            )
+            if plot:
+                title = f"{seq.path.name}, {choices.get('filter')}"
+                write_error_plot(run_dir, result, frames, seq.ground_truth, title)
+            write_run_exports(run_dir, result, tracker.model, frames, seq.fps)
+            live.finish(
+                {
+                    "filter": str(choices.get("filter")),
+                    "budget": budget,
+                    "sequence": seq.path.name,
+                    "runs": runs,
+                    "seed": seed,
+                },
+                result.fps,
+                metrics.get("mean_joint_error_mm"),
+            )
+        finally:
+            live.close()  # the videos end properly, also when the run was stopped early
         out = staged.commit()
     if stopped:
         print(
