@@ -24,13 +24,16 @@ from torchhmc.motion.builtin import BUILTIN_MOTIONS, builtin_motion
 from torchhmc.motion.readers import read_motion
 from torchhmc.motion.resample import resample
 from torchhmc.motion.retarget import retarget
-from torchhmc.motion.skeleton_map import MAPPED_JOINTS, load_skeleton_map, map_joints
-from torchhmc.motion.types import Motion
+from torchhmc.motion.skeleton_map import (
+    MAPPED_JOINTS,
+    auto_skeleton_map,
+    load_skeleton_map,
+    map_joints,
+)
 from torchhmc.render.person import JOINTS, make_person
 from torchhmc.render.presets import RenderKnobs
 from torchhmc.render.renderer import render_sequence
 from torchhmc.render.scene import make_scene
-from torchhmc.resources import config_dir
 from torchhmc.sequence.format import GroundTruth
 from torchhmc.sequence.writer import SequenceWriter
 
@@ -48,29 +51,6 @@ class SynthesisResult:
     fps: float
     residual_mm: float | None
     seconds_taken: float
-
-
-def _auto_map(motion: Motion, path: Path) -> dict[str, Any]:
-    """The first shipped joint map whose every joint the motion has."""
-    problems = []
-    for candidate in sorted((config_dir() / "joint_map").glob("*.yaml")):
-        joint_map = load_skeleton_map(candidate)
-        try:
-            map_joints(
-                Motion(
-                    motion.positions[:1], motion.names, motion.parents, motion.fps, motion.source
-                ),
-                joint_map,
-            )
-        except InputError as exc:
-            problems.append(f"{candidate.stem}: {exc.problem}")
-            continue
-        return joint_map
-    raise InputError(
-        path,
-        "skeleton_map",
-        "no shipped joint map fits this file; pass skeleton_map=PATH. " + "; ".join(problems),
-    )
 
 
 def load_joints(
@@ -103,9 +83,14 @@ def load_joints(
                 "motion",
                 f"no such file, and not a built-in motion ({sorted(BUILTIN_MOTIONS)})",
             )
+        # A BVH's unit and up axis are its joint map's when one is named.
+        if skeleton is None and path.suffix.lower() == ".bvh" and skeleton_map != "auto":
+            skeleton = skeleton_map
         recorded = read_motion(path, skeleton=skeleton)
         joint_map = (
-            _auto_map(recorded, path) if skeleton_map == "auto" else load_skeleton_map(skeleton_map)
+            auto_skeleton_map(recorded)
+            if skeleton_map == "auto"
+            else load_skeleton_map(skeleton_map)
         )
         joints = map_joints(resample(recorded, fps), joint_map)
         names = {

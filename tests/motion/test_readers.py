@@ -17,9 +17,11 @@ def test_bvh_with_and_without_a_map() -> None:
     path = need(CMU / "01_01.bvh")
     cmu = read_motion(path, skeleton="cmu_bvh")
     assert cmu.num_frames == 2752 and cmu.fps == 120.0
-    # without a map a BVH is read as centimetres: 0.01 / (0.0254 / 0.45) times the size
+    # without a map the shipped map that fits its names gives the unit (CMU's, not cm)
     raw = read_motion(path)
-    np.testing.assert_allclose(raw.positions * (0.0254 / 0.45 / 0.01), cmu.positions, atol=1e-9)
+    np.testing.assert_allclose(raw.positions, cmu.positions, atol=1e-9)
+    centimetres = read_motion(path, scale=0.01)
+    np.testing.assert_allclose(centimetres.positions * (0.0254 / 0.45 / 0.01), cmu.positions)
     scaled = read_motion(path, skeleton="cmu_bvh", scale=1.0)
     np.testing.assert_allclose(scaled.positions * (0.0254 / 0.45), cmu.positions, atol=1e-9)
     bandai = read_motion(need(BANDAI / "dataset-1_walk_normal_001.bvh"), skeleton="bandai")

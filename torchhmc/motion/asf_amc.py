@@ -457,4 +457,5 @@ def read_amc(
         parents=skeleton.parents,
         fps=float(fps),
         source=str(path),
+        bone_ends=True,
     )

@@ -2,19 +2,26 @@
 
 from __future__ import annotations
 
+import logging
+from dataclasses import replace
 from pathlib import Path
+
+import numpy as np
 
 from torchhmc.errors import InputError
 from torchhmc.motion.asf_amc import read_amc
-from torchhmc.motion.bvh import read_bvh
-from torchhmc.motion.skeleton_map import load_skeleton_map
+from torchhmc.motion.bvh import read_bvh, turn_to_z_up
+from torchhmc.motion.layout import infer_units
+from torchhmc.motion.skeleton_map import load_skeleton_map, shipped_map_for
 from torchhmc.motion.types import Motion
+
+log = logging.getLogger("torchhmc")
+
+#: Metres per BVH unit when nothing says and the skeleton is not a human's: centimetres.
+FALLBACK_BVH_SCALE = 0.01
 
 #: Suffixes read_motion accepts, and what each needs.
 SUFFIXES = {".bvh": "BVH", ".amc": "AMC (with its .asf skeleton)"}
-
-#: Metres per BVH unit when neither scale nor a joint map says: centimetres.
-DEFAULT_BVH_SCALE = 0.01
 
 
 def _default_asf(path: Path) -> Path:
@@ -40,7 +47,10 @@ def read_motion(
     before ``_``); for a BVH, optionally a joint map (a shipped name such as
     ``cmu_bvh`` or a YAML path) whose ``scale`` and ``up`` describe the file.
     scale: metres per file unit; overrides the map's (BVH) or the ASF's
-    units (AMC). A BVH with neither is read as centimetres, y up.
+    units (AMC). A BVH with neither takes the scale and up axis of the
+    shipped map that fits its joint names, else the unit that gives its legs
+    an adult's length and the up axis its head is above the ankles along
+    (:func:`torchhmc.motion.layout.infer_units`, logged).
     """
     path = Path(path)
     suffix = path.suffix.lower()
@@ -53,14 +63,33 @@ def read_motion(
     if not path.is_file():
         raise InputError(path, None, "no such file")
     if suffix == ".bvh":
-        up = "y"
-        if skeleton is not None:
-            joint_map = load_skeleton_map(skeleton)
-            up = joint_map.get("up", up)
-            if scale is None:
-                scale = joint_map.get("scale")
-        return read_bvh(path, scale=DEFAULT_BVH_SCALE if scale is None else scale, up=up)
+        return _read_bvh_in_metres(path, skeleton, scale)
     asf = Path(skeleton) if skeleton is not None else _default_asf(path)
     if not asf.is_file():
         raise InputError(asf, "skeleton", "no such file, expected the take's .asf")
     return read_amc(path, asf, scale=scale)
+
+
+def _read_bvh_in_metres(path: Path, skeleton: str | Path | None, scale: float | None) -> Motion:
+    """A BVH in metres, z up: the scale and up axis from ``scale``, the named joint
+    map, a shipped map that fits the names, or the file itself (in that order)."""
+    raw = read_bvh(path, scale=1.0, up="z")  # file units, file axes
+    joint_map = load_skeleton_map(skeleton) if skeleton is not None else shipped_map_for(raw.names)
+    unit = scale if scale is not None else (joint_map or {}).get("scale")
+    up = (joint_map or {}).get("up")
+    if unit is None or up is None:
+        try:
+            guessed_unit, guessed_up, note = infer_units(raw)
+        except InputError as err:
+            guessed_unit, guessed_up, note = FALLBACK_BVH_SCALE, "y", ""
+            if unit is None:
+                log.warning(
+                    "%s: %s; read as centimetres, y up (scale=... overrides)", path, err.problem
+                )
+        if unit is None and note:
+            log.info("%s: no unit in the file: %s (scale=... overrides)", path, note)
+        unit = guessed_unit if unit is None else unit
+        up = guessed_up if up is None else up
+    if isinstance(unit, bool) or not np.isfinite(unit) or not unit > 0:
+        raise InputError(path, "scale", f"{unit!r}, expected metres per file unit > 0")
+    return replace(raw, positions=turn_to_z_up(raw.positions * float(unit), up, path))

@@ -17,6 +17,7 @@ for points a file lacks (a Bandai-Namco head has no top, its hands no fingers).
 
 from __future__ import annotations
 
+import logging
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -25,8 +26,11 @@ import numpy as np
 import yaml
 
 from torchhmc.errors import InputError
+from torchhmc.motion.layout import infer_skeleton_map
 from torchhmc.motion.types import Motion
-from torchhmc.resources import config_file
+from torchhmc.resources import config_dir, config_file
+
+log = logging.getLogger("torchhmc")
 
 #: HumanEva's 15 evaluation joints, in the body model's order (conf/body/cones22.yaml).
 EVALUATION_JOINTS = (
@@ -144,3 +148,34 @@ def map_joints(
                 )
             out[:, k] += weight * motion.positions[:, index[joint]]
     return out
+
+
+def shipped_map_for(names: Sequence[str]) -> dict[str, Any] | None:
+    """The first shipped map (conf/joint_map/, by file name) whose every joint is in
+    ``names``, or None. Shipped maps are the overrides of inferred ones: they
+    were checked by hand on their families' files."""
+    have = set(names)
+    for candidate in sorted((config_dir() / "joint_map").glob("*.yaml")):
+        joint_map = load_skeleton_map(candidate)
+        needed = {
+            joint
+            for name in MAPPED_JOINTS
+            if name in joint_map["joints"]
+            for joint, _ in _terms(joint_map["joints"][name], joint_map["source"], name)
+        }
+        if set(MAPPED_JOINTS) <= set(joint_map["joints"]) and needed <= have:
+            return joint_map
+    return None
+
+
+def auto_skeleton_map(motion: Motion) -> dict[str, Any]:
+    """The joint map for ``motion`` (positions in metres): a shipped map that fits
+    its joint names, else one inferred from its names and hierarchy
+    (:func:`torchhmc.motion.layout.infer_skeleton_map`), logged either way."""
+    joint_map = shipped_map_for(motion.names)
+    if joint_map is not None:
+        log.info("%s: joint map %s (shipped)", motion.source, joint_map["source"])
+        return joint_map
+    joint_map = infer_skeleton_map(motion)
+    log.info("%s: joint map inferred (%s)", motion.source, joint_map["layout"])
+    return joint_map

@@ -16,6 +16,8 @@ class Motion:
     names: J joint names as in the file (End Sites get "<parent>_end").
     parents: J parent indices, -1 for the root.
     fps: frames per second. source: the file it came from.
+    bone_ends: False when a joint's position is where its bone starts (BVH),
+    True when it is where its bone ends (ASF/AMC: "lfemur" is the knee).
     """
 
     positions: np.ndarray
@@ -23,6 +25,7 @@ class Motion:
     parents: tuple[int, ...]
     fps: float
     source: str
+    bone_ends: bool = False
 
     @property
     def num_frames(self) -> int:
