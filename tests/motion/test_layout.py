@@ -478,3 +478,17 @@ def test_asf_amc_layout(tmp_path: Path) -> None:
         expected = points[point][0] + shifts
         tolerance = 0.003 if point.endswith("_hand") else 1e-6
         assert np.abs(mapped[:, k] - expected).max() < tolerance, point
+
+
+def test_synthesis_reads_a_layout_no_shipped_map_fits(tmp_path: Path) -> None:
+    """torchhmc-synth's loader: the CMU conversion that had no joint map now loads."""
+    from torchhmc.synthesis import load_joints
+
+    points = _walk(frames=6)
+    path = write_bvh(tmp_path / "cmu.bvh", _cmu_layout(), points, 1.0)
+    spec = load_body_spec(config_file("body", "cones22"))
+    joints, provenance = load_joints(str(path), spec, 25.0, 0.0, None, seed=0)
+    assert provenance["skeleton_map"] == "inferred"
+    truth = np.stack([points[n] for n in MAPPED_JOINTS], axis=1)
+    assert joints.shape == truth.shape
+    np.testing.assert_allclose(joints, truth, atol=0.003)
