@@ -344,7 +344,8 @@ def test_shipped_maps_override_inference(tmp_path: Path) -> None:
         ("Neck1", "Neck", _at("thorax")),
         ("Head", "Neck1", _at("head")),
         (None, "Head", _at("head_top")),
-    ] + _limbs(lambda w, v: v.format(w=w, s=w[0]), parts, "Hips", "Spine1")
+        *_limbs(lambda w, v: v.format(w=w, s=w[0]), parts, "Hips", "Spine1"),
+    ]
     points = _walk(frames=3)
     path = write_bvh(tmp_path / "cmu.bvh", layout, points, 0.0254 / 0.45)
     motion = read_motion(path)
@@ -391,10 +392,7 @@ def test_not_a_human_skeleton(tmp_path: Path) -> None:
     ],
 )
 def test_inference_agrees_with_the_shipped_maps(family: str, path: Path, asf: Path | None) -> None:
-    if asf is None:
-        motion = read_motion(need(path))
-    else:
-        motion = read_amc(need(path), need(asf))
+    motion = read_motion(need(path)) if asf is None else read_amc(need(path), need(asf))
     shipped = load_skeleton_map(family)
     inferred = infer_skeleton_map(motion)
     hands = ("l_hand", "r_hand")  # ours: 8 cm past the wrist; CMU's maps: half a forearm

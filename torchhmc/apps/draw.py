@@ -33,9 +33,9 @@ def draw_pose(
     model = BodyModel.from_spec(spec)
     values = torch.tensor(spec.pose_from_dict(pose), dtype=torch.float32)
     cones = project_cones(model, model.forward(values), rig, stratified_pattern(n_along, n_across))
-    joint_pixels, _ = rig.project(model.joints(values))
+    joint_pixels, joint_depth = rig.project(model.joints(values))
     views = [
-        draw_cones(view, cones, c, joint_pixels[c].numpy(), show_samples)
+        draw_cones(view, cones, c, joint_pixels[c][joint_depth[c] > 0].numpy(), show_samples)
         for c, view in enumerate(blank_views(rig.image_sizes))
     ]
     return write_png(out / "model.png", tile_views(views, rig.names))

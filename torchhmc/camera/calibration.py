@@ -8,8 +8,13 @@ Formats (``format=`` names; ``None`` guesses from the path):
   metres). Read and write.
 - ``toml``: anipose / Pose2Sim TOML, ``[cam_N]`` tables with ``name``, ``size``
   ``[w, h]``, ``matrix``, ``distortions`` (4 or 5), ``rotation`` (Rodrigues),
-  ``translation``. Pose2Sim writes metres, anipose the board's unit (often mm):
-  pass ``translation_unit``. Read and write.
+  ``translation``. Pose2Sim writes metres, anipose and FreeMoCap the board's
+  unit (often mm) and neither says which: ``translation_unit="auto"`` (the
+  default) takes the file's ``[metadata] translation_unit`` if it has one,
+  else millimetres when the cameras stand 50 or more units apart (50 m
+  would be no room) and metres otherwise, with a logged note; or pass the
+  unit. ``fisheye = true`` cameras are refused (torchhmc projects OpenCV's
+  pinhole model only). Read and write.
 - ``bouguet``: the Bouguet toolbox ``.cal`` files of PARSEC bodytrack, 25 numbers
   each (fc, cc, alpha_c, kc(5), R row-major, T in millimetres, Rodrigues);
   a folder of ``*.cal`` or one file. Read only.
@@ -23,6 +28,7 @@ error never leaves a half-written calibration in place of a good one.
 
 from __future__ import annotations
 
+import logging
 import math
 from collections.abc import Callable
 from pathlib import Path
@@ -46,16 +52,37 @@ from torchhmc.camera.rig import (
 from torchhmc.errors import CalibrationError
 from torchhmc.resources import config_file
 
+log = logging.getLogger("torchhmc")
+
 UNITS = {"m": 1.0, "mm": 1e-3, "cm": 1e-2}
+#: translation_unit values a reader takes: a unit, or "auto" (TOML: from the file).
+READ_UNITS = (*UNITS, "auto")
 FORMATS = ("easymocap", "toml", "bouguet", "rig")
 
+#: Cameras this many file units apart or more are millimetres: 50 m is no capture room.
+MM_SPREAD = 50.0
+#: A rig whose cameras stand closer than this or further apart, metres, is no rig.
+PLAUSIBLE_SPREAD_M = (0.02, 200.0)
 
-def _unit_scale(unit: str, source: Path) -> float:
-    if unit not in UNITS:
+
+def _unit_scale(unit: str, source: Path, allowed: tuple[str, ...] = tuple(UNITS)) -> float:
+    if unit not in allowed:
         raise CalibrationError(
-            source, "translation_unit", f"got {unit!r}, expected one of {list(UNITS)}"
+            source, "translation_unit", f"got {unit!r}, expected one of {list(allowed)}"
         )
-    return UNITS[unit]
+    return UNITS.get(unit, math.nan)
+
+
+def camera_spread(R: np.ndarray, t: np.ndarray) -> float:
+    """How far apart the cameras stand, in the translations' unit: the median
+    distance between optical centres (one camera: its distance from the origin).
+
+    R: (C, 3, 3) world-to-camera rotations; t: (C, 3) translations."""
+    centres = -np.einsum("cji,cj->ci", R, t)
+    if len(centres) == 1:
+        return float(np.linalg.norm(centres[0]))
+    pairs = [np.linalg.norm(a - b) for i, a in enumerate(centres) for b in centres[i + 1 :]]
+    return float(np.median(pairs))
 
 
 def _matrix(value: Any, shape: tuple[int, ...], source: Path | str, field: str) -> np.ndarray:
@@ -103,10 +130,14 @@ def guess_format(path: Path) -> str:
 def load_rig(
     path: str | Path,
     format: str | None = None,
-    translation_unit: str = "m",
+    translation_unit: str = "auto",
     dtype: torch.dtype = torch.float32,
 ) -> Rig:
-    """Read a calibration in any supported format; ``path`` may also be a shipped rig name."""
+    """Read a calibration in any supported format; ``path`` may also be a shipped rig name.
+
+    translation_unit: the unit of a TOML file's translations (m, cm, mm), or
+    "auto" (see :func:`read_toml`); the other formats state theirs."""
+    _unit_scale(translation_unit, Path(path), READ_UNITS)
     path = Path(path)
     if not path.exists() and format in (None, "rig") and not path.suffix:
         path = config_file("rig", str(path))
@@ -246,9 +277,14 @@ def write_easymocap(rig: Rig, folder: Path) -> None:
 # --- anipose / Pose2Sim TOML ---------------------------------------------------------------
 
 
-def read_toml(path: Path, translation_unit: str = "m", dtype: torch.dtype = torch.float32) -> Rig:
-    """An anipose / Pose2Sim calibration; translations are in ``translation_unit``."""
-    scale = _unit_scale(translation_unit, path)
+def read_toml(
+    path: Path, translation_unit: str = "auto", dtype: torch.dtype = torch.float32
+) -> Rig:
+    """An anipose / Pose2Sim / FreeMoCap calibration; translations in
+    ``translation_unit`` (m, cm, mm) or, with "auto", the file's
+    ``[metadata] translation_unit``, else mm when the cameras stand
+    :data:`MM_SPREAD` units apart or more and m otherwise (logged)."""
+    scale = _unit_scale(translation_unit, path, READ_UNITS)
     try:
         data = tomllib.loads(path.read_text())
     except tomllib.TOMLDecodeError as exc:
@@ -261,6 +297,14 @@ def read_toml(path: Path, translation_unit: str = "m", dtype: torch.dtype = torc
         for field in ("size", "matrix", "distortions", "rotation", "translation"):
             if field not in cam:
                 raise CalibrationError(path, f"{key}.{field}", "missing")
+        if cam.get("fisheye", False) is not False:
+            raise CalibrationError(
+                path,
+                f"{key}.fisheye",
+                f"{cam['fisheye']!r}: fisheye cameras are not supported, expected false "
+                "(torchhmc projects OpenCV's pinhole model with k1 k2 p1 p2 k3; undistort "
+                "the videos with cv2.fisheye and calibrate them as pinhole cameras)",
+            )
         names.append(str(cam.get("name", key)))
         sizes.append(tuple(int(v) for v in _matrix(cam["size"], (2,), path, f"{key}.size")))
         K.append(_matrix(cam["matrix"], (3, 3), path, f"{key}.matrix"))
@@ -272,10 +316,43 @@ def read_toml(path: Path, translation_unit: str = "m", dtype: torch.dtype = torc
         dist.append(np.pad(coeffs, (0, 5 - coeffs.size)))
         rvec = _matrix(cam["rotation"], (3,), path, f"{key}.rotation")
         R.append(rodrigues_to_matrix(torch.from_numpy(rvec)).numpy())
-        t.append(_matrix(cam["translation"], (3,), path, f"{key}.translation") * scale)
+        t.append(_matrix(cam["translation"], (3,), path, f"{key}.translation"))
+    R_all, t_all = np.stack(R), np.stack(t)
+    spread = camera_spread(R_all, t_all)
+    if translation_unit == "auto":
+        translation_unit = _toml_unit(path, data, spread)
+        scale = UNITS[translation_unit]
+    low, high = PLAUSIBLE_SPREAD_M
+    if not low <= spread * scale <= high:
+        log.warning(
+            "%s: with translation_unit=%s the cameras stand %.3g m apart, expected %g to %g m: "
+            "is the unit right?",
+            path,
+            translation_unit,
+            spread * scale,
+            low,
+            high,
+        )
     return make_rig(
-        names, np.stack(K), np.stack(dist), np.stack(R), np.stack(t), sizes, str(path), dtype
+        names, np.stack(K), np.stack(dist), R_all, t_all * scale, sizes, str(path), dtype
     )
+
+
+def _toml_unit(path: Path, data: dict[str, Any], spread: float) -> str:
+    """The unit of a TOML file's translations: its metadata's, else guessed from ``spread``."""
+    declared = data.get("metadata", {}).get("translation_unit")
+    if declared is not None:
+        _unit_scale(str(declared), path)
+        return str(declared)
+    unit = "mm" if spread >= MM_SPREAD else "m"
+    log.info(
+        "%s: translations read as %s (cameras %.4g units apart; no unit in the file, "
+        "translation_unit=m|cm|mm overrides)",
+        path,
+        "millimetres" if unit == "mm" else "metres",
+        spread,
+    )
+    return unit
 
 
 def write_toml(rig: Rig, path: Path, translation_unit: str = "m") -> None:
@@ -368,7 +445,8 @@ def rig_from_config(
         path = Path(str(raw["calibration"]))
         if base is not None and not path.is_absolute():
             path = base / path
-        return load_rig(path, raw.get("format"), str(raw.get("translation_unit", "m")), dtype)
+        unit = str(raw.get("translation_unit", "auto"))
+        return load_rig(path, raw.get("format"), unit, dtype)
     if not isinstance(raw, dict) or not isinstance(raw.get("cameras"), list):
         raise CalibrationError(
             source, "cameras", "missing, expected a list of cameras or a calibration path"

@@ -325,9 +325,7 @@ def infer_skeleton_map(motion: Motion, metres_per_unit: float = 1.0) -> dict[str
     shoulders = (arms["l"][0], arms["r"][0])
     branch = _common_ancestor(tree, *shoulders)
     neck = [
-        j
-        for j in _on_path(tree, branch, head)[:-1]
-        if tree.distance(j, branch) * m > _SAME_PLACE_M
+        j for j in _on_path(tree, branch, head)[:-1] if tree.distance(j, branch) * m > _SAME_PLACE_M
     ]
     if neck:
         thorax: Terms = {names[neck[0]]: 1.0}

@@ -30,6 +30,10 @@ _PALETTE = [  # BGR, one per segment, cycling
 ]
 
 
+#: Pixels further than this from the image are not drawn (cv2 takes 32-bit integers).
+_FAR_PX = 1e5
+
+
 def draw_cones(
     image: np.ndarray,
     cones: ProjectedCones,
@@ -51,7 +55,8 @@ def draw_cones(
     depth = cones.axis_depth[camera].detach().cpu().double().numpy()  # (S, 2)
     order = np.argsort(-depth.mean(axis=1))
     for s in order:
-        if (depth[s] <= 0).any():
+        # behind the camera, or so near its plane that the pixels overflow cv2's integers
+        if (depth[s] <= 0).any() or not (np.abs(axis[s]) < _FAR_PX).all():
             continue
         a, b = axis[s]
         direction = b - a
@@ -86,6 +91,8 @@ def draw_cones(
         pixels = cones.sample_pixels[camera].detach().cpu().numpy().reshape(-1, 2)
         visible = cones.visible[camera].detach().cpu().numpy().reshape(-1)
         for (x, y), seen in zip(pixels, visible, strict=True):
+            if not (abs(x) < _FAR_PX and abs(y) < _FAR_PX):
+                continue
             cv2.circle(
                 canvas,
                 (round(float(x)), round(float(y))),
@@ -94,7 +101,7 @@ def draw_cones(
                 -1,
             )
     if joints is not None:
-        for x, y in joints:
+        for x, y in joints[(np.abs(joints) < _FAR_PX).all(axis=-1)]:
             cv2.circle(canvas, (round(float(x)), round(float(y))), 3, (20, 20, 20), -1, cv2.LINE_AA)
     return canvas
 
