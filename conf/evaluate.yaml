@@ -5,6 +5,7 @@
 #   torchhmc-evaluate study=quick out=outputs/study/quick
 #   torchhmc-evaluate study=paper out=outputs/study/paper hydra/launcher=joblib hydra.launcher.n_jobs=2 threads=1
 #   torchhmc-evaluate study=quick out=DIR data=/my/seq1,/my/seq2     # a user's own sequence folders
+#   torchhmc-evaluate study=paper out=DIR mocap=/data/mocap           # the recordings elsewhere
 defaults:
   - body: cones22
   - filter: partitioned_qrs   # swept by the study preset
@@ -27,6 +28,8 @@ init_noise: 1.0               # the initial particles' spread, in units of the d
 dynamics_scale: 1.0           # multiplies the filter's dynamics std (the tuning sweep's knob)
 label: null                   # a suffix of the job's name, for sweeps over other settings
 sequences_dir: ${out}/sequences   # where the study's clips are rendered, once
+mocap: null                   # the recordings' folder; a clip's relative motion/skeleton paths are in it
+                              # (null: ../shared/data/mocap beside the repository, from any working folder)
 sequences: {}                 # the study's clips by name (see conf/study/paper.yaml)
 metrics:
   failure_mm: 100.0           # a joint fails when its error exceeds this

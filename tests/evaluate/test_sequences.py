@@ -9,7 +9,7 @@ import pytest
 
 from torchhmc.body.model import BodyModel
 from torchhmc.errors import InputError
-from torchhmc.evaluate.sequences import clip_entry, study_sequence
+from torchhmc.evaluate.sequences import clip_entry, clip_files, study_sequence
 
 CLIP = {"motion": "pointing", "seconds": 0.4, "fps": 10, "loop": "pingpong", "clip": 0.2}
 
@@ -45,3 +45,92 @@ def test_bad_entries_name_the_field(raw: dict, field: str) -> None:
     with pytest.raises(InputError) as caught:
         clip_entry("c", raw, "conf/study/x.yaml")
     assert caught.value.field == field
+
+
+# --- the recordings' folder: `mocap`, never the working directory ------------------------------
+
+SHARED = Path(__file__).resolve().parents[2] / ".." / "shared" / "data" / "mocap"
+
+
+def _study(name: str, *overrides: str) -> dict:
+    from hydra import compose, initialize_config_module
+    from omegaconf import OmegaConf
+
+    with initialize_config_module("torchhmc.conf", version_base="1.3"):
+        cfg = compose("evaluate", overrides=[f"study={name}", "out=x", *overrides])
+    return OmegaConf.to_container(cfg, resolve=False)
+
+
+@pytest.mark.parametrize("study", ["paper", "tune"])
+def test_study_clips_resolve_from_any_folder(
+    study: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    if not SHARED.is_dir():
+        pytest.skip(f"shared mocap data absent: {SHARED}")
+    monkeypatch.chdir(tmp_path)  # nothing relative to the working folder
+    cfg = _study(study)
+    assert cfg["mocap"] is None
+    for name, raw in cfg["sequences"].items():
+        files = clip_files(name, clip_entry(name, raw, study), None, study)
+        assert Path(files["motion"]).is_file() and Path(files["motion"]).is_absolute()
+        assert Path(files["motion"]).resolve().is_relative_to(SHARED.resolve())
+
+
+def test_a_missing_recording_names_the_mocap_option(tmp_path: Path) -> None:
+    cfg = _study("paper", f"mocap={tmp_path}")
+    raw = cfg["sequences"]["fitness"]
+    with pytest.raises(InputError) as info:
+        clip_files("fitness", clip_entry("fitness", raw, "paper.yaml"), Path(cfg["mocap"]), "x")
+    message = str(info.value)
+    assert message == (
+        f"x: sequences.fitness.motion: cmu/13_30.amc is not in mocap={tmp_path}, "
+        "expected the folder of the recordings: pass mocap=DIR"
+    )
+    # built-in motions and absolute paths do not look in mocap
+    assert clip_files("w", {"motion": "walking"}, tmp_path, "x")["motion"] == "walking"
+    with pytest.raises(InputError, match=r"sequences\.a\.skeleton: no such file /nowhere\.asf"):
+        clip_files("a", {"motion": "walking", "skeleton": "/nowhere.asf"}, tmp_path, "x")
+
+
+@pytest.mark.slow
+def test_a_recorded_clip_renders_from_another_folder(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    motion = "bandai-namco/dataset-2_raise-up-right-hand_normal_001.bvh"
+    if not (SHARED / motion).is_file():
+        pytest.skip(f"shared mocap data absent: {SHARED}")
+    monkeypatch.chdir(tmp_path)
+    clip = {"motion": motion, "seconds": 0.3, "fps": 10}
+    spec = BodyModel.load("cones22").spec
+    _, seq, identity = study_sequence("r", {"r": clip}, tmp_path / "seqs", spec, "x", SHARED)
+    assert seq.num_frames == 3 and identity["clip"]["motion"] == motion  # as written
+
+
+@pytest.mark.slow
+def test_study_paper_runs_from_a_temporary_folder(tmp_path: Path) -> None:
+    """torchhmc-evaluate study=paper started outside the repository (one tiny job)."""
+    import subprocess
+    import sys
+
+    if not SHARED.is_dir():
+        pytest.skip(f"shared mocap data absent: {SHARED}")
+    common = [sys.executable, "-m", "torchhmc.apps.evaluate", "study=paper", "data=walking"]
+    tiny = ["filter=condensation", "budget=20", "runs=1", "frames=2", "progress=false"]
+    done = subprocess.run(
+        [*common, *tiny, "out=study", "sequences.walking.seconds=0.4", "tensorboard=false"],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert (tmp_path / "study" / "results.csv").is_file()
+    wrong = subprocess.run(
+        [*common, *tiny, "out=other", f"mocap={tmp_path}"],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert wrong.returncode == 2
+    assert f"is not in mocap={tmp_path}, expected the folder of the recordings" in wrong.stderr

@@ -101,7 +101,12 @@ def main(cfg: DictConfig) -> None:
     device = device_from_config(cfg, "evaluate")
     clips = plain(cfg.sequences, "sequences")
     name, seq, identity = study_sequence(
-        str(cfg.data), clips, Path(str(cfg.sequences_dir)), spec, group_source("study", choices)
+        str(cfg.data),
+        clips,
+        Path(str(cfg.sequences_dir)),
+        spec,
+        group_source("study", choices),
+        mocap=None if cfg.get("mocap") is None else Path(str(cfg.mocap)),
     )
     if seq.ground_truth is None:
         raise InputError(seq.path, "ground_truth", "the study needs sequences with ground truth")

@@ -6,6 +6,11 @@ the frame rate, the rendering preset and seed. :func:`study_sequence` renders
 a clip into the study's sequence folder the first time a job needs it, under
 a lock so that parallel jobs render it once, and checks on every later use
 that the folder was made from the same entry.
+
+A clip's ``motion`` and ``skeleton`` given as relative paths are files in the
+recordings folder, the option ``mocap`` (default :data:`SHARED_MOCAP`, the
+shared data beside the repository), never the working directory: a study
+runs the same from any folder.
 """
 
 from __future__ import annotations
@@ -26,6 +31,9 @@ from torchhmc.sequence.loader import Sequence, open_sequence
 from torchhmc.synthesis import LOOPS, centre_on_floor_area, load_clip, synthesize
 
 log = logging.getLogger("torchhmc")
+
+#: The recordings' folder when ``mocap`` is not given: ../shared/data/mocap beside the repository.
+SHARED_MOCAP = Path(__file__).resolve().parents[2].parent / "shared" / "data" / "mocap"
 
 # What a clip entry may hold, with its default.
 CLIP_FIELDS: dict[str, Any] = {
@@ -67,20 +75,54 @@ def clip_entry(name: str, raw: Mapping[str, Any], source: str) -> dict[str, Any]
     return entry
 
 
+def clip_files(
+    name: str, entry: Mapping[str, Any], mocap: Path | None, source: str
+) -> dict[str, str | None]:
+    """The clip's ``motion`` and ``skeleton`` as files to read: a built-in motion's
+    name as it is, an absolute path as it is, a relative path inside ``mocap``
+    (None: :data:`SHARED_MOCAP`). Raises InputError naming the clip's field and
+    the ``mocap`` option when a file is not there."""
+    from torchhmc.motion.builtin import BUILTIN_MOTIONS
+
+    folder = SHARED_MOCAP if mocap is None else Path(mocap).expanduser()
+    out: dict[str, str | None] = {}
+    for key in ("motion", "skeleton"):
+        value = entry.get(key)
+        if value is None or (key == "motion" and str(value) in BUILTIN_MOTIONS):
+            out[key] = None if value is None else str(value)
+            continue
+        path = Path(str(value)).expanduser()
+        if not path.is_absolute():
+            path = folder / path
+            if not path.is_file():
+                raise InputError(
+                    source,
+                    f"sequences.{name}.{key}",
+                    f"{value} is not in mocap={folder}, expected the folder of the "
+                    "recordings: pass mocap=DIR",
+                )
+        elif not path.is_file():
+            raise InputError(source, f"sequences.{name}.{key}", f"no such file {path}")
+        out[key] = str(path)
+    return out
+
+
 def study_sequence(
     data: str,
     clips: Mapping[str, Mapping[str, Any]],
     folder: Path,
     spec: BodySpec,
     source: str,
+    mocap: Path | None = None,
 ) -> tuple[str, Sequence, dict[str, Any]]:
     """The sequence a job tracks: ``data`` is a clip named in ``clips`` (rendered into
-    ``folder/NAME`` once) or a sequence folder. Returns its name, the opened
-    sequence and what identifies it (the clip entry, or the folder's path and metadata)."""
+    ``folder/NAME`` once, its recordings read from ``mocap``: see :func:`clip_files`)
+    or a sequence folder. Returns its name, the opened sequence and what
+    identifies it (the clip entry as written, or the folder's path and metadata)."""
     if data in clips:
         entry = clip_entry(data, clips[data], source)
         path = folder / data
-        _render_once(data, entry, path, spec)
+        _render_once(data, entry, path, spec, clip_files(data, entry, mocap, source))
         return data, open_sequence(path), {"clip": entry}
     path = Path(data)
     if path.is_dir():
@@ -93,7 +135,9 @@ def study_sequence(
     )
 
 
-def _render_once(name: str, entry: dict[str, Any], path: Path, spec: BodySpec) -> None:
+def _render_once(
+    name: str, entry: dict[str, Any], path: Path, spec: BodySpec, files: Mapping[str, Any]
+) -> None:
     stamp = fingerprint(entry)
     path.parent.mkdir(parents=True, exist_ok=True)
     with (path.parent / f".{name}.lock").open("a") as lock:
@@ -112,13 +156,13 @@ def _render_once(name: str, entry: dict[str, Any], path: Path, spec: BodySpec) -
         log.info("rendering the study clip %r into %s", name, path)
         fps = float(entry["fps"])
         joints, provenance = load_clip(
-            str(entry["motion"]),
+            str(files["motion"]),
             spec,
             fps,
             float(entry["start"]),
             float(entry["seconds"]),
             int(entry["seed"]),
-            None if entry["skeleton"] is None else str(entry["skeleton"]),
+            None if files["skeleton"] is None else str(files["skeleton"]),
             str(entry["skeleton_map"]),
             clip_s=None if entry["clip"] is None else float(entry["clip"]),
             loop=str(entry["loop"]),
