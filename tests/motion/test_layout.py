@@ -296,6 +296,7 @@ def test_each_layout_maps_onto_the_known_points(
         assert error < tolerance.get(point, 1e-5), (point, error)
 
 
+@pytest.mark.slow  # 4 s of L-BFGS; the fast tests check the mapped points to 1e-5 m
 def test_retargeting_an_inferred_file_gives_the_known_joints(tmp_path: Path) -> None:
     points = _walk(frames=2)
     path = write_bvh(tmp_path / "take.bvh", _cmu_layout(), points, 1.0)

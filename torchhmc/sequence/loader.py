@@ -1,8 +1,9 @@
 """Open a sequence and stream its frames, camera-synchronised, one instant at a time.
 
-Two layouts: torchhmc's own folder (torchhmc/sequence/format.py) and PARSEC
+Three layouts: torchhmc's own folder (torchhmc/sequence/format.py), PARSEC
 bodytrack's (CAM1..CAMn/imageNNNN.bmp grey images, FG1..FGn foreground masks,
-CALIB/CameraN.cal). Neither is ever loaded whole: :meth:`Sequence.frames`
+CALIB/CameraN.cal) and a bare recording folder (videos and one calibration:
+torchhmc/sequence/recording.py). None is ever loaded whole: :meth:`Sequence.frames`
 decodes one instant of every camera at a time.
 """
 
@@ -107,12 +108,18 @@ class Sequence:
 
 
 def open_sequence(path: str | Path) -> Sequence:
-    """A torchhmc sequence folder or a bodytrack folder, checked for consistency."""
+    """A torchhmc sequence folder, a bodytrack folder or a recording folder (videos
+    and one calibration), checked for consistency."""
     path = Path(path)
     if not path.is_dir():
         raise SequenceError(path, "data", "no such folder" + fmt.unfinished_hint(path))
     if (path / "CALIB").is_dir() and any(path.glob("CAM*")):
         return _open_bodytrack(path)
+    if not (path / fmt.METADATA).exists() and not fmt.unfinished_hint(path):
+        from torchhmc.sequence.recording import looks_like_recording, open_recording
+
+        if looks_like_recording(path):
+            return open_recording(path)
     return _open_torchhmc(path)
 
 

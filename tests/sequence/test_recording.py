@@ -1,0 +1,208 @@
+"""A bare recording folder (videos + one calibration) opens as a sequence.
+
+The folders are built here from a synthesised sequence: its frames written as
+one mp4 per camera with cv2, its calibration in each format a user brings."""
+
+from __future__ import annotations
+
+import logging
+import shutil
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+import torch
+
+from torchhmc.body.model import BodyModel
+from torchhmc.camera.calibration import load_rig, save_rig
+from torchhmc.camera.rig import Rig, matrix_to_rodrigues
+from torchhmc.errors import SequenceError
+from torchhmc.sequence.loader import Sequence, open_sequence
+
+FRAMES = 4
+
+
+@pytest.fixture(scope="module")
+def source(tmp_path_factory: pytest.TempPathFactory) -> Sequence:
+    """A synthesised 4-frame walk (torchhmc's own layout), rendered once."""
+    from torchhmc.render.presets import load_preset
+    from torchhmc.synthesis import centre_on_floor_area, load_joints, synthesize
+
+    spec = BodyModel.load("cones22").spec
+    joints, provenance = load_joints("walking", spec, 25.0, 0.0, FRAMES / 25.0, seed=0)
+    folder = tmp_path_factory.mktemp("synth") / "walk"
+    synthesize(
+        centre_on_floor_area(joints), provenance, folder, load_rig("trinocular"),
+        load_preset("clean"), spec, 25.0, 0, video="png", fit_fps=0, progress=False,
+    )  # fmt: skip
+    return open_sequence(folder)
+
+
+_DECODED: dict[Path, np.ndarray] = {}
+
+
+def _frames(seq: Sequence) -> np.ndarray:
+    """(T, C, H, W, 3) uint8: every frame of every camera (the source's decoded once)."""
+    if seq.metadata.get("format") != "recording" and seq.path in _DECODED:
+        return _DECODED[seq.path]
+    frames = np.stack([frame.images for frame in seq.frames()])
+    if seq.metadata.get("format") != "recording":
+        _DECODED[seq.path] = frames
+    return frames
+
+
+def _write_videos(folder: Path, seq: Sequence, stems: list[str], lengths: list[int] | None = None):
+    folder.mkdir(parents=True, exist_ok=True)
+    frames = _frames(seq)
+    width, height = seq.rig.image_sizes[0]
+    for c, stem in enumerate(stems):
+        writer = cv2.VideoWriter(
+            str(folder / f"{stem}.mp4"), cv2.VideoWriter_fourcc(*"mp4v"), 30.0, (width, height)
+        )
+        for t in range(FRAMES if lengths is None else lengths[c]):
+            writer.write(frames[t, c])
+        writer.release()
+
+
+def _same_cameras(a: Rig, b: Rig) -> None:
+    for key in ("K", "dist", "R", "t"):
+        np.testing.assert_allclose(getattr(a, key).double(), getattr(b, key).double(), atol=1e-5)
+
+
+def _close(decoded: np.ndarray, original: np.ndarray) -> float:
+    return float(np.abs(decoded.astype(np.int16) - original.astype(np.int16)).mean())
+
+
+def test_videos_named_after_the_cameras_and_a_pose2sim_toml(
+    tmp_path: Path, source: Sequence
+) -> None:
+    _write_videos(tmp_path, source, list(source.rig.names))
+    save_rig(source.rig, tmp_path / "Calib.toml")
+    seq = open_sequence(tmp_path)
+    assert seq.metadata["format"] == "recording" and seq.ground_truth is None
+    assert seq.rig.names == source.rig.names and seq.num_frames == FRAMES
+    assert seq.fps == pytest.approx(30.0)  # the videos' rate, not the synthesiser's 25
+    _same_cameras(seq.rig, source.rig)
+    decoded, original = _frames(seq), _frames(source)
+    for c in range(3):  # each camera's own video (lossy mp4v): close to its frames only
+        assert _close(decoded[:, c], original[:, c]) < 3.0
+        assert _close(decoded[:, c], original[:, (c + 1) % 3]) > 2 * _close(
+            decoded[:, c], original[:, c]
+        )
+
+
+def test_other_names_match_in_sorted_order(
+    tmp_path: Path, source: Sequence, caplog: pytest.LogCaptureFixture
+) -> None:
+    # numbers compared as numbers: take_2 comes before take_10
+    _write_videos(tmp_path, source, ["take_1", "take_2", "take_10"])
+    save_rig(source.rig, tmp_path / "calibration.toml")
+    with caplog.at_level(logging.INFO, logger="torchhmc"):
+        seq = open_sequence(tmp_path)
+    assert seq.metadata["sources"] == {
+        "cam0": "take_1.mp4",
+        "cam1": "take_2.mp4",
+        "cam2": "take_10.mp4",
+    }
+    assert "matched in sorted order: cam0 <- take_1.mp4, cam1 <- take_2.mp4" in caplog.text
+    decoded, original = _frames(seq), _frames(source)
+    assert _close(decoded[:, 2], original[:, 2]) < 3.0
+
+
+def test_counts_that_disagree_list_both(tmp_path: Path, source: Sequence) -> None:
+    _write_videos(tmp_path, source, ["a", "b"], lengths=[1, 1])
+    save_rig(source.rig, tmp_path / "Calib.toml")
+    with pytest.raises(SequenceError) as info:
+        open_sequence(tmp_path)
+    assert str(info.value) == (
+        f"{tmp_path}: videos: 2 videos ['a', 'b'] for 3 cameras ['cam0', 'cam1', 'cam2'], "
+        "expected one video per camera, named after it"
+    )
+
+
+def test_unequal_lengths_are_cut_to_the_shortest(
+    tmp_path: Path, source: Sequence, caplog: pytest.LogCaptureFixture
+) -> None:
+    _write_videos(tmp_path, source, list(source.rig.names), lengths=[4, 2, 3])
+    save_rig(source.rig, tmp_path / "Calib.toml")
+    with caplog.at_level(logging.WARNING, logger="torchhmc"):
+        seq = open_sequence(tmp_path)
+    assert seq.num_frames == 2 and len(list(seq.frames())) == 2
+    assert "cut to the shortest, 2" in caplog.text and "cam1 2" in caplog.text
+
+
+def test_image_folders_with_easymocap_calibration(
+    tmp_path: Path, source: Sequence, caplog: pytest.LogCaptureFixture
+) -> None:
+    for name in source.rig.names:
+        shutil.copytree(source.path / "frames" / name, tmp_path / name)
+    save_rig(source.rig, tmp_path, format="easymocap")  # intri.yml + extri.yml
+    with caplog.at_level(logging.INFO, logger="torchhmc"):
+        seq = open_sequence(tmp_path)
+    assert seq.fps == 25.0 and "25 fps assumed" in caplog.text
+    np.testing.assert_array_equal(_frames(seq), _frames(source))  # lossless
+
+
+def _write_bouguet(folder: Path, rig: Rig) -> None:
+    """Bouguet .cal files: fc, cc, alpha_c, kc(5), R (9), T in mm, Rodrigues."""
+    rig = rig.to(dtype=torch.float64)
+    for c, name in enumerate(rig.names):
+        K = rig.K[c]
+        numbers = [K[0, 0], K[1, 1], K[0, 2], K[1, 2], K[0, 1] / K[0, 0], *rig.dist[c]]
+        numbers += [*rig.R[c].reshape(-1), *(rig.t[c] * 1000.0), *matrix_to_rodrigues(rig.R[c])]
+        (folder / f"{name}.cal").write_text(" ".join(f"{float(v):.12g}" for v in numbers))
+
+
+def test_bouguet_files_take_the_videos_size(tmp_path: Path, source: Sequence) -> None:
+    _write_videos(tmp_path, source, list(source.rig.names), lengths=[1, 1, 1])
+    _write_bouguet(tmp_path, source.rig)
+    seq = open_sequence(tmp_path)
+    _same_cameras(seq.rig, source.rig)
+    assert seq.rig.image_sizes == source.rig.image_sizes
+
+
+def test_a_video_of_another_size_is_refused(tmp_path: Path, source: Sequence) -> None:
+    _write_videos(tmp_path, source, list(source.rig.names), lengths=[1, 1, 1])
+    wide = Rig(**{**source.rig.__dict__, "image_sizes": ((800, 600),) * 3})
+    save_rig(wide, tmp_path / "Calib.toml")
+    with pytest.raises(SequenceError) as info:
+        open_sequence(tmp_path)
+    assert str(info.value) == (
+        f"{tmp_path / 'cam0.mp4'}: size: 640 x 480 images, but the calibration's camera "
+        "'cam0' is 800 x 600, expected the calibrated size"
+    )
+
+
+def test_two_calibrations_are_refused(tmp_path: Path, source: Sequence) -> None:
+    _write_videos(tmp_path, source, list(source.rig.names), lengths=[1, 1, 1])
+    save_rig(source.rig, tmp_path / "Calib.toml")
+    save_rig(source.rig, tmp_path, format="easymocap")
+    with pytest.raises(SequenceError, match=r"calibration: 2 calibrations \['Calib.toml"):
+        open_sequence(tmp_path)
+
+
+@pytest.mark.slow
+def test_track_a_recording_folder(tmp_path: Path, source: Sequence) -> None:
+    """torchhmc-track data=DIR out=RUN on three mp4 files and a Calib.toml."""
+    import subprocess
+    import sys
+
+    data = tmp_path / "recording"
+    _write_videos(data, source, list(source.rig.names))
+    save_rig(source.rig, data / "Calib.toml")
+    pelvis = source.ground_truth.joints[0, 0]
+    init = tmp_path / "pose.yaml"
+    init.write_text(
+        f"root_tx: {pelvis[0]:.4f}\nroot_ty: {pelvis[1]:.4f}\nroot_tz: {pelvis[2]:.4f}\n"
+    )
+    command = [sys.executable, "-m", "torchhmc.apps.track", f"data={data}"]
+    options = ["init=file", f"init_file={init}", "frames=3", "budget=50", "progress=false"]
+    done = subprocess.run(
+        [*command, f"out={tmp_path / 'run'}", *options, "overlay=false", "tensorboard=false"],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert done.returncode == 0, done.stderr[-3000:]
+    assert (tmp_path / "run" / "estimates.csv").is_file()
