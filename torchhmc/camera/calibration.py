@@ -340,7 +340,8 @@ def read_toml(
 
 def _toml_unit(path: Path, data: dict[str, Any], spread: float) -> str:
     """The unit of a TOML file's translations: its metadata's, else guessed from ``spread``."""
-    declared = data.get("metadata", {}).get("translation_unit")
+    metadata = data.get("metadata")
+    declared = metadata.get("translation_unit") if isinstance(metadata, dict) else None
     if declared is not None:
         _unit_scale(str(declared), path)
         return str(declared)
