@@ -133,7 +133,12 @@ def main(cfg: DictConfig) -> None:
     spec = parse_body_spec(group_node(cfg, "body"), group_source("body", choices))
     clips = plain(cfg.sequences, "sequences")
     name, seq, identity = study_sequence(
-        data, clips, Path(str(cfg.sequences_dir)), spec, group_source("study", choices)
+        data,
+        clips,
+        Path(str(cfg.sequences_dir)),
+        spec,
+        group_source("study", choices),
+        mocap=None if cfg.get("mocap") is None else Path(str(cfg.mocap)),
     )
     if seq.ground_truth is None:
         raise InputError(seq.path, "ground_truth", "the study needs sequences with ground truth")
