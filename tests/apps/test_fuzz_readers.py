@@ -22,6 +22,7 @@ import pytest
 import torch
 from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
+from tiny_mocap import AMC, ASF
 
 from torchhmc.camera.calibration import read_bouguet, read_rig_yaml, read_toml
 from torchhmc.camera.rig import Rig
@@ -53,52 +54,6 @@ Frame Time: 0.0333333
 2 92 0 20 0 0 10 0 0
 """
 
-ASF = """:version 1.10
-:units
-  mass 1.0
-  length 0.45
-  angle deg
-:root
-   order TX TY TZ RX RY RZ
-   axis XYZ
-   position 0 0 0
-   orientation 0 0 0
-:bonedata
-  begin
-     id 1
-     name arm
-     direction 1 0 0
-     length 2
-     axis 0 0 90 XYZ
-    dof rx
-    limits (-180.0 180.0)
-  end
-  begin
-     id 2
-     name hand
-     direction 1 0 0
-     length 1
-     axis 0 0 0 XYZ
-    dof rz l
-  end
-:hierarchy
-  begin
-    root arm
-    arm hand
-  end
-"""
-
-AMC = """:FULLY-SPECIFIED
-:DEGREES
-1
-root 0 0 0 0 0 0
-arm 0
-hand 0 0
-2
-root 1 2 3 0 0 0
-arm 90
-hand 0 0.5
-"""
 
 TOML = """[cam_0]
 name = "left"

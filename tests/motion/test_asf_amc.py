@@ -7,6 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from mocap_files import CMU, CMU_TAKES, need
+from tiny_mocap import AMC, ASF
 
 from torchhmc.errors import InputError, MotionFormatError
 from torchhmc.motion.asf_amc import read_amc, read_asf
@@ -14,60 +15,6 @@ from torchhmc.motion.bvh import read_bvh
 from torchhmc.motion.skeleton_map import MAPPED_JOINTS, load_skeleton_map, map_joints
 
 UNIT = 0.0254 / 0.45  # metres per CMU unit
-
-# A root and a chain of two bones along +x. arm's frame is turned 90 deg about z,
-# so its rx turns about the world's y; hand adds a length dof.
-ASF = """# tiny
-:version 1.10
-:units
-  mass 1.0
-  length 0.45
-  angle deg
-:root
-   order TX TY TZ RX RY RZ
-   axis XYZ
-   position 0 0 0
-   orientation 0 0 0
-:bonedata
-  begin
-     id 1
-     name arm
-     direction 1 0 0
-     length 2
-     axis 0 0 90 XYZ
-    dof rx
-    limits (-180.0 180.0)
-  end
-  begin
-     id 2
-     name hand
-     direction 1 0 0
-     length 1
-     axis 0 0 0 XYZ
-    dof rz l
-  end
-:hierarchy
-  begin
-    root arm
-    arm hand
-  end
-"""
-
-AMC = """:FULLY-SPECIFIED
-:DEGREES
-1
-root 0 0 0 0 0 0
-arm 0
-hand 0 0
-2
-root 1 2 3 0 0 0
-arm 90
-hand 0 0.5
-3
-root 0 0 0 0 0 90
-arm 0
-hand 90 0
-"""
 
 
 def _line(text: str, start: str) -> int:
