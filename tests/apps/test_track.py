@@ -116,6 +116,23 @@ def test_outputs_and_same_seed_same_estimates(sequence: Path, tmp_path: Path) ->
     ]
     _check_views(first)
     _check_exports(first)
+    # overwrite=true replaces the run whole: a rerun without pictures keeps none of the old
+    again = _track(
+        f"data={sequence}",
+        "budget=100",
+        "frames=4",
+        "seed=4",
+        f"out={first}",
+        "overwrite=true",
+        "search_diagnostic=false",
+        "overlay=false",
+        "plot=false",
+        "tensorboard=false",
+    )
+    assert again.returncode == 0, again.stderr
+    assert not (first / "overlay").exists() and not (first / "errors.png").exists()
+    assert not (first / "tensorboard").exists()
+    assert np.array_equal(np.load(first / "estimates.npz")["joints"], c)
 
 
 def _check_views(run: Path) -> None:
