@@ -12,12 +12,12 @@ children barely stratify 16 coordinates) the test asserts only "no increase" (ga
 below +3 standard errors) and prints the figures. Run with ``-s`` to see them.
 
 Measured (reduction = 1 - var_QMC / var_MC, mean +/- sd over groups; z = gap / stderr):
-fast 4-D: QRS 18.7 +/- 7.9 % (z = -4.7), PARTITIONED QRS 22.7 +/- 5.0 % (z = -7.2);
+fast 4-D: QRS 18.3 +/- 5.6 % (z = -6.7), PARTITIONED QRS 21.4 +/- 4.5 % (z = -10.3);
 fast 22-D: QRS -2.4 +/- 8.8 % (z = 0.5), PARTITIONED QRS 3.2 +/- 6.6 % (z = -2.8).
 Slow, 40 groups x 64 runs: QRS 19.0 % (z = -10.5) 4-D, 7.5 % (-3.7) 6-D, 0.1 % (0.5)
 16-D, 0.3 % (-0.4) 22-D; PARTITIONED QRS 21.8 % (-14.6), 12.9 % (-7.9), 3.7 % (-3.5),
 2.9 % (-3.5). MC twins: -1.8 to 0.7 % everywhere. With RandomisedSobol.blocks
-replaced by i.i.d. uniforms every reduction test fails (z between -0.2 and 1.1 in
+replaced by i.i.d. uniforms every reduction test fails (z between -0.7 and 0.6 in
 4-D and 6-D) and so does the block test; the "no increase" tests pass, as they must.
 
 Block test: a likelihood that keeps only particle 0 makes every child of the next
@@ -53,9 +53,10 @@ def _assert_twins_calibrated(c: Comparison) -> None:
 
 @pytest.mark.parametrize(("qmc", "mc"), PAIRS)
 def test_qmc_lowers_the_variance_in_4d(qmc: str, mc: str) -> None:
-    """4-D toy (partitions 2/2), N = 100, 8 frames, 20 groups x 40 runs, two Sobol
-    scrambles: the QMC log variance ratio must sit K stderrs below the MC twins'."""
-    c = compare(Toy((2, 2)), qmc, mc, n=100, frames=8, groups=10, runs=40, sobol_seeds=(0, 1))
+    """4-D toy (partitions 2/2), N = 100, 8 frames, 20 groups x 64 runs, two Sobol
+    scrambles: the QMC log variance ratio must sit K stderrs below the MC twins'. Four
+    other trajectories and scramble pairs gave z = -4.4 to -6.6 (not in the suite)."""
+    c = compare(Toy((2, 2)), qmc, mc, n=100, frames=8, groups=10, runs=64, sobol_seeds=(0, 1))
     _report(f"4-D {qmc} vs {mc}", c)
     _assert_twins_calibrated(c)
     assert c.gap < -K * c.stderr
