@@ -1,4 +1,5 @@
-"""Budgets, determinism, APF's survival rate, QRS variance reduction, dynamics and limits."""
+"""Budgets, determinism, APF's survival rate, dynamics and limits (QMC's variance
+reduction, with power: test_qmc_power.py)."""
 
 from __future__ import annotations
 
@@ -96,21 +97,6 @@ def test_apf_survival_rate_is_one_half_per_layer() -> None:
         assert torch.allclose(rate, torch.full_like(rate, 0.5), atol=1e-3)
         assert state.diagnostics.exponents.shape == (5, 3)
         assert (state.diagnostics.exponents > 0).all()
-
-
-@pytest.mark.parametrize(
-    ("qmc", "mc"), [("qrs", "condensation"), ("partitioned_qrs", "partitioned")]
-)
-def test_qrs_lowers_the_variance_across_runs(qmc: str, mc: str) -> None:
-    """Variance of the MMSE across 64 runs, averaged over frames and DOFs, at equal N."""
-    zs = simulate(8)
-    var = {}
-    for name in (qmc, mc):
-        flt = FILTERS[name](dynamics(), log_likelihood, PARTITIONS, "multinomial", 100, 64)
-        var[name] = float(run_filter(flt, zs, seed=11).var(axis=1).mean())
-    reduction = 1.0 - var[qmc] / var[mc]
-    print(f"\n{qmc} vs {mc}, N=100, 64 runs: variance reduction {100 * reduction:.1f} %")
-    assert var[qmc] < var[mc]
 
 
 def test_random_walk_moves_only_the_given_dofs_and_keeps_limits() -> None:
