@@ -203,6 +203,9 @@ def test_bad_options_are_named(sequence: Path, tmp_path: Path) -> None:
     # the filter's own options are checked (in-process checks: tests/apps/test_pipeline_dynamics.py)
     bad_key = _track(f"data={sequence}", "+filter.bogus=1", f"out={tmp_path / 'v'}")
     assert bad_key.returncode == 2 and "filter.bogus: unknown option" in bad_key.stderr
+    # sobol_seed belongs to the Sobol noise source: the QRS variants' option only
+    not_sobol = _track(f"data={sequence}", "+filter.sobol_seed=3", f"out={tmp_path / 't'}")
+    assert not_sobol.returncode == 2 and "filter.sobol_seed: unknown option" in not_sobol.stderr
     # a process of its own: the status reaches the shell
     no_threads = _track_process(f"data={sequence}", "threads=0", f"out={tmp_path / 'u'}")
     assert no_threads.returncode == 2 and "track: threads: got 0" in no_threads.stderr

@@ -7,7 +7,6 @@ the observer and the initial particles' prior.
 
 from __future__ import annotations
 
-import inspect
 import math
 import zipfile
 from collections.abc import Callable
@@ -174,28 +173,15 @@ CONVERTED_FILTER_KEYS = {"refine_stage": "refine_std"}
 
 def filter_options(raw: dict[str, Any], source: str) -> dict[str, Any]:
     """The filter's own options in conf/filter (``weighting``, ``sobol_seed``,
-    ``survival``, ``noise_decay``, ...), checked against its constructor:
-    an unknown key is refused, naming it and the keys the filter takes."""
+    ``survival``, ``noise_decay``, ...), checked against what its scheme and its
+    noise source take (``FilterRecipe.options`` of torchhmc.filters.registry): an
+    unknown key is refused, naming it and the keys the filter takes."""
     name = str(raw.get("name", ""))
     if name not in FILTERS:
         raise InputError(source, "filter.name", f"got {name!r}, expected one of {list(FILTERS)}")
-    takes = inspect.signature(FILTERS[name].__init__).parameters
+    takes = FILTERS[name].options
     converted = [k for k, option in CONVERTED_FILTER_KEYS.items() if option in takes]
-    own = [
-        p
-        for p in takes
-        if p
-        not in (
-            "self",
-            "dynamics",
-            "likelihood",
-            "partitions",
-            "n",
-            "runs",
-            *COMMON_FILTER_KEYS,
-            *CONVERTED_FILTER_KEYS.values(),
-        )
-    ]
+    own = [p for p in takes if p not in (*COMMON_FILTER_KEYS, *CONVERTED_FILTER_KEYS.values())]
     known = [*COMMON_FILTER_KEYS, *own, *converted]
     unknown = sorted(set(raw) - set(known))
     if unknown:

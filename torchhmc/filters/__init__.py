@@ -2,25 +2,33 @@
 PARTITIONED, PARTITIONED QRS of its Table 1, APF) and torchhmc's own,
 PARTITIONED ANNEALED.
 
-Each filter is built from plain pieces: a :class:`RandomWalk` (dynamics and
-joint limits), a likelihood callable
+Each filter is built from plain pieces: a scheme (:class:`Condensation`,
+:class:`Partitioned`, :class:`APF`, :class:`PartitionedAnnealed`: the order of
+its stages), a noise source (:class:`GaussianNoise`, or :class:`SobolNoise` for
+the QRS variants), a :class:`RandomWalk` (dynamics and joint limits), a
+likelihood callable
 ``likelihood(particles (R, N, D), observation, partition) -> (R, N)`` log p(z | x),
-DOF partitions, a resampler name, N and R. ``init(prior_mean, prior_std,
-generators)`` gives the first :class:`FilterState`; ``step(state, observation,
-generators)`` one frame. All randomness comes from one torch.Generator per run.
-This package never imports torchhmc.cues or torchhmc.observe: the tracker
-hands the likelihood in.
+DOF partitions, a resampler name, N and R; ``FILTERS`` names the compositions.
+``init(prior_mean, prior_std, generators)`` gives the first :class:`FilterState`;
+``step(state, observation, generators)`` one frame. All randomness comes from
+one torch.Generator per run. This package never imports torchhmc.cues or
+torchhmc.observe: the tracker hands the likelihood in.
 """
 
 from torchhmc.filters.annealed import APF, find_exponent, survival_rate
 from torchhmc.filters.base import Likelihood, ParticleFilter
 from torchhmc.filters.condensation import Condensation
 from torchhmc.filters.dynamics import RandomWalk
+from torchhmc.filters.noise import GaussianNoise, NoiseSource, SobolNoise
 from torchhmc.filters.partitioned import Partitioned
 from torchhmc.filters.partitioned_annealed import PartitionedAnnealed
-from torchhmc.filters.partitioned_qrs import PartitionedQRS
-from torchhmc.filters.qrs import QRS
-from torchhmc.filters.registry import FILTERS, PAPER_FILTERS, make_filter, particles_for_budget
+from torchhmc.filters.registry import (
+    FILTERS,
+    PAPER_FILTERS,
+    FilterRecipe,
+    make_filter,
+    particles_for_budget,
+)
 from torchhmc.filters.resampling import RESAMPLERS, get_resampler
 from torchhmc.filters.rng import seeded_generators
 from torchhmc.filters.sobol import RandomisedSobol
@@ -30,18 +38,20 @@ __all__ = [
     "APF",
     "FILTERS",
     "PAPER_FILTERS",
-    "QRS",
     "RESAMPLERS",
     "Condensation",
     "Diagnostics",
+    "FilterRecipe",
     "FilterState",
+    "GaussianNoise",
     "Likelihood",
+    "NoiseSource",
     "ParticleFilter",
     "Partitioned",
     "PartitionedAnnealed",
-    "PartitionedQRS",
     "RandomWalk",
     "RandomisedSobol",
+    "SobolNoise",
     "find_exponent",
     "get_resampler",
     "make_filter",

@@ -23,8 +23,9 @@ from typing import Any
 import torch
 
 from torchhmc.errors import InputError
-from torchhmc.filters.base import Likelihood, ParticleFilter, gather_particles
+from torchhmc.filters.base import Likelihood, ParticleFilter
 from torchhmc.filters.dynamics import RandomWalk
+from torchhmc.filters.noise import NoiseSource
 from torchhmc.filters.rng import Generators, check_generators
 from torchhmc.filters.state import (
     Diagnostics,
@@ -77,8 +78,6 @@ class APF(ParticleFilter):
     """Annealed particle filter; arguments as :class:`ParticleFilter` plus ``layers`` (L),
     ``survival`` (the target rate, 0.5) and ``noise_decay`` (std factor per layer, sqrt(0.5))."""
 
-    name = "apf"
-
     def __init__(
         self,
         dynamics: RandomWalk,
@@ -87,11 +86,13 @@ class APF(ParticleFilter):
         resampler: str = "multinomial",
         n: int = 100,
         runs: int = 1,
+        *,
+        noise: NoiseSource | None = None,
         layers: int = 3,
         survival: float = 0.5,
         noise_decay: float = math.sqrt(0.5),
     ) -> None:
-        super().__init__(dynamics, likelihood, partitions, resampler, n, runs)
+        super().__init__(dynamics, likelihood, partitions, resampler, n, runs, noise=noise)
         if layers < 1:
             raise InputError("filter", "layers", f"got {layers}, expected at least 1")
         if not 0.0 < survival < 1.0:
@@ -110,9 +111,8 @@ class APF(ParticleFilter):
         x, log_w = state.particles, state.log_weights
         ess, betas = [], []
         for layer in range(self.layers):
-            parents = self.resample(log_w, gens, self.n)
-            scale = self.noise_decay**layer
-            x = self.dynamics.propagate(gather_particles(x, parents), gens, self.moved, scale)
+            parents = self._parents(log_w, gens)
+            x = self._children(x, parents, self.moved, gens, self.noise_decay**layer)
             log_l = self._evaluate(x, observation, None)
             beta = find_exponent(log_l, self.survival)
             log_w = normalise_log_weights((beta.unsqueeze(-1) * log_l.double()).to(log_l.dtype))

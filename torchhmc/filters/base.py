@@ -1,6 +1,10 @@
-"""What the five filters share: the likelihood's signature and the base class.
+"""What the filter schemes share: the likelihood's signature and the base class.
 
-Randomness goes through :mod:`torchhmc.filters.rng` (run r's numbers from generator r).
+A filter is a scheme (a subclass of :class:`ParticleFilter`: the order of its
+resample, move and weight stages) with a noise source
+(:mod:`torchhmc.filters.noise`: how the moves and the prior draw get their
+randomness), a resampler and the random-walk dynamics. Randomness goes through
+:mod:`torchhmc.filters.rng` (run r's numbers from generator r).
 """
 
 from __future__ import annotations
@@ -14,8 +18,9 @@ import torch
 
 from torchhmc.errors import InputError
 from torchhmc.filters.dynamics import RandomWalk
+from torchhmc.filters.noise import GaussianNoise, NoiseSource
 from torchhmc.filters.resampling import get_resampler
-from torchhmc.filters.rng import Generators, check_generators, per_run_randn
+from torchhmc.filters.rng import Generators, check_generators
 from torchhmc.filters.state import Diagnostics, FilterState
 
 #: ``likelihood(particles (R, N, D), observation, partition) -> log p(z | x) (R, N)``;
@@ -23,13 +28,8 @@ from torchhmc.filters.state import Diagnostics, FilterState
 Likelihood = Callable[[torch.Tensor, Any, "int | None"], torch.Tensor]
 
 
-def gather_particles(particles: torch.Tensor, indices: torch.Tensor) -> torch.Tensor:
-    """particles (R, N, D) picked by indices (R, M) -> (R, M, D)."""
-    return torch.gather(particles, 1, indices.unsqueeze(-1).expand(-1, -1, particles.shape[-1]))
-
-
 class ParticleFilter(abc.ABC):
-    """Base of the five filters: holds the shared pieces, checks inputs, draws the MC prior.
+    """Base of the filter schemes: holds the shared parts, checks inputs, draws the prior.
 
     dynamics: the random walk (per-DOF std and joint limits) all filters share.
     likelihood: see :data:`Likelihood`.
@@ -38,9 +38,10 @@ class ParticleFilter(abc.ABC):
         them; None means all D DOFs in one partition.
     resampler: a name of :data:`torchhmc.filters.resampling.RESAMPLERS`.
     n: particles per run; runs: R.
+    noise: where the moves and the prior draw take their randomness
+        (:class:`~torchhmc.filters.noise.GaussianNoise` when None; QRS variants:
+        :class:`~torchhmc.filters.noise.SobolNoise`).
     """
-
-    name = "base"
 
     def __init__(
         self,
@@ -50,6 +51,8 @@ class ParticleFilter(abc.ABC):
         resampler: str = "multinomial",
         n: int = 100,
         runs: int = 1,
+        *,
+        noise: NoiseSource | None = None,
     ) -> None:
         if n < 1:
             raise InputError(None, "n", f"got {n}, expected at least 1 particle per run")
@@ -78,6 +81,7 @@ class ParticleFilter(abc.ABC):
         self.resample = get_resampler(resampler)
         self.n = n
         self.runs = runs
+        self.noise = GaussianNoise() if noise is None else noise
 
     @classmethod
     def stages_per_frame(cls, partitions: int, layers: int, **options: Any) -> int:
@@ -86,12 +90,6 @@ class ParticleFilter(abc.ABC):
         filter's own constructor options, for a rule that depends on them; 1 for
         CONDENSATION and QRS."""
         return 1
-
-    def _prior_normals(self, generators: Generators, device: torch.device) -> torch.Tensor:
-        """Standard normals (R, N, D) for the prior draw; QRS variants override it (Sobol)."""
-        return per_run_randn(
-            generators, (self.n, self.dynamics.dim), device, self.dynamics.std.dtype
-        )
 
     def init(
         self, prior_mean: torch.Tensor, prior_std: torch.Tensor, generators: Generators
@@ -106,10 +104,31 @@ class ParticleFilter(abc.ABC):
         pstd = torch.as_tensor(prior_std, dtype=std.dtype, device=std.device)
         mean = mean.expand(self.runs, self.dynamics.dim).unsqueeze(1)
         pstd = pstd.expand(self.runs, self.dynamics.dim).unsqueeze(1)
-        x = mean + pstd * self._prior_normals(gens, std.device)
+        normals = self.noise.prior_normals(gens, self.n, self.dynamics.dim, std.device, std.dtype)
+        x = mean + pstd * normals
         x = self.dynamics.limit(x)
         log_w = torch.full((self.runs, self.n), -math.log(self.n), dtype=std.dtype)
         return FilterState(x, log_w.to(std.device), Diagnostics.empty(self.runs, std.device))
+
+    def _parents(self, log_weights: torch.Tensor, generators: Generators) -> torch.Tensor:
+        """N parent indices (R, N) resampled by the log-weights (R, N_prev), in the
+        order the noise source draws their children (sorted for Sobol blocks)."""
+        return self.noise.arrange(self.resample(log_weights, generators, self.n))
+
+    def _children(
+        self,
+        particles: torch.Tensor,
+        parents: torch.Tensor,
+        dofs: torch.Tensor | None,
+        generators: Generators,
+        scale: float | torch.Tensor = 1.0,
+        dynamics: RandomWalk | None = None,
+    ) -> torch.Tensor:
+        """Children (R, N, D) of particles (R, N_prev, D) by parents (R, N) from
+        :meth:`_parents`: ``dofs`` moved by ``dynamics`` (the filter's walk when None),
+        std times ``scale``, noise from the filter's noise source."""
+        walk = self.dynamics if dynamics is None else dynamics
+        return self.noise.move(walk, particles, parents, dofs, generators, scale)
 
     @abc.abstractmethod
     def step(self, state: FilterState, observation: Any, generators: Generators) -> FilterState:

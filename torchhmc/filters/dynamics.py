@@ -1,10 +1,11 @@
 """Gaussian random walk dynamics with joint limits, fed by normals or by uniforms.
 
 ``x_k = limits(x_{k-1} + scale * std * e)``, ``e ~ N(0, I)`` on the moved DOFs
-only. The Monte Carlo filters draw ``e`` from the per-run generators
-(:meth:`RandomWalk.propagate`); the QRS variants feed uniforms ``u`` from a
-randomised Sobol sequence through the inverse normal CDF
-(:meth:`RandomWalk.from_uniform`), the same map with another noise source.
+only. The Gaussian noise source draws ``e`` from the per-run generators
+(:meth:`RandomWalk.propagate`); the Sobol one (the QRS variants) feeds uniforms
+``u`` from a randomised Sobol sequence through the inverse normal CDF
+(:meth:`RandomWalk.from_uniform`), the same map with another noise source
+(:mod:`torchhmc.filters.noise`).
 """
 
 from __future__ import annotations
@@ -102,9 +103,10 @@ class RandomWalk:
         particles: torch.Tensor,
         u: torch.Tensor,
         dofs: torch.Tensor | None = None,
-        scale: float = 1.0,
+        scale: float | torch.Tensor = 1.0,
     ) -> torch.Tensor:
-        """Particles (R, N, D) moved by ``ndtri(u)``, u (R, N, K) uniforms on ``dofs`` (K,).
+        """Particles (R, N, D) moved by ``ndtri(u)``, u (R, N, K) uniforms on ``dofs`` (K,);
+        ``scale`` as in :meth:`propagate`.
 
         u is clamped into [eps, 1 - eps] first (eps = the dtype's machine epsilon),
         since ndtri(0) = -inf: a scrambled Sobol point can sit exactly at 0.

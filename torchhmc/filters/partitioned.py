@@ -1,9 +1,22 @@
-"""PARTITIONED sampling (MacCormick & Isard): resample-propagate-weight once per partition.
+"""PARTITIONED sampling (MacCormick & Isard) and PARTITIONED QRS (the paper's Table 1).
 
 Per frame, for each partition m in order (torso first): resample by the
 current weights, move only partition m's DOFs, weight by the intermediate
 likelihood l_m (``partition=m``: the segments placed by partitions 0..m).
 N evaluations per partition, so N = budget / M.
+
+The two filters are this one scheme with two noise sources
+(:mod:`torchhmc.filters.noise`). PARTITIONED moves with Gaussian noise.
+PARTITIONED QRS takes :class:`~torchhmc.filters.noise.SobolNoise`, which fuses
+resampling and propagation as Table 1 has it: line 1 is the prior's randomised
+Sobol sequence (``init``); lines 2-13 are :meth:`Partitioned.step`: line 3 takes
+tau_0 = w_{k-1} and x^0 = x_{k-1}; lines 4-10 loop over the partitions (0-based
+m); per stage, line 5 is ``_parents`` (s^(1..N) with P(s = j) = tau_{m-1}^(j),
+sorted so that the C_j children of parent j are contiguous), lines 6-8 are
+``_children`` (for every parent j at once, a randomised Sobol block of C_j points
+turned into children ~ p_m(x^m | x^{m-1,(j)}), partition m's DOFs moved only),
+line 9 is the stage weighting below; line 11 returns tau_M and x^M; line 12 is
+FilterState.mmse().
 
 Weighting. The likelihood hands back the *cumulative* l_m (partitions 0..m).
 With ``weighting="incremental"`` (the default) stage m >= 1 weights by
@@ -25,8 +38,9 @@ from typing import Any, Literal
 import torch
 
 from torchhmc.errors import InputError
-from torchhmc.filters.base import Likelihood, ParticleFilter, gather_particles
+from torchhmc.filters.base import Likelihood, ParticleFilter
 from torchhmc.filters.dynamics import RandomWalk
+from torchhmc.filters.noise import NoiseSource
 from torchhmc.filters.rng import Generators, check_generators
 from torchhmc.filters.state import (
     Diagnostics,
@@ -47,10 +61,9 @@ def incremental_log_weights(log_l: torch.Tensor, parent_log_l: torch.Tensor) -> 
 
 
 class Partitioned(ParticleFilter):
-    """Partitioned filter; arguments as :class:`ParticleFilter` plus ``weighting``
+    """Partitioned filter; arguments as :class:`ParticleFilter` (``noise``: Gaussian
+    for PARTITIONED, SobolNoise for PARTITIONED QRS) plus ``weighting``
     ("incremental" or "cumulative", see the module docstring)."""
-
-    name = "partitioned"
 
     def __init__(
         self,
@@ -60,9 +73,11 @@ class Partitioned(ParticleFilter):
         resampler: str = "multinomial",
         n: int = 100,
         runs: int = 1,
+        *,
+        noise: NoiseSource | None = None,
         weighting: Weighting = "incremental",
     ) -> None:
-        super().__init__(dynamics, likelihood, partitions, resampler, n, runs)
+        super().__init__(dynamics, likelihood, partitions, resampler, n, runs, noise=noise)
         if weighting not in ("incremental", "cumulative"):
             raise InputError(
                 "filter", "weighting", f"got {weighting!r}, expected 'incremental' or 'cumulative'"
@@ -72,20 +87,6 @@ class Partitioned(ParticleFilter):
     @classmethod
     def stages_per_frame(cls, partitions: int, layers: int, **options: Any) -> int:
         return partitions
-
-    def _draw_parents(self, log_w: torch.Tensor, generators: Generators) -> torch.Tensor:
-        """Parent indices (R, N) drawn by the log-weights (R, N) of the previous stage."""
-        return self.resample(log_w, generators, self.n)
-
-    def _move(
-        self,
-        x: torch.Tensor,
-        parents: torch.Tensor,
-        dofs: torch.Tensor,
-        generators: Generators,
-    ) -> torch.Tensor:
-        """Children (R, N, D) of parents (R, N) of x (R, N, D): partition ``dofs`` moved."""
-        return self.dynamics.propagate(gather_particles(x, parents), generators, dofs)
 
     def _stage_weights(
         self, log_l: torch.Tensor, prev_log_l: torch.Tensor | None, parents: torch.Tensor
@@ -103,8 +104,8 @@ class Partitioned(ParticleFilter):
         prev_log_l: torch.Tensor | None = None
         ess = []
         for m, dofs in enumerate(self.partitions):
-            parents = self._draw_parents(log_w, gens)
-            x = self._move(x, parents, dofs, gens)
+            parents = self._parents(log_w, gens)
+            x = self._children(x, parents, dofs, gens)
             log_l = self._evaluate(x, observation, m)
             log_w = normalise_log_weights(self._stage_weights(log_l, prev_log_l, parents))
             prev_log_l = log_l

@@ -55,8 +55,9 @@ import torch
 
 from torchhmc.errors import InputError
 from torchhmc.filters.annealed import find_exponent
-from torchhmc.filters.base import Likelihood, ParticleFilter, gather_particles
+from torchhmc.filters.base import Likelihood, ParticleFilter
 from torchhmc.filters.dynamics import RandomWalk
+from torchhmc.filters.noise import NoiseSource
 from torchhmc.filters.partitioned import incremental_log_weights
 from torchhmc.filters.rng import Generators, check_generators
 from torchhmc.filters.state import (
@@ -77,8 +78,6 @@ class PartitionedAnnealed(ParticleFilter):
     docstring. The defaults are the plain annealed form; conf/filter holds the
     tuned settings."""
 
-    name = "partitioned_annealed"
-
     def __init__(
         self,
         dynamics: RandomWalk,
@@ -87,6 +86,8 @@ class PartitionedAnnealed(ParticleFilter):
         resampler: str = "systematic",
         n: int = 100,
         runs: int = 1,
+        *,
+        noise: NoiseSource | None = None,
         layers: int = 2,
         survival: float = 0.5,
         noise_decay: float = math.sqrt(0.5),
@@ -94,7 +95,7 @@ class PartitionedAnnealed(ParticleFilter):
         exponent: float = 1.0,
         refine_std: Sequence[float] | torch.Tensor | None = None,
     ) -> None:
-        super().__init__(dynamics, likelihood, partitions, resampler, n, runs)
+        super().__init__(dynamics, likelihood, partitions, resampler, n, runs, noise=noise)
         for key, value, ok, expected in (
             ("layers", layers, lambda v: v >= 1 and v == int(v), "an integer >= 1"),
             ("survival", survival, lambda v: 0.0 < v < 1.0, "a number in (0, 1)"),
@@ -150,11 +151,9 @@ class PartitionedAnnealed(ParticleFilter):
         ess, betas = [], []
         for m, dofs in enumerate(self.partitions):
             for layer in range(self.layers):
-                parents = self.resample(log_w, gens, self.n)
-                x = gather_particles(x, parents)
-                x = self.dynamics.propagate(
-                    x, gens, dofs, self.child_scale * self.noise_decay**layer
-                )
+                parents = self._parents(log_w, gens)
+                scale = self.child_scale * self.noise_decay**layer
+                x = self._children(x, parents, dofs, gens, scale)
                 if base is not None:
                     base = torch.gather(base, 1, parents)
                 log_l = self._evaluate(x, observation, m)
@@ -169,9 +168,10 @@ class PartitionedAnnealed(ParticleFilter):
                 ess.append(effective_sample_size(log_w))
             base = log_l
         if self.refine_walk is not None and base is not None:
-            parents = self.resample(log_w, gens, self.n)
-            x = gather_particles(x, parents)
-            x = self.refine_walk.propagate(x, gens, self.refine_dofs, self.child_scale)
+            parents = self._parents(log_w, gens)
+            x = self._children(
+                x, parents, self.refine_dofs, gens, self.child_scale, dynamics=self.refine_walk
+            )
             # The last partition's l_m is the whole body's, so the parents' scores serve.
             log_l = self._evaluate(x, observation, None)
             log_w = normalise_log_weights(

@@ -29,6 +29,11 @@ from torchhmc.filters.rng import per_run_rand
 Resampler = Callable[[torch.Tensor, Sequence[torch.Generator], "int | None"], torch.Tensor]
 
 
+def gather_particles(particles: torch.Tensor, indices: torch.Tensor) -> torch.Tensor:
+    """particles (R, N, D) picked by indices (R, M) (e.g. resampled parents) -> (R, M, D)."""
+    return torch.gather(particles, 1, indices.unsqueeze(-1).expand(-1, -1, particles.shape[-1]))
+
+
 def _cdf(log_weights: torch.Tensor) -> torch.Tensor:
     """Cumulative weights (R, N) in float64, last column exactly 1."""
     w = torch.softmax(log_weights.double(), dim=-1)
