@@ -24,8 +24,9 @@ import torch
 from hydra import compose, initialize_config_module
 
 from torchhmc.apps.common import plain
-from torchhmc.apps.pipeline import build_tracker
+from torchhmc.apps.pipeline import settings_from_config
 from torchhmc.body.spec import parse_body_spec
+from torchhmc.pipeline.tracker import build_tracker
 from torchhmc.sequence.loader import open_sequence
 
 
@@ -47,9 +48,10 @@ def main() -> None:
                 cfg = compose("track", overrides=overrides)
             choices = {"filter": name, "cues": "all", "observe": "default", "body": "cones22"}
             spec = parse_body_spec(plain(cfg.body, "body"), "conf/body")
-            tracker = build_tracker(
-                cfg, choices, spec, seq, args.budget, args.runs, 0, torch.device("cpu")
+            settings = settings_from_config(
+                cfg, choices, spec, args.budget, args.runs, 0, torch.device("cpu")
             )
+            tracker = build_tracker(settings, seq)
             stop = None if args.frames is None else args.frames
             began = time.perf_counter()
             result = tracker.track(seq, args.runs, args.seed, 0, stop)

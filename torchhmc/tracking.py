@@ -27,7 +27,7 @@ from torchhmc.filters.rng import seeded_generators
 from torchhmc.motion.retarget import retarget
 from torchhmc.observe.observation import Observation, Observer
 from torchhmc.pipeline.search import SearchDiagnostic, search_diagnostic
-from torchhmc.sequence.loader import Frame, Sequence
+from torchhmc.sequence.loader import Frame, SequenceFolder
 
 
 @dataclass
@@ -93,7 +93,7 @@ class TrackResult:
 
 
 def track(
-    sequence: Sequence,
+    sequence: SequenceFolder,
     model: BodyModel,
     likelihood: Likelihood,
     particle_filter: ParticleFilter,
@@ -188,7 +188,7 @@ def track(
 
 
 def truth_poses(
-    sequence: Sequence, spec: BodySpec, start: int = 0, stop: int | None = None
+    sequence: SequenceFolder, spec: BodySpec, start: int = 0, stop: int | None = None
 ) -> torch.Tensor | None:
     """(F, D) the body ``spec``'s fit to the ground-truth joints, row f for video
     frame f (rows outside [start, stop) are the neutral pose); None without truth.

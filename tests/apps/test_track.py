@@ -226,3 +226,25 @@ def test_bad_options_are_named(sequence: Path, tmp_path: Path) -> None:
     # a process of its own: the status reaches the shell
     no_threads = _track_process(f"data={sequence}", "threads=0", f"out={tmp_path / 'u'}")
     assert no_threads.returncode == 2 and "track: threads: got 0" in no_threads.stderr
+
+
+def test_the_library_tracker_gives_the_apps_estimates(sequence: Path, tmp_path: Path) -> None:
+    """A tracker built from Python alone (torchhmc.pipeline, shipped groups by name) gives
+    the app's estimates for the same seed, bit for bit; another seed does not."""
+    from torchhmc.pipeline import TrackerSettings, build_tracker
+    from torchhmc.sequence.loader import open_sequence
+
+    out = tmp_path / "app"
+    options = ("filter=partitioned_qrs", "budget=60", "runs=2", "frames=3", "seed=5")
+    done = _track(f"data={sequence}", *options, f"out={out}", "overlay=false", "plot=false")
+    assert done.returncode == 0, done.stderr
+    app = np.load(out / "estimates.npz")
+    seq = open_sequence(sequence)
+    tracker = build_tracker(TrackerSettings(filter="partitioned_qrs", budget=60, runs=2), seq)
+    result = tracker.track(seq, seed=5, stop=3)
+    assert np.array_equal(result.joints, app["joints"])
+    assert np.array_equal(result.poses, app["poses"])
+    diagnostics = np.load(out / "diagnostics.npz")
+    assert np.array_equal(result.truth_log_l, diagnostics["truth_log_l"])
+    other = tracker.track(seq, seed=6, stop=3)
+    assert not np.array_equal(other.joints, app["joints"])

@@ -17,7 +17,6 @@ import torch
 from filter_toy import PARTITIONS, PRIOR_MEAN, PRIOR_STD, dynamics, log_likelihood, simulate
 from filter_toy import generators as make_generators
 
-from torchhmc.apps.pipeline import filter_options
 from torchhmc.errors import InputError
 from torchhmc.filters import (
     APF,
@@ -32,6 +31,7 @@ from torchhmc.filters import (
 from torchhmc.filters.partitioned import incremental_log_weights
 from torchhmc.filters.rng import per_run_randn
 from torchhmc.filters.state import normalise_log_weights
+from torchhmc.pipeline.filter_config import filter_options
 
 N, RUNS, FRAMES, SEED = 24, 3, 3, 5
 ZS = [torch.tensor(z, dtype=torch.float32) for z in simulate(FRAMES)]

@@ -18,13 +18,13 @@ from torchhmc.body.model import BodyModel
 from torchhmc.camera.calibration import load_rig, save_rig
 from torchhmc.camera.rig import Rig, matrix_to_rodrigues
 from torchhmc.errors import SequenceError
-from torchhmc.sequence.loader import Sequence, open_sequence
+from torchhmc.sequence.loader import SequenceFolder, open_sequence
 
 FRAMES = 4
 
 
 @pytest.fixture(scope="module")
-def source(tmp_path_factory: pytest.TempPathFactory) -> Sequence:
+def source(tmp_path_factory: pytest.TempPathFactory) -> SequenceFolder:
     """A synthesised 4-frame walk (torchhmc's own layout), rendered once."""
     from torchhmc.render.presets import load_preset
     from torchhmc.synthesis import centre_on_floor_area, load_joints, synthesize
@@ -42,7 +42,7 @@ def source(tmp_path_factory: pytest.TempPathFactory) -> Sequence:
 _DECODED: dict[Path, np.ndarray] = {}
 
 
-def _frames(seq: Sequence) -> np.ndarray:
+def _frames(seq: SequenceFolder) -> np.ndarray:
     """(T, C, H, W, 3) uint8: every frame of every camera (the source's decoded once)."""
     if seq.metadata.get("format") != "recording" and seq.path in _DECODED:
         return _DECODED[seq.path]
@@ -52,7 +52,9 @@ def _frames(seq: Sequence) -> np.ndarray:
     return frames
 
 
-def _write_videos(folder: Path, seq: Sequence, stems: list[str], lengths: list[int] | None = None):
+def _write_videos(
+    folder: Path, seq: SequenceFolder, stems: list[str], lengths: list[int] | None = None
+):
     folder.mkdir(parents=True, exist_ok=True)
     frames = _frames(seq)
     width, height = seq.rig.image_sizes[0]
@@ -75,7 +77,7 @@ def _close(decoded: np.ndarray, original: np.ndarray) -> float:
 
 
 def test_videos_named_after_the_cameras_and_a_pose2sim_toml(
-    tmp_path: Path, source: Sequence
+    tmp_path: Path, source: SequenceFolder
 ) -> None:
     _write_videos(tmp_path, source, list(source.rig.names))
     save_rig(source.rig, tmp_path / "Calib.toml")
@@ -93,7 +95,7 @@ def test_videos_named_after_the_cameras_and_a_pose2sim_toml(
 
 
 def test_other_names_match_in_sorted_order(
-    tmp_path: Path, source: Sequence, caplog: pytest.LogCaptureFixture
+    tmp_path: Path, source: SequenceFolder, caplog: pytest.LogCaptureFixture
 ) -> None:
     # numbers compared as numbers: take_2 comes before take_10
     _write_videos(tmp_path, source, ["take_1", "take_2", "take_10"])
@@ -110,7 +112,7 @@ def test_other_names_match_in_sorted_order(
     assert _close(decoded[:, 2], original[:, 2]) < 3.0
 
 
-def test_counts_that_disagree_list_both(tmp_path: Path, source: Sequence) -> None:
+def test_counts_that_disagree_list_both(tmp_path: Path, source: SequenceFolder) -> None:
     _write_videos(tmp_path, source, ["a", "b"], lengths=[1, 1])
     save_rig(source.rig, tmp_path / "Calib.toml")
     with pytest.raises(SequenceError) as info:
@@ -122,7 +124,7 @@ def test_counts_that_disagree_list_both(tmp_path: Path, source: Sequence) -> Non
 
 
 def test_unequal_lengths_are_cut_to_the_shortest(
-    tmp_path: Path, source: Sequence, caplog: pytest.LogCaptureFixture
+    tmp_path: Path, source: SequenceFolder, caplog: pytest.LogCaptureFixture
 ) -> None:
     _write_videos(tmp_path, source, list(source.rig.names), lengths=[4, 2, 3])
     save_rig(source.rig, tmp_path / "Calib.toml")
@@ -133,7 +135,7 @@ def test_unequal_lengths_are_cut_to_the_shortest(
 
 
 def test_image_folders_with_easymocap_calibration(
-    tmp_path: Path, source: Sequence, caplog: pytest.LogCaptureFixture
+    tmp_path: Path, source: SequenceFolder, caplog: pytest.LogCaptureFixture
 ) -> None:
     for name in source.rig.names:
         shutil.copytree(source.path / "frames" / name, tmp_path / name)
@@ -154,7 +156,7 @@ def _write_bouguet(folder: Path, rig: Rig) -> None:
         (folder / f"{name}.cal").write_text(" ".join(f"{float(v):.12g}" for v in numbers))
 
 
-def test_bouguet_files_take_the_videos_size(tmp_path: Path, source: Sequence) -> None:
+def test_bouguet_files_take_the_videos_size(tmp_path: Path, source: SequenceFolder) -> None:
     _write_videos(tmp_path, source, list(source.rig.names), lengths=[1, 1, 1])
     _write_bouguet(tmp_path, source.rig)
     seq = open_sequence(tmp_path)
@@ -162,7 +164,7 @@ def test_bouguet_files_take_the_videos_size(tmp_path: Path, source: Sequence) ->
     assert seq.rig.image_sizes == source.rig.image_sizes
 
 
-def test_a_video_of_another_size_is_refused(tmp_path: Path, source: Sequence) -> None:
+def test_a_video_of_another_size_is_refused(tmp_path: Path, source: SequenceFolder) -> None:
     _write_videos(tmp_path, source, list(source.rig.names), lengths=[1, 1, 1])
     wide = Rig(**{**source.rig.__dict__, "image_sizes": ((800, 600),) * 3})
     save_rig(wide, tmp_path / "Calib.toml")
@@ -174,7 +176,7 @@ def test_a_video_of_another_size_is_refused(tmp_path: Path, source: Sequence) ->
     )
 
 
-def test_two_calibrations_are_refused(tmp_path: Path, source: Sequence) -> None:
+def test_two_calibrations_are_refused(tmp_path: Path, source: SequenceFolder) -> None:
     _write_videos(tmp_path, source, list(source.rig.names), lengths=[1, 1, 1])
     save_rig(source.rig, tmp_path / "Calib.toml")
     save_rig(source.rig, tmp_path, format="easymocap")
@@ -183,7 +185,7 @@ def test_two_calibrations_are_refused(tmp_path: Path, source: Sequence) -> None:
 
 
 @pytest.mark.slow
-def test_track_a_recording_folder(tmp_path: Path, source: Sequence) -> None:
+def test_track_a_recording_folder(tmp_path: Path, source: SequenceFolder) -> None:
     """torchhmc-track data=DIR out=RUN on three mp4 files and a Calib.toml."""
     import subprocess
     import sys

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import math
 import os
-import re
 import signal
 import sys
 from collections.abc import Callable, Iterator, Mapping
@@ -20,7 +19,6 @@ from functools import wraps
 from pathlib import Path
 from typing import Any
 
-import yaml
 from omegaconf import DictConfig, OmegaConf
 from omegaconf.errors import MissingMandatoryValue, OmegaConfBaseException
 
@@ -173,27 +171,11 @@ def text(cfg: DictConfig, key: str, source: str, what: str) -> str:
     return str(value)
 
 
-_DEVICE = re.compile(r"(cpu|cuda(:\d+)?)")
-
-
 def device_name(cfg: DictConfig, source: str) -> str:
     """``device=cpu|cuda|cuda:N``, checked against the GPUs that are visible."""
-    value = _value(cfg, "device")
-    if not isinstance(value, str) or not _DEVICE.fullmatch(value):
-        raise InputError(source, "device", f"got {value!r}, expected cpu, cuda or cuda:N")
-    if value.startswith("cuda"):
-        import torch
+    from torchhmc.pipeline.config_files import check_device
 
-        if not torch.cuda.is_available():
-            raise InputError(
-                source, "device", "cuda asked for but no GPU is visible; use device=cpu"
-            )
-        index = int(value.partition(":")[2] or 0)
-        if index >= torch.cuda.device_count():
-            raise InputError(
-                source, "device", f"got {value}, but {torch.cuda.device_count()} GPU(s) are visible"
-            )
-    return value
+    return check_device(_value(cfg, "device"), source)
 
 
 def frame_range(
@@ -217,38 +199,6 @@ def frame_range(
             f"(at most frames={num_frames - start})",
         )
     return start, start + frames
-
-
-def read_yaml(path: Path) -> Any:
-    """A user's YAML file; undecodable bytes or a syntax error name the file."""
-    try:
-        return yaml.safe_load(path.read_text(encoding="utf-8"))
-    except UnicodeDecodeError:
-        raise InputError(path, None, "not a text file, expected YAML") from None
-    except yaml.YAMLError as exc:
-        where = getattr(exc, "problem_mark", None)
-        line = f" at line {where.line + 1}" if where is not None else ""
-        raise InputError(path, None, f"not valid YAML{line}") from None
-
-
-def pose_values(values: Any, source: str | Path, field: str = "") -> dict[str, float]:
-    """DOF values by name (degrees and metres) checked as finite numbers."""
-    if values is None:
-        return {}
-    if not isinstance(values, dict):
-        raise InputError(source, field or None, "expected a mapping of DOF name to value")
-    for name, value in values.items():
-        if (
-            isinstance(value, bool)
-            or not isinstance(value, int | float)
-            or not math.isfinite(value)
-        ):
-            raise InputError(
-                source,
-                f"{field}.{name}" if field else str(name),
-                f"got {value!r}, expected a number",
-            )
-    return values
 
 
 # -- run folders ----------------------------------------------------------------------------

@@ -17,7 +17,6 @@ from torchhmc.apps.common import (
     hydra_entry,
     integer,
     plain,
-    pose_values,
     save_config,
     staged_output,
     user_errors_exit,
@@ -27,6 +26,7 @@ from torchhmc.body.model import BodyModel
 from torchhmc.body.spec import BodySpec, parse_body_spec
 from torchhmc.camera.calibration import rig_from_config
 from torchhmc.camera.rig import Rig
+from torchhmc.pipeline.config_files import pose_values
 from torchhmc.resources import CONFIG_PACKAGE
 from torchhmc.viz.draw import blank_views, draw_cones, tile_views, write_png
 

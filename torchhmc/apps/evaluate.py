@@ -35,7 +35,7 @@ from torchhmc.apps.common import (
     text,
     user_errors_exit,
 )
-from torchhmc.apps.pipeline import build_tracker, device_from_config
+from torchhmc.apps.pipeline import device_from_config, settings_from_config
 from torchhmc.atomic import claim_folder
 from torchhmc.body.spec import parse_body_spec
 from torchhmc.errors import InputError
@@ -49,6 +49,7 @@ from torchhmc.evaluate.records import (
 )
 from torchhmc.evaluate.sequences import study_sequence
 from torchhmc.observe.observation import Observation
+from torchhmc.pipeline.tracker import build_tracker
 from torchhmc.resources import CONFIG_PACKAGE
 from torchhmc.sequence.loader import Frame
 from torchhmc.tracking import FrameRecord, TrackResult, joint_errors_mm
@@ -167,7 +168,9 @@ def main(cfg: DictConfig) -> None:
         store.aggregate()
         return
     measure = metric_settings(settings["metrics"], seed)
-    tracker = build_tracker(cfg, choices, spec, seq, budget, runs, start, device)
+    tracker = build_tracker(
+        settings_from_config(cfg, choices, spec, budget, runs, start, device), seq
+    )
     bar = tqdm(total=stop - start, desc=key, unit="frame", disable=not progress)
 
     def on_frame(frame: Frame, obs: Observation, record: FrameRecord) -> None:

@@ -29,13 +29,14 @@ from torchhmc.apps.common import (
     text,
     user_errors_exit,
 )
-from torchhmc.apps.pipeline import Tracker, build_tracker, device_from_config
+from torchhmc.apps.pipeline import device_from_config, settings_from_config
 from torchhmc.atomic import PARTIAL, StagedFolder
 from torchhmc.body.spec import BodySpec, parse_body_spec
 from torchhmc.errors import InputError
 from torchhmc.observe.observation import Observation
+from torchhmc.pipeline.tracker import Tracker, build_tracker
 from torchhmc.resources import CONFIG_PACKAGE
-from torchhmc.sequence.loader import Frame, Sequence, open_sequence
+from torchhmc.sequence.loader import Frame, SequenceFolder, open_sequence
 from torchhmc.track_outputs import (
     LiveOutputs,
     write_error_plot,
@@ -47,7 +48,7 @@ from torchhmc.tracking import FrameRecord
 BUILTIN_DATA = {"default": "walking"}
 
 
-def resolve_data(data: str, spec: BodySpec) -> Sequence:
+def resolve_data(data: str, spec: BodySpec) -> SequenceFolder:
     """A sequence folder, or a built-in motion's name synthesised once under outputs/sequences/."""
     path = Path(data)
     if path.is_dir() or path.with_name(path.name + PARTIAL).is_dir():
@@ -110,7 +111,9 @@ def main(cfg: DictConfig) -> None:
     seq = resolve_data(data, spec)
     start, stop = frame_range(start, count, seq.num_frames, SOURCE, seq.path)
     seq.check_truth_covers(start, stop)
-    tracker = build_tracker(cfg, choices, spec, seq, budget, runs, start, device)
+    tracker = build_tracker(
+        settings_from_config(cfg, choices, spec, budget, runs, start, device), seq
+    )
     with StagedFolder(out, "track", overwrite) as staged:
         track_into(staged, cfg, seq, tracker, choices, (start, stop), runs, seed, device)
 
@@ -118,7 +121,7 @@ def main(cfg: DictConfig) -> None:
 def track_into(
     staged: StagedFolder,
     cfg: DictConfig,
-    seq: Sequence,
+    seq: SequenceFolder,
     tracker: Tracker,
     choices: Any,
     span: tuple[int, int],

@@ -27,7 +27,7 @@ from torchhmc.camera.calibration import load_rig
 from torchhmc.errors import InputError
 from torchhmc.evaluate.records import fingerprint
 from torchhmc.render.presets import load_preset
-from torchhmc.sequence.loader import Sequence, open_sequence
+from torchhmc.sequence.loader import SequenceFolder, open_sequence
 from torchhmc.synthesis import LOOPS, centre_on_floor_area, load_clip, synthesize
 
 log = logging.getLogger("torchhmc")
@@ -114,7 +114,7 @@ def study_sequence(
     spec: BodySpec,
     source: str,
     mocap: Path | None = None,
-) -> tuple[str, Sequence, dict[str, Any]]:
+) -> tuple[str, SequenceFolder, dict[str, Any]]:
     """The sequence a job tracks: ``data`` is a clip named in ``clips`` (rendered into
     ``folder/NAME`` once, its recordings read from ``mocap``: see :func:`clip_files`)
     or a sequence folder. Returns its name, the opened sequence and what

@@ -16,7 +16,7 @@ torchhmc.observe: the tracker hands the likelihood in.
 """
 
 from torchhmc.filters.annealed import APF, find_exponent, survival_rate
-from torchhmc.filters.base import Likelihood, ParticleFilter
+from torchhmc.filters.base import LogLikelihoodFn, ParticleFilter
 from torchhmc.filters.condensation import Condensation
 from torchhmc.filters.dynamics import RandomWalk
 from torchhmc.filters.noise import GaussianNoise, NoiseSource, SobolNoise
@@ -44,7 +44,7 @@ __all__ = [
     "FilterRecipe",
     "FilterState",
     "GaussianNoise",
-    "Likelihood",
+    "LogLikelihoodFn",
     "NoiseSource",
     "ParticleFilter",
     "Partitioned",

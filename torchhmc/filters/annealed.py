@@ -23,7 +23,7 @@ from typing import Any
 import torch
 
 from torchhmc.errors import InputError
-from torchhmc.filters.base import Likelihood, ParticleFilter
+from torchhmc.filters.base import LogLikelihoodFn, ParticleFilter
 from torchhmc.filters.dynamics import RandomWalk
 from torchhmc.filters.noise import NoiseSource
 from torchhmc.filters.rng import Generators, check_generators
@@ -81,7 +81,7 @@ class APF(ParticleFilter):
     def __init__(
         self,
         dynamics: RandomWalk,
-        likelihood: Likelihood,
+        likelihood: LogLikelihoodFn,
         partitions: Sequence[torch.Tensor] | None = None,
         resampler: str = "multinomial",
         n: int = 100,

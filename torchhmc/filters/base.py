@@ -25,14 +25,14 @@ from torchhmc.filters.state import Diagnostics, FilterState
 
 #: ``likelihood(particles (R, N, D), observation, partition) -> log p(z | x) (R, N)``;
 #: ``partition=m`` is the intermediate likelihood after partitions 0..m, None the full one.
-Likelihood = Callable[[torch.Tensor, Any, "int | None"], torch.Tensor]
+LogLikelihoodFn = Callable[[torch.Tensor, Any, "int | None"], torch.Tensor]
 
 
 class ParticleFilter(abc.ABC):
     """Base of the filter schemes: holds the shared parts, checks inputs, draws the prior.
 
     dynamics: the random walk (per-DOF std and joint limits) all filters share.
-    likelihood: see :data:`Likelihood`.
+    likelihood: see :data:`LogLikelihoodFn`.
     partitions: DOF index tensors, one per partition, in the order they are
         filtered (torso first). The non-partitioned filters move the union of
         them; None means all D DOFs in one partition.
@@ -46,7 +46,7 @@ class ParticleFilter(abc.ABC):
     def __init__(
         self,
         dynamics: RandomWalk,
-        likelihood: Likelihood,
+        likelihood: LogLikelihoodFn,
         partitions: Sequence[torch.Tensor] | None = None,
         resampler: str = "multinomial",
         n: int = 100,

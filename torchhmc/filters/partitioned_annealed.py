@@ -55,7 +55,7 @@ import torch
 
 from torchhmc.errors import InputError
 from torchhmc.filters.annealed import find_exponent
-from torchhmc.filters.base import Likelihood, ParticleFilter
+from torchhmc.filters.base import LogLikelihoodFn, ParticleFilter
 from torchhmc.filters.dynamics import RandomWalk
 from torchhmc.filters.noise import NoiseSource
 from torchhmc.filters.partitioned import incremental_log_weights
@@ -81,7 +81,7 @@ class PartitionedAnnealed(ParticleFilter):
     def __init__(
         self,
         dynamics: RandomWalk,
-        likelihood: Likelihood,
+        likelihood: LogLikelihoodFn,
         partitions: Sequence[torch.Tensor] | None = None,
         resampler: str = "systematic",
         n: int = 100,

@@ -22,7 +22,7 @@ import torch
 
 from torchhmc.errors import InputError
 from torchhmc.filters.annealed import APF
-from torchhmc.filters.base import Likelihood, ParticleFilter
+from torchhmc.filters.base import LogLikelihoodFn, ParticleFilter
 from torchhmc.filters.condensation import Condensation
 from torchhmc.filters.dynamics import RandomWalk
 from torchhmc.filters.noise import GaussianNoise, NoiseSource, SobolNoise
@@ -69,7 +69,7 @@ class FilterRecipe:
         return self.scheme.stages_per_frame(partitions, layers, **options)
 
     def __call__(
-        self, dynamics: RandomWalk, likelihood: Likelihood, *arguments: Any, **options: Any
+        self, dynamics: RandomWalk, likelihood: LogLikelihoodFn, *arguments: Any, **options: Any
     ) -> ParticleFilter:
         """The scheme built with its noise source; ``arguments`` and ``options`` as the
         scheme's constructor takes them (partitions, resampler, n, runs, its own options)
@@ -118,7 +118,7 @@ def make_filter(
     name: str,
     budget: int,
     dynamics: RandomWalk,
-    likelihood: Likelihood,
+    likelihood: LogLikelihoodFn,
     partitions: Sequence[torch.Tensor] | None = None,
     runs: int = 1,
     resampler: str = "multinomial",

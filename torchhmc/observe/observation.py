@@ -31,8 +31,7 @@ from torchhmc.errors import InputError
 from torchhmc.observe.background import MODELS, BackgroundModel, SegmentKnobs
 from torchhmc.observe.skin import SkinBlobs, SkinDetector, SkinKnobs
 from torchhmc.resources import config_file
-from torchhmc.sequence.loader import Frame
-from torchhmc.sequence.loader import Sequence as VideoSequence
+from torchhmc.sequence.loader import Frame, SequenceFolder
 
 logger = logging.getLogger("torchhmc")
 
@@ -379,7 +378,7 @@ def observer_from_config(
 
 def observer_for_sequence(
     cfg: Mapping[str, Any],
-    sequence: VideoSequence,
+    sequence: SequenceFolder,
     device: str | torch.device = "cpu",
     source: str = DEFAULT_SOURCE,
 ) -> Observer:

@@ -3,7 +3,7 @@
 Three layouts: torchhmc's own folder (torchhmc/sequence/format.py), PARSEC
 bodytrack's (CAM1..CAMn/imageNNNN.bmp grey images, FG1..FGn foreground masks,
 CALIB/CameraN.cal) and a bare recording folder (videos and one calibration:
-torchhmc/sequence/recording.py). None is ever loaded whole: :meth:`Sequence.frames`
+torchhmc/sequence/recording.py). None is ever loaded whole: :meth:`SequenceFolder.frames`
 decodes one instant of every camera at a time.
 """
 
@@ -50,7 +50,7 @@ BODYTRACK_FORMAT = "parsec-bodytrack"
 
 
 @dataclass(frozen=True)
-class Sequence:
+class SequenceFolder:
     """A multi-camera sequence on disk.
 
     rig: the cameras; fps; num_frames; colour: False for grey sources (no
@@ -166,7 +166,7 @@ class Sequence:
                     capture.release()
 
 
-def open_sequence(path: str | Path) -> Sequence:
+def open_sequence(path: str | Path) -> SequenceFolder:
     """A torchhmc sequence folder, a bodytrack folder or a recording folder (videos
     and one calibration), checked for consistency."""
     path = Path(path)
@@ -182,7 +182,7 @@ def open_sequence(path: str | Path) -> Sequence:
     return _open_torchhmc(path)
 
 
-def _open_torchhmc(path: Path) -> Sequence:
+def _open_torchhmc(path: Path) -> SequenceFolder:
     meta = fmt.read_metadata(path)
     rig = load_rig(path / fmt.CALIBRATION, format="easymocap")
     if list(rig.names) != list(meta["cameras"]):
@@ -245,7 +245,7 @@ def _open_torchhmc(path: Path) -> Sequence:
     fps = meta["fps"]
     if isinstance(fps, bool) or not isinstance(fps, int | float) or not 0 < fps < 1e4:
         raise SequenceError(path / fmt.METADATA, "fps", f"got {fps!r}, expected a number > 0")
-    return Sequence(
+    return SequenceFolder(
         path=path,
         rig=rig,
         fps=float(fps),
@@ -259,7 +259,7 @@ def _open_torchhmc(path: Path) -> Sequence:
     )
 
 
-def _open_bodytrack(path: Path) -> Sequence:
+def _open_bodytrack(path: Path) -> SequenceFolder:
     rig = load_rig(path / "CALIB", format="bouguet")
     cameras = sorted((p for p in path.glob("CAM*") if p.is_dir()), key=lambda p: _number(p.name))
     if len(cameras) != rig.num_cameras:
@@ -280,7 +280,7 @@ def _open_bodytrack(path: Path) -> Sequence:
             sorted(fg.glob("image*.bmp"), key=lambda p: _number(p.stem)) if fg.is_dir() else []
         )
     has_masks = all(len(m) == count for m in masks)
-    return Sequence(
+    return SequenceFolder(
         path=path,
         rig=rig,
         fps=25.0,

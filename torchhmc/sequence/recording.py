@@ -30,7 +30,7 @@ from torchhmc.camera.calibration import load_rig, read_bouguet
 from torchhmc.camera.rig import Rig
 from torchhmc.errors import SequenceError
 from torchhmc.sequence import format as fmt
-from torchhmc.sequence.loader import Sequence
+from torchhmc.sequence.loader import SequenceFolder
 
 log = logging.getLogger("torchhmc")
 
@@ -162,8 +162,8 @@ def _read_rig(calibration: Path, format: str, size: tuple[int, int]) -> Rig:
     return load_rig(calibration, format=format)
 
 
-def open_recording(path: str | Path) -> Sequence:
-    """A recording folder (module docstring) as a :class:`Sequence` without ground truth.
+def open_recording(path: str | Path) -> SequenceFolder:
+    """A recording folder (module docstring) as a :class:`SequenceFolder` without ground truth.
 
     Raises SequenceError (or CalibrationError) naming the folder or file and
     what was expected: no or several calibrations, videos that match no
@@ -218,7 +218,7 @@ def open_recording(path: str | Path) -> Sequence:
         "sources": {name: matched[name].name for name in rig.names},
         "frame_counts": counts,
     }
-    return Sequence(
+    return SequenceFolder(
         path=path,
         rig=rig,
         fps=fps,

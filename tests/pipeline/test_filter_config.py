@@ -7,9 +7,13 @@ import math
 import pytest
 import torch
 
-from torchhmc.apps.pipeline import dynamics_from_config, filter_options, refine_std_from_config
 from torchhmc.body.model import BodyModel
 from torchhmc.errors import InputError
+from torchhmc.pipeline.filter_config import (
+    dynamics_from_config,
+    filter_options,
+    refine_std_from_config,
+)
 
 RATES = {"translation_m_per_s": 0.75, "root_rotation_deg_per_s": 120.0, "rotation_deg_per_s": 240.0}
 

@@ -1,0 +1,138 @@
+"""conf/filter's mapping turned into the filter's parts: its own options (checked
+against what its scheme and noise source take), the random walk and PARTITIONED
+ANNEALED's refine stage, both given in physical units per second and turned into
+per-frame stds by the sequence's frame rate."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import torch
+
+from torchhmc.body.model import BodyModel
+from torchhmc.errors import InputError
+from torchhmc.filters.dynamics import RandomWalk
+from torchhmc.filters.registry import FILTERS
+
+#: conf/filter's `dynamics` keys: the random walk's std per second of motion.
+DYNAMICS_KEYS = ("translation_m_per_s", "root_rotation_deg_per_s", "rotation_deg_per_s")
+#: Optional: the heading's own rate (the root's turn about the vertical), else the root's.
+HEADING_KEY = "heading_deg_per_s"
+
+
+#: conf/filter keys every filter reads; the rest are its constructor's own options.
+COMMON_FILTER_KEYS = ("name", "resampler", "limit_mode", "dynamics", "layers", "partition_set")
+#: conf/filter keys in physical units per second, turned into the constructor option
+#: named here (per frame) by the sequence's frame rate; allowed where the filter takes it.
+CONVERTED_FILTER_KEYS = {"refine_stage": "refine_std"}
+
+
+def filter_options(raw: dict[str, Any], source: str) -> dict[str, Any]:
+    """The filter's own options in conf/filter (``weighting``, ``sobol_seed``,
+    ``survival``, ``noise_decay``, ...), checked against what its scheme and its
+    noise source take (``FilterRecipe.options`` of torchhmc.filters.registry): an
+    unknown key is refused, naming it and the keys the filter takes."""
+    name = str(raw.get("name", ""))
+    if name not in FILTERS:
+        raise InputError(source, "filter.name", f"got {name!r}, expected one of {list(FILTERS)}")
+    takes = FILTERS[name].options
+    converted = [k for k, option in CONVERTED_FILTER_KEYS.items() if option in takes]
+    own = [p for p in takes if p not in (*COMMON_FILTER_KEYS, *CONVERTED_FILTER_KEYS.values())]
+    known = [*COMMON_FILTER_KEYS, *own, *converted]
+    unknown = sorted(set(raw) - set(known))
+    if unknown:
+        raise InputError(
+            source, f"filter.{unknown[0]}", f"unknown option of {name}, expected one of {known}"
+        )
+    return {k: raw[k] for k in own if k in raw}
+
+
+def refine_std_from_config(
+    raw: Any, model: BodyModel, source: str, fps: float, scale: float = 1.0
+) -> torch.Tensor:
+    """PARTITIONED ANNEALED's refine stage from conf/filter's ``refine_stage``, a
+    mapping of DOF name to its rate per second (deg/s for a rotation, m/s for a
+    translation), as the per-frame std (D,) its constructor takes (``refine_std``):
+    rate / fps x ``scale`` (dynamics_scale), 0 for the DOFs the stage leaves."""
+    if not isinstance(raw, dict):
+        raise InputError(
+            source, "filter.refine_stage", f"got {raw!r}, expected a mapping of DOF name to rate"
+        )
+    names = [d.name for d in model.spec.dofs]
+    std = [0.0] * len(names)
+    for dof, rate in raw.items():
+        if dof not in names:
+            raise InputError(
+                source, f"filter.refine_stage.{dof}", f"no such DOF, expected one of {names}"
+            )
+        try:
+            value = float(rate)
+        except (TypeError, ValueError):
+            value = math.nan
+        if not (math.isfinite(value) and value >= 0):
+            raise InputError(
+                source, f"filter.refine_stage.{dof}", f"got {rate!r}, expected a rate >= 0"
+            )
+        i = names.index(str(dof))
+        per_second = value if model.spec.dofs[i].kind == "translation" else math.radians(value)
+        std[i] = per_second * scale / fps
+    return torch.tensor(std, device=model.device)
+
+
+def dynamics_from_config(
+    raw: dict[str, Any], model: BodyModel, source: str, fps: float, scale: float = 1.0
+) -> RandomWalk:
+    """The random walk from conf/filter's `dynamics`, in physical units per second
+    (translation_m_per_s, root_rotation_deg_per_s, rotation_deg_per_s, and optionally
+    heading_deg_per_s for the root's turn about the vertical), turned into
+    the per-frame std (D,) of a sequence at ``fps`` frames per second, times ``scale``.
+
+    std per frame = rate / fps: the walk must cover how far a part moves between
+    two frames, which is its speed times the frame interval, so one setting holds
+    at 15, 25 and 50 fps.
+    """
+    if not scale > 0:
+        raise InputError(source, "dynamics_scale", f"got {scale}, expected > 0")
+    if not fps > 0:
+        raise InputError(source, "fps", f"got {fps}, expected the sequence's frame rate > 0")
+    old = sorted({"translation_m", "root_rotation_deg", "rotation_deg"} & set(raw))
+    if old:
+        raise InputError(
+            source,
+            f"filter.dynamics.{old[0]}",
+            f"per-frame settings were replaced by rates per second, expected {list(DYNAMICS_KEYS)}",
+        )
+    try:
+        translation, root, limbs = (float(raw[k]) for k in DYNAMICS_KEYS)
+    except (KeyError, TypeError, ValueError) as exc:
+        raise InputError(
+            source, "filter.dynamics", f"{exc}: expected numbers {list(DYNAMICS_KEYS)}"
+        ) from None
+    try:
+        heading = float(raw.get(HEADING_KEY, root))
+    except (TypeError, ValueError):
+        raise InputError(
+            source, f"filter.dynamics.{HEADING_KEY}", f"got {raw[HEADING_KEY]!r}, expected a number"
+        ) from None
+    for key, value in zip(
+        (*DYNAMICS_KEYS, HEADING_KEY), (translation, root, limbs, heading), strict=True
+    ):
+        if not (math.isfinite(value) and value >= 0):
+            raise InputError(source, f"filter.dynamics.{key}", f"got {value}, expected >= 0")
+    per_frame = scale / fps
+    root, limbs, heading = math.radians(root), math.radians(limbs), math.radians(heading)
+    torso = set(model.spec.root_dofs)
+    yaw = model.spec.root_heading_dof
+    std = [
+        translation
+        if d.kind == "translation"
+        else (heading if i == yaw else root if i in torso else limbs)
+        for i, d in enumerate(model.spec.dofs)
+    ]
+    return RandomWalk(
+        torch.tensor(std, device=model.device) * per_frame,
+        model.lower,
+        model.upper,
+        limit_mode=str(raw.get("limit_mode", "clamp")),
+    )

@@ -1,0 +1,165 @@
+"""The tracker built from plain settings: the model sized to the subject, the
+likelihood, the particle filter, the observer and the initial particles' prior.
+
+    settings = TrackerSettings(filter="partitioned_qrs", budget=500, runs=2)
+    result = build_tracker(settings, sequence).track(sequence, seed=0)
+
+The apps (torchhmc-track, torchhmc-evaluate) turn their Hydra config into
+these settings; nothing here reads Hydra or OmegaConf objects.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import torch
+
+from torchhmc.body.model import BodyModel
+from torchhmc.body.spec import BodySpec, load_body_spec, parse_body_spec
+from torchhmc.cues.likelihood import CueSettings, Likelihood, cue_settings
+from torchhmc.errors import InputError
+from torchhmc.filters.base import ParticleFilter
+from torchhmc.filters.registry import make_filter
+from torchhmc.observe.observation import Observation, Observer, observer_for_sequence
+from torchhmc.pipeline.config_files import group_values
+from torchhmc.pipeline.filter_config import (
+    CONVERTED_FILTER_KEYS,
+    dynamics_from_config,
+    filter_options,
+    refine_std_from_config,
+)
+from torchhmc.pipeline.initial_pose import initial_pose
+from torchhmc.pipeline.settings import TrackerSettings
+from torchhmc.resources import config_file
+from torchhmc.sequence.loader import Frame, SequenceFolder
+from torchhmc.tracking import FrameRecord, TrackResult, track, truth_poses
+
+
+@dataclass
+class Tracker:
+    """Everything :func:`torchhmc.tracking.track` needs besides the sequence.
+
+    prior_mean: (D,) the first pose, radians and metres; prior_std: (D,) the
+    initial particles' spread; runs: the independent runs the filter was built
+    for; start: the frame the prior belongs to.
+    """
+
+    model: BodyModel
+    likelihood: Likelihood
+    particle_filter: ParticleFilter
+    observer: Observer
+    prior_mean: torch.Tensor
+    prior_std: torch.Tensor
+    runs: int = 1
+    start: int = 0
+
+    def track(
+        self,
+        seq: SequenceFolder,
+        runs: int | None = None,
+        seed: int = 0,
+        start: int | None = None,
+        stop: int | None = None,
+        on_frame: Callable[[Frame, Observation, FrameRecord], None] | None = None,
+        diagnose: bool = True,
+        should_stop: Callable[[], bool] | None = None,
+    ) -> TrackResult:
+        """:func:`torchhmc.tracking.track` of ``seq`` frames [start, stop) with this tracker
+        (``runs`` and ``start`` default to the built ones); with ground truth and
+        ``diagnose``, the search diagnostic's scores too; ``should_stop`` ends it early."""
+        runs = self.runs if runs is None else runs
+        if runs != self.runs:
+            raise InputError(
+                "settings", "runs", f"got {runs}, the tracker was built for {self.runs}"
+            )
+        start = self.start if start is None else start
+        reference = truth_poses(seq, self.model.spec, start, stop) if diagnose else None
+        return track(
+            seq,
+            self.model,
+            self.likelihood,
+            self.particle_filter,
+            self.observer,
+            self.prior_mean,
+            self.prior_std,
+            runs,
+            seed,
+            start,
+            stop,
+            on_frame,
+            reference,
+            should_stop,
+        )
+
+
+def body_spec(value: object, source: str | None = None) -> BodySpec:
+    """The body from a BodySpec, a shipped name (``"cones22"``), a YAML path or a mapping."""
+    if isinstance(value, BodySpec):
+        return value
+    if isinstance(value, str):
+        return load_body_spec(config_file("body", value))
+    raw, where = group_values("body", value, source)  # type: ignore[arg-type]
+    return parse_body_spec(raw, where)
+
+
+def build_tracker(settings: TrackerSettings, seq: SequenceFolder) -> Tracker:
+    """The tracker for ``seq`` from ``settings``: every group read and checked here
+    (an unknown key or a bad value is an InputError naming its file and field)."""
+    sources = settings.sources
+    device = torch.device(settings.device)
+    filter_raw, filter_source = group_values("filter", settings.filter, sources.get("filter"))
+    options = filter_options(filter_raw, filter_source)
+    if isinstance(settings.cues, CueSettings):
+        cues = settings.cues
+    else:
+        cues = cue_settings(*group_values("cues", settings.cues, sources.get("cues")))
+    observe_raw, observe_source = group_values("observe", settings.observe, sources.get("observe"))
+    spec = body_spec(settings.body, sources.get("body"))
+    subject, pose = initial_pose(
+        settings.init, settings.init_file, spec, seq, settings.start, settings.origin
+    )
+    # The filter's partition set decides the partition-aware likelihood's stages too.
+    subject = subject.with_partition_set(str(filter_raw.get("partition_set", "paper")))
+    model = BodyModel.from_spec(subject, device=device)
+    fps = float(seq.fps)
+    dynamics = dynamics_from_config(
+        {**filter_raw.get("dynamics", {}), "limit_mode": filter_raw.get("limit_mode", "clamp")},
+        model,
+        filter_source,
+        fps=fps,
+        scale=settings.dynamics_scale,
+    )
+    likelihood = Likelihood(model, seq.rig, cues)
+    if settings.compile:
+        from torchhmc.body.geometry import use_compiled_kernels
+
+        use_compiled_kernels()
+    for key, option in CONVERTED_FILTER_KEYS.items():
+        if key in filter_raw:
+            options[option] = refine_std_from_config(
+                filter_raw[key], model, filter_source, fps=fps, scale=settings.dynamics_scale
+            )
+    partitions = [torch.tensor(dofs, device=device) for _, dofs in subject.partitions]
+    particle_filter = make_filter(
+        str(filter_raw["name"]),
+        settings.budget,
+        dynamics,
+        likelihood,
+        partitions,
+        runs=settings.runs,
+        resampler=str(filter_raw.get("resampler", "multinomial")),
+        layers=int(filter_raw.get("layers", 3)),
+        **options,
+    )
+    observer = observer_for_sequence(observe_raw, seq, device=device, source=observe_source)
+    return Tracker(
+        model,
+        likelihood,
+        particle_filter,
+        observer,
+        pose,
+        dynamics.std * settings.init_noise,
+        settings.runs,
+        settings.start,
+    )
