@@ -40,7 +40,10 @@ BODYTRACK = (
 def _scene(cameras: int, folder: Path) -> tuple:
     from torchhmc.body.model import BodyModel
     from torchhmc.observe.observation import observer_for_sequence
-    from torchhmc.scenes import rendered_scene
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))  # tests/scenes.py
+    from scenes import rendered_scene
+
     from torchhmc.sequence.loader import open_sequence
 
     model = BodyModel.load("cones22")

@@ -8,6 +8,7 @@ Usage: python scripts/cue_picture.py OUT.png [--motion walking] [--start 2.0]
 from __future__ import annotations
 
 import argparse
+import sys
 import tempfile
 from pathlib import Path
 
@@ -15,9 +16,11 @@ import cv2
 import numpy as np
 import torch
 
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))  # tests/scenes.py
+from scenes import rendered_scene
+
 from torchhmc.body.geometry import project_cones
 from torchhmc.cues.likelihood import CueSettings, Likelihood
-from torchhmc.scenes import rendered_scene
 from torchhmc.viz.draw import tile_views, write_png
 
 

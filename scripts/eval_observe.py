@@ -25,7 +25,7 @@ from torchhmc.camera.calibration import load_rig
 from torchhmc.observe.observation import observer_for_sequence
 from torchhmc.render.presets import load_preset
 from torchhmc.sequence.loader import open_sequence
-from torchhmc.synthesis import centre_on_floor_area, load_joints, synthesize
+from torchhmc.synth.synthesis import centre_on_floor_area, load_joints, synthesize
 
 
 def main() -> None:

@@ -24,15 +24,16 @@ from typing import Any
 import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests" / "filters"))
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))  # tests/scenes.py
 
 from filter_toy import PARTITIONS, PRIOR_MEAN, PRIOR_STD, log_likelihood, simulate
 from filter_toy import dynamics as toy_dynamics
+from scenes import rendered_scene
 
 from torchhmc.cues.likelihood import CueSettings, Likelihood
 from torchhmc.filters import FILTERS, make_filter
 from torchhmc.filters.rng import seeded_generators
 from torchhmc.pipeline.filter_config import dynamics_from_config
-from torchhmc.scenes import rendered_scene
 
 RATES = {"translation_m_per_s": 0.75, "root_rotation_deg_per_s": 120.0, "rotation_deg_per_s": 240.0}
 

@@ -17,13 +17,13 @@ from pathlib import Path
 
 import pytest
 import torch
+from scenes import rendered_scene
 
 from torchhmc import compiled
 from torchhmc.body.model import BodyModel
 from torchhmc.camera.calibration import load_rig
 from torchhmc.camera.rig import Rig
 from torchhmc.cues.likelihood import CueSettings, Likelihood, PreparedObservation
-from torchhmc.scenes import rendered_scene
 
 SHARED_DATA = Path(__file__).resolve().parents[1] / ".." / "shared" / "data"
 BODYTRACK = SHARED_DATA / "multiview" / "parsec-bodytrack-sequenceB_1"

@@ -109,7 +109,7 @@ def test_amc_without_its_skeleton_names_the_option(tmp_path: Path) -> None:
 
 
 def test_play_back_and_forth_never_jumps() -> None:
-    from torchhmc.synthesis import play_back_and_forth
+    from torchhmc.synth.synthesis import play_back_and_forth
 
     clip = np.arange(4, dtype=float)[:, None, None] * np.ones((1, 2, 3))
     played = play_back_and_forth(clip, 11)

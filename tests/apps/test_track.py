@@ -15,7 +15,7 @@ from app_runner import Finished, run_app
 from torchhmc.body.model import BodyModel
 from torchhmc.camera.calibration import load_rig
 from torchhmc.render.presets import load_preset
-from torchhmc.synthesis import centre_on_floor_area, load_joints, synthesize
+from torchhmc.synth.synthesis import centre_on_floor_area, load_joints, synthesize
 
 
 @pytest.fixture(scope="module")

@@ -481,7 +481,7 @@ def test_asf_amc_layout(tmp_path: Path) -> None:
 
 def test_synthesis_reads_a_layout_no_shipped_map_fits(tmp_path: Path) -> None:
     """torchhmc-synth's loader: the CMU conversion that had no joint map now loads."""
-    from torchhmc.synthesis import load_joints
+    from torchhmc.synth.synthesis import load_joints
 
     points = _walk(frames=6)
     path = write_bvh(tmp_path / "cmu.bvh", _cmu_layout(), points, 1.0)

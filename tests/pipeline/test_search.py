@@ -52,7 +52,7 @@ def test_on_a_rendered_frame_the_truth_wins_against_a_far_pose(scene) -> None:
 def test_the_truths_fit_is_made_once_per_clip_and_handed_out_as_a_copy(model) -> None:
     from types import SimpleNamespace
 
-    from torchhmc.tracking import truth_poses
+    from torchhmc.pipeline.tracking import truth_poses
 
     spec = model.spec
     joints = model.joints(model.neutral.expand(4, -1)).numpy()  # (4, J, 3) a standing truth

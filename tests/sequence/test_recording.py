@@ -27,7 +27,7 @@ FRAMES = 4
 def source(tmp_path_factory: pytest.TempPathFactory) -> SequenceFolder:
     """A synthesised 4-frame walk (torchhmc's own layout), rendered once."""
     from torchhmc.render.presets import load_preset
-    from torchhmc.synthesis import centre_on_floor_area, load_joints, synthesize
+    from torchhmc.synth.synthesis import centre_on_floor_area, load_joints, synthesize
 
     spec = BodyModel.load("cones22").spec
     joints, provenance = load_joints("walking", spec, 25.0, 0.0, FRAMES / 25.0, seed=0)

@@ -50,9 +50,9 @@ from torchhmc.evaluate.records import (
 from torchhmc.evaluate.sequences import study_sequence
 from torchhmc.observe.observation import Observation
 from torchhmc.pipeline.tracker import build_tracker
+from torchhmc.pipeline.tracking import FrameRecord, TrackResult, joint_errors_mm
 from torchhmc.resources import CONFIG_PACKAGE
 from torchhmc.sequence.loader import Frame
-from torchhmc.tracking import FrameRecord, TrackResult, joint_errors_mm
 from torchhmc.viz.tensorboard import TrackingLog
 
 SOURCE = "conf/evaluate.yaml"

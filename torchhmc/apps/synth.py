@@ -27,7 +27,7 @@ from torchhmc.camera.calibration import rig_from_config
 from torchhmc.errors import SequenceError
 from torchhmc.render.presets import knobs_from_mapping
 from torchhmc.resources import CONFIG_PACKAGE
-from torchhmc.synthesis import (
+from torchhmc.synth.synthesis import (
     LOOPS,
     MAX_FPS,
     MAX_SECONDS,

@@ -34,16 +34,16 @@ from torchhmc.atomic import PARTIAL, StagedFolder
 from torchhmc.body.spec import BodySpec, parse_body_spec
 from torchhmc.errors import InputError
 from torchhmc.observe.observation import Observation
-from torchhmc.pipeline.tracker import Tracker, build_tracker
-from torchhmc.resources import CONFIG_PACKAGE
-from torchhmc.sequence.loader import Frame, SequenceFolder, open_sequence
-from torchhmc.track_outputs import (
+from torchhmc.pipeline.outputs import (
     LiveOutputs,
     write_error_plot,
     write_results,
     write_run_exports,
 )
-from torchhmc.tracking import FrameRecord
+from torchhmc.pipeline.tracker import Tracker, build_tracker
+from torchhmc.pipeline.tracking import FrameRecord
+from torchhmc.resources import CONFIG_PACKAGE
+from torchhmc.sequence.loader import Frame, SequenceFolder, open_sequence
 
 BUILTIN_DATA = {"default": "walking"}
 
@@ -66,7 +66,7 @@ def resolve_data(data: str, spec: BodySpec) -> SequenceFolder:
     if not (folder / "metadata.json").is_file():
         from torchhmc.camera.calibration import load_rig
         from torchhmc.render.presets import load_preset
-        from torchhmc.synthesis import centre_on_floor_area, load_joints, synthesize
+        from torchhmc.synth.synthesis import centre_on_floor_area, load_joints, synthesize
 
         print(f"synthesising the built-in sequence {data!r} into {folder}")
         joints, provenance = load_joints(motion, spec, 25.0, 0.0, 10.0, 0)

@@ -28,7 +28,7 @@ from torchhmc.errors import InputError
 from torchhmc.evaluate.records import fingerprint
 from torchhmc.render.presets import load_preset
 from torchhmc.sequence.loader import SequenceFolder, open_sequence
-from torchhmc.synthesis import LOOPS, centre_on_floor_area, load_clip, synthesize
+from torchhmc.synth.synthesis import LOOPS, centre_on_floor_area, load_clip, synthesize
 
 log = logging.getLogger("torchhmc")
 

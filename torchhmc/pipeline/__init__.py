@@ -9,8 +9,9 @@ Hydra, and the search diagnostic that judges it.
 settings.py (TrackerSettings), tracker.py (Tracker, build_tracker),
 filter_config.py (conf/filter's options, random walk, refine stage),
 initial_pose.py, config_files.py (plain YAML and shipped groups by name),
-search.py (the search diagnostic). The names below load on first use, so that
-torchhmc.tracking can import torchhmc.pipeline.search without a cycle.
+tracking.py (the frame loop), outputs.py (the run folder), search.py (the
+search diagnostic). The names below load on first use, so that
+torchhmc.pipeline.tracking can import torchhmc.pipeline.search without a cycle.
 """
 
 from __future__ import annotations

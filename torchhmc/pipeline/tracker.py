@@ -31,14 +31,14 @@ from torchhmc.pipeline.filter_config import (
 )
 from torchhmc.pipeline.initial_pose import initial_pose
 from torchhmc.pipeline.settings import TrackerSettings
+from torchhmc.pipeline.tracking import FrameRecord, TrackResult, track, truth_poses
 from torchhmc.resources import config_file
 from torchhmc.sequence.loader import Frame, SequenceFolder
-from torchhmc.tracking import FrameRecord, TrackResult, track, truth_poses
 
 
 @dataclass
 class Tracker:
-    """Everything :func:`torchhmc.tracking.track` needs besides the sequence.
+    """Everything :func:`torchhmc.pipeline.tracking.track` needs besides the sequence.
 
     prior_mean: (D,) the first pose, radians and metres; prior_std: (D,) the
     initial particles' spread; runs: the independent runs the filter was built
@@ -65,8 +65,8 @@ class Tracker:
         diagnose: bool = True,
         should_stop: Callable[[], bool] | None = None,
     ) -> TrackResult:
-        """:func:`torchhmc.tracking.track` of ``seq`` frames [start, stop) with this tracker
-        (``runs`` and ``start`` default to the built ones); with ground truth and
+        """:func:`torchhmc.pipeline.tracking.track` of ``seq`` frames [start, stop) with
+        this tracker (``runs`` and ``start`` default to the built ones); with ground truth and
         ``diagnose``, the search diagnostic's scores too; ``should_stop`` ends it early."""
         runs = self.runs if runs is None else runs
         if runs != self.runs:

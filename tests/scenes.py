@@ -16,7 +16,7 @@ from torchhmc.motion.retarget import retarget
 from torchhmc.observe.observation import Observation, observer_for_sequence
 from torchhmc.render.presets import load_preset
 from torchhmc.sequence.loader import Frame, open_sequence
-from torchhmc.synthesis import load_joints, synthesize
+from torchhmc.synth.synthesis import load_joints, synthesize
 
 
 @dataclass(frozen=True)

@@ -4,7 +4,7 @@ and a particle filter, frame by frame.
 :func:`track` streams the sequence, observes each frame, runs R independent
 filter runs as one tensor, and returns the MMSE estimates (poses and joints),
 the diagnostics and the speed. Writing outputs (files, TensorBoard, overlay
-video) is done by :mod:`torchhmc.track_outputs`, so that the study runner can
+video) is done by :mod:`torchhmc.pipeline.outputs`, so that the study runner can
 call :func:`track` without any of it.
 """
 

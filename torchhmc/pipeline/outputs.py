@@ -31,9 +31,9 @@ from torchhmc.body.model import BodyModel
 from torchhmc.camera.rig import Rig
 from torchhmc.export.run_folder import RunMotion, body_arrays, write_exports
 from torchhmc.observe.observation import Observation
+from torchhmc.pipeline.tracking import FrameRecord, TrackResult, joint_errors_mm
 from torchhmc.sequence.format import GroundTruth
 from torchhmc.sequence.loader import Frame
-from torchhmc.tracking import FrameRecord, TrackResult, joint_errors_mm
 from torchhmc.viz.draw import draw_cones
 from torchhmc.viz.error_plot import plot_errors
 from torchhmc.viz.overlay import (
