@@ -361,12 +361,7 @@ def apply_threads(cfg: DictConfig, app: str) -> int:
     """Size the process's thread pools from the ``threads`` option (null: the cores
     this process may use, or ``OMP_NUM_THREADS`` where set) and return the count;
     see :mod:`torchhmc.threads`."""
-    value = cfg.get("threads")
-    if value is None:
-        count = default_threads()
-    elif isinstance(value, int) and not isinstance(value, bool) and value >= 1:
-        count = value
-    else:
-        raise InputError(app, "threads", f"got {value!r}, expected a whole number >= 1 or null")
+    asked = integer(cfg, "threads", app, minimum=1, optional=True)
+    count = default_threads() if asked is None else asked
     set_threads(count)
     return count

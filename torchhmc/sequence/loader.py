@@ -209,15 +209,7 @@ def _open_torchhmc(path: Path) -> SequenceFolder:
             video = path / fmt.VIDEO / f"{name}.mp4"
             if not video.is_file():
                 raise SequenceError(video, None, "missing video file")
-            capture = cv2.VideoCapture(str(video))
-            if not capture.isOpened():
-                raise SequenceError(video, None, "OpenCV cannot open this video")
-            frames = int(capture.get(cv2.CAP_PROP_FRAME_COUNT))
-            size = (
-                int(capture.get(cv2.CAP_PROP_FRAME_WIDTH)),
-                int(capture.get(cv2.CAP_PROP_FRAME_HEIGHT)),
-            )
-            capture.release()
+            frames, size, _ = probe_video(video)
             if frames != count:
                 raise SequenceError(video, "frames", f"{frames} frames, metadata says {count}")
             expected = rig.image_sizes[rig.names.index(name)]
@@ -361,3 +353,25 @@ def _read_masks(
             )
         masks[c] = image > 127
     return masks
+
+
+def probe_video(video: Path) -> tuple[int, tuple[int, int], float | None]:
+    """(frame count, (width, height) pixels, fps or None where the file has none) of
+    a video file; a file OpenCV cannot open or that holds no frames is refused."""
+    capture = cv2.VideoCapture(str(video))
+    try:
+        if not capture.isOpened():
+            raise SequenceError(video, None, "OpenCV cannot open this video")
+        count = int(capture.get(cv2.CAP_PROP_FRAME_COUNT))
+        size = (
+            int(capture.get(cv2.CAP_PROP_FRAME_WIDTH)),
+            int(capture.get(cv2.CAP_PROP_FRAME_HEIGHT)),
+        )
+        fps = float(capture.get(cv2.CAP_PROP_FPS))
+    finally:
+        capture.release()
+    if count <= 0 or min(size) <= 0:
+        raise SequenceError(
+            video, None, f"{count} frames of {size[0]} x {size[1]}, expected a video"
+        )
+    return count, size, fps if fps > 0 else None

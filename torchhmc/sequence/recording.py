@@ -30,7 +30,7 @@ from torchhmc.camera.calibration import load_rig, read_bouguet
 from torchhmc.camera.rig import Rig
 from torchhmc.errors import SequenceError
 from torchhmc.sequence import format as fmt
-from torchhmc.sequence.loader import SequenceFolder
+from torchhmc.sequence.loader import SequenceFolder, probe_video
 
 log = logging.getLogger("torchhmc")
 
@@ -137,23 +137,7 @@ def _probe(source: Path) -> tuple[int, tuple[int, int], float | None]:
         if first is None:
             raise SequenceError(files[0], None, "unreadable image")
         return len(files), (int(first.shape[1]), int(first.shape[0])), None
-    capture = cv2.VideoCapture(str(source))
-    try:
-        if not capture.isOpened():
-            raise SequenceError(source, None, "OpenCV cannot open this video")
-        count = int(capture.get(cv2.CAP_PROP_FRAME_COUNT))
-        size = (
-            int(capture.get(cv2.CAP_PROP_FRAME_WIDTH)),
-            int(capture.get(cv2.CAP_PROP_FRAME_HEIGHT)),
-        )
-        fps = float(capture.get(cv2.CAP_PROP_FPS))
-    finally:
-        capture.release()
-    if count <= 0 or min(size) <= 0:
-        raise SequenceError(
-            source, None, f"{count} frames of {size[0]} x {size[1]}, expected a video"
-        )
-    return count, size, fps if fps > 0 else None
+    return probe_video(source)
 
 
 def _read_rig(calibration: Path, format: str, size: tuple[int, int]) -> Rig:
