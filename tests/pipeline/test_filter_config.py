@@ -1,4 +1,5 @@
-"""Dynamics in physical units: one per-second setting gives the same walk per second at any fps."""
+"""Dynamics in physical units: one setting (per second, or per sqrt(second) for the
+diffusion) gives the same walk in time at any fps."""
 
 from __future__ import annotations
 
@@ -6,6 +7,7 @@ import math
 
 import pytest
 import torch
+import yaml
 
 from torchhmc.body.model import BodyModel
 from torchhmc.errors import InputError
@@ -13,6 +15,7 @@ from torchhmc.pipeline.filter_config import (
     dynamics_from_config,
     filter_options,
     refine_std_from_config,
+    time_power,
 )
 
 RATES = {"translation_m_per_s": 0.75, "root_rotation_deg_per_s": 120.0, "rotation_deg_per_s": 240.0}
@@ -86,3 +89,56 @@ def test_refine_stage_rates_become_per_frame_stds(model: BodyModel) -> None:
         filter_options({"name": "partitioned", "refine_stage": {"root_rz": 1.0}}, "f.yaml")
     with pytest.raises(InputError, match=r"filter\.refine_std: unknown option"):
         filter_options({"name": "partitioned_annealed", "refine_std": [0.1]}, "f.yaml")
+
+
+DIFFUSION = {
+    "translation_m_per_sqrt_s": 0.15,
+    "root_rotation_deg_per_sqrt_s": 3.0,
+    "rotation_deg_per_sqrt_s": 48.0,
+}
+
+
+def test_diffusion_rates_scale_with_the_square_root_of_the_interval(model: BodyModel) -> None:
+    """*_per_sqrt_s: std per frame = rate x sqrt(1 / fps), by hand at 25 and 15 fps;
+    a quarter of the frame rate doubles the step (a speed would quadruple it)."""
+    spec = model.spec
+    at25 = dynamics_from_config(DIFFUSION, model, "f.yaml", fps=25.0).std
+    assert at25[spec.dof_index("root_tx")].item() == pytest.approx(0.15 / 5.0)
+    assert at25[spec.dof_index("root_rz")].item() == pytest.approx(math.radians(3.0 / 5.0))
+    assert at25[spec.dof_index("l_knee_flex")].item() == pytest.approx(math.radians(48.0 / 5.0))
+    at15 = dynamics_from_config(DIFFUSION, model, "f.yaml", fps=15.0).std
+    torch.testing.assert_close(at15, at25 * math.sqrt(25.0 / 15.0))
+    at100 = dynamics_from_config(DIFFUSION, model, "f.yaml", fps=100.0).std
+    torch.testing.assert_close(at25, at100 * 2.0)
+    heading = dynamics_from_config(
+        {**DIFFUSION, "heading_deg_per_sqrt_s": 10.0}, model, "f.yaml", fps=25.0
+    ).std
+    assert heading[spec.dof_index("root_rz")].item() == pytest.approx(math.radians(2.0))
+    with pytest.raises(InputError, match=r"heading_deg_per_sqrt_s: mixes time scalings"):
+        dynamics_from_config({**RATES, "heading_deg_per_sqrt_s": 1.0}, model, "f.yaml", fps=25.0)
+    with pytest.raises(InputError, match=r"rotation_deg_per_sqrt_s: got -2\.0"):
+        dynamics_from_config({**DIFFUSION, "rotation_deg_per_sqrt_s": -2}, model, "f", fps=25.0)
+
+
+def test_the_refine_stage_follows_the_dynamics_time_scaling(model: BodyModel) -> None:
+    i = model.spec.dof_index("root_rz")
+    std = refine_std_from_config({"root_rz": 48.0}, model, "f.yaml", fps=16.0, power=0.5)
+    assert std[i].item() == pytest.approx(math.radians(48.0) / 4.0)
+    assert time_power(DIFFUSION, "f.yaml") == 0.5
+    assert time_power(RATES, "f.yaml") == 1.0
+
+
+def test_the_default_filter_is_the_tuned_walk_at_25_fps(model: BodyModel) -> None:
+    """The shipped diffusion rates give 25 fps the per-frame walk the speed rates were
+    tuned with (0.75 m/s, 15 deg/s, 240 deg/s over 1/25 s)."""
+    from torchhmc.resources import config_file
+
+    raw = yaml.safe_load(config_file("filter", "partitioned_annealed").read_text())
+    std = dynamics_from_config(raw["dynamics"], model, "f.yaml", fps=25.0).std
+    speed = dynamics_from_config(
+        {"translation_m_per_s": 0.75, "root_rotation_deg_per_s": 15.0, "rotation_deg_per_s": 240.0},
+        model,
+        "f.yaml",
+        fps=25.0,
+    ).std
+    torch.testing.assert_close(std, speed)

@@ -1,7 +1,19 @@
 """conf/filter's mapping turned into the filter's parts: its own options (checked
 against what its scheme and noise source take), the random walk and PARTITIONED
-ANNEALED's refine stage, both given in physical units per second and turned into
-per-frame stds by the sequence's frame rate."""
+ANNEALED's refine stage, both given in physical units of time and turned into
+per-frame stds by the sequence's frame rate.
+
+Two time scalings, chosen by the `dynamics` keys' names (one family per filter):
+
+- ``*_per_s`` (speed): std per frame = rate x dt. The walk covers how far a
+  part moves between two frames at that speed.
+- ``*_per_sqrt_s`` (diffusion): std per frame = rate x sqrt(dt), dt in seconds.
+  A random walk's variance grows linearly with time, so its std grows as the
+  square root of the interval: halving the frame rate widens each step by
+  sqrt(2), not 2 (tuned on 15 and 25 fps clips, docs/benchmarks.md).
+
+The refine stage's rates follow the dynamics' scaling (deg/s or deg/sqrt(s)).
+"""
 
 from __future__ import annotations
 
@@ -19,6 +31,29 @@ from torchhmc.filters.registry import FILTERS
 DYNAMICS_KEYS = ("translation_m_per_s", "root_rotation_deg_per_s", "rotation_deg_per_s")
 #: Optional: the heading's own rate (the root's turn about the vertical), else the root's.
 HEADING_KEY = "heading_deg_per_s"
+#: The same keys with the diffusion scaling: std per square root of a second.
+DIFFUSION_SUFFIX = "_per_sqrt_s"
+#: Power of the frame interval per key family: std per frame = rate x dt ** power.
+TIME_POWERS = {"_per_s": 1.0, DIFFUSION_SUFFIX: 0.5}
+
+
+def _diffusion(key: str) -> str:
+    return key.removesuffix("_per_s") + DIFFUSION_SUFFIX
+
+
+def time_power(raw: dict[str, Any], source: str) -> float:
+    """The power p of the frame interval in std per frame = rate x dt ** p: 1 for
+    conf/filter `dynamics` keys ``*_per_s`` (speed), 0.5 for ``*_per_sqrt_s``
+    (diffusion); both families in one mapping are refused."""
+    speed = [k for k in (*DYNAMICS_KEYS, HEADING_KEY) if k in raw]
+    diffusion = [_diffusion(k) for k in (*DYNAMICS_KEYS, HEADING_KEY) if _diffusion(k) in raw]
+    if speed and diffusion:
+        raise InputError(
+            source,
+            f"filter.dynamics.{diffusion[0]}",
+            f"mixes time scalings with {speed[0]}: expected all keys *_per_s or all *_per_sqrt_s",
+        )
+    return TIME_POWERS[DIFFUSION_SUFFIX] if diffusion else TIME_POWERS["_per_s"]
 
 
 #: conf/filter keys every filter reads; the rest are its constructor's own options.
@@ -49,12 +84,19 @@ def filter_options(raw: dict[str, Any], source: str) -> dict[str, Any]:
 
 
 def refine_std_from_config(
-    raw: Any, model: BodyModel, source: str, fps: float, scale: float = 1.0
+    raw: Any,
+    model: BodyModel,
+    source: str,
+    fps: float,
+    scale: float = 1.0,
+    power: float = 1.0,
 ) -> torch.Tensor:
     """PARTITIONED ANNEALED's refine stage from conf/filter's ``refine_stage``, a
-    mapping of DOF name to its rate per second (deg/s for a rotation, m/s for a
-    translation), as the per-frame std (D,) its constructor takes (``refine_std``):
-    rate / fps x ``scale`` (dynamics_scale), 0 for the DOFs the stage leaves."""
+    mapping of DOF name to its rate (deg for a rotation, m for a translation, per
+    second with ``power`` 1, per square root of a second with 0.5: the dynamics'
+    :func:`time_power`), as the per-frame std (D,) its constructor takes
+    (``refine_std``): rate x (1 / fps) ** power x ``scale`` (dynamics_scale), 0
+    for the DOFs the stage leaves."""
     if not isinstance(raw, dict):
         raise InputError(
             source, "filter.refine_stage", f"got {raw!r}, expected a mapping of DOF name to rate"
@@ -76,21 +118,22 @@ def refine_std_from_config(
             )
         i = names.index(str(dof))
         per_second = value if model.spec.dofs[i].kind == "translation" else math.radians(value)
-        std[i] = per_second * scale / fps
+        std[i] = per_second * scale * (1.0 / fps) ** power
     return torch.tensor(std, device=model.device)
 
 
 def dynamics_from_config(
     raw: dict[str, Any], model: BodyModel, source: str, fps: float, scale: float = 1.0
 ) -> RandomWalk:
-    """The random walk from conf/filter's `dynamics`, in physical units per second
+    """The random walk from conf/filter's `dynamics`, in physical units of time
     (translation_m_per_s, root_rotation_deg_per_s, rotation_deg_per_s, and optionally
-    heading_deg_per_s for the root's turn about the vertical), turned into
-    the per-frame std (D,) of a sequence at ``fps`` frames per second, times ``scale``.
+    heading_deg_per_s for the root's turn about the vertical; or the same names
+    ending ``_per_sqrt_s``), turned into the per-frame std (D,) of a sequence at
+    ``fps`` frames per second, times ``scale``.
 
-    std per frame = rate / fps: the walk must cover how far a part moves between
-    two frames, which is its speed times the frame interval, so one setting holds
-    at 15, 25 and 50 fps.
+    std per frame = rate x dt ** p with dt = 1 / fps and p = :func:`time_power`
+    (1 for rates per second, 0.5 for the diffusion's rates per sqrt(second)), so
+    one setting holds at 15, 25 and 50 fps.
     """
     if not scale > 0:
         raise InputError(source, "dynamics_scale", f"got {scale}, expected > 0")
@@ -103,24 +146,26 @@ def dynamics_from_config(
             f"filter.dynamics.{old[0]}",
             f"per-frame settings were replaced by rates per second, expected {list(DYNAMICS_KEYS)}",
         )
+    power = time_power(raw, source)
+    keys, heading_key = DYNAMICS_KEYS, HEADING_KEY
+    if power != TIME_POWERS["_per_s"]:
+        keys, heading_key = tuple(_diffusion(k) for k in keys), _diffusion(heading_key)
     try:
-        translation, root, limbs = (float(raw[k]) for k in DYNAMICS_KEYS)
+        translation, root, limbs = (float(raw[k]) for k in keys)
     except (KeyError, TypeError, ValueError) as exc:
         raise InputError(
-            source, "filter.dynamics", f"{exc}: expected numbers {list(DYNAMICS_KEYS)}"
+            source, "filter.dynamics", f"{exc}: expected numbers {list(keys)}"
         ) from None
     try:
-        heading = float(raw.get(HEADING_KEY, root))
+        heading = float(raw.get(heading_key, root))
     except (TypeError, ValueError):
         raise InputError(
-            source, f"filter.dynamics.{HEADING_KEY}", f"got {raw[HEADING_KEY]!r}, expected a number"
+            source, f"filter.dynamics.{heading_key}", f"got {raw[heading_key]!r}, expected a number"
         ) from None
-    for key, value in zip(
-        (*DYNAMICS_KEYS, HEADING_KEY), (translation, root, limbs, heading), strict=True
-    ):
+    for key, value in zip((*keys, heading_key), (translation, root, limbs, heading), strict=True):
         if not (math.isfinite(value) and value >= 0):
             raise InputError(source, f"filter.dynamics.{key}", f"got {value}, expected >= 0")
-    per_frame = scale / fps
+    per_frame = scale * (1.0 / fps) ** power
     root, limbs, heading = math.radians(root), math.radians(limbs), math.radians(heading)
     torso = set(model.spec.root_dofs)
     yaw = model.spec.root_heading_dof

@@ -28,6 +28,7 @@ from torchhmc.pipeline.filter_config import (
     dynamics_from_config,
     filter_options,
     refine_std_from_config,
+    time_power,
 )
 from torchhmc.pipeline.initial_pose import initial_pose
 from torchhmc.pipeline.settings import TrackerSettings
@@ -123,8 +124,9 @@ def build_tracker(settings: TrackerSettings, seq: SequenceFolder) -> Tracker:
     subject = subject.with_partition_set(str(filter_raw.get("partition_set", "paper")))
     model = BodyModel.from_spec(subject, device=device)
     fps = float(seq.fps)
+    walk_raw = filter_raw.get("dynamics", {})
     dynamics = dynamics_from_config(
-        {**filter_raw.get("dynamics", {}), "limit_mode": filter_raw.get("limit_mode", "clamp")},
+        {**walk_raw, "limit_mode": filter_raw.get("limit_mode", "clamp")},
         model,
         filter_source,
         fps=fps,
@@ -138,7 +140,12 @@ def build_tracker(settings: TrackerSettings, seq: SequenceFolder) -> Tracker:
     for key, option in CONVERTED_FILTER_KEYS.items():
         if key in filter_raw:
             options[option] = refine_std_from_config(
-                filter_raw[key], model, filter_source, fps=fps, scale=settings.dynamics_scale
+                filter_raw[key],
+                model,
+                filter_source,
+                fps=fps,
+                scale=settings.dynamics_scale,
+                power=time_power(walk_raw, filter_source),
             )
     partitions = [torch.tensor(dofs, device=device) for _, dofs in subject.partitions]
     particle_filter = make_filter(
