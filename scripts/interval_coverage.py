@@ -2,7 +2,7 @@
 
 Runs of a known population (truth + a fixed per-(frame, joint) bias + Gaussian
 noise per run, a share of runs lost for good from frame 5 on) are drawn R at a
-time; each simulated study's intervals (torchhmc.evaluate.metrics.evaluate)
+time; each simulated study's intervals (torchhmc.evaluate.metrics.study_metrics)
 are checked against the population's values, computed from a very large
 sample of runs. Prints one JSON line per regime: each criterion's coverage.
 
@@ -16,7 +16,7 @@ import json
 
 import numpy as np
 
-from torchhmc.evaluate.metrics import CRITERIA, MetricSettings, evaluate
+from torchhmc.evaluate.metrics import CRITERIA, MetricSettings, study_metrics
 
 T, J = 20, 5
 REGIMES = {
@@ -66,7 +66,7 @@ def main() -> None:
         hits = dict.fromkeys(CRITERIA, 0)
         for m in range(args.studies):
             runs = draw(args.runs, np.random.default_rng(100 + m), truth, bias, noise_std, p_lost)
-            metrics = evaluate(runs, truth, MetricSettings(lost_min_frames=5, seed=m))
+            metrics = study_metrics(runs, truth, MetricSettings(lost_min_frames=5, seed=m))
             for name in CRITERIA:
                 interval = metrics.scalars[name]
                 hits[name] += interval.lo <= population[name] <= interval.hi

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from torchhmc.evaluate.metrics import MetricSettings, evaluate, lost_for_good
+from torchhmc.evaluate.metrics import MetricSettings, lost_for_good, study_metrics
 
 # Two runs, two frames, one joint, the truth at the origin (metres).
 # run 0: 100 mm off along x on both frames; run 1: 300 mm off along y, then exact.
@@ -21,7 +21,7 @@ TRUTH = np.zeros((2, 1, 3))
 
 
 def test_accuracy_and_failure_by_hand() -> None:
-    m = evaluate(ESTIMATES, TRUTH, MetricSettings(failure_mm=100.0, pck_mm=150.0))
+    m = study_metrics(ESTIMATES, TRUTH, MetricSettings(failure_mm=100.0, pck_mm=150.0))
     s = m.scalars
     # errors 100, 100, 300, 0 mm
     assert s["rmse_mm"].value == pytest.approx(math.sqrt((100**2 * 2 + 300**2) / 4))
@@ -36,7 +36,7 @@ def test_accuracy_and_failure_by_hand() -> None:
 
 
 def test_dispersion_and_bias_by_hand() -> None:
-    m = evaluate(ESTIMATES, TRUTH, MetricSettings())
+    m = study_metrics(ESTIMATES, TRUTH, MetricSettings())
     # frame 0: mean (50, 150, 0) mm, both runs sqrt(50² + 150²) from it, and so is the truth;
     # frame 1: mean (50, 0, 0), both runs 50 from it, the truth 50 from it.
     far = math.hypot(50, 150)
@@ -51,7 +51,7 @@ def test_identical_runs_have_no_dispersion_and_bias_equals_error() -> None:
     truth = rng.normal(size=(4, 3, 3))
     offset = np.array([0.03, -0.04, 0.0])  # 50 mm everywhere
     estimates = np.repeat((truth + offset)[None], 5, axis=0)
-    m = evaluate(estimates, truth, MetricSettings())
+    m = study_metrics(estimates, truth, MetricSettings())
     assert m.scalars["dispersion_mm"].value == pytest.approx(0.0, abs=1e-6)
     assert m.scalars["bias_mm"].value == pytest.approx(50.0)
     assert m.scalars["rmse_mm"].value == pytest.approx(50.0)
@@ -64,7 +64,7 @@ def test_bias_is_below_error_when_runs_scatter_around_the_truth() -> None:
     # Runs spread symmetrically around the truth: large error, no bias.
     truth = np.zeros((1, 1, 3))
     estimates = np.array([[[[0.2, 0, 0]]], [[[-0.2, 0, 0]]]])
-    m = evaluate(estimates, truth, MetricSettings())
+    m = study_metrics(estimates, truth, MetricSettings())
     assert m.scalars["bias_mm"].value == pytest.approx(0.0, abs=1e-9)
     assert m.scalars["dispersion_mm"].value == pytest.approx(200.0)
     assert m.scalars["mpjpe_mm"].value == pytest.approx(200.0)
@@ -91,7 +91,7 @@ def test_lost_runs_share() -> None:
     estimates = np.zeros((4, 30, 1, 3))
     estimates[1, 5:, 0, 0] = 0.5  # lost at frame 5 for good
     estimates[2, 10:20, 0, 0] = 0.5  # lost for 10 frames, then found again
-    m = evaluate(estimates, truth, MetricSettings(lost_mm=250.0, lost_min_frames=25))
+    m = study_metrics(estimates, truth, MetricSettings(lost_mm=250.0, lost_min_frames=25))
     np.testing.assert_array_equal(m.per_run["lost"], [False, True, False, False])
     assert m.scalars["lost_runs"].value == pytest.approx(0.25)
 
@@ -104,7 +104,7 @@ def test_bootstrap_interval_matches_the_t_interval_of_a_mean() -> None:
     radius = rng.uniform(0.05, 0.25, size=runs)  # each run a constant error, metres
     estimates = np.zeros((runs, frames, 1, 3))
     estimates[:, :, 0, 0] = radius[:, None]
-    m = evaluate(estimates, truth, MetricSettings(bootstrap=4000, seed=3))
+    m = study_metrics(estimates, truth, MetricSettings(bootstrap=4000, seed=3))
     mean = radius.mean() * 1e3
     half = 1.972 * radius.std(ddof=1) * 1e3 / math.sqrt(runs)  # t(0.975, 199)
     got = m.scalars["mpjpe_mm"]
@@ -117,7 +117,7 @@ def test_every_interval_holds_its_value() -> None:
     rng = np.random.default_rng(0)
     truth = rng.normal(size=(20, 15, 3))
     estimates = truth[None] + rng.normal(scale=0.08, size=(30, 20, 15, 3))
-    m = evaluate(estimates, truth, MetricSettings())
+    m = study_metrics(estimates, truth, MetricSettings())
     for name, interval in m.scalars.items():
         assert interval.lo <= interval.value <= interval.hi, name
     for name in ("rmse_mm", "mpjpe_mm", "pck", "dispersion_mm", "failure_rate", "bias_mm"):
@@ -132,9 +132,9 @@ def test_every_interval_holds_its_value() -> None:
 
 def test_bad_shapes_and_settings_are_named() -> None:
     with pytest.raises(ValueError, match=r"truth must be \(T, J, 3\)"):
-        evaluate(ESTIMATES, np.zeros((3, 1, 3)), MetricSettings())
+        study_metrics(ESTIMATES, np.zeros((3, 1, 3)), MetricSettings())
     with pytest.raises(ValueError, match="estimates must be"):
-        evaluate(np.zeros((2, 3)), TRUTH, MetricSettings())
+        study_metrics(np.zeros((2, 3)), TRUTH, MetricSettings())
     with pytest.raises(ValueError, match="failure_mm"):
         MetricSettings(failure_mm=0.0)
     with pytest.raises(ValueError, match="confidence"):

@@ -39,7 +39,7 @@ from torchhmc.apps.pipeline import device_from_config, settings_from_config
 from torchhmc.atomic import claim_folder
 from torchhmc.body.spec import parse_body_spec
 from torchhmc.errors import InputError
-from torchhmc.evaluate.metrics import MetricSettings, StudyMetrics, evaluate
+from torchhmc.evaluate.metrics import MetricSettings, StudyMetrics, study_metrics
 from torchhmc.evaluate.records import (
     SEARCH_COLUMNS,
     ResultsStore,
@@ -183,7 +183,7 @@ def main(cfg: DictConfig) -> None:
     truth = seq.ground_truth
     frames = np.arange(start, start + result.joints.shape[1])
     index = [truth.names.index(n) for n in result.names]
-    metrics = evaluate(result.joints, truth.joints[frames][:, index], measure)
+    metrics = study_metrics(result.joints, truth.joints[frames][:, index], measure)
     search = result.search_diagnostic(tracker.likelihood.settings.sharpness, measure.failure_mm)
     search_values = {} if search is None else search.as_dict()
     hparams = {

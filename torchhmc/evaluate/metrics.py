@@ -115,7 +115,9 @@ def lost_for_good(frame_error_mm: np.ndarray, lost_mm: float, min_frames: int) -
     return tail >= min(min_frames, frame_error_mm.shape[1])
 
 
-def evaluate(estimates: np.ndarray, truth: np.ndarray, settings: MetricSettings) -> StudyMetrics:
+def study_metrics(
+    estimates: np.ndarray, truth: np.ndarray, settings: MetricSettings
+) -> StudyMetrics:
     """All criteria of R runs against the truth.
 
     estimates: (R, T, J, 3) metres; truth: (T, J, 3) metres, same joint order.
