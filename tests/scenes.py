@@ -10,13 +10,11 @@ import numpy as np
 import torch
 
 from torchhmc.body.model import BodyModel
-from torchhmc.camera.calibration import load_rig
 from torchhmc.camera.rig import Rig
 from torchhmc.motion.retarget import retarget
 from torchhmc.observe.observation import Observation, observer_for_sequence
-from torchhmc.render.presets import load_preset
-from torchhmc.sequence.loader import Frame, open_sequence
-from torchhmc.synth.synthesis import load_joints, synthesize
+from torchhmc.sequence.loader import Frame
+from torchhmc.synth.clips import ClipRequest, render_clip
 
 
 @dataclass(frozen=True)
@@ -42,26 +40,23 @@ def rendered_scene(
     observe: dict | None = None,
 ) -> RenderedScene:
     """Render ``seconds`` of ``motion`` (a built-in name or a file) from ``start_s``
-    into the default rig under ``folder``, observe every frame with the
-    ``observe`` knobs (conf/observe), and fit the body model to the truth."""
+    into the default rig under ``folder`` (once: torchhmc.synth.clips.render_clip),
+    observe every frame with the ``observe`` knobs (conf/observe), and fit the body
+    model to the truth."""
     base = BodyModel.load("cones22")
-    joints, provenance = load_joints(motion, base.spec, 25.0, start_s, seconds, seed)
     out = Path(folder) / f"{Path(motion).stem}-{preset}-{seed}"
-    synthesize(
-        joints,
-        provenance,
-        out,
-        load_rig("trinocular"),
-        load_preset(preset),
-        base.spec,
-        25.0,
-        seed,
+    # where the motion is, uncentred, lossless, no stored fit: the scene the tests were written on
+    request = ClipRequest(
+        motion,
+        start=start_s,
+        seconds=seconds,
+        preset=preset,
+        seed=seed,
+        centre=False,
         video="png",
-        fit_fps=0,
-        progress=False,
-        overwrite=True,
+        fit_fps=0.0,
     )
-    seq = open_sequence(out)
+    seq = render_clip(request, out, base.spec)
     observer = observer_for_sequence(observe or {}, seq)
     frames = list(seq.frames())
     observations = [observer.observe(frame) for frame in frames]

@@ -44,10 +44,10 @@ from torchhmc.evaluate.records import (
     SEARCH_COLUMNS,
     ResultsStore,
     code_version,
-    fingerprint,
     job_key,
 )
 from torchhmc.evaluate.sequences import study_sequence
+from torchhmc.fingerprint import fingerprint
 from torchhmc.observe.observation import Observation
 from torchhmc.pipeline.tracker import build_tracker
 from torchhmc.pipeline.tracking import FrameRecord, TrackResult, joint_errors_mm

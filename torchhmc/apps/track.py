@@ -62,26 +62,11 @@ def resolve_data(data: str, spec: BodySpec) -> SequenceFolder:
             "data",
             f"no such folder, and not a built-in sequence ({['default', *BUILTIN_MOTIONS]})",
         )
-    folder = Path("outputs") / "sequences" / data
-    if not (folder / "metadata.json").is_file():
-        from torchhmc.camera.calibration import load_rig
-        from torchhmc.render.presets import load_preset
-        from torchhmc.synth.synthesis import centre_on_floor_area, load_joints, synthesize
+    from torchhmc.synth.clips import ClipRequest, render_clip
 
-        print(f"synthesising the built-in sequence {data!r} into {folder}")
-        joints, provenance = load_joints(motion, spec, 25.0, 0.0, 10.0, 0)
-        synthesize(
-            centre_on_floor_area(joints),
-            provenance,
-            folder,
-            load_rig("trinocular"),
-            load_preset("clean"),
-            spec,
-            25.0,
-            0,
-            extra_metadata={"motion": motion, "preset": "clean"},
-        )
-    return open_sequence(folder)
+    # 10 s at 25 fps, clean, trinocular, seed 0: rendered once, then reused
+    request = ClipRequest(motion, seconds=10.0, fps=25.0, preset="clean", rig="trinocular")
+    return render_clip(request, Path("outputs") / "sequences" / data, spec, progress=True)
 
 
 SOURCE = "track"

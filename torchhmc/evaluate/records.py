@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import csv
 import fcntl
-import hashlib
 import io
 import json
 import subprocess
@@ -50,12 +49,6 @@ TAIL_COLUMNS = ("fps", "seconds", "seed", "label", "device", "code_version", "fi
 def job_key(sequence: str, filter_name: str, budget: int) -> str:
     """The record's name: ``SEQUENCE__FILTER__bBUDGET``."""
     return f"{sequence}__{filter_name}__b{budget}"
-
-
-def fingerprint(settings: Mapping[str, Any]) -> str:
-    """A short hash of everything that decides a job's numbers (canonical JSON)."""
-    text = json.dumps(settings, sort_keys=True, separators=(",", ":"), default=str)
-    return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
 def code_version() -> str:

@@ -3,9 +3,10 @@
 A study preset names its clips (conf/study/*.yaml, ``sequences:``): a motion
 (a recording or a built-in motion), where the clip starts, how long it is,
 the frame rate, the rendering preset and seed. :func:`study_sequence` renders
-a clip into the study's sequence folder the first time a job needs it, under
-a lock so that parallel jobs render it once, and checks on every later use
-that the folder was made from the same entry.
+a clip into the study's sequence folder the first time a job needs it, and
+checks on every later use that the folder was made from the same entry
+(torchhmc.synth.clips.render_clip: under a lock, so that parallel jobs render
+it once).
 
 A clip's ``motion`` and ``skeleton`` given as relative paths are files in the
 recordings folder, the option ``mocap`` (default :data:`SHARED_MOCAP`, the
@@ -15,22 +16,15 @@ runs the same from any folder.
 
 from __future__ import annotations
 
-import fcntl
-import json
-import logging
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
 from torchhmc.body.spec import BodySpec
-from torchhmc.camera.calibration import load_rig
 from torchhmc.errors import InputError
-from torchhmc.evaluate.records import fingerprint
-from torchhmc.render.presets import load_preset
 from torchhmc.sequence.loader import SequenceFolder, open_sequence
-from torchhmc.synth.synthesis import LOOPS, centre_on_floor_area, load_clip, synthesize
-
-log = logging.getLogger("torchhmc")
+from torchhmc.synth.clips import ClipRequest, render_clip
+from torchhmc.synth.synthesis import LOOPS
 
 #: The recordings' folder when ``mocap`` is not given: ../shared/data/mocap beside the repository.
 SHARED_MOCAP = Path(__file__).resolve().parents[2].parent / "shared" / "data" / "mocap"
@@ -121,9 +115,15 @@ def study_sequence(
     identifies it (the clip entry as written, or the folder's path and metadata)."""
     if data in clips:
         entry = clip_entry(data, clips[data], source)
-        path = folder / data
-        _render_once(data, entry, path, spec, clip_files(data, entry, mocap, source))
-        return data, open_sequence(path), {"clip": entry}
+        files = clip_files(data, entry, mocap, source)
+        seq = render_clip(
+            ClipRequest(**entry),
+            folder / data,
+            spec,
+            motion_file=files["motion"],
+            skeleton_file=files["skeleton"],
+        )
+        return data, seq, {"clip": entry}
     path = Path(data)
     if path.is_dir():
         seq = open_sequence(path)
@@ -133,49 +133,3 @@ def study_sequence(
         "data",
         f"{data!r} is neither a sequence folder nor a clip of this study ({sorted(clips)})",
     )
-
-
-def _render_once(
-    name: str, entry: dict[str, Any], path: Path, spec: BodySpec, files: Mapping[str, Any]
-) -> None:
-    stamp = fingerprint(entry)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with (path.parent / f".{name}.lock").open("a") as lock:
-        fcntl.flock(lock, fcntl.LOCK_EX)
-        metadata = path / "metadata.json"
-        if metadata.is_file():
-            made_from = json.loads(metadata.read_text()).get("study_clip")
-            if made_from != stamp:
-                raise InputError(
-                    path,
-                    "study_clip",
-                    f"this folder was rendered from another entry ({made_from}, now {stamp}); "
-                    "delete it to render again, or use another out=",
-                )
-            return
-        log.info("rendering the study clip %r into %s", name, path)
-        fps = float(entry["fps"])
-        joints, provenance = load_clip(
-            str(files["motion"]),
-            spec,
-            fps,
-            float(entry["start"]),
-            float(entry["seconds"]),
-            int(entry["seed"]),
-            None if files["skeleton"] is None else str(files["skeleton"]),
-            str(entry["skeleton_map"]),
-            clip_s=None if entry["clip"] is None else float(entry["clip"]),
-            loop=str(entry["loop"]),
-        )
-        synthesize(
-            centre_on_floor_area(joints),
-            provenance,
-            path,
-            load_rig(str(entry["rig"])),
-            load_preset(str(entry["preset"])),
-            spec,
-            fps,
-            int(entry["seed"]),
-            progress=False,
-            extra_metadata={"study_clip": stamp, "clip": entry},
-        )
