@@ -61,6 +61,14 @@ min_blob_area: 30
 # Blobs kept per camera, largest first.
 max_blobs: 4
 
+# Edge maps for the edge cue (torchhmc/observe/edges.py, docs/observe.md): the grey
+# image's gradient magnitude within edge_dilate_px of the silhouette, scaled so that
+# its edge_percentile within that region is full strength, blurred by edge_blur_px.
+edges: true
+edge_dilate_px: 9
+edge_blur_px: 2.0
+edge_percentile: 90.0
+
 # Foreground pixels sampled per camera and frame (stratified, no repeats).
 num_samples: 500
 # Seed of the samples; a frame's samples depend on (seed, frame index) only.

@@ -1,6 +1,7 @@
-"""The likelihood p(z | x): the weighted sum of the three cues' log terms, batched.
+"""The likelihood p(z | x): the weighted sum of the cues' log terms, batched.
 
-``log p = -sharpness * (w_sil * c_sil + w_dual * c_dual + w_skin * c_skin)``,
+``log p = -sharpness * (w_sil * c_sil + w_dual * c_dual + w_skin * c_skin + w_edge * c_edge)``
+(the paper's three cues, and torchhmc's edge cue, off unless its weight is > 0),
 each cost ``c`` in [0, 1] (0: the cue is fully explained). One call scores a
 whole (R, N, D) particle tensor against every camera; the only Python loops
 are over blocks of poses (bounding memory), segments and rotation slots.
@@ -24,20 +25,22 @@ from torchhmc.body.model import BodyModel, Kinematics
 from torchhmc.camera.rig import Rig
 from torchhmc.cues import samples_cpu
 from torchhmc.cues.dual import dual_area_cost, dual_area_cost_from_covered, dual_cost, sample_areas
+from torchhmc.cues.edges import edge_cost, outline_points
 from torchhmc.cues.masks import MaskLookup
 from torchhmc.cues.silhouette import silhouette_cost, silhouette_cost_from_counts
 from torchhmc.cues.skin import skin_cost
 from torchhmc.errors import InputError
 from torchhmc.observe.observation import Observation
 
-CUES = ("silhouette", "dual", "skin")
+CUES = ("silhouette", "dual", "skin", "edge")
 DUAL_METHODS = ("area", "samples")
 PLACEMENTS = ("image", "world")
 
 
 @dataclass(frozen=True)
 class CueSettings:
-    """Weights of the three cues (0 turns one off), the sharpness that scales their
+    """Weights of the cues (0 turns one off; the edge cue is off by default), the
+    outline points per cone side of the edge cue, the sharpness that scales their
     sum into a log-likelihood, the skin distance (pixels) beyond which a point
     costs 1, the sample pattern per segment (along × across), hidden part
     removal on or off, where the pattern is placed ("image": from the
@@ -49,6 +52,8 @@ class CueSettings:
     silhouette: float = 1.0
     dual: float = 1.0
     skin: float = 0.5
+    edge: float = 0.0
+    edge_points: int = 6
     sharpness: float = 30.0
     skin_max_distance_px: float = 40.0
     pattern_along: int = 5
@@ -99,11 +104,11 @@ def cue_settings(raw: dict[str, Any], source: str = "conf/cues") -> CueSettings:
         raise InputError(
             source, "cues.sharpness", f"got {settings.sharpness}, expected a number > 0"
         )
-    if settings.silhouette == settings.dual == settings.skin == 0:
+    if settings.silhouette == settings.dual == settings.skin == settings.edge == 0:
         raise InputError(
             source,
             "cues",
-            "the weights silhouette, dual and skin are all 0, expected at least one > 0",
+            "the weights silhouette, dual, skin and edge are all 0, expected at least one > 0",
         )
     return settings
 
@@ -120,6 +125,7 @@ class PreparedObservation:
     blob_valid: torch.Tensor  # (C, B)
     present: torch.Tensor  # (C,)
     skin_enabled: bool
+    edges: MaskLookup | None = None  # edge strength, uint8 (torchhmc.observe.edges)
 
     @classmethod
     def from_observation(
@@ -137,6 +143,7 @@ class PreparedObservation:
             blob_valid=obs.blob_valid & present[:, None] & obs.skin_enabled,
             present=present,
             skin_enabled=obs.skin_enabled,
+            edges=None if obs.edges is None else MaskLookup.from_masks(obs.edges),
         )
 
 
@@ -199,6 +206,8 @@ class Likelihood:
         s = self.settings
         cost = self.costs(poses, obs, partition)
         total = s.silhouette * cost["silhouette"] + s.dual * cost["dual"] + s.skin * cost["skin"]
+        if s.edge > 0:
+            total = total + s.edge * cost["edge"]
         return -s.sharpness * total
 
     def _compiled_counts_serve(self, poses: torch.Tensor) -> bool:
@@ -217,7 +226,7 @@ class Likelihood:
         s = self.settings
         kin = self.model.forward(poses)
         zero = poses.new_zeros(poses.shape[0])
-        out = {"silhouette": zero, "dual": zero, "skin": zero}
+        out = {name: zero for name in CUES}
         if s.silhouette > 0 or s.dual > 0:
             compiled = self._compiled_counts_serve(poses)
             out.update(
@@ -229,6 +238,16 @@ class Likelihood:
             out["skin"] = skin_cost(
                 pixels, depth, obs.blob_centres, obs.blob_valid, obs.present, s.skin_max_distance_px
             )
+        if s.edge > 0:
+            if obs.edges is None:
+                raise InputError(
+                    "cues", "cues.edge", "needs edge maps, expected observe.edges: true"
+                )
+            pixels, valid = outline_points(
+                project_axes(self.model, kin, self.rig, self._segments[m]), s.edge_points
+            )
+            strength = obs.edges.read(pixels.flatten(-3, -2)).reshape(pixels.shape[:-1])
+            out["edge"] = edge_cost(strength, valid, obs.present)
         return out
 
     def _silhouette_compiled(

@@ -22,7 +22,7 @@ class MaskLookup:
 
     @classmethod
     def from_masks(cls, masks: torch.Tensor) -> MaskLookup:
-        """masks: (C, H, W) bool or uint8."""
+        """masks: (C, H, W) bool or uint8 (values kept)."""
         c, h, w = masks.shape
         padded = torch.zeros(c, h + 2, w + 2, dtype=torch.uint8, device=masks.device)
         padded[:, 1:-1, 1:-1] = masks.to(torch.uint8)
@@ -30,9 +30,14 @@ class MaskLookup:
 
     def lookup(self, pixels: torch.Tensor) -> torch.Tensor:
         """pixels: (..., C, P, 2) (x right, y down) -> (..., C, P) bool, False outside the image."""
+        return self.read(pixels).bool()
+
+    def read(self, pixels: torch.Tensor) -> torch.Tensor:
+        """pixels: (..., C, P, 2) -> (..., C, P) the stored uint8 values (0 outside the
+        image): a mask's 0/1, or an edge map's strength (torchhmc.observe.edges)."""
         x = (pixels[..., 0] + 1.5).floor().clamp(0, self.width + 1).long()
         y = (pixels[..., 1] + 1.5).floor().clamp(0, self.height + 1).long()
         cameras = pixels.shape[-3]
         base = torch.arange(cameras, device=pixels.device) * ((self.height + 2) * (self.width + 2))
         index = base[:, None] + y * (self.width + 2) + x
-        return self.flat[index].bool()
+        return self.flat[index]

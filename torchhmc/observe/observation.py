@@ -29,6 +29,7 @@ import yaml
 
 from torchhmc.errors import InputError
 from torchhmc.observe.background import MODELS, BackgroundModel, SegmentKnobs
+from torchhmc.observe.edges import EdgeKnobs, edge_maps
 from torchhmc.observe.skin import SkinBlobs, SkinDetector, SkinKnobs
 from torchhmc.resources import config_file
 from torchhmc.sequence.loader import Frame, SequenceFolder
@@ -53,7 +54,9 @@ class Observation:
     (largest first, padding False). present: (C,) bool, False where the
     camera had no image (its silhouette is empty and means nothing).
     skin_enabled: False when the skin cue is off (grey images, or switched
-    off), all blobs invalid then. image_size: (W, H) pixels.
+    off), all blobs invalid then. image_size: (W, H) pixels. edges: (C, H, W)
+    uint8 edge strength near the silhouette (torchhmc.observe.edges), or None
+    when the observer makes none.
     """
 
     index: int
@@ -66,6 +69,7 @@ class Observation:
     present: torch.Tensor
     skin_enabled: bool
     image_size: tuple[int, int]
+    edges: torch.Tensor | None = None
 
     @property
     def num_cameras(self) -> int:
@@ -94,7 +98,8 @@ class Observer:
     skin detector's knobs, or None for no skin cue. num_samples: M, the
     foreground samples per camera. seed: the samples of frame ``index``
     come from a generator seeded with (seed, index), so they do not depend
-    on which frames were observed before. colour: False for grey sources
+    on which frames were observed before. edges: the edge maps' knobs, or
+    None for none (the edge cue needs them). colour: False for grey sources
     (skin off); colour sources whose first frame turns out grey (equal
     channels) switch skin off too, with one logged note either way. device:
     where the observations' tensors go. source: how error messages name the
@@ -109,6 +114,7 @@ class Observer:
         skin: SkinKnobs | None = SkinKnobs(),  # noqa: B008 (frozen, so sharing it is safe)
         num_samples: int = 500,
         seed: int = 0,
+        edges: EdgeKnobs | None = EdgeKnobs(),  # noqa: B008 (frozen)
         colour: bool = True,
         device: str | torch.device = "cpu",
         source: str = DEFAULT_SOURCE,
@@ -132,6 +138,7 @@ class Observer:
         self.max_blobs = skin.max_blobs if skin is not None else 1
         self.num_samples = int(num_samples)
         self.seed = int(seed)
+        self.edges = edges
         self.colour = bool(colour)
         self.device = torch.device(device)
         self.source = source
@@ -165,6 +172,9 @@ class Observer:
         else:
             blobs = SkinBlobs.empty(c, self.max_blobs)
         samples, valid = self._sample(silhouette, frame.index)
+        edges = None
+        if self.edges is not None:
+            edges = torch.from_numpy(edge_maps(images, silhouette, present, self.edges))
         observation = Observation(
             index=int(frame.index),
             silhouette=torch.from_numpy(silhouette),
@@ -176,6 +186,7 @@ class Observer:
             present=torch.from_numpy(present),
             skin_enabled=skin_on,
             image_size=(w, h),
+            edges=edges,
         )
         return observation if self.device.type == "cpu" else observation.to(self.device)
 
@@ -253,6 +264,10 @@ _RULES: dict[str, tuple[str, Any, Any]] = {
     "min_blob_area": ("float", 0.0, 1e8),
     "max_blobs": ("int", 1, 256),
     "num_samples": ("int", 1, 10_000_000),
+    "edges": ("bool", None, None),
+    "edge_dilate_px": ("int", 0, 101),
+    "edge_blur_px": ("float", 0.0, 50.0),
+    "edge_percentile": ("float", 1.0, 100.0),
     "seed": ("int", 0, 2**31 - 1),
 }
 KNOBS: tuple[str, ...] = tuple(_RULES)
@@ -364,12 +379,16 @@ def observer_from_config(
             min_blob_area=k["min_blob_area"],
             max_blobs=k["max_blobs"],
         )
+    edges = None
+    if k["edges"]:
+        edges = EdgeKnobs(k["edge_dilate_px"], k["edge_blur_px"], k["edge_percentile"])
     return Observer(
         segmentation=k["segmentation"],
         background=model,
         skin=skin,
         num_samples=k["num_samples"],
         seed=k["seed"],
+        edges=edges,
         colour=colour,
         device=device,
         source=source,
