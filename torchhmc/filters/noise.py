@@ -10,8 +10,9 @@ source decides *how* the children of the resampled parents are drawn:
 - :class:`SobolNoise`: randomised quasi-Monte Carlo. The parents are sorted so
   that the C_j children of parent j are contiguous, and they take their noise
   from a randomised Sobol block of C_j points (:mod:`torchhmc.filters.sobol`)
-  mapped through ``ndtri`` (:meth:`RandomWalk.from_uniform`); the prior is one
-  randomised block of N points per run. QRS and PARTITIONED QRS.
+  mapped through ``ndtri`` (:meth:`RandomWalk.from_uniform`); the prior is the
+  first N points of a Sobol sequence Owen-scrambled afresh for each run, the
+  blocks that run's scrambled points shifted per parent. QRS and PARTITIONED QRS.
 
 A scheme calls, per stage, ``parents = noise.arrange(resampled)`` and then
 ``children = noise.move(dynamics, particles, parents, dofs, generators)``;
@@ -91,11 +92,13 @@ class GaussianNoise(NoiseSource):
 class SobolNoise(NoiseSource):
     """Randomised quasi-Monte Carlo moves: one randomised Sobol block per parent.
 
-    seed: the scramble of the shared base sequence (``sobol_seed`` in conf/filter);
-    not a source of per-run randomness, which is all in the blocks' shifts, drawn
-    from the run's generator. The base sequence has the walk's D coordinates (a
-    partition of K DOFs uses the first K, themselves a Sobol sequence of dimension K),
-    built on first use.
+    seed: a salt mixed into every run's scramble seed (``sobol_seed`` in conf/filter).
+    Each run's Owen scramble is seeded by a draw from that run's generator at the
+    prior draw, so runs are independent randomised QMC replicates; each parent's
+    block adds a Cranley-Patterson shift from the run's generator
+    (:mod:`torchhmc.filters.sobol` says why). The sequence has the walk's D
+    coordinates (a partition of K DOFs uses the first K, themselves a Sobol sequence
+    of dimension K), built on first use.
     """
 
     def __init__(self, seed: int = 0) -> None:

@@ -60,3 +60,11 @@ def per_run_randn(
     """Standard normals of shape (R, *shape), row r drawn from generator r."""
     rows = [torch.randn(shape, generator=g, device=g.device, dtype=dtype) for g in generators]
     return torch.stack(rows).to(device)
+
+
+def per_run_seeds(generators: Generators, high: int = 2**62) -> list[int]:
+    """One integer seed in [0, high) per run, seed r drawn from generator r (e.g. run r's
+    Sobol scramble: :mod:`torchhmc.filters.sobol`)."""
+    return [
+        int(torch.randint(0, high, (1,), generator=g, device=g.device).item()) for g in generators
+    ]
