@@ -19,6 +19,7 @@ out: ???                      # the results folder
 data: null                    # a clip named in `sequences` or a sequence folder (swept by the study)
 budget: 1000                  # likelihood evaluations per frame and run (swept by the study)
 runs: 30                      # independent runs per job, one tensor
+renderings: 1                 # the runs split into this many blocks, each on its own rendering of the clip (docs/study.md)
 seed: 0                       # the runs' random streams (the same for every job)
 start: 0                      # first frame
 frames: null                  # how many frames (null: to the end)

@@ -37,13 +37,38 @@ def test_accuracy_and_failure_by_hand() -> None:
 
 def test_dispersion_and_bias_by_hand() -> None:
     m = evaluate(ESTIMATES, TRUTH, MetricSettings())
-    # frame 0: mean (50, 150, 0) mm, both runs sqrt(50² + 150²) from it, and so is the truth;
-    # frame 1: mean (50, 0, 0), both runs 50 from it, the truth 50 from it.
+    # frame 0: mean (50, 150, 0) mm, both runs sqrt(50² + 150²) = far from it, and so is the
+    # truth: S² = 2 far² / (2 - 1), dispersion sqrt(2) far, b² = far² - S² / 2 = 0;
+    # frame 1: mean (50, 0, 0), both runs 50 from it, the truth 50 from it: the same, with 50.
     far = math.hypot(50, 150)
-    np.testing.assert_allclose(m.per_frame["dispersion_mm"], [far, 50.0])
-    np.testing.assert_allclose(m.per_frame["bias_mm"], [far, 50.0])
-    assert m.scalars["dispersion_mm"].value == pytest.approx((far + 50) / 2)
-    assert m.scalars["bias_mm"].value == pytest.approx((far + 50) / 2)
+    np.testing.assert_allclose(m.per_frame["dispersion_mm"], [2**0.5 * far, 2**0.5 * 50.0])
+    np.testing.assert_allclose(m.per_frame["bias_mm"], [0.0, 0.0], atol=1e-6)
+    assert m.scalars["dispersion_mm"].value == pytest.approx(2**0.5 * (far + 50) / 2)
+    assert m.scalars["bias_mm"].value == pytest.approx(0.0, abs=1e-6)
+
+
+def test_bias_removes_the_noise_floor_by_hand() -> None:
+    """Three runs at x = 0, 60, 120 mm with the truth at -40 mm, one frame, one joint: the
+    run mean is 100 mm off, S² = (60² + 0 + 60²) / 2 = 3600, b² = 100² - 3600 / 3 = 8800;
+    and the mean squared error (140² + 100² + 160²) / 3 = b² + S² exactly."""
+    truth = np.array([[[-0.04, 0.0, 0.0]]])
+    estimates = np.array([[[[0.0, 0, 0]]], [[[0.06, 0, 0]]], [[[0.12, 0, 0]]]])
+    m = evaluate(estimates, truth, MetricSettings())
+    assert m.scalars["dispersion_mm"].value == pytest.approx(60.0)
+    assert m.scalars["bias_mm"].value == pytest.approx(math.sqrt(8800.0))
+    assert m.scalars["rmse_mm"].value ** 2 == pytest.approx(8800.0 + 3600.0)
+
+
+def test_bias_of_unbiased_runs_is_near_zero_not_the_floor() -> None:
+    """30 runs scattered 60 mm per axis around the truth: the plain run-mean distance is about
+    the floor sqrt(3) 60 / sqrt(30) = 19 mm in every cell; the corrected bias is near 0."""
+    rng = np.random.default_rng(4)
+    truth = rng.normal(size=(20, 15, 3))
+    estimates = truth[None] + rng.normal(scale=0.06, size=(30, 20, 15, 3))
+    plain = np.linalg.norm(estimates.mean(axis=0) - truth, axis=-1).mean() * 1e3
+    m = evaluate(estimates, truth, MetricSettings(bootstrap=200))
+    assert 15.0 < plain < 20.0
+    assert m.scalars["bias_mm"].value < 5.0
 
 
 def test_identical_runs_have_no_dispersion_and_bias_equals_error() -> None:
@@ -66,7 +91,7 @@ def test_bias_is_below_error_when_runs_scatter_around_the_truth() -> None:
     estimates = np.array([[[[0.2, 0, 0]]], [[[-0.2, 0, 0]]]])
     m = evaluate(estimates, truth, MetricSettings())
     assert m.scalars["bias_mm"].value == pytest.approx(0.0, abs=1e-9)
-    assert m.scalars["dispersion_mm"].value == pytest.approx(200.0)
+    assert m.scalars["dispersion_mm"].value == pytest.approx(200.0 * 2**0.5)  # R - 1 = 1
     assert m.scalars["mpjpe_mm"].value == pytest.approx(200.0)
 
 

@@ -1,10 +1,14 @@
 """``torchhmc-evaluate``: the filter comparison study, one Hydra multirun job per cell.
 
 Each job is one (sequence, filter, budget) cell of the study preset's grid:
-its R runs go through the filter as one tensor, the criteria are computed
-against the ground truth, and one record lands in ``out/records``; then the
-table out/results.csv is rewritten from all records. A job whose record
-exists is skipped, so a study started again picks up where it stopped.
+its R runs go through the filter as one tensor (or ``renderings`` blocks of
+runs, each on its own rendering of the clip: torchhmc.evaluate.blocks), the
+criteria are computed against the ground truth, and one record lands in
+``out/records``; then the table out/results.csv is rewritten from all records.
+A job whose record exists is skipped, so a study started again picks up where
+it stopped; a record made by an older version of the statistics
+(:data:`torchhmc.evaluate.metrics.STATISTICS_VERSION`) with the same settings
+has its criteria recomputed from its stored estimates, without tracking again.
 """
 
 from __future__ import annotations
@@ -39,7 +43,8 @@ from torchhmc.apps.pipeline import device_from_config, settings_from_config
 from torchhmc.atomic import claim_folder
 from torchhmc.body.spec import parse_body_spec
 from torchhmc.errors import InputError
-from torchhmc.evaluate.metrics import MetricSettings, StudyMetrics, evaluate
+from torchhmc.evaluate.blocks import block_seed, block_sizes, join_results, join_search
+from torchhmc.evaluate.metrics import STATISTICS_VERSION, MetricSettings, StudyMetrics, evaluate
 from torchhmc.evaluate.records import (
     SEARCH_COLUMNS,
     ResultsStore,
@@ -68,6 +73,33 @@ def metric_settings(raw: dict[str, Any], seed: int) -> MetricSettings:
         return MetricSettings(**raw, seed=seed)
     except (TypeError, ValueError) as exc:
         raise InputError(SOURCE, "metrics", str(exc)) from None
+
+
+def metric_arrays(metrics: StudyMetrics) -> dict[str, np.ndarray]:
+    """A record's arrays made from its metrics: per joint / frame / run figures, draws."""
+    return {
+        **{f"per_joint_{k}": v for k, v in metrics.per_joint.items()},
+        **{f"per_frame_{k}": v for k, v in metrics.per_frame.items()},
+        **{f"per_run_{k}": v for k, v in metrics.per_run.items()},
+        **{f"draws_{k}": v for k, v in metrics.draws.items()},
+    }
+
+
+def upgrade_statistics(
+    store: ResultsStore, key: str, truth: np.ndarray, names: list[str], measure: MetricSettings
+) -> None:
+    """Recompute the criteria of record ``key`` (made by older statistics, same settings) from
+    its stored estimates and the truth (F, J', 3) of its sequence (joints ``names``)."""
+    record = store.read(key)
+    assert record is not None
+    with np.load(store.records_dir / f"{key}.npz") as data:
+        arrays = {k: data[k] for k in data.files}
+    index = [names.index(n) for n in record["joint_names"]]
+    estimates = arrays["estimates"].astype(np.float64)
+    metrics = evaluate(estimates, truth[arrays["frames"]][:, index], measure)
+    arrays.update(metric_arrays(metrics))
+    record.update(metrics=metrics.flat(), statistics=STATISTICS_VERSION)
+    store.write(record, arrays)
 
 
 def log_tensorboard(
@@ -118,6 +150,9 @@ def main(cfg: DictConfig) -> None:
     budget = integer(cfg, "budget", SOURCE, minimum=1)
     runs = integer(cfg, "runs", SOURCE, minimum=1)
     seed = integer(cfg, "seed", SOURCE, minimum=0)
+    renderings = integer(cfg, "renderings", SOURCE, minimum=1)
+    if renderings > runs:
+        raise InputError(SOURCE, "renderings", f"got {renderings}, expected at most runs={runs}")
     start = integer(cfg, "start", SOURCE, minimum=0)
     count = integer(cfg, "frames", SOURCE, minimum=1, optional=True)
     number(cfg, "init_noise", SOURCE, minimum=0.0)
@@ -133,14 +168,19 @@ def main(cfg: DictConfig) -> None:
     store = ResultsStore(claim_folder(Path(out), "study", allowed=("hydra",)))
     spec = parse_body_spec(group_node(cfg, "body"), group_source("body", choices))
     clips = plain(cfg.sequences, "sequences")
-    name, seq, identity = study_sequence(
-        data,
-        clips,
-        Path(str(cfg.sequences_dir)),
-        spec,
-        group_source("study", choices),
-        mocap=None if cfg.get("mocap") is None else Path(str(cfg.mocap)),
-    )
+
+    def rendering(k: int) -> tuple[str, Any, dict[str, Any]]:
+        return study_sequence(
+            data,
+            clips,
+            Path(str(cfg.sequences_dir)),
+            spec,
+            group_source("study", choices),
+            mocap=None if cfg.get("mocap") is None else Path(str(cfg.mocap)),
+            rendering=k,
+        )
+
+    name, seq, identity = rendering(0)
     if seq.ground_truth is None:
         raise InputError(seq.path, "ground_truth", "the study needs sequences with ground truth")
     start, stop = frame_range(start, count, seq.num_frames, SOURCE, seq.path)
@@ -161,31 +201,62 @@ def main(cfg: DictConfig) -> None:
         },
         "init_file": None if cfg.init_file is None else str(cfg.init_file),
         "dynamics_scale": dynamics_scale,
+        # Only when set: the fingerprints of studies made before renderings stay the same.
+        **({"renderings": renderings} if renderings > 1 else {}),
     }
     stamp = fingerprint(settings)
-    if store.is_done(key, stamp):
-        print(f"{key}: done before, skipped")
+    measure = metric_settings(settings["metrics"], seed)
+    truth = seq.ground_truth
+    if store.is_done(key, stamp, settings):
+        if (store.read(key) or {}).get("statistics") != STATISTICS_VERSION:
+            upgrade_statistics(store, key, truth.joints, list(truth.names), measure)
+            print(f"{key}: done before, its statistics recomputed (v{STATISTICS_VERSION})")
+        else:
+            print(f"{key}: done before, skipped")
         store.aggregate()
         return
-    measure = metric_settings(settings["metrics"], seed)
-    tracker = build_tracker(
-        settings_from_config(cfg, choices, spec, budget, runs, start, device), seq
-    )
-    bar = tqdm(total=stop - start, desc=key, unit="frame", disable=not progress)
+    sizes = block_sizes(runs, renderings)
+    bar = tqdm(total=(stop - start) * renderings, desc=key, unit="frame", disable=not progress)
 
     def on_frame(frame: Frame, obs: Observation, record: FrameRecord) -> None:
         bar.update()
 
+    blocks, searches = [], []
     try:
-        result = tracker.track(seq, runs, seed, start, stop, on_frame, diagnose)
+        for k, block_runs in enumerate(sizes):
+            block_seq = seq if k == 0 else rendering(k)[1]
+            if k > 0 and not np.array_equal(block_seq.ground_truth.joints, truth.joints):
+                raise InputError(
+                    group_source("study", choices),
+                    "renderings",
+                    f"clip {name!r} moves differently in each rendering (a built-in motion "
+                    "drawn from the seed): expected renderings=1 for it",
+                )
+            tracker = build_tracker(
+                settings_from_config(cfg, choices, spec, budget, block_runs, start, device),
+                block_seq,
+            )
+            part = tracker.track(
+                block_seq,
+                block_runs,
+                block_seed(seed, renderings, k),
+                start,
+                stop,
+                on_frame,
+                diagnose,
+            )
+            found = part.search_diagnostic(
+                tracker.likelihood.settings.sharpness, measure.failure_mm
+            )
+            blocks.append(part)
+            searches.append({} if found is None else found.as_dict())
     finally:
         bar.close()
-    truth = seq.ground_truth
+    result = join_results(blocks)
     frames = np.arange(start, start + result.joints.shape[1])
     index = [truth.names.index(n) for n in result.names]
     metrics = evaluate(result.joints, truth.joints[frames][:, index], measure)
-    search = result.search_diagnostic(tracker.likelihood.settings.sharpness, measure.failure_mm)
-    search_values = {} if search is None else search.as_dict()
+    search_values = join_search(searches, sizes)
     hparams = {
         "sequence": name,
         "filter": filter_name,
@@ -205,6 +276,8 @@ def main(cfg: DictConfig) -> None:
             search_values,
         )
     record = {
+        "statistics": STATISTICS_VERSION,
+        "renderings": renderings,
         "key": key,
         "sequence": name,
         "filter": filter_name,
@@ -235,13 +308,17 @@ def main(cfg: DictConfig) -> None:
         "ess": result.ess,
         "frame_seconds": result.seconds,
         **(
-            {"truth_log_l": result.truth_log_l, "estimate_log_l": result.estimate_log_l}
-            if search is not None
+            {
+                # (T,) with one rendering, (K, T) one row per rendering block otherwise
+                "truth_log_l": blocks[0].truth_log_l
+                if len(blocks) == 1
+                else np.stack([b.truth_log_l for b in blocks]),
+                "estimate_log_l": result.estimate_log_l,
+            }
+            if search_values
             else {}
         ),
-        **{f"per_joint_{k}": v for k, v in metrics.per_joint.items()},
-        **{f"per_frame_{k}": v for k, v in metrics.per_frame.items()},
-        **{f"per_run_{k}": v for k, v in metrics.per_run.items()},
+        **metric_arrays(metrics),
     }
     store.write(record, arrays)
     store.aggregate()
@@ -251,9 +328,9 @@ def main(cfg: DictConfig) -> None:
         f"dispersion {m['dispersion_mm'].value:.1f} mm, failure {m['failure_rate'].value:.1%}, "
         f"bias {m['bias_mm'].value:.1f} mm, {result.fps:.2f} fps"
         + (
-            f", search gap {search.search_gap_nats:.1f} nats, cue at fault "
-            f"{search.cue_fault_share:.0%}"
-            if search is not None
+            f", search gap {search_values['search_gap_nats']:.1f} nats, cue at fault "
+            f"{search_values['cue_fault_share']:.0%}"
+            if search_values
             else ""
         )
     )

@@ -8,30 +8,58 @@ the same order, and reports millimetres (or shares in [0, 1]).
   paper's Fig. 2a), per joint and per frame too; MPJPE (the mean distance) and
   PCK (the share of joints within a distance) beside it;
 - dispersion: the spread of the estimate across runs, per joint and frame the
-  root mean square distance of the runs to their mean, then averaged (Fig. 2b);
+  sample standard deviation of the runs' positions (sqrt of the trace of their
+  covariance, divisor R - 1), then averaged over frames and joints (Fig. 2b);
 - failure rate: the share of (run, frame, joint) triples whose error exceeds a
   threshold; and the share of runs that lose track for good (their mean joint
   error stays above a threshold from some frame to the end, for at least a
   minimum number of frames);
-- bias: the distance of the run-averaged joints to the truth, averaged over
-  frames and joints.
+- bias: the distance of the estimator's expectation to the truth, root mean
+  square over frames and joints, with the noise floor removed (below).
+
+The noise floor of the bias. Per frame and joint, with the runs' mean x̄, the
+truth g, the estimator's expectation mu and its covariance Sigma over runs,
+E|x̄ - g|^2 = |mu - g|^2 + trace(Sigma) / R: the plain distance of the run
+average holds a floor of about dispersion / sqrt(R) even when mu = g (20-34 mm
+at 30 runs in the study). trace(Sigma) is estimated without bias by
+S^2 = sum_r |x_r - x̄|^2 / (R - 1) (the dispersion squared), so
+b^2 = |x̄ - g|^2 - S^2 / R is an unbiased estimate of the squared bias
+|mu - g|^2. It is averaged over frames and joints before the square root, which
+keeps the mean unbiased (a square root per cell, of a clipped noisy estimate,
+would put the floor back) and makes the figures add up: per cell, the runs'
+mean squared error sum_r |x_r - g|^2 / R = b^2 + S^2 exactly (as E|x - g|^2 =
+|mu - g|^2 + trace(Sigma)). The bias is
+sqrt(max(mean b^2, 0)) mm; with R = 1 there is no floor to remove and none is
+(dispersion 0, bias the plain distance).
 
 The intervals are percentile bootstrap intervals over runs: runs are drawn
 with replacement, each draw a weight vector over runs, so that every criterion,
 the across-run ones (dispersion, bias) included, is recomputed from weighted
-sums without copying the (R, T, J, 3) array per draw. The interval is the
-draws' 2.5 and 97.5 percentiles shifted so that the draws' mean falls on the
-figure: a resample repeats runs, which shrinks the spread across runs and
-adds noise to the run average, so the across-run criteria (dispersion, bias)
+sums without copying the (R, T, J, 3) array per draw (a draw of R runs is a
+sample of R: its dispersion takes the same R - 1 divisor and its bias the same
+floor). The interval is the draws' 2.5 and 97.5 percentiles shifted so that
+the draws' mean falls on the figure (:func:`bootstrap_interval`): a resample
+repeats runs, which shrinks the spread across runs, so the across-run criteria
 are biased under resampling; for the means over runs (RMSE, MPJPE, shares)
-the shift is negligible.
+the shift is negligible. The draws themselves are kept
+(:attr:`StudyMetrics.draws`): jobs with the same seed, runs and bootstrap count
+draw the same run indices, so the difference of two filters' draws is a paired
+bootstrap (torchhmc.evaluate.paired). Coverage is checked by simulation
+(tests/evaluate/test_coverage.py, scripts/interval_coverage.py).
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
+from statistics import NormalDist
 
 import numpy as np
+
+#: The statistics' version, kept in every record: 2 = dispersion with R - 1, the bias with
+#: its noise floor removed (RMS over frames and joints), the bootstrap draws kept. A study
+#: resumed over records of an older version recomputes their criteria (torchhmc-evaluate).
+STATISTICS_VERSION = 2
 
 CRITERIA = ("rmse_mm", "mpjpe_mm", "pck", "dispersion_mm", "failure_rate", "lost_runs", "bias_mm")
 SHARES = ("pck", "failure_rate", "lost_runs")
@@ -76,11 +104,53 @@ class Interval:
     hi: float
 
 
+def t_quantile(p: float, dof: int) -> float:
+    """Student's t quantile by its Cornish-Fisher expansion in 1 / dof (Abramowitz and Stegun
+    26.7.5; within 1e-4 of the exact value from 10 degrees of freedom on)."""
+    z = NormalDist().inv_cdf(p)
+    g1 = (z**3 + z) / 4
+    g2 = (5 * z**5 + 16 * z**3 + 3 * z) / 96
+    g3 = (3 * z**7 + 19 * z**5 + 17 * z**3 - 15 * z) / 384
+    g4 = (79 * z**9 + 776 * z**7 + 1482 * z**5 - 1920 * z**3 - 945 * z) / 92160
+    return z + g1 / dof + g2 / dof**2 + g3 / dof**3 + g4 / dof**4
+
+
+def expanded_alpha(confidence: float, runs: int) -> float:
+    """The tail share of the expanded percentile interval (Hesterberg 2015) for ``runs``
+    resampled units: Phi(-sqrt(n / (n - 1)) t_{n-1}(1 - alpha / 2)). The plain percentile
+    interval is a z interval with the divisor-n spread, too narrow at 30 runs (it covers
+    about 92 % for a 95 % nominal); this widens it to the t interval's width."""
+    alpha = (1.0 - confidence) / 2.0
+    if runs < 3:
+        return alpha
+    t = t_quantile(1.0 - alpha, runs - 1)
+    return NormalDist().cdf(-math.sqrt(runs / (runs - 1)) * t)
+
+
+def bootstrap_interval(
+    value: float,
+    draws: np.ndarray,
+    confidence: float,
+    bounds: tuple[float, float] | None = (0.0, np.inf),
+    runs: int = 0,
+) -> Interval:
+    """The percentile interval of ``draws`` (B,), re-centred so their mean falls on ``value``
+    (see the module docstring), clipped to ``bounds`` (None: a difference, unbounded);
+    expanded for ``runs`` resampled runs (:func:`expanded_alpha`; 0: not expanded)."""
+    alpha = expanded_alpha(confidence, runs) if runs else (1.0 - confidence) / 2.0
+    shift = value - draws.mean()
+    lo, hi = np.quantile(draws, [alpha, 1.0 - alpha]) + shift
+    if bounds is not None:
+        lo, hi = np.clip([lo, hi], *bounds)
+    return Interval(float(value), float(lo), float(hi))
+
+
 @dataclass(frozen=True)
 class StudyMetrics:
     """The criteria of one (sequence, filter, budget) cell.
 
     scalars: criterion -> :class:`Interval` (names in :data:`CRITERIA`);
+    draws: criterion -> (B,) its bootstrap draws, in the unit of the scalar;
     per_joint: name -> (J,) array (rmse_mm, dispersion_mm, bias_mm,
     failure_rate); per_frame: name -> (T,) array (rmse_mm, dispersion_mm,
     bias_mm, mean_error_mm); per_run: name -> (R,) array (rmse_mm,
@@ -88,6 +158,7 @@ class StudyMetrics:
     """
 
     scalars: dict[str, Interval]
+    draws: dict[str, np.ndarray]
     per_joint: dict[str, np.ndarray]
     per_frame: dict[str, np.ndarray]
     per_run: dict[str, np.ndarray]
@@ -137,13 +208,18 @@ def evaluate(estimates: np.ndarray, truth: np.ndarray, settings: MetricSettings)
     flat_est = est.reshape(runs, -1)  # (R, T*J*3)
     flat_sq = (est**2).sum(axis=-1).reshape(runs, -1)  # (R, T*J)
 
-    weights = np.vstack([np.full((1, runs), 1.0 / runs), _bootstrap_weights(runs, settings)])
+    weights = np.vstack([np.full((1, runs), 1.0 / runs), bootstrap_weights(runs, settings)])
+    # A resample of R runs is a sample of R: the same unbiased divisor and floor.
+    unbiased = runs / (runs - 1) if runs > 1 else 0.0
 
     def across_runs(w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Dispersion and bias per (draw, frame, joint) for run weights w (B, R)."""
+        """Dispersion and squared bias b^2 (noise floor removed) per (draw, frame, joint),
+        mm and mm^2, for run weights w (B, R)."""
         mean = (w @ flat_est).reshape(len(w), *gt.shape)  # (B, T, J, 3)
         spread = (w @ flat_sq).reshape(len(w), *gt.shape[:2]) - (mean**2).sum(-1)
-        return np.sqrt(np.clip(spread, 0.0, None)), np.linalg.norm(mean - gt[None], axis=-1)
+        var = np.clip(spread, 0.0, None) * unbiased  # S^2, divisor R - 1
+        b2 = ((mean - gt[None]) ** 2).sum(-1) - var / runs
+        return np.sqrt(var), b2
 
     columns = {
         "rmse_mm": np.sqrt(weights @ per_run_sq),
@@ -153,40 +229,49 @@ def evaluate(estimates: np.ndarray, truth: np.ndarray, settings: MetricSettings)
         "lost_runs": weights @ lost.astype(np.float64),
     }
     # Row 0 (the figure itself) per frame and joint, then the draws in chunks.
-    point_dispersion, point_bias = (a[0] for a in across_runs(weights[:1]))  # (T, J)
-    dispersion, bias = [point_dispersion.mean()[None]], [point_bias.mean()[None]]
+    point_dispersion, point_b2 = (a[0] for a in across_runs(weights[:1]))  # (T, J)
+    dispersion, sq_bias = [point_dispersion.mean()[None]], [point_b2.mean()[None]]
     draws = weights[1:]
     for chunk in np.array_split(draws, max(1, len(draws) // 64)):
-        d, b = across_runs(chunk)
+        d, b2 = across_runs(chunk)
         dispersion.append(d.mean(axis=(1, 2)))
-        bias.append(b.mean(axis=(1, 2)))
+        sq_bias.append(b2.mean(axis=(1, 2)))
     columns["dispersion_mm"] = np.concatenate(dispersion)
-    columns["bias_mm"] = np.concatenate(bias)
+    # The bias is bootstrapped on the squared scale, where its estimate is unbiased and the
+    # re-centring removes what a resample adds (a resample's b^2 is centred on the plain
+    # |x̄ - g|^2 of the sample: its own floor correction is for its repeated runs), then
+    # the square root of the draws (a monotone map: their percentiles map too).
+    b2 = np.concatenate(sq_bias)
+    b2_draws = b2[1:] + (b2[0] - b2[1:].mean())
+    columns["bias_mm"] = np.sqrt(np.clip(np.concatenate([b2[:1], b2_draws]), 0.0, None))
 
-    alpha = (1.0 - settings.confidence) / 2.0
     scalars = {}
     for name in CRITERIA:
-        values = columns[name]
-        # Re-centred on the figure: see the module's docstring.
-        shift = values[0] - values[1:].mean()
-        lo, hi = np.quantile(values[1:], [alpha, 1.0 - alpha]) + shift
+        if name == "bias_mm":
+            # The interval of b^2 (its draws re-centred above), then its root.
+            sq = bootstrap_interval(float(b2[0]), b2_draws, settings.confidence, None, runs)
+            lo, hi = (math.sqrt(max(v, 0.0)) for v in (sq.lo, sq.hi))
+            scalars[name] = Interval(float(columns[name][0]), lo, hi)
+            continue
         top = 1.0 if name in SHARES else np.inf
-        scalars[name] = Interval(
-            float(values[0]), float(np.clip(lo, 0, top)), float(np.clip(hi, 0, top))
+        values = columns[name]
+        scalars[name] = bootstrap_interval(
+            float(values[0]), values[1:], settings.confidence, (0.0, top), runs
         )
 
     return StudyMetrics(
         scalars=scalars,
+        draws={name: columns[name][1:] for name in CRITERIA},
         per_joint={
             "rmse_mm": np.sqrt((error**2).mean(axis=(0, 1))),
             "dispersion_mm": point_dispersion.mean(axis=0),
-            "bias_mm": point_bias.mean(axis=0),
+            "bias_mm": root_mean(point_b2, axis=0),
             "failure_rate": (error > settings.failure_mm).mean(axis=(0, 1)),
         },
         per_frame={
             "rmse_mm": np.sqrt((error**2).mean(axis=(0, 2))),
             "dispersion_mm": point_dispersion.mean(axis=1),
-            "bias_mm": point_bias.mean(axis=1),
+            "bias_mm": root_mean(point_b2, axis=1),
             "mean_error_mm": frame_error.mean(axis=0),
         },
         per_run={
@@ -198,8 +283,14 @@ def evaluate(estimates: np.ndarray, truth: np.ndarray, settings: MetricSettings)
     )
 
 
-def _bootstrap_weights(runs: int, settings: MetricSettings) -> np.ndarray:
-    """(B, R) weights: how often each run was drawn in each resample, over R."""
+def root_mean(b2: np.ndarray, axis: int | tuple[int, ...] | None = None) -> np.ndarray:
+    """sqrt(max(mean b^2, 0)): the bias from squared-bias estimates b^2 (module docstring)."""
+    return np.sqrt(np.clip(np.mean(b2, axis=axis), 0.0, None))
+
+
+def bootstrap_weights(runs: int, settings: MetricSettings) -> np.ndarray:
+    """(B, R) weights: how often each run was drawn in each resample, over R. The same
+    settings (seed, bootstrap) and R give the same weights: paired draws across jobs."""
     rng = np.random.default_rng(settings.seed)
     counts = rng.multinomial(runs, np.full(runs, 1.0 / runs), size=settings.bootstrap)
     return counts / runs

@@ -1,10 +1,16 @@
 """Rank the filters on each criterion as the paper's Table 2 does, and compare with its ranks.
 
-A budget cell is one (sequence, budget) pair. In each cell the filters are
-ranked on a criterion (1 = the lowest value, ties get the average rank); a
-filter's rank on a sequence is the rank of its mean cell rank over that
-sequence's budgets, and its overall rank is the rank of its mean over all
-cells. Every criterion is "lower is better".
+A budget cell is one (sequence, budget) pair. Every criterion is "lower is better".
+
+With the jobs' bootstrap draws (``draws``, from the records), ranks tie within
+the intervals (:func:`torchhmc.evaluate.paired.interval_ranks`): in each cell a
+filter's rank is 1 + the number of filters lower than it by a paired difference
+whose 95 % interval excludes 0; its rank on a sequence is the same rule applied
+to the mean over that sequence's budgets (figures and draws pooled draw by
+draw), and its overall rank to the mean over all cells. Without draws (tables
+made before them), the point values are ranked strictly: 1 = the lowest value,
+equal values share the average rank, the sequence and overall ranks rank the
+mean cell rank. ``CriterionRanking.method`` says which.
 """
 
 from __future__ import annotations
@@ -15,6 +21,7 @@ from typing import Any
 
 import numpy as np
 
+from torchhmc.evaluate.paired import Estimate, interval_ranks, pool
 from torchhmc.filters.registry import PAPER_FILTERS
 
 #: The study's criteria, all "lower is better": RMSE (mm), dispersion (mm),
@@ -80,6 +87,8 @@ class CriterionRanking:
     that counted (those where every compared filter has a finite value) and
     ``incomplete[seq]`` those left out; a sequence with no counted budget is
     absent from ``per_sequence``. ``overall`` is empty when no cell counted.
+    ``method``: ``"intervals"`` (ranks tie within the paired intervals) or
+    ``"strict"`` (point values; some counted cell had no draws).
     """
 
     criterion: str
@@ -90,6 +99,11 @@ class CriterionRanking:
     overall_mean: dict[str, float]
     cells: dict[str, tuple[int, ...]]
     incomplete: dict[str, tuple[int, ...]]
+    method: str = "strict"
+
+
+#: (sequence, budget, filter) -> the bootstrap draws (B,) of one criterion in that job.
+Draws = Mapping[tuple[str, int, str], np.ndarray]
 
 
 @dataclass(frozen=True)
@@ -132,12 +146,17 @@ def rank_criterion(
     rows: Sequence[Mapping[str, Any]],
     criterion: str,
     filters: Sequence[str] | None = None,
+    draws: Draws | None = None,
+    confidence: float = 0.95,
 ) -> CriterionRanking:
     """Rank ``filters`` (default: all in ``rows``) on ``criterion``, lower is better.
 
     ``rows``: one mapping per (sequence, filter, budget) with keys ``sequence``,
     ``filter``, ``budget`` and ``criterion`` (a number; NaN or None = no value).
-    Two rows for one (sequence, filter, budget) raise ValueError.
+    Two rows for one (sequence, filter, budget) raise ValueError. ``draws``: the
+    criterion's bootstrap draws per job (paired: the same run indices in every job);
+    with draws for every counted job the ranks tie within the intervals (the module
+    docstring), otherwise they are strict.
     """
     compared = _order_filters(r["filter"] for r in rows) if filters is None else tuple(filters)
     column = {f: i for i, f in enumerate(compared)}
@@ -145,6 +164,7 @@ def rank_criterion(
     # (sequence, budget) -> values of the compared filters, NaN where a row is absent
     table: dict[tuple[str, int], np.ndarray] = {}
     seen: set[tuple[str, int, str]] = set()
+    runs_of: dict[tuple[str, int, str], int] = {}  # for the intervals' expansion
     for r in rows:
         f = r["filter"]
         if f not in column:
@@ -154,33 +174,73 @@ def rank_criterion(
             raise ValueError(f"two rows for sequence {key[0]!r}, filter {f!r}, budget {key[1]}")
         seen.add((*key, f))
         value = r[criterion]
+        runs_of[(*key, f)] = int(r.get("runs") or 0)
         cell = table.setdefault(key, np.full(len(compared), np.nan))
         cell[column[f]] = np.nan if value is None else float(value)
+
+    counted = {
+        seq: [
+            b for b in sorted(b for s, b in table if s == seq) if np.isfinite(table[seq, b]).all()
+        ]
+        for seq in sequences
+    }
+    paired = (
+        draws is not None
+        and bool(compared)
+        and all((s, b, f) in draws for s in sequences for b in counted[s] for f in compared)
+        and len({np.shape(draws[s, b, f]) for s in sequences for b in counted[s] for f in compared})
+        == 1
+    )
+
+    def figures(cells: Sequence[tuple[str, int]]) -> list[Estimate]:
+        """Each compared filter's figure pooled over ``cells``."""
+        assert draws is not None
+        return [
+            pool(
+                [
+                    Estimate(float(table[c][i]), np.asarray(draws[(*c, f)]), runs_of[(*c, f)])
+                    for c in cells
+                ]
+            )
+            for i, f in enumerate(compared)
+        ]
+
+    def ranks_of(cells: Sequence[tuple[str, int]], mean_rank: np.ndarray) -> np.ndarray:
+        """Ranks over ``cells``: by intervals when paired, else the mean cell rank strictly."""
+        if paired:
+            return interval_ranks(figures(cells), confidence)
+        return average_ranks(mean_rank)
 
     per_sequence: dict[str, dict[str, float]] = {}
     per_sequence_mean: dict[str, dict[str, float]] = {}
     cells: dict[str, tuple[int, ...]] = {}
     incomplete: dict[str, tuple[int, ...]] = {}
     all_ranks: list[np.ndarray] = []
+    all_cells: list[tuple[str, int]] = []
     for seq in sequences:
         budgets = sorted(b for s, b in table if s == seq)
-        full = [b for b in budgets if np.isfinite(table[seq, b]).all()]
+        full = counted[seq]
         cells[seq] = tuple(full)
         incomplete[seq] = tuple(b for b in budgets if b not in full)
         if not full or not compared:
             continue
-        ranks = average_ranks(np.stack([table[seq, b] for b in full]))  # (budgets, filters)
+        ranks = np.stack(
+            [ranks_of([(seq, b)], average_ranks(table[seq, b])) for b in full]
+        )  # (budgets, filters)
         all_ranks.append(ranks)
+        all_cells += [(seq, b) for b in full]
         mean = ranks.mean(axis=0)
         per_sequence_mean[seq] = dict(zip(compared, mean.tolist(), strict=True))
-        per_sequence[seq] = dict(zip(compared, average_ranks(mean).tolist(), strict=True))
+        per_sequence[seq] = dict(
+            zip(compared, ranks_of([(seq, b) for b in full], mean).tolist(), strict=True)
+        )
 
     overall: dict[str, float] = {}
     overall_mean: dict[str, float] = {}
     if all_ranks:
         mean = np.concatenate(all_ranks).mean(axis=0)
         overall_mean = dict(zip(compared, mean.tolist(), strict=True))
-        overall = dict(zip(compared, average_ranks(mean).tolist(), strict=True))
+        overall = dict(zip(compared, ranks_of(all_cells, mean).tolist(), strict=True))
     return CriterionRanking(
         criterion,
         compared,
@@ -190,6 +250,7 @@ def rank_criterion(
         overall_mean,
         cells,
         incomplete,
+        "intervals" if paired else "strict",
     )
 
 
@@ -206,14 +267,22 @@ def agreement(ranks: Mapping[str, float], criterion: str) -> Agreement:
     return Agreement(criterion, spearman(ours, paper), same, len(common))
 
 
-def rank_filters(rows: Sequence[Mapping[str, Any]], criteria: Sequence[str] = CRITERIA) -> Ranking:
+def rank_filters(
+    rows: Sequence[Mapping[str, Any]],
+    criteria: Sequence[str] = CRITERIA,
+    draws: Mapping[str, Draws] | None = None,
+) -> Ranking:
     """Rank the filters in ``rows`` on each of ``criteria`` and compare with the paper.
 
-    ``rows`` as for :func:`rank_criterion`, with a value for each criterion.
+    ``rows`` as for :func:`rank_criterion`, with a value for each criterion;
+    ``draws``: criterion -> its draws per job (:data:`Draws`), where there are any.
     """
     compared = _order_filters(r["filter"] for r in rows)
     missing = tuple(f for f in FILTERS if f not in compared)
-    by_criterion = {c: rank_criterion(rows, c, compared) for c in criteria}
+    by_criterion = {
+        c: rank_criterion(rows, c, compared, None if draws is None else draws.get(c))
+        for c in criteria
+    }
     agree = {c: agreement(by_criterion[c].overall, c) for c in criteria}
     sequences = tuple(sorted({str(r["sequence"]) for r in rows}))
     return Ranking(compared, missing, sequences, by_criterion, agree)

@@ -3,7 +3,9 @@
 Layout of RESULTS_DIR::
 
     records/SEQUENCE__FILTER__bBUDGET.json   one job: its settings, fingerprint, metrics, timing
-    records/SEQUENCE__FILTER__bBUDGET.npz    its arrays: estimates, per joint / frame / run figures
+    records/SEQUENCE__FILTER__bBUDGET.npz    its arrays: estimates, per joint / frame / run figures,
+                                             draws_CRITERION: the bootstrap draws (B,) of each
+                                             criterion (paired across jobs: evaluate/paired.py)
     results.csv, results.json                 one row per job, made from the records
 
 A job's .npz is written before its .json, and each by rename, so a record
@@ -100,21 +102,29 @@ class ResultsStore:
         except json.JSONDecodeError as exc:
             raise InputError(path, None, f"not a valid record ({exc}); delete it to redo") from None
 
-    def is_done(self, key: str, print_: str) -> bool:
+    def is_done(self, key: str, print_: str, settings: Mapping[str, Any] | None = None) -> bool:
         """Whether job ``key`` already has a record made with fingerprint ``print_``.
 
         A record made with other settings is an error: mixing them in one table
         would compare unlike jobs, and replacing it would lose a finished job.
+        With ``settings`` (those ``print_`` was made from) the message names the
+        settings that changed.
         """
         record = self.read(key)
         if record is None:
             return False
         if record.get("fingerprint") != print_:
+            changed = ""
+            if settings is not None and isinstance(record.get("settings"), Mapping):
+                before = json.loads(json.dumps(record["settings"], default=str))
+                now = json.loads(json.dumps(settings, default=str))
+                keys = sorted(k for k in set(before) | set(now) if before.get(k) != now.get(k))
+                changed = f"; changed: {', '.join(keys)}" if keys else ""
             raise InputError(
                 self.record_path(key),
                 "fingerprint",
                 f"this job was run with other settings ({record.get('fingerprint')} there, "
-                f"{print_} now); use another out=, or delete the record to redo it",
+                f"{print_} now{changed}); use another out=, or delete the record to redo it",
             )
         return True
 
@@ -157,6 +167,35 @@ class ResultsStore:
             row.update({c: record[c] for c in TAIL_COLUMNS})
             rows.append(row)
         return rows
+
+    def draws(self) -> dict[str, dict[tuple[str, int, str], np.ndarray]]:
+        """criterion -> (sequence, budget, filter) -> that job's bootstrap draws (B,).
+
+        Only paired draws: a (sequence, budget) cell counts when every job in it has
+        draws and they share seed, runs and bootstrap count (hence the resampled run
+        indices, torchhmc.evaluate.metrics.bootstrap_weights); records made before the
+        draws were kept, or a cell mixing settings, are left out.
+        """
+        cells: dict[tuple[str, int], list[tuple[dict[str, Any], dict[str, np.ndarray]]]] = {}
+        for record in self.records():
+            path = self.records_dir / f"{record['key']}.npz"
+            with np.load(path) as data:
+                found = {k[len("draws_") :]: data[k] for k in data.files if k.startswith("draws_")}
+            cell = (str(record["sequence"]), int(record["budget"]))
+            cells.setdefault(cell, []).append((record, found))
+        out: dict[str, dict[tuple[str, int, str], np.ndarray]] = {}
+        for (sequence, budget), jobs in cells.items():
+            pairing = {
+                (r.get("seed"), r.get("runs"), tuple(sorted((k, v.shape) for k, v in d.items())))
+                for r, d in jobs
+            }
+            if len(pairing) != 1 or not jobs[0][1]:
+                continue
+            for record, found in jobs:
+                for criterion, values in found.items():
+                    key = (sequence, budget, str(record["filter"]))
+                    out.setdefault(criterion, {})[key] = np.asarray(values, np.float64)
+        return out
 
     def aggregate(self) -> list[dict[str, Any]]:
         """Rewrite results.csv and results.json from the records, under a lock so that

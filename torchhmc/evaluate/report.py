@@ -1,14 +1,17 @@
 """The study report: results.csv -> plots (the paper's Fig. 2), tables and the Table 2 ranking.
 
 ``write_report(results_dir)`` reads ``results_dir/results.csv`` (one row per
-(sequence, filter, budget)), draws PNG plots into ``results_dir/plots/`` and
-writes ``results_dir/report.md``.
+(sequence, filter, budget)) and, where the folder has them, the records' bootstrap
+draws (``records/*.npz``: paired differences between filters, ranks that tie
+within their intervals, torchhmc.evaluate.paired); draws PNG plots into
+``results_dir/plots/`` and writes ``results_dir/report.md``.
 """
 
 from __future__ import annotations
 
 import csv
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -20,7 +23,17 @@ from matplotlib.ticker import FuncFormatter, NullFormatter, NullLocator
 
 from torchhmc.atomic import atomic_write
 from torchhmc.errors import InputError
-from torchhmc.evaluate.ranking import CRITERIA, FILTERS, PAPER_RANKS, Ranking, rank_filters
+from torchhmc.evaluate.paired import Estimate, paired_difference, pool
+from torchhmc.evaluate.ranking import (
+    CRITERIA,
+    FILTERS,
+    PAPER_RANKS,
+    CriterionRanking,
+    Draws,
+    Ranking,
+    rank_filters,
+)
+from torchhmc.evaluate.records import ResultsStore
 
 RESULTS_FILE = "results.csv"
 REPORT_FILE = "report.md"
@@ -183,7 +196,7 @@ def read_results(results_dir: Path) -> Results:
 
 
 def _rows(results: Results) -> list[dict[str, Any]]:
-    keys = ("sequence", "filter", "budget", *CRITERIA)
+    keys = ("sequence", "filter", "budget", "runs", *CRITERIA)
     n = len(results["sequence"])
     return [{k: results[k][i].item() for k in keys} for i in range(n)]
 
@@ -384,15 +397,77 @@ def _sequence_table(results: Results, sequence: str, filters: list[str]) -> list
     return lines
 
 
+def _paired_section(results: Results, ranking: Ranking, draws: Mapping[str, Draws]) -> list[str]:
+    """Every pair of filters' difference pooled over the counted cells, with its interval."""
+    lines = [
+        "## Paired differences",
+        "",
+        "Filter A minus filter B, the mean over the (sequence, budget) cells counted in "
+        "the ranking, run r of A paired with run r of B (same seed and rendering); the "
+        "95 % interval is the paired bootstrap over runs (the same resampled run indices "
+        "in every job and cell). **Bold**: the interval excludes 0, so the order of A and B "
+        "is resolved. Per cell: `scripts/paired_difference.py`.",
+        "",
+    ]
+    value = {
+        (str(s), int(b), str(f)): {
+            "runs": int(results["runs"][i]),
+            **{c: float(results[c][i]) for c in CRITERIA},
+        }
+        for i, (s, f, b) in enumerate(
+            zip(results["sequence"], results["filter"], results["budget"], strict=True)
+        )
+    }
+    heads = ["A", "B", *(METRICS[c].label for c in CRITERIA)]
+    rows: list[str] = []
+    filters = ranking.filters
+    for i, a in enumerate(filters):
+        for b in filters[i + 1 :]:
+            cells_out = [a, b]
+            for c in CRITERIA:
+                cr: CriterionRanking = ranking.criteria[c]
+                if cr.method != "intervals":
+                    cells_out.append("–")
+                    continue
+                cells = [(s, bud) for s, buds in cr.cells.items() for bud in buds]
+
+                def figure(f: str, c: str = c, cells: list = cells) -> Estimate:
+                    return pool(
+                        [
+                            Estimate(value[(*k, f)][c], draws[c][(*k, f)], value[(*k, f)]["runs"])
+                            for k in cells
+                        ]
+                    )
+
+                d = paired_difference(figure(a), figure(b))
+                scale, unit = METRICS[c].scale, METRICS[c].label.split("(")[-1].rstrip(")")
+                text = f"{d.value * scale:+.1f} [{d.lo * scale:+.1f}, {d.hi * scale:+.1f}] {unit}"
+                cells_out.append(f"**{text}**" if d.lo > 0 or d.hi < 0 else text)
+            rows.append("| " + " | ".join(cells_out) + " |")
+    return [*lines, "| " + " | ".join(heads) + " |", "|" + "---|" * len(heads), *rows, ""]
+
+
 def _ranking_section(ranking: Ranking) -> list[str]:
+    tied = all(cr.method == "intervals" for cr in ranking.criteria.values())
+    rule = (
+        "In each (sequence, budget) cell a filter's rank is 1 + the number of filters lower "
+        "than it by a paired difference whose 95 % interval excludes 0: filters the runs "
+        "cannot separate share a rank. Its rank on a sequence applies the same rule to the "
+        "mean over that sequence's budgets, its overall rank to the mean over all cells "
+        "(figures and bootstrap draws pooled draw by draw); the mean rank column is the "
+        "mean cell rank."
+        if tied
+        else "In each (sequence, budget) cell the filters are ranked on the criterion's point "
+        "value, ties sharing the average rank; a filter's rank on a sequence ranks its mean "
+        "cell rank over the budgets, and its overall rank ranks its mean over all cells. "
+        "These ranks are strict: the records hold no bootstrap draws (made before they "
+        "were kept), so differences inside the intervals order the filters too."
+    )
     lines = [
         "## Ranking (the paper's Table 2)",
         "",
-        "Ranks are 1 = best (lowest value). In each (sequence, budget) cell the filters "
-        "are ranked on the criterion, ties sharing the average rank; a filter's rank on a "
-        "sequence ranks its mean cell rank over the budgets, and its overall rank ranks its "
-        "mean over all cells. Only cells where every filter compared has a value count. "
-        "The last column is the paper's rank.",
+        f"Ranks are 1 = best (lowest value). {rule} Only cells where every filter compared "
+        "has a value count. The last column is the paper's rank.",
         "",
     ]
     if ranking.missing:
@@ -453,7 +528,8 @@ def write_report(results_dir: Path) -> Path:
     sequences = sorted(set(results["sequence"].tolist()))
     filters = _filters(results)
     budgets = sorted(set(results["budget"].tolist()))
-    ranking = rank_filters(_rows(results))
+    draws = ResultsStore(results_dir).draws()
+    ranking = rank_filters(_rows(results), draws=draws)
     plots = results_dir / PLOTS_DIR
 
     def grid(column: str) -> np.ndarray:
@@ -546,6 +622,8 @@ def write_report(results_dir: Path) -> Path:
             "",
         ]
     lines += _ranking_section(ranking)
+    if any(cr.method == "intervals" for cr in ranking.criteria.values()):
+        lines += ["", *_paired_section(results, ranking, draws)]
     text = "\n".join(lines).rstrip("\n") + "\n"
 
     def write(tmp: Path) -> None:

@@ -107,6 +107,21 @@ def clip_files(
     return out
 
 
+#: Rendering k > 0 of a clip draws its subject, scene and noise from the entry's seed
+#: plus k times this (the study's clip seeds are small: renderings of two clips never share one).
+RENDERING_SEED_STRIDE = 1000
+
+
+def rendering_entry(name: str, entry: Mapping[str, Any], rendering: int) -> tuple[str, dict]:
+    """The folder name and entry of rendering ``rendering`` of clip ``name``: rendering 0 is the
+    entry itself in ``NAME`` (folders rendered before renderings existed stay valid); rendering
+    k > 0 is ``NAME__rK`` with the seed ``entry seed + k * RENDERING_SEED_STRIDE``."""
+    if rendering == 0:
+        return name, dict(entry)
+    seed = int(entry["seed"]) + rendering * RENDERING_SEED_STRIDE
+    return f"{name}__r{rendering}", {**entry, "seed": seed}
+
+
 def study_sequence(
     data: str,
     clips: Mapping[str, Mapping[str, Any]],
@@ -114,17 +129,25 @@ def study_sequence(
     spec: BodySpec,
     source: str,
     mocap: Path | None = None,
+    rendering: int = 0,
 ) -> tuple[str, SequenceFolder, dict[str, Any]]:
-    """The sequence a job tracks: ``data`` is a clip named in ``clips`` (rendered into
-    ``folder/NAME`` once, its recordings read from ``mocap``: see :func:`clip_files`)
-    or a sequence folder. Returns its name, the opened sequence and what
-    identifies it (the clip entry as written, or the folder's path and metadata)."""
+    """The sequence a job tracks: ``data`` is a clip named in ``clips`` (its rendering
+    ``rendering`` rendered into ``folder/NAME`` or ``folder/NAME__rK`` once, see
+    :func:`rendering_entry`, its recordings read from ``mocap``: see :func:`clip_files`)
+    or a sequence folder (one rendering only). Returns the clip's name, the opened
+    sequence and what identifies it (the clip entry as written, or the folder's path
+    and metadata)."""
     if data in clips:
         entry = clip_entry(data, clips[data], source)
-        path = folder / data
-        _render_once(data, entry, path, spec, clip_files(data, entry, mocap, source))
+        folder_name, rendered = rendering_entry(data, entry, rendering)
+        path = folder / folder_name
+        _render_once(folder_name, rendered, path, spec, clip_files(data, entry, mocap, source))
         return data, open_sequence(path), {"clip": entry}
     path = Path(data)
+    if path.is_dir() and rendering > 0:
+        raise InputError(
+            source, "renderings", f"{data} is a sequence folder, one rendering: expected 1"
+        )
     if path.is_dir():
         seq = open_sequence(path)
         return path.name, seq, {"folder": str(path.resolve()), "metadata": seq.metadata}
