@@ -3,8 +3,11 @@
 Runs of a known population (truth + a fixed per-(frame, joint) bias + Gaussian
 noise per run, a share of runs lost for good from frame 5 on) are drawn R at a
 time; each simulated study's intervals (torchhmc.evaluate.metrics.evaluate)
-are checked against the population's values, computed from a very large
-sample of runs. Prints one JSON line per regime: each criterion's coverage.
+are checked against the population's values: in closed form for the dispersion
+(the root of the covariance's trace, mean over frames and joints) and the bias
+(the RMS distance of the expectation to the truth), from a very large sample of
+runs for the rest. Prints one JSON line per regime: each criterion's coverage.
+The pytest form, smaller and with a binomial tolerance: tests/evaluate/test_coverage.py.
 
 Usage: python scripts/interval_coverage.py [--studies 200] [--runs 30]
 """
@@ -51,17 +54,19 @@ def main() -> None:
         bias = rng.normal(0.0, bias_std, (T, J, 3))
 
         settings = MetricSettings(lost_min_frames=5)
-        big = draw(200_000, np.random.default_rng(2), truth, bias, noise_std, p_lost)
+        big = draw(50_000, np.random.default_rng(2), truth, bias, noise_std, p_lost)
         err = np.linalg.norm(big - truth, axis=-1) * 1e3
-        mean = big.mean(axis=0)
+        late = (np.arange(T) >= 5)[:, None]  # (T, 1) frames where a loss shows
+        offset = bias + p_lost * 0.4 * late[..., None]  # (T, J, 3) expectation - truth
+        trace = 3 * noise_std**2 + p_lost * (1 - p_lost) * 3 * 0.16 * late  # (T, 1)
         population = {
             "rmse_mm": float(np.sqrt((err**2).mean())),
             "mpjpe_mm": float(err.mean()),
             "pck": float((err <= settings.pck_mm).mean()),
             "failure_rate": float((err > settings.failure_mm).mean()),
             "lost_runs": p_lost,
-            "dispersion_mm": float((np.sqrt(((big - mean) ** 2).sum(-1).mean(0)) * 1e3).mean()),
-            "bias_mm": float((np.linalg.norm(mean - truth, axis=-1) * 1e3).mean()),
+            "dispersion_mm": float(np.sqrt(np.broadcast_to(trace, (T, J))).mean() * 1e3),
+            "bias_mm": float(np.sqrt((offset**2).sum(-1).mean()) * 1e3),
         }
         hits = dict.fromkeys(CRITERIA, 0)
         for m in range(args.studies):

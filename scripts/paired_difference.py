@@ -1,72 +1,74 @@
-"""Paired difference of two filters in a study folder: per (sequence, budget), run by run.
+"""Paired difference of two filters in a study folder, per (sequence, budget) and pooled.
 
-    python scripts/paired_difference.py RESULTS_DIR FILTER_A FILTER_B [--draws 10000]
+    python scripts/paired_difference.py RESULTS_DIR FILTER_A FILTER_B [--criterion rmse_mm]
 
-Every job of a study seeds run r the same way, so run r of A and run r of B
-track the same rendering from the same start: the per-run RMSE differences
-(A - B, mm) are paired. Prints one JSON line per (sequence, budget) both
-filters have: the mean difference, its 95 % percentile-bootstrap interval
-over runs, and the share of runs where A is lower.
+Run r of A and run r of B track the same rendering from the same seed, and jobs with
+the same seed, runs and bootstrap count resample the same run indices, so the
+difference of the two jobs' bootstrap draws is the paired bootstrap of A - B
+(torchhmc.evaluate.paired). Prints one JSON line per (sequence, budget) both filters
+have, then one for the mean over those cells: A's and B's figures, the difference
+and its 95 % interval (expanded for the run count, as the study's), and whether the
+interval excludes 0. Records made before the draws were kept have none: run
+torchhmc-evaluate on the folder again (same settings) to recompute their statistics.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import sys
 from pathlib import Path
 
-import numpy as np
+from torchhmc.evaluate.metrics import CRITERIA
+from torchhmc.evaluate.paired import Estimate, paired_difference, pool
+from torchhmc.evaluate.records import ResultsStore
 
 
-def per_run_rmse(records: Path, sequence: str, name: str, budget: int) -> np.ndarray | None:
-    path = records / f"{sequence}__{name}__b{budget}.npz"
-    if not path.is_file():
-        return None
-    with np.load(path) as data:
-        return np.asarray(data["per_run_rmse_mm"], np.float64)
-
-
-def main() -> None:
+def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("results", type=Path)
     parser.add_argument("a")
     parser.add_argument("b")
-    parser.add_argument("--draws", type=int, default=10_000)
+    parser.add_argument("--criterion", default="rmse_mm", choices=CRITERIA)
     args = parser.parse_args()
-    records = args.results / "records"
-    rng = np.random.default_rng(0)
-    jobs = sorted(
-        {
-            (json.loads(p.read_text())["sequence"], int(json.loads(p.read_text())["budget"]))
-            for p in records.glob("*.json")
-        }
-    )
-    for sequence, budget in jobs:
-        a = per_run_rmse(records, sequence, args.a, budget)
-        b = per_run_rmse(records, sequence, args.b, budget)
-        if a is None or b is None or a.shape != b.shape:
+    store = ResultsStore(args.results)
+    if not store.records_dir.is_dir():
+        print(f"{store.records_dir}: no such folder, expected a study folder", file=sys.stderr)
+        return 2
+    draws = store.draws().get(args.criterion, {})
+    rows = {(r["sequence"], int(r["budget"]), r["filter"]): r for r in store.rows()}
+    cells = sorted({(s, b) for s, b, f in rows if f == args.a and (s, b, args.b) in rows})
+    pairs: list[tuple[Estimate, Estimate]] = []
+    for sequence, budget in cells:
+        ends = []
+        for name in (args.a, args.b):
+            key = (sequence, budget, name)
+            if key not in draws:
+                break
+            row = rows[key]
+            ends.append(Estimate(float(row[args.criterion]), draws[key], int(row["runs"])))
+        if len(ends) < 2:
+            print(json.dumps({"sequence": sequence, "budget": budget, "paired": False}))
             continue
-        diff = a - b
-        picks = rng.integers(0, len(diff), size=(args.draws, len(diff)))
-        means = diff[picks].mean(axis=1)
-        lo, hi = np.percentile(means, [2.5, 97.5])
-        print(
-            json.dumps(
-                {
-                    "sequence": sequence,
-                    "budget": budget,
-                    "runs": len(diff),
-                    "a": args.a,
-                    "b": args.b,
-                    "mean_rmse_a_mm": round(float(a.mean()), 1),
-                    "mean_rmse_b_mm": round(float(b.mean()), 1),
-                    "difference_mm": round(float(diff.mean()), 1),
-                    "ci95_mm": [round(float(lo), 1), round(float(hi), 1)],
-                    "a_lower_share": round(float((diff < 0).mean()), 3),
-                }
-            )
-        )
+        pairs.append((ends[0], ends[1]))
+        print(json.dumps({"sequence": sequence, "budget": budget, **_line(*ends)}))
+    if pairs:
+        pooled = pool([a for a, _ in pairs]), pool([b for _, b in pairs])
+        print(json.dumps({"cells": len(pairs), **_line(*pooled)}))
+    return 0
+
+
+def _line(a: Estimate, b: Estimate) -> dict[str, object]:
+    d = paired_difference(a, b)
+    return {
+        "runs": min(a.runs, b.runs),
+        "a": round(a.value, 3),
+        "b": round(b.value, 3),
+        "difference": round(d.value, 3),
+        "ci95": [round(d.lo, 3), round(d.hi, 3)],
+        "resolved": bool(d.lo > 0 or d.hi < 0),
+    }
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())
