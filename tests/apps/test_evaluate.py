@@ -172,7 +172,7 @@ def test_changed_settings_are_refused_not_mixed_in(study: Path) -> None:
     changed = _evaluate(study, "filter=condensation", "budget=30", "runs=3", "frames=6")
     assert changed.returncode == 2
     assert "walk_builtin__condensation__b30.json: fingerprint" in changed.stderr
-    assert "other settings" in changed.stderr
+    assert "other settings" in changed.stderr and "changed: runs)" in changed.stderr
     assert (study / "results.csv").read_text() == before
 
 
@@ -234,3 +234,94 @@ def test_the_report_of_a_study(study: Path) -> None:
         assert f"plots/{name}.png" in text
     rmse = float(next(r["rmse_mm"] for r in _table(study) if r["budget"] == "60"))
     assert f"{rmse:.1f}" in text
+
+
+@pytest.mark.slow
+def test_records_of_older_statistics_are_recomputed_not_retracked(
+    study: Path, tmp_path: Path
+) -> None:
+    """A study folder from before statistics v2 (no draws, the old bias) resumes: the jobs
+    are not tracked again, their criteria are recomputed from the stored estimates."""
+    import shutil
+
+    old = tmp_path / "old"
+    shutil.copytree(study, old)
+    key = "walk_builtin__partitioned_qrs__b60"
+    path = old / "records" / f"{key}.json"
+    record = json.loads(path.read_text())
+    fresh = dict(record["metrics"])
+    record.pop("statistics")
+    record["metrics"]["bias_mm"] = -1.0
+    path.write_text(json.dumps(record))
+    with np.load(old / "records" / f"{key}.npz") as data:
+        kept = {k: data[k] for k in data.files if not k.startswith("draws_")}
+    np.savez_compressed(old / "records" / f"{key}.npz", **kept)
+    again = _evaluate(old, *GRID)
+    assert again.returncode == 0, again.stderr[-3000:]
+    assert again.stdout.count("statistics recomputed") == 1
+    assert again.stdout.count("done before, skipped") == 3
+    record = json.loads(path.read_text())
+    assert record["statistics"] == 2
+    for name, value in fresh.items():  # float32 estimates: the same figures to 1e-4
+        assert record["metrics"][name] == pytest.approx(value, rel=1e-4, abs=1e-6), name
+    with np.load(old / "records" / f"{key}.npz") as data:
+        assert data["draws_bias_mm"].shape == (1000,)
+
+
+def test_renderings_refused_for_a_motion_drawn_from_the_seed(tmp_path: Path) -> None:
+    done = _evaluate(
+        tmp_path / "r",
+        "sequences.walk_builtin.seconds=0.2",
+        "filter=qrs",
+        "budget=20",
+        "runs=2",
+        "frames=2",
+        "renderings=2",
+    )
+    assert done.returncode == 2, done.stderr[-2000:]
+    assert "renderings" in done.stderr and "moves differently" in done.stderr
+    too_many = _evaluate(tmp_path / "r2", "runs=2", "renderings=3", "frames=2")
+    assert too_many.returncode == 2 and "renderings: got 3, expected at most runs=2" in (
+        too_many.stderr
+    )
+
+
+SHARED_WALK = (
+    Path(__file__).resolve().parents[2]
+    / ".."
+    / "shared"
+    / "data"
+    / "mocap"
+    / "bandai-namco"
+    / "dataset-1_walk_normal_001.bvh"
+)
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not SHARED_WALK.is_file(), reason="../shared/data/mocap is not here")
+def test_runs_split_over_renderings(tmp_path: Path) -> None:
+    """renderings=2 on a recording: runs 0 and 1 track two renderings (subject and noise from
+    seeds 0 and 1000) of one motion, against one truth, with their own seeds."""
+    out = tmp_path / "blocks"
+    done = _evaluate(
+        out,
+        "+sequences.rec={motion:bandai-namco/dataset-1_walk_normal_001.bvh,seconds:0.3,fps:10}",
+        "data=rec",
+        "filter=condensation",
+        "budget=20",
+        "runs=2",
+        "renderings=2",
+        "tensorboard=false",
+    )
+    assert done.returncode == 0, done.stderr[-3000:]
+    meta = [
+        json.loads((out / "sequences" / n / "metadata.json").read_text())
+        for n in ("rec", "rec__r1")
+    ]
+    assert [m["clip"]["seed"] for m in meta] == [0, 1000]
+    record = json.loads((out / "records" / "rec__condensation__b20.json").read_text())
+    assert record["renderings"] == 2 and record["settings"]["renderings"] == 2
+    with np.load(out / "records" / "rec__condensation__b20.npz") as data:
+        assert data["estimates"].shape[:2] == (2, 3)
+        assert data["truth_log_l"].shape == (2, 3)  # one row per rendering
+        assert not np.allclose(data["truth_log_l"][0], data["truth_log_l"][1])

@@ -99,8 +99,12 @@ def _check(hits: dict[str, int], label: str, conservative: tuple[str, ...] = ())
             assert c <= 0.95 + TOLERANCE, f"{label}: {name} covers {c:.3f}, too wide"
 
 
-@pytest.mark.parametrize("regime", list(REGIMES))
+@pytest.mark.parametrize(
+    "regime",
+    [pytest.param("bias above the floor", marks=pytest.mark.slow), "bias below the floor"],
+)
 def test_every_interval_covers_its_population_value(regime: str) -> None:
+    """Fast: the regime that catches both mutants (module docstring); both with the slow tests."""
     pop = REGIMES[regime]
     truth_values = pop.population(MetricSettings(**SETTINGS))
     hits = dict.fromkeys(CRITERIA, 0)
@@ -115,6 +119,7 @@ def test_every_interval_covers_its_population_value(regime: str) -> None:
     _check(hits, regime, CONSERVATIVE[regime])
 
 
+@pytest.mark.slow
 def test_paired_difference_intervals_cover_the_population_difference() -> None:
     """Filters A and B share a per-run part (std 50 mm per axis: the rendering and seed both
     see); A has less bias and noise. Run r of A and B are paired, the bootstrap draws share

@@ -61,7 +61,7 @@ def _study(name: str, *overrides: str) -> dict:
     return OmegaConf.to_container(cfg, resolve=False)
 
 
-@pytest.mark.parametrize("study", ["paper", "tune"])
+@pytest.mark.parametrize("study", ["paper", "paper_pingpong", "tune"])
 def test_study_clips_resolve_from_any_folder(
     study: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
@@ -134,3 +134,50 @@ def test_study_paper_runs_from_a_temporary_folder(tmp_path: Path) -> None:
     )
     assert wrong.returncode == 2
     assert f"is not in mocap={tmp_path}, expected the folder of the recordings" in wrong.stderr
+
+
+#: The paper grid's motion classes (docs/study.md, "The recordings"): clip -> class.
+PAPER_CLASSES = {
+    "walking": "walking",
+    "walking_cmu": "walking",
+    "arm_waving": "arm waving",
+    "arm_raising": "arm waving",
+    "pointing": "pointing",
+    "fitness": "fitness",
+}
+
+
+def test_the_paper_grid_plays_each_recording_once_forward() -> None:
+    """study=paper: every clip is a stretch of its recording played once (no back and forth,
+    no ``clip`` shorter than the sequence), inside the recording; walking and arm waving
+    take two recordings each (all the shared data has); the sweep covers every clip."""
+    if not SHARED.is_dir():
+        pytest.skip(f"shared mocap data absent: {SHARED}")
+    from torchhmc.motion.readers import read_motion
+    from torchhmc.motion.resample import resampled_length
+
+    cfg = _study("paper")
+    clips = cfg["sequences"]
+    assert set(clips) == set(PAPER_CLASSES)
+    from omegaconf import OmegaConf
+
+    from torchhmc.resources import config_file
+
+    preset = OmegaConf.load(config_file("study", "paper"))
+    assert preset.hydra.sweeper.params.data.split(",") == list(clips)
+    assert cfg["renderings"] == 3 and cfg["runs"] % cfg["renderings"] == 0
+    files: dict[str, set[str]] = {}
+    for name, raw in clips.items():
+        entry = clip_entry(name, raw, "paper.yaml")
+        assert entry["loop"] == "none" and entry["clip"] is None, name
+        found = clip_files(name, entry, None, "paper.yaml")
+        motion = read_motion(Path(str(found["motion"])), skeleton=found["skeleton"])
+        recorded = resampled_length(motion, float(entry["fps"])) / float(entry["fps"])
+        assert entry["start"] + entry["seconds"] <= recorded + 1e-6, (name, recorded)
+        files.setdefault(PAPER_CLASSES[name], set()).add(str(entry["motion"]))
+    assert {c: len(f) for c, f in files.items()} == {
+        "walking": 2,
+        "arm waving": 2,
+        "pointing": 1,
+        "fitness": 1,
+    }

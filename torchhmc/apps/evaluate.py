@@ -216,6 +216,16 @@ def main(cfg: DictConfig) -> None:
         store.aggregate()
         return
     sizes = block_sizes(runs, renderings)
+    # Every rendering first: a clip whose motion changes with the seed is refused before
+    # any tracking (each block is scored against the one truth).
+    sequences = [seq, *(rendering(k)[1] for k in range(1, renderings))]
+    if any(not np.array_equal(s.ground_truth.joints, truth.joints) for s in sequences[1:]):
+        raise InputError(
+            group_source("study", choices),
+            "renderings",
+            f"clip {name!r} moves differently in each rendering (a built-in motion drawn "
+            "from the seed): expected renderings=1 for it",
+        )
     bar = tqdm(total=(stop - start) * renderings, desc=key, unit="frame", disable=not progress)
 
     def on_frame(frame: Frame, obs: Observation, record: FrameRecord) -> None:
@@ -223,15 +233,7 @@ def main(cfg: DictConfig) -> None:
 
     blocks, searches = [], []
     try:
-        for k, block_runs in enumerate(sizes):
-            block_seq = seq if k == 0 else rendering(k)[1]
-            if k > 0 and not np.array_equal(block_seq.ground_truth.joints, truth.joints):
-                raise InputError(
-                    group_source("study", choices),
-                    "renderings",
-                    f"clip {name!r} moves differently in each rendering (a built-in motion "
-                    "drawn from the seed): expected renderings=1 for it",
-                )
+        for k, (block_runs, block_seq) in enumerate(zip(sizes, sequences, strict=True)):
             tracker = build_tracker(
                 settings_from_config(cfg, choices, spec, budget, block_runs, start, device),
                 block_seq,
