@@ -268,6 +268,14 @@ def test_records_of_older_statistics_are_recomputed_not_retracked(
         assert data["draws_bias_mm"].shape == (1000,)
 
 
+def test_more_renderings_than_runs_are_refused_before_any_work(tmp_path: Path) -> None:
+    too_many = _evaluate(tmp_path / "r2", "runs=2", "renderings=3", "frames=2")
+    assert too_many.returncode == 2
+    assert "renderings: got 3, expected at most runs=2" in too_many.stderr
+    assert not (tmp_path / "r2" / "sequences").exists()
+
+
+@pytest.mark.slow
 def test_renderings_refused_for_a_motion_drawn_from_the_seed(tmp_path: Path) -> None:
     done = _evaluate(
         tmp_path / "r",
@@ -280,10 +288,7 @@ def test_renderings_refused_for_a_motion_drawn_from_the_seed(tmp_path: Path) -> 
     )
     assert done.returncode == 2, done.stderr[-2000:]
     assert "renderings" in done.stderr and "moves differently" in done.stderr
-    too_many = _evaluate(tmp_path / "r2", "runs=2", "renderings=3", "frames=2")
-    assert too_many.returncode == 2 and "renderings: got 3, expected at most runs=2" in (
-        too_many.stderr
-    )
+    assert not (tmp_path / "r" / "records").exists()  # refused before any tracking
 
 
 SHARED_WALK = (

@@ -12,11 +12,12 @@ children barely stratify 16 coordinates) the test asserts only "no increase" (ga
 below +3 standard errors) and prints the figures. Run with ``-s`` to see them.
 
 Measured (reduction = 1 - var_QMC / var_MC, mean +/- sd over groups; z = gap / stderr):
-fast 4-D: QRS 18.3 +/- 5.6 % (z = -6.7), PARTITIONED QRS 21.4 +/- 4.5 % (z = -10.3);
-fast 22-D: QRS -2.4 +/- 8.8 % (z = 0.5), PARTITIONED QRS 3.2 +/- 6.6 % (z = -2.8).
-Slow, 40 groups x 64 runs: QRS 19.0 % (z = -10.5) 4-D, 7.5 % (-3.7) 6-D, 0.1 % (0.5)
-16-D, 0.3 % (-0.4) 22-D; PARTITIONED QRS 21.8 % (-14.6), 12.9 % (-7.9), 3.7 % (-3.5),
-2.9 % (-3.5). MC twins: -1.8 to 0.7 % everywhere. With RandomisedSobol.blocks
+fast 4-D: QRS 20.0 +/- 7.4 % (z = -6.9), PARTITIONED QRS 19.4 +/- 5.9 % (z = -8.3);
+fast 22-D: QRS -2.5 +/- 8.0 % (z = 0.6), PARTITIONED QRS -0.5 +/- 6.7 % (z = -1.4).
+Slow, 40 groups x 64 runs, one Owen scramble per run (2026-12-16): QRS 20.3 % (z = -11.0)
+4-D, 9.5 % (-4.8) 6-D, 0.4 % (0.2) 16-D, 1.1 % (-1.1) 22-D; PARTITIONED QRS 19.8 % (-13.1),
+13.2 % (-7.9), 2.6 % (-2.4), 2.2 % (-2.7). (With one scramble shared by every run: QRS
+19.0, 7.5, 0.1, 0.3 %; PARTITIONED QRS 21.8, 12.9, 3.7, 2.9 %.) MC twins: -1.8 to 0.7 % everywhere. With RandomisedSobol.blocks
 replaced by i.i.d. uniforms every reduction test fails (z between -0.7 and 0.6 in
 4-D and 6-D) and so does the block test; the "no increase" tests pass, as they must.
 
