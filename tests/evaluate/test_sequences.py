@@ -115,7 +115,14 @@ def test_study_paper_runs_from_a_temporary_folder(tmp_path: Path) -> None:
     if not SHARED.is_dir():
         pytest.skip(f"shared mocap data absent: {SHARED}")
     common = [sys.executable, "-m", "torchhmc.apps.evaluate", "study=paper", "data=walking"]
-    tiny = ["filter=condensation", "budget=20", "runs=1", "frames=2", "progress=false"]
+    tiny = [
+        "filter=condensation",
+        "budget=20",
+        "runs=1",
+        "renderings=1",
+        "frames=2",
+        "progress=false",
+    ]
     done = subprocess.run(
         [*common, *tiny, "out=study", "sequences.walking.seconds=0.4", "tensorboard=false"],
         cwd=tmp_path,

@@ -17,9 +17,11 @@ fast 22-D: QRS -2.5 +/- 8.0 % (z = 0.6), PARTITIONED QRS -0.5 +/- 6.7 % (z = -1.
 Slow, 40 groups x 64 runs, one Owen scramble per run (2026-12-16): QRS 20.3 % (z = -11.0)
 4-D, 9.5 % (-4.8) 6-D, 0.4 % (0.2) 16-D, 1.1 % (-1.1) 22-D; PARTITIONED QRS 19.8 % (-13.1),
 13.2 % (-7.9), 2.6 % (-2.4), 2.2 % (-2.7). (With one scramble shared by every run: QRS
-19.0, 7.5, 0.1, 0.3 %; PARTITIONED QRS 21.8, 12.9, 3.7, 2.9 %.) MC twins: -1.8 to 0.7 % everywhere. With RandomisedSobol.blocks
-replaced by i.i.d. uniforms every reduction test fails (z between -0.7 and 0.6 in
-4-D and 6-D) and so does the block test; the "no increase" tests pass, as they must.
+19.0, 7.5, 0.1, 0.3 %; PARTITIONED QRS 21.8, 12.9, 3.7, 2.9 %.) MC twins: -1.8 to 0.7 %
+everywhere. With RandomisedSobol.blocks replaced by i.i.d. uniforms every reduction
+test fails (z between -0.7 and 0.6 in 4-D and 6-D; checked again with the per-run
+scrambles: both 4-D tests and all four block tests fail) and so does the block test; the
+"no increase" tests pass, as they must.
 
 Block test: a likelihood that keeps only particle 0 makes every child of the next
 frame a child of one parent, so the children's normalised moves Phi((x - parent) / q)
