@@ -90,18 +90,27 @@ def _tempered_update(
     v[dofs] = vd / (1 + a * vd)
 
 
-def apf_limit_means(zs: np.ndarray, layers: int = 3, target: float = 0.5) -> np.ndarray:
+def apf_limit_means(
+    zs: np.ndarray, layers: int = 3, target: float = 0.5, adaptive_scale: float | None = None
+) -> np.ndarray:
     """APF's means (T, D) as N -> infinity: the cloud stays Gaussian N(mu, diag v).
 
-    Per layer l: v += q^2 0.5^l (the diffusion), then the cloud is weighted by the
-    whole likelihood tempered for the survival ``target`` (:func:`_tempered_update`).
+    Per layer l: v += q^2 0.5^l (the fixed diffusion), or with ``adaptive_scale`` s
+    v += q^2 in layer 0 and v += s v after (the adaptive diffusion: s times the
+    resampled cloud's own covariance, diagonal here); then the cloud is weighted by
+    the whole likelihood tempered for the survival ``target`` (:func:`_tempered_update`).
+    Crossover between parts leaves this limit as it is: the cloud is a product over
+    the DOFs, and exchanging a part between two independent draws keeps it so.
     """
     mu, v = PRIOR_MEAN.copy(), PRIOR_STD**2
     every = np.arange(D)
     out = []
     for z in zs:
         for layer in range(layers):
-            v = v + Q_STD**2 * 0.5**layer
+            if adaptive_scale is None:
+                v = v + Q_STD**2 * 0.5**layer
+            else:
+                v = v + (Q_STD**2 if layer == 0 else adaptive_scale * v)
             _tempered_update(mu, v, z, every, target)
         out.append(mu.copy())
     return np.array(out)
