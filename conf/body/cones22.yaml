@@ -128,10 +128,19 @@ partitions:
 # Other partition sets a filter may name (`partition_set` in conf/filter; "paper" is the
 # one above). `limbs`: the torso and head first, then the legs, then each arm: limbs are
 # nearly independent given the torso, so each gets its own stage (torchhmc's filter).
+# `subtrees`: the torso and each subtree of the kinematic tree hung from it (head, each
+# leg, each arm), the parts APF's crossover exchanges (`crossover_parts` in conf/filter).
 partition_sets:
   limbs:
     torso: [root_tx, root_ty, root_tz, root_rz, root_rx, root_ry, neck_flex, neck_yaw]
     legs: [l_hip_flex, l_hip_abd, l_knee_flex, r_hip_flex, r_hip_abd, r_knee_flex]
+    l_arm: [l_shoulder_flex, l_shoulder_abd, l_shoulder_twist, l_elbow_flex]
+    r_arm: [r_shoulder_flex, r_shoulder_abd, r_shoulder_twist, r_elbow_flex]
+  subtrees:
+    torso: [root_tx, root_ty, root_tz, root_rz, root_rx, root_ry]
+    head: [neck_flex, neck_yaw]
+    l_leg: [l_hip_flex, l_hip_abd, l_knee_flex]
+    r_leg: [r_hip_flex, r_hip_abd, r_knee_flex]
     l_arm: [l_shoulder_flex, l_shoulder_abd, l_shoulder_twist, l_elbow_flex]
     r_arm: [r_shoulder_flex, r_shoulder_abd, r_shoulder_twist, r_elbow_flex]
 

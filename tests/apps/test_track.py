@@ -248,3 +248,15 @@ def test_the_library_tracker_gives_the_apps_estimates(sequence: Path, tmp_path: 
     assert np.array_equal(result.truth_log_l, diagnostics["truth_log_l"])
     other = tracker.track(seq, seed=6, stop=3)
     assert not np.array_equal(other.joints, app["joints"])
+
+
+def test_a_filter_constructors_refusal_names_the_filter_file(
+    sequence: Path, tmp_path: Path
+) -> None:
+    """A value the filter itself refuses (conf/filter/apf.yaml's crossover share) is one
+    line naming the group's file and the option, exit status 2 (the options' flow from
+    conf into the filters: tests/pipeline/test_filter_config.py)."""
+    done = _track(f"data={sequence}", "filter=apf", "filter.crossover=2", f"out={tmp_path / 'x'}")
+    assert done.returncode == 2, done.stderr
+    assert "apf.yaml: filter.crossover: got 2, expected a number in [0, 1]" in done.stderr
+    assert len(done.stderr.strip().splitlines()) == 1

@@ -30,7 +30,7 @@ def test_partition_places_segments(model: BodyModel) -> None:
 
 def test_partition_sets_switch_the_partitions_and_back(model: BodyModel) -> None:
     spec = model.spec
-    assert spec.partition_set_names == ("paper", "limbs")
+    assert spec.partition_set_names == ("paper", "limbs", "subtrees")
     limbs = spec.with_partition_set("limbs")
     assert [name for name, _ in limbs.partitions] == ["torso", "legs", "l_arm", "r_arm"]
     # the torso stage places torso and head; the legs stage adds both thighs and shins

@@ -3,17 +3,23 @@
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import pytest
 import torch
+import yaml
 
 from torchhmc.body.model import BodyModel
 from torchhmc.errors import InputError
+from torchhmc.filters import make_filter
 from torchhmc.pipeline.filter_config import (
+    CONVERTED_FILTER_KEYS,
+    converted_filter_option,
     dynamics_from_config,
     filter_options,
     refine_std_from_config,
 )
+from torchhmc.resources import config_dir
 
 RATES = {"translation_m_per_s": 0.75, "root_rotation_deg_per_s": 120.0, "rotation_deg_per_s": 240.0}
 
@@ -86,3 +92,50 @@ def test_refine_stage_rates_become_per_frame_stds(model: BodyModel) -> None:
         filter_options({"name": "partitioned", "refine_stage": {"root_rz": 1.0}}, "f.yaml")
     with pytest.raises(InputError, match=r"filter\.refine_std: unknown option"):
         filter_options({"name": "partitioned_annealed", "refine_std": [0.1]}, "f.yaml")
+
+
+def _filter_from_conf(name: str, model: BodyModel, **changes: Any) -> Any:
+    """The filter conf/filter/NAME.yaml (with ``changes``) builds, as build_tracker does."""
+    path = config_dir() / "filter" / f"{name}.yaml"
+    raw = {**yaml.safe_load(path.read_text()), **changes}
+    options = filter_options(raw, str(path))
+    for key, option in CONVERTED_FILTER_KEYS.items():
+        if key in raw:
+            options[option] = converted_filter_option(key, raw[key], model, str(path), fps=15.0)
+    walk = dynamics_from_config(raw["dynamics"], model, str(path), fps=15.0)
+    parts = [torch.tensor(dofs) for _, dofs in model.spec.partitions]
+    return make_filter(raw["name"], 300, walk, lambda x, z, m: x[..., 0], parts, **options)
+
+
+def test_apf_yaml_is_deutscher_and_reids_form_and_bodytracks_is_kept(model: BodyModel) -> None:
+    """filter=apf: adaptive diffusion and crossover of the body's subtrees (torso, head,
+    each leg, each arm); filter=apf_bodytrack: the fixed sqrt(0.5) decay, no crossover."""
+    apf = _filter_from_conf("apf", model)
+    assert (apf.diffusion, apf.diffusion_scale, apf.crossover, apf.survival) == (
+        "adaptive",
+        0.5,
+        0.1,
+        0.5,
+    )
+    names = model.spec.dof_names
+    parts = [[names[i] for i in p.tolist()] for p in apf.crossover_parts]
+    assert parts[1] == ["neck_flex", "neck_yaw"] and len(parts) == 6
+    assert parts[2] == ["l_hip_flex", "l_hip_abd", "l_knee_flex"]
+    assert sorted(i for p in apf.crossover_parts for i in p.tolist()) == list(range(len(names)))
+    fixed = _filter_from_conf("apf_bodytrack", model)
+    assert (fixed.diffusion, fixed.crossover) == ("fixed", 0.0)
+    assert fixed.noise_decay == pytest.approx(math.sqrt(0.5), abs=1e-4)
+    with pytest.raises(InputError, match=r"apf\.yaml: filter\.crossover_parts: got 'arms'"):
+        _filter_from_conf("apf", model, crossover_parts="arms")
+    with pytest.raises(InputError, match=r"filter\.crossover_parts: unknown option of partitioned"):
+        filter_options({"name": "partitioned", "crossover_parts": "subtrees"}, "f.yaml")
+    with pytest.raises(InputError, match="diffusion"):
+        _filter_from_conf("apf", model, diffusion="soft")
+
+
+@pytest.mark.parametrize("name", ["partitioned", "partitioned_qrs"])
+def test_the_partitioned_weighting_is_a_conf_key(name: str, model: BodyModel) -> None:
+    assert _filter_from_conf(name, model).weighting == "incremental"
+    assert _filter_from_conf(name, model, weighting="cumulative").weighting == "cumulative"
+    with pytest.raises(InputError, match="weighting: got 'literal'"):
+        _filter_from_conf(name, model, weighting="literal")

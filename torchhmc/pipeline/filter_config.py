@@ -23,9 +23,10 @@ HEADING_KEY = "heading_deg_per_s"
 
 #: conf/filter keys every filter reads; the rest are its constructor's own options.
 COMMON_FILTER_KEYS = ("name", "resampler", "limit_mode", "dynamics", "layers", "partition_set")
-#: conf/filter keys in physical units per second, turned into the constructor option
-#: named here (per frame) by the sequence's frame rate; allowed where the filter takes it.
-CONVERTED_FILTER_KEYS = {"refine_stage": "refine_std"}
+#: conf/filter keys turned into the constructor option named here by
+#: :func:`converted_filter_option` (a rate per second into a per-frame std, a body
+#: partition set's name into DOF index lists); allowed where the filter takes it.
+CONVERTED_FILTER_KEYS = {"refine_stage": "refine_std", "crossover_parts": "crossover_parts"}
 
 
 def filter_options(raw: dict[str, Any], source: str) -> dict[str, Any]:
@@ -46,6 +47,31 @@ def filter_options(raw: dict[str, Any], source: str) -> dict[str, Any]:
             source, f"filter.{unknown[0]}", f"unknown option of {name}, expected one of {known}"
         )
     return {k: raw[k] for k in own if k in raw}
+
+
+def converted_filter_option(
+    key: str, raw: Any, model: BodyModel, source: str, fps: float, scale: float = 1.0
+) -> Any:
+    """The constructor option for conf/filter's ``key`` of :data:`CONVERTED_FILTER_KEYS`,
+    from its value ``raw``: ``refine_stage`` by :func:`refine_std_from_config`,
+    ``crossover_parts`` by :func:`crossover_parts_from_config`."""
+    if key == "crossover_parts":
+        return crossover_parts_from_config(raw, model, source)
+    return refine_std_from_config(raw, model, source, fps=fps, scale=scale)
+
+
+def crossover_parts_from_config(raw: Any, model: BodyModel, source: str) -> list[list[int]]:
+    """APF's ``crossover_parts`` from conf/filter's value, the name of a partition set
+    of the body YAML (``subtrees``: torso, head, each leg, each arm), as the DOF index
+    lists its constructor takes."""
+    sets = dict(model.spec.partition_sets)
+    if not isinstance(raw, str) or raw not in sets:
+        raise InputError(
+            source,
+            "filter.crossover_parts",
+            f"got {raw!r}, expected a partition set of the body, one of {list(sets)}",
+        )
+    return [list(dofs) for _, dofs in sets[raw]]
 
 
 def refine_std_from_config(

@@ -25,9 +25,9 @@ from torchhmc.observe.observation import Observation, Observer, observer_for_seq
 from torchhmc.pipeline.config_files import group_values
 from torchhmc.pipeline.filter_config import (
     CONVERTED_FILTER_KEYS,
+    converted_filter_option,
     dynamics_from_config,
     filter_options,
-    refine_std_from_config,
 )
 from torchhmc.pipeline.initial_pose import initial_pose
 from torchhmc.pipeline.settings import TrackerSettings
@@ -137,21 +137,27 @@ def build_tracker(settings: TrackerSettings, seq: SequenceFolder) -> Tracker:
         use_compiled_kernels()
     for key, option in CONVERTED_FILTER_KEYS.items():
         if key in filter_raw:
-            options[option] = refine_std_from_config(
-                filter_raw[key], model, filter_source, fps=fps, scale=settings.dynamics_scale
+            options[option] = converted_filter_option(
+                key, filter_raw[key], model, filter_source, fps=fps, scale=settings.dynamics_scale
             )
     partitions = [torch.tensor(dofs, device=device) for _, dofs in subject.partitions]
-    particle_filter = make_filter(
-        str(filter_raw["name"]),
-        settings.budget,
-        dynamics,
-        likelihood,
-        partitions,
-        runs=settings.runs,
-        resampler=str(filter_raw.get("resampler", "multinomial")),
-        layers=int(filter_raw.get("layers", 3)),
-        **options,
-    )
+    try:
+        particle_filter = make_filter(
+            str(filter_raw["name"]),
+            settings.budget,
+            dynamics,
+            likelihood,
+            partitions,
+            runs=settings.runs,
+            resampler=str(filter_raw.get("resampler", "multinomial")),
+            layers=int(filter_raw.get("layers", 3)),
+            **options,
+        )
+    except InputError as exc:
+        if exc.source != "filter":
+            raise
+        # A filter's own check names the option; the user's file is the filter group's.
+        raise InputError(filter_source, f"filter.{exc.field}", exc.problem) from None
     observer = observer_for_sequence(observe_raw, seq, device=device, source=observe_source)
     return Tracker(
         model,
