@@ -10,4 +10,5 @@ pattern_across: 4            # ... times across it
 hidden_parts: true           # closed-form hidden part removal for the sample points
 placement: image             # sample points placed in the image from the projected axis, or world (3D)
 dual_method: area            # area (fast, from the model's points) or samples (silhouette pixels)
+skin_hidden: score           # a head or hand another part hides: score (as seen) or skip (docs/cues.md)
 block: 1024                  # poses per block (bounds memory; 30 000 particles stay under 1 GB)

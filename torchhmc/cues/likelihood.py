@@ -19,7 +19,13 @@ from typing import Any
 import torch
 
 from torchhmc import compiled
-from torchhmc.body.geometry import project_axes, project_cones, stratified_pattern
+from torchhmc.body.geometry import (
+    cone_images,
+    hidden_by_others,
+    project_axes,
+    project_cones,
+    stratified_pattern,
+)
 from torchhmc.body.model import BodyModel, Kinematics
 from torchhmc.camera.rig import Rig
 from torchhmc.cues import samples_cpu
@@ -33,6 +39,9 @@ from torchhmc.observe.observation import Observation
 CUES = ("silhouette", "dual", "skin")
 DUAL_METHODS = ("area", "samples")
 PLACEMENTS = ("image", "world")
+#: What the skin cue does with a head or hand that another part hides in a camera:
+#: "score" it as if seen (the form the study ran), or "skip" it (docs/cues.md).
+SKIN_HIDDEN = ("score", "skip")
 
 
 @dataclass(frozen=True)
@@ -43,8 +52,9 @@ class CueSettings:
     removal on or off, where the pattern is placed ("image": from the
     projected axis, or "world": every point projected; see
     torchhmc.body.geometry.project_cones), how the dual cue measures coverage
-    ("area" or "samples", see torchhmc.cues.dual), and how many poses one
-    block holds."""
+    ("area" or "samples", see torchhmc.cues.dual), what the skin cue does with a
+    skin point another part hides ("score" or "skip", :data:`SKIN_HIDDEN`), and
+    how many poses one block holds."""
 
     silhouette: float = 1.0
     dual: float = 1.0
@@ -56,6 +66,7 @@ class CueSettings:
     hidden_parts: bool = True
     placement: str = "image"
     dual_method: str = "area"
+    skin_hidden: str = "score"
     block: int = 1024
 
 
@@ -72,10 +83,11 @@ def cue_settings(raw: dict[str, Any], source: str = "conf/cues") -> CueSettings:
                 raise InputError(
                     source, f"cues.{key}", f"got {value!r}, expected one of {list(PLACEMENTS)}"
                 )
-        elif key == "dual_method":
-            if value not in DUAL_METHODS:
+        elif key in ("dual_method", "skin_hidden"):
+            choices = DUAL_METHODS if key == "dual_method" else SKIN_HIDDEN
+            if value not in choices:
                 raise InputError(
-                    source, f"cues.{key}", f"got {value!r}, expected one of {list(DUAL_METHODS)}"
+                    source, f"cues.{key}", f"got {value!r}, expected one of {list(choices)}"
                 )
         elif kind is bool:
             if not isinstance(value, bool):
@@ -167,6 +179,49 @@ class Likelihood:
             )
             for m in range(len(spec.partitions))
         ]
+        # Where each skin point sits among its partition's segments: (slot, row) of the
+        # per-segment point grid the occlusion test takes (at most one point per row here).
+        self._skin_slots = [
+            self._slots(self._segments[m], points) for m, points in enumerate(self._skin_points)
+        ]
+
+    def _slots(self, segments: torch.Tensor, points: torch.Tensor) -> tuple[torch.Tensor, int]:
+        """For skin points (P,) on ``segments`` (S',): each point's flat index into an
+        (S', K') grid of points per segment, and K'."""
+        spec = self.model.spec
+        rows = [segments.tolist().index(spec.points[p].segment) for p in points.tolist()]
+        slot, used = [], {}
+        for row in rows:
+            slot.append(used.get(row, 0))
+            used[row] = slot[-1] + 1
+        width = max(used.values(), default=1)
+        flat = torch.tensor([r * width + k for r, k in zip(rows, slot, strict=True)])
+        return flat.to(device=self.model.device, dtype=torch.long), width
+
+    def skin_points_visible(
+        self, kin: Kinematics, pixels: torch.Tensor, depth: torch.Tensor, m: int
+    ) -> torch.Tensor:
+        """(..., C, P) bool: each skin point of partition ``m`` (pixels (..., C, P, 2), depth
+        (..., C, P) metres) in front of the camera and not behind another segment's surface
+        (closed-form hidden part removal, torchhmc.body.geometry.hidden_by_others, with
+        the segments partitions 0..m place as occluders; a point's own segment never hides
+        it)."""
+        flat, width = self._skin_slots[m]
+        axes = project_axes(self.model, kin, self.rig, self._segments[m])
+        images = cone_images(axes.axis_pixels, axes.axis_depth, axes.radius_pixels, axes.cap_pixels)
+        lead, segments = pixels.shape[:-2], self._segments[m].numel()
+        # Empty slots sit far outside every image, so they are never inside a cone.
+        grid = pixels.new_full((*lead, segments * width, 2), -1e9)
+        grid[..., flat, :] = pixels
+        grid_depth = depth.new_zeros((*lead, segments * width))
+        grid_depth[..., flat] = depth
+        hidden = hidden_by_others(
+            grid.reshape(*lead, segments, width, 2),
+            grid_depth.reshape(*lead, segments, width),
+            images,
+            axes.radius_metres,
+        )
+        return ~hidden.reshape(*lead, segments * width)[..., flat] & (depth > 0)
 
     @property
     def num_partitions(self) -> int:
@@ -226,8 +281,17 @@ class Likelihood:
         points = self._skin_points[m]
         if s.skin > 0 and obs.skin_enabled and len(points) > 0:
             pixels, depth = self.rig.project(kin.points[:, points])
+            visible = (
+                self.skin_points_visible(kin, pixels, depth, m) if s.skin_hidden == "skip" else None
+            )
             out["skin"] = skin_cost(
-                pixels, depth, obs.blob_centres, obs.blob_valid, obs.present, s.skin_max_distance_px
+                pixels,
+                depth,
+                obs.blob_centres,
+                obs.blob_valid,
+                obs.present,
+                s.skin_max_distance_px,
+                visible,
             )
         return out
 

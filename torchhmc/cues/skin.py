@@ -12,6 +12,7 @@ def skin_cost(
     blob_valid: torch.Tensor,
     present: torch.Tensor,
     max_distance: float,
+    visible: torch.Tensor | None = None,
 ) -> torch.Tensor:
     """Mean truncated distance from the projected skin points to the nearest blob.
 
@@ -20,7 +21,9 @@ def skin_cost(
     blob_valid: (C, B) bool; present: (C,) bool. Each point's distance to the
     nearest valid blob of its camera, truncated at ``max_distance`` pixels and
     divided by it: a missed or hidden hand or a spurious blob costs at most 1.
-    Cameras with no blob say nothing. Returns (...,) in [0, 1].
+    Cameras with no blob say nothing. ``visible``: (..., C, P) bool or None; where
+    given, a hidden point (False) is left out of its camera's mean, and a camera
+    whose points are all hidden says nothing. Returns (...,) in [0, 1].
     """
     diff = point_pixels.unsqueeze(-2) - blob_centres[:, None, :, :]  # (..., C, P, B, 2)
     dist = diff.pow(2).sum(-1).sqrt()
@@ -28,5 +31,11 @@ def skin_cost(
     nearest = dist.min(dim=-1).values.clamp(max=max_distance) / max_distance  # (..., C, P)
     nearest = torch.where(point_depth > 0, nearest, torch.ones_like(nearest))
     weight = (present & blob_valid.any(-1)).to(point_pixels.dtype)  # (C,)
-    per_camera = nearest.mean(-1)
-    return (per_camera * weight).sum(-1) / weight.sum().clamp(min=1.0)
+    if visible is None:
+        per_camera = nearest.mean(-1)
+        return (per_camera * weight).sum(-1) / weight.sum().clamp(min=1.0)
+    counted = visible.to(nearest.dtype)
+    seen = counted.sum(-1)  # (..., C)
+    per_camera = (nearest * counted).sum(-1) / seen.clamp(min=1.0)
+    weight = weight * (seen > 0).to(weight.dtype)  # (..., C)
+    return (per_camera * weight).sum(-1) / weight.sum(-1).clamp(min=1.0)
