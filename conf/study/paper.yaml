@@ -24,5 +24,7 @@ hydra:
   sweeper:
     params:
       data: walking,arm_waving,pointing,fitness
+      # apf: conf/filter/apf.yaml, Deutscher and Reid's form [4] (adaptive diffusion,
+      # crossover, survival 0.5); the fixed sqrt(0.5) decay is filter=apf_bodytrack
       filter: condensation,qrs,partitioned,partitioned_qrs,apf
       budget: 100,200,500,1000,2000

@@ -113,7 +113,7 @@ def test_apf_yaml_is_deutscher_and_reids_form_and_bodytracks_is_kept(model: Body
     apf = _filter_from_conf("apf", model)
     assert (apf.diffusion, apf.diffusion_scale, apf.crossover, apf.survival) == (
         "adaptive",
-        0.5,
+        0.125,
         0.1,
         0.5,
     )

@@ -123,7 +123,7 @@ class APF(ParticleFilter):
         survival: float = 0.5,
         noise_decay: float = math.sqrt(0.5),
         diffusion: Diffusion = "fixed",
-        diffusion_scale: float = 0.5,
+        diffusion_scale: float = 0.125,
         crossover: float = 0.0,
         crossover_parts: Sequence[Sequence[int] | torch.Tensor] | None = None,
     ) -> None:
