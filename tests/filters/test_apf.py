@@ -301,3 +301,38 @@ def test_the_default_form_is_bodytracks() -> None:
             log_w = normalise_log_weights((beta.unsqueeze(-1) * log_l.double()).to(log_l.dtype))
         mmse = (torch.softmax(log_w, -1).unsqueeze(-1) * x).sum(1)
         np.testing.assert_allclose(got[t], mmse.double().numpy(), atol=1e-6)
+
+
+def test_one_full_form_step_on_the_device(device: torch.device, dtype: torch.dtype) -> None:
+    """Adaptive diffusion and crossover on --device and --dtype: particles and weights stay
+    there, and the final cloud's covariance is (1 + scale) that of the prior cloud."""
+    runs, n, scale = 2, 4000, 1.0
+    tiny = torch.full((4,), 1e-4, dtype=dtype, device=device)
+    walk = RandomWalk(tiny, torch.full_like(tiny, -WIDE), torch.full_like(tiny, WIDE))
+    flt = APF(
+        walk,
+        flat,
+        None,
+        "systematic",
+        n,
+        runs,
+        layers=2,
+        diffusion="adaptive",
+        diffusion_scale=scale,
+        crossover=0.2,
+        crossover_parts=[[0, 1], [2, 3]],
+    )
+    x0 = correlated_cloud(runs, n, seed=6).to(device=device, dtype=dtype)
+    gens = [torch.Generator(device=device).manual_seed(r) for r in range(runs)]
+    state = flt.step(uniform_state(x0), None, gens)
+    for tensor in (state.particles, state.log_weights):
+        assert tensor.device.type == device.type and tensor.dtype == dtype
+    for r in range(runs):
+        got = np.cov(state.particles[r].cpu().double().numpy(), rowvar=False)
+        prior = np.cov(x0[r].cpu().double().numpy(), rowvar=False)
+        # Crossover keeps each part's own covariance; the covariance between the two
+        # parts shrinks by the share that does not cross, 0.8, in each of the 2 layers.
+        block = np.zeros((4, 4), bool)
+        block[:2, :2] = block[2:, 2:] = True
+        want = (1.0 + scale) * np.where(block, prior, 0.8**2 * prior)
+        np.testing.assert_allclose(got, want, atol=0.08)
