@@ -13,6 +13,6 @@ survival: 0.5               # each layer's exponent makes this share of particle
 diffusion: adaptive         # layer 0 moves by the walk; later layers by noise whose covariance is
 diffusion_scale: 0.125      # ... this times the resampled particles' covariance (soft partitioning;
                             # below ~0.33 the cloud narrows layer by layer, docs/filters.md)
-noise_decay: 0.7071         # the walk's std factor per layer (used with diffusion: fixed)
+noise_decay: 0.7071067811865476  # sqrt(0.5): the walk's std factor per layer (used with diffusion: fixed)
 crossover: 0.1              # share of children that take one part from another particle
 crossover_parts: subtrees   # the parts: a partition set of the body YAML (torso, head, legs, arms)

@@ -10,5 +10,5 @@ dynamics:                   # Gaussian random walk, std per second (per frame: d
 layers: 3                   # annealing layers; each frame has budget / layers particles
 survival: 0.5               # each layer's exponent makes this share of particles survive
 diffusion: fixed            # the walk's std times noise_decay ^ layer
-noise_decay: 0.7071         # sqrt(0.5)
+noise_decay: 0.7071067811865476  # sqrt(0.5)
 crossover: 0.0              # no crossover

@@ -124,7 +124,8 @@ def test_apf_yaml_is_deutscher_and_reids_form_and_bodytracks_is_kept(model: Body
     assert sorted(i for p in apf.crossover_parts for i in p.tolist()) == list(range(len(names)))
     fixed = _filter_from_conf("apf_bodytrack", model)
     assert (fixed.diffusion, fixed.crossover) == ("fixed", 0.0)
-    assert fixed.noise_decay == pytest.approx(math.sqrt(0.5), abs=1e-4)
+    # sqrt(0.5) to the last bit: filter=apf_bodytrack gives the earlier filter=apf's numbers.
+    assert fixed.noise_decay == math.sqrt(0.5) == apf.noise_decay
     with pytest.raises(InputError, match=r"apf\.yaml: filter\.crossover_parts: got 'arms'"):
         _filter_from_conf("apf", model, crossover_parts="arms")
     with pytest.raises(InputError, match=r"filter\.crossover_parts: unknown option of partitioned"):
