@@ -229,27 +229,30 @@ def test_adaptive_apf_approaches_its_gaussian_limit() -> None:
     assert errs["fixed 2000"] > 2 * errs[2000]
 
 
-def test_the_moves_take_the_noise_sources_normals() -> None:
-    """With Sobol noise the adaptive APF runs and differs from its Gaussian twin."""
-    zs = simulate(2)
-    a = run_filter(
-        APF(dynamics(), log_likelihood, None, "systematic", 64, 2, diffusion="adaptive"), zs, 0
-    )
-    b = run_filter(
-        APF(
+@pytest.mark.parametrize("sobol", [False, True])
+def test_the_moves_take_the_noise_sources_normals(sobol: bool) -> None:
+    """The adaptive form's layer 0 moves by the walk with the normals it takes from the
+    noise source (a unit walk's move of zeros): with one layer it is the fixed form, to
+    rounding, for Gaussian and for Sobol noise (its blocks per parent included)."""
+    zs = simulate(3)
+
+    def make(diffusion: str) -> APF:
+        noise = SobolNoise(0) if sobol else None
+        return APF(
             dynamics(),
             log_likelihood,
-            None,
+            PARTITIONS,
             "systematic",
             64,
-            2,
-            noise=SobolNoise(0),
-            diffusion="adaptive",
-        ),
-        zs,
-        0,
-    )
-    assert np.isfinite(b).all() and not np.allclose(a, b)
+            3,
+            noise=noise,
+            layers=1,
+            diffusion=diffusion,
+        )
+
+    adaptive, fixed = run_filter(make("adaptive"), zs, 4), run_filter(make("fixed"), zs, 4)
+    np.testing.assert_allclose(adaptive, fixed, atol=1e-6)
+    assert not np.allclose(run_filter(make("fixed"), zs, 5), fixed)  # the seed matters
 
 
 @pytest.mark.parametrize(
