@@ -4,6 +4,7 @@ diffusion) gives the same walk in time at any fps."""
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import pytest
 import torch
@@ -11,12 +12,16 @@ import yaml
 
 from torchhmc.body.model import BodyModel
 from torchhmc.errors import InputError
+from torchhmc.filters import make_filter
 from torchhmc.pipeline.filter_config import (
+    CONVERTED_FILTER_KEYS,
+    converted_filter_option,
     dynamics_from_config,
     filter_options,
     refine_std_from_config,
     time_power,
 )
+from torchhmc.resources import config_dir
 
 RATES = {"translation_m_per_s": 0.75, "root_rotation_deg_per_s": 120.0, "rotation_deg_per_s": 240.0}
 
@@ -142,3 +147,51 @@ def test_the_default_filter_is_the_tuned_walk_at_25_fps(model: BodyModel) -> Non
         fps=25.0,
     ).std
     torch.testing.assert_close(std, speed)
+
+
+def _filter_from_conf(name: str, model: BodyModel, **changes: Any) -> Any:
+    """The filter conf/filter/NAME.yaml (with ``changes``) builds, as build_tracker does."""
+    path = config_dir() / "filter" / f"{name}.yaml"
+    raw = {**yaml.safe_load(path.read_text()), **changes}
+    options = filter_options(raw, str(path))
+    for key, option in CONVERTED_FILTER_KEYS.items():
+        if key in raw:
+            options[option] = converted_filter_option(key, raw[key], model, str(path), fps=15.0)
+    walk = dynamics_from_config(raw["dynamics"], model, str(path), fps=15.0)
+    parts = [torch.tensor(dofs) for _, dofs in model.spec.partitions]
+    return make_filter(raw["name"], 300, walk, lambda x, z, m: x[..., 0], parts, **options)
+
+
+def test_apf_yaml_is_deutscher_and_reids_form_and_bodytracks_is_kept(model: BodyModel) -> None:
+    """filter=apf: adaptive diffusion and crossover of the body's subtrees (torso, head,
+    each leg, each arm); filter=apf_bodytrack: the fixed sqrt(0.5) decay, no crossover."""
+    apf = _filter_from_conf("apf", model)
+    assert (apf.diffusion, apf.diffusion_scale, apf.crossover, apf.survival) == (
+        "adaptive",
+        0.125,
+        0.1,
+        0.5,
+    )
+    names = model.spec.dof_names
+    parts = [[names[i] for i in p.tolist()] for p in apf.crossover_parts]
+    assert parts[1] == ["neck_flex", "neck_yaw"] and len(parts) == 6
+    assert parts[2] == ["l_hip_flex", "l_hip_abd", "l_knee_flex"]
+    assert sorted(i for p in apf.crossover_parts for i in p.tolist()) == list(range(len(names)))
+    fixed = _filter_from_conf("apf_bodytrack", model)
+    assert (fixed.diffusion, fixed.crossover) == ("fixed", 0.0)
+    # sqrt(0.5) to the last bit: filter=apf_bodytrack gives the earlier filter=apf's numbers.
+    assert fixed.noise_decay == math.sqrt(0.5) == apf.noise_decay
+    with pytest.raises(InputError, match=r"apf\.yaml: filter\.crossover_parts: got 'arms'"):
+        _filter_from_conf("apf", model, crossover_parts="arms")
+    with pytest.raises(InputError, match=r"filter\.crossover_parts: unknown option of partitioned"):
+        filter_options({"name": "partitioned", "crossover_parts": "subtrees"}, "f.yaml")
+    with pytest.raises(InputError, match="diffusion"):
+        _filter_from_conf("apf", model, diffusion="soft")
+
+
+@pytest.mark.parametrize("name", ["partitioned", "partitioned_qrs"])
+def test_the_partitioned_weighting_is_a_conf_key(name: str, model: BodyModel) -> None:
+    assert _filter_from_conf(name, model).weighting == "incremental"
+    assert _filter_from_conf(name, model, weighting="cumulative").weighting == "cumulative"
+    with pytest.raises(InputError, match="weighting: got 'literal'"):
+        _filter_from_conf(name, model, weighting="literal")
