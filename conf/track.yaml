@@ -3,7 +3,7 @@
 defaults:
   - body: cones22             # the tracker's model (sized to the subject with init=ground_truth)
   - filter: partitioned_annealed  # conf/filter/NAME.yaml: partitioned_annealed (torchhmc's own), or the paper's condensation, qrs, partitioned, partitioned_qrs, apf
-  - cues: all                 # conf/cues/NAME.yaml: all, silhouette, dual, skin
+  - cues: all_edges           # conf/cues/NAME.yaml: all_edges (the paper's three and the edge cue), all (the paper's), silhouette, dual, skin
   - observe: default          # conf/observe/default.yaml
   - override hydra/job_logging: stdout
   - _self_

@@ -46,7 +46,10 @@ def main() -> None:
             overrides = [f"data={path}", f"filter={name}", *args.override]
             with initialize_config_module("torchhmc.conf", version_base="1.3"):
                 cfg = compose("track", overrides=overrides)
-            choices = {"filter": name, "cues": "all", "observe": "default", "body": "cones22"}
+            cues = next(
+                (o.split("=", 1)[1] for o in args.override if o.startswith("cues=")), "all_edges"
+            )
+            choices = {"filter": name, "cues": cues, "observe": "default", "body": "cones22"}
             spec = parse_body_spec(plain(cfg.body, "body"), "conf/body")
             settings = settings_from_config(
                 cfg, choices, spec, args.budget, args.runs, 0, torch.device("cpu")

@@ -16,6 +16,7 @@ from observe_scenes import iou, make_scene
 from torchhmc.camera.calibration import load_rig
 from torchhmc.errors import InputError
 from torchhmc.observe.background import BackgroundModel, SegmentKnobs
+from torchhmc.observe.edges import EdgeKnobs
 from torchhmc.observe.observation import (
     KNOBS,
     Observation,
@@ -217,6 +218,12 @@ def test_shipped_config_has_every_knob_and_matches_the_defaults() -> None:
     assert values["min_blob_area"] == skin.min_blob_area
     assert values["max_blobs"] == skin.max_blobs and values["skin_open_px"] == skin.open_px
     assert check_config({"max_blobs": 7})["max_blobs"] == 7
+    edges = EdgeKnobs()
+    assert (values["edge_dilate_px"], values["edge_blur_px"], values["edge_percentile"]) == (
+        edges.dilate_px,
+        edges.blur_px,
+        edges.percentile,
+    )
 
 
 def test_observer_for_a_sequence_with_and_without_plates(tmp_path: Path) -> None:

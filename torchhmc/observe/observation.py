@@ -263,11 +263,11 @@ _RULES: dict[str, tuple[str, Any, Any]] = {
     "skin_open_px": ("int", 0, 101),
     "min_blob_area": ("float", 0.0, 1e8),
     "max_blobs": ("int", 1, 256),
-    "num_samples": ("int", 1, 10_000_000),
     "edges": ("bool", None, None),
     "edge_dilate_px": ("int", 0, 101),
     "edge_blur_px": ("float", 0.0, 50.0),
     "edge_percentile": ("float", 1.0, 100.0),
+    "num_samples": ("int", 1, 10_000_000),
     "seed": ("int", 0, 2**31 - 1),
 }
 KNOBS: tuple[str, ...] = tuple(_RULES)

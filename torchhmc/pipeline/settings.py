@@ -43,7 +43,7 @@ class TrackerSettings:
     filter: Group = "partitioned_annealed"
     budget: int = 1000
     runs: int = 1
-    cues: Any = "all"  # a Group or a torchhmc.cues.likelihood.CueSettings
+    cues: Any = "all_edges"  # a Group or a torchhmc.cues.likelihood.CueSettings
     observe: Group = "default"
     body: Any = "cones22"  # a Group or a torchhmc.body.spec.BodySpec
     start: int = 0
