@@ -2,7 +2,8 @@
 segmentation, filtering, writing), for each filter at one budget.
 
 Usage: python scripts/bench_track.py [--budget 2000] [--runs 1] [--data default]
-       [--filters condensation qrs partitioned partitioned_qrs apf] [--device cpu] [--compile]
+       [--filters condensation qrs partitioned partitioned_qrs apf] [--cues all_edges]
+       [--device cpu] [--compile]
 Prints one JSON line per filter (from each run's metrics.json).
 """
 
@@ -37,6 +38,9 @@ def main() -> None:
     )
     parser.add_argument("--device", default="cpu")
     parser.add_argument("--compile", action="store_true")
+    parser.add_argument(
+        "--cues", default="all_edges", help="conf/cues group (all: the paper's three cues)"
+    )
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         for name in args.filters:
@@ -47,6 +51,7 @@ def main() -> None:
                 "torchhmc.apps.track",
                 f"data={args.data}",
                 f"filter={name}",
+                f"cues={args.cues}",
                 f"budget={args.budget}",
                 f"runs={args.runs}",
                 f"out={out}",
@@ -68,7 +73,10 @@ def main() -> None:
                 "device",
             )
             print(
-                json.dumps({k: metrics.get(k) for k in keep} | {"compiled": args.compile}),
+                json.dumps(
+                    {k: metrics.get(k) for k in keep}
+                    | {"cues": args.cues, "compiled": args.compile}
+                ),
                 flush=True,
             )
 
