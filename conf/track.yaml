@@ -1,7 +1,7 @@
 # torchhmc-track: track a sequence with a particle filter (torchhmc's own by default).
 #   torchhmc-track data=outputs/seq/walking filter=partitioned_qrs budget=1000 out=outputs/runs/walk
 defaults:
-  - body: cones22             # the tracker's model (sized to the subject with init=ground_truth)
+  - body: cones22             # the tracker's model (sized to the subject's truth with init=ground_truth, to the silhouettes with init=auto)
   - filter: partitioned_annealed  # conf/filter/NAME.yaml: partitioned_annealed (torchhmc's own), or the paper's condensation, qrs, partitioned, partitioned_qrs, apf
   - cues: all                 # conf/cues/NAME.yaml: all, silhouette, dual, skin
   - observe: default          # conf/observe/default.yaml
@@ -16,7 +16,7 @@ runs: 1                       # independent runs, one tensor
 seed: 0
 device: cpu                   # cpu or cuda
 threads: null                 # threads of every pool (torch, numba, OpenCV); null: OMP_NUM_THREADS if set, else the cores this process may use
-init: ground_truth            # ground_truth (fit to the first frame of the truth) or file
+init: null                    # null: ground_truth where the sequence has truth, else auto; ground_truth (fit to the truth's first frames), file, or auto (found in the images: docs/tracking.md)
 init_file: null               # with init=file: a YAML of DOF values (degrees, metres) or an .npz with `pose`
 init_noise: 1.0               # the initial particles' spread, in units of the dynamics' std
 start: 0                      # first frame

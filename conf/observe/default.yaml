@@ -10,9 +10,13 @@
 # with one logged line), else "background" (a rendered sequence's masks are
 # ground truth, never observed).
 segmentation: auto
-# Frames the background model learns from when the sequence has no plates;
-# the person should move through them (each pixel takes its median).
+# Frames the background model learns from when the sequence has no plates
+# (each pixel takes their median, so the person must uncover it in most of them).
 learn_frames: 25
+# Which: "clip" (spread evenly over the whole clip: a walker who barely moves
+# in the first second is still left out of the median) or "start" (the first
+# learn_frames). A person who stands still through the whole clip needs plates.
+learn_from: clip
 
 # Background model: "statistical" (per-pixel mean and sigma, shadow test
 # on brightness ratio and chroma; the default, see docs/observe.md for the

@@ -216,6 +216,40 @@ class BodySpec:
             points.append(replace(point, along=along))
         return replace(self, segments=tuple(segments), points=tuple(points))
 
+    def scaled(self, factor: float) -> BodySpec:
+        """The same model ``factor`` times as large: every cone's length and radii,
+        every segment origin and point offset, and the neutral pose's root translation (so that it
+        still stands on the floor). Angles and limits stay as they are."""
+        if not math.isfinite(factor) or factor <= 0:
+            raise BodySpecError(self.source, "scale", f"got {factor!r}, expected a number > 0")
+        body = self.resized(
+            lengths={s.name: s.cone.length * factor for s in self.segments},
+            origins={
+                s.name: tuple(v * factor for v in s.origin)  # type: ignore[misc]
+                for s in self.segments
+                if not s.at_parent_end
+            },
+        )
+        segments = tuple(
+            replace(
+                s,
+                cone=replace(
+                    s.cone,
+                    radius_start=s.cone.radius_start * factor,
+                    radius_end=s.cone.radius_end * factor,
+                ),
+            )
+            for s in body.segments
+        )
+        points = tuple(
+            replace(p, offset=tuple(v * factor for v in p.offset))  # type: ignore[arg-type]
+            for p in body.points
+        )
+        neutral = list(self.neutral_pose)
+        for dof in self.root_segment.translation:
+            neutral[dof] *= factor
+        return replace(body, segments=segments, points=points, neutral_pose=tuple(neutral))
+
     def pose_from_dict(self, values: dict[str, float], degrees: bool = True) -> list[float]:
         """A full pose (D,) from the neutral pose with the named DOFs replaced.
 

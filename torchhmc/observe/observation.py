@@ -36,6 +36,8 @@ from torchhmc.sequence.loader import Frame, SequenceFolder
 logger = logging.getLogger("torchhmc")
 
 SEGMENTATIONS = ("background", "given")
+#: Which frames a background model without plates learns from (``observe.learn_from``).
+LEARN_FROM = ("clip", "start")
 DEFAULT_SOURCE = "conf/observe/default.yaml"
 
 
@@ -232,6 +234,7 @@ class Observer:
 _RULES: dict[str, tuple[str, Any, Any]] = {
     "segmentation": ("choice", ("auto", *SEGMENTATIONS), None),
     "learn_frames": ("int", 1, 100_000),
+    "learn_from": ("choice", LEARN_FROM, None),
     "model": ("choice", MODELS, None),
     "threshold": ("float", 0.1, 200.0),
     "noise_sigma": ("float", 0.1, 100.0),
@@ -382,7 +385,8 @@ def observer_for_sequence(
     device: str | torch.device = "cpu",
     source: str = DEFAULT_SOURCE,
 ) -> Observer:
-    """:func:`observer_from_config` for a sequence: its plates, else its first ``learn_frames``.
+    """:func:`observer_from_config` for a sequence: its plates, else ``learn_frames`` of its
+    frames (spread over the clip, or its first: ``learn_from``, :func:`learning_frames`).
 
     segmentation "auto" (the default) is "given" for a sequence with its own
     foreground masks (bodytrack's FG*; said in one logged line), else "background".
@@ -400,5 +404,23 @@ def observer_for_sequence(
     if k["segmentation"] == "background":
         background = sequence.background()
         if background is None:
-            background = list(sequence.frames(0, k["learn_frames"]))
+            indices = learning_frames(sequence.num_frames, k["learn_frames"], k["learn_from"])
+            background = list(sequence.frames_at(indices))
     return observer_from_config(cfg, background, sequence.colour, device, source)
+
+
+def learning_frames(num_frames: int, count: int, learn_from: str = "clip") -> list[int]:
+    """The frames (ascending, unique) a background model without plates learns from.
+
+    ``clip``: ``count`` frames spread evenly over the whole clip, first and
+    last included, so that a person who moves at all uncovers each pixel in
+    most of them (the per-pixel median is then the empty scene); ``start``:
+    the first ``count``. A person who stands still through the whole clip
+    stays in the median either way: such a recording needs plates.
+    """
+    count = max(1, min(int(count), int(num_frames)))
+    if learn_from == "start":
+        return list(range(count))
+    if learn_from != "clip":
+        raise ValueError(f"learn_from {learn_from!r}, expected one of {LEARN_FROM}")
+    return sorted({int(i) for i in np.rint(np.linspace(0, num_frames - 1, count))})

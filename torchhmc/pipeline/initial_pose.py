@@ -1,8 +1,13 @@
 """The tracker's start: the subject's body and the first pose, fitted to the ground
-truth (``init="ground_truth"``) or read from a file (``init="file"``)."""
+truth (``init="ground_truth"``), read from a file (``init="file"``) or found in
+the images alone (``init="auto"``, :mod:`torchhmc.pipeline.auto_init`). Left
+unset (None), it is ``ground_truth`` for a sequence with ground truth (the
+studies) and ``auto`` for one without (a user's recording), said in one
+logged line (:func:`resolve_init`)."""
 
 from __future__ import annotations
 
+import logging
 import zipfile
 from pathlib import Path
 
@@ -10,38 +15,72 @@ import numpy as np
 import torch
 
 from torchhmc.body.spec import BodySpec
+from torchhmc.cues.likelihood import CueSettings
 from torchhmc.errors import InputError
+from torchhmc.observe.observation import Observer
 from torchhmc.motion.retarget import retarget, subject_from_recording
+from torchhmc.pipeline.auto_init import auto_initial_pose
 from torchhmc.pipeline.config_files import pose_values, read_yaml
 from torchhmc.sequence.loader import SequenceFolder
 
-#: The ways of starting, the ``init`` setting's values.
-INIT_MODES = ("ground_truth", "file")
+log = logging.getLogger("torchhmc")
+
+#: The ways of starting, the ``init`` setting's values (None: :func:`resolve_init`).
+INIT_MODES = ("ground_truth", "file", "auto")
+
+
+def resolve_init(init: str | None, seq: SequenceFolder) -> str:
+    """``init`` itself, or for None: ``ground_truth`` where ``seq`` has ground truth,
+    else ``auto`` (logged once: a recording's first pose is found in its images)."""
+    if init is not None:
+        return init
+    if seq.ground_truth is not None:
+        return "ground_truth"
+    log.info(
+        "init: %s has no ground truth, so init=auto: the first pose is found in the images "
+        "(init=file init_file=PATH gives it instead)",
+        seq.path,
+    )
+    return "auto"
 
 
 def initial_pose(
-    init: str,
+    init: str | None,
     init_file: str | Path | None,
     spec: BodySpec,
     seq: SequenceFolder,
     start: int,
     source: str = "settings",
+    observer: Observer | None = None,
+    cues: CueSettings | None = None,
+    device: torch.device | str = "cpu",
 ) -> tuple[BodySpec, torch.Tensor]:
     """The subject's body and the first pose (D,), radians and metres.
 
     ``ground_truth``: the body sized to the sequence's recorded joints and the
     pose fitted to frames [start, start + 3) of them; ``file``: ``spec`` itself
     and the pose in ``init_file``, a YAML of DOF values (degrees, metres) or an
-    .npz holding ``pose`` (D,) in radians and metres. ``source`` names the
-    settings in errors about ``init`` and ``init_file``.
+    .npz holding ``pose`` (D,) in radians and metres; ``auto``: ``spec`` scaled
+    to the silhouettes' height and the pose searched in the first frames, seen
+    through ``observer`` and scored with ``cues``
+    (:func:`torchhmc.pipeline.auto_init.auto_initial_pose`); None: as
+    :func:`resolve_init` says. ``source`` names the settings in errors about
+    ``init`` and ``init_file``.
     """
+    init = resolve_init(init, seq)
+    if init == "auto":
+        if observer is None:
+            raise ValueError("init=auto needs the observer that sees the sequence")
+        found = auto_initial_pose(spec, seq, observer, cues or CueSettings(), start, device)
+        return found.subject, found.pose
     if init == "ground_truth":
         truth = seq.ground_truth
         if truth is None:
             raise InputError(
                 seq.path,
                 "init",
-                "ground_truth needs a sequence with ground truth; use init=file init_file=PATH",
+                "ground_truth needs a sequence with ground truth; use init=auto, or init=file "
+                "init_file=PATH",
             )
         joints = truth.joints.astype(np.float64)
         by_name = {n: joints[:, i] for i, n in enumerate(truth.names)}
@@ -61,7 +100,7 @@ def initial_pose(
         return spec, torch.tensor(
             spec.pose_from_dict(pose_values(read_yaml(path), path)), dtype=torch.float32
         )
-    raise InputError(source, "init", f"got {init!r}, expected ground_truth or file")
+    raise InputError(source, "init", f"got {init!r}, expected one of {list(INIT_MODES)} or null")
 
 
 def _npz_pose(path: Path, dofs: int) -> torch.Tensor:

@@ -30,8 +30,10 @@ class TrackerSettings:
 
     budget: likelihood evaluations per frame and run; runs: independent runs,
     one tensor; start: the frame tracking starts at (the initial pose is fitted
-    there); init: ``ground_truth`` or ``file`` (with ``init_file``, a YAML of
-    DOF values in degrees and metres, or an .npz with ``pose``); init_noise:
+    there); init: ``ground_truth``, ``file`` (with ``init_file``, a YAML of
+    DOF values in degrees and metres, or an .npz with ``pose``), ``auto`` (found
+    in the images: torchhmc.pipeline.auto_init) or None (``ground_truth`` where
+    the sequence has ground truth, else ``auto``); init_noise:
     the initial particles' spread in units of the dynamics' std;
     dynamics_scale: multiplies the filter's random walk (and refine stage);
     device: ``cpu``, ``cuda`` or ``cuda:N``; compile: the hot kernels
@@ -47,7 +49,7 @@ class TrackerSettings:
     observe: Group = "default"
     body: Any = "cones22"  # a Group or a torchhmc.body.spec.BodySpec
     start: int = 0
-    init: str = "ground_truth"
+    init: str | None = None
     init_file: str | Path | None = None
     init_noise: float = 1.0
     dynamics_scale: float = 1.0
@@ -74,9 +76,11 @@ class TrackerSettings:
             ):
                 bound = "> 0" if positive else ">= 0"
                 raise InputError(self.origin, key, f"got {value!r}, expected a number {bound}")
-        if self.init not in INIT_MODES:
+        if self.init is not None and self.init not in INIT_MODES:
             raise InputError(
-                self.origin, "init", f"got {self.init!r}, expected one of {list(INIT_MODES)}"
+                self.origin,
+                "init",
+                f"got {self.init!r}, expected one of {list(INIT_MODES)} or null",
             )
         if self.init == "file" and self.init_file is None:
             raise InputError(

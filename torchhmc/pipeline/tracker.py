@@ -116,8 +116,18 @@ def build_tracker(settings: TrackerSettings, seq: SequenceFolder) -> Tracker:
         cues = cue_settings(*group_values("cues", settings.cues, sources.get("cues")))
     observe_raw, observe_source = group_values("observe", settings.observe, sources.get("observe"))
     spec = body_spec(settings.body, sources.get("body"))
+    # The observer comes first: init=auto finds the first pose in what it sees.
+    observer = observer_for_sequence(observe_raw, seq, device=device, source=observe_source)
     subject, pose = initial_pose(
-        settings.init, settings.init_file, spec, seq, settings.start, settings.origin
+        settings.init,
+        settings.init_file,
+        spec,
+        seq,
+        settings.start,
+        settings.origin,
+        observer=observer,
+        cues=cues,
+        device=device,
     )
     # The filter's partition set decides the partition-aware likelihood's stages too.
     subject = subject.with_partition_set(str(filter_raw.get("partition_set", "paper")))
@@ -152,7 +162,6 @@ def build_tracker(settings: TrackerSettings, seq: SequenceFolder) -> Tracker:
         layers=int(filter_raw.get("layers", 3)),
         **options,
     )
-    observer = observer_for_sequence(observe_raw, seq, device=device, source=observe_source)
     return Tracker(
         model,
         likelihood,

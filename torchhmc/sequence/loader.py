@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import logging
 import re
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -164,6 +164,21 @@ class SequenceFolder:
             for capture in captures:
                 if capture is not None:
                     capture.release()
+
+    def frames_at(self, indices: Sequence[int]) -> Iterator[Frame]:
+        """The frames ``indices`` (ascending, unique, each in [0, num_frames)), decoded
+        one instant at a time: a run of neighbours is read in one pass, a gap is
+        jumped over by seeking (as :meth:`frames` does to reach its ``start``)."""
+        wanted = [int(i) for i in indices]
+        if wanted != sorted(set(wanted)) or any(not 0 <= i < self.num_frames for i in wanted):
+            raise ValueError(
+                f"frame indices {wanted}: expected ascending, unique, in [0, {self.num_frames})"
+            )
+        first = 0
+        for k in range(1, len(wanted) + 1):
+            if k == len(wanted) or wanted[k] != wanted[k - 1] + 1:
+                yield from self.frames(wanted[first], wanted[k - 1] + 1)
+                first = k
 
 
 def open_sequence(path: str | Path) -> SequenceFolder:

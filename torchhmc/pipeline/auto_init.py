@@ -1,0 +1,408 @@
+"""The first pose found from the images alone (``init=auto``): no ground truth, no file.
+
+1. **Where.** The visual hull of the first frame's silhouettes
+   (:func:`torchhmc.observe.hull.locate_person`): its centroid places the
+   root over the floor.
+2. **How tall.** The hull's height above the floor, the median over frames
+   spread across the first second (a raised arm or a bent knee in one frame
+   moves it less), scales the body model as a whole
+   (:meth:`torchhmc.body.spec.BodySpec.scaled`): stature / the model's
+   standing height, kept within ``SCALE_RANGE``.
+3. **Which way and how.** An annealed search over the first frame: particles
+   start from a few standard poses (standing, arms out, a stride, a crouch,
+   ...) at headings drawn all round, the root over the hull with the feet on
+   the floor; each layer scores them all at once with the tracker's own
+   likelihood ((N, D) -> (N,)), tempers the scores so that half survive
+   (the exponent by bisection, as the annealed filters do), resamples and
+   moves them by a Gaussian that shrinks layer by layer. Silhouettes barely
+   tell front from back, so the search is run again from the best pose turned
+   by 180 degrees, and of the two the one whose estimate scores better over
+   the first frames wins (:func:`auto_initial_pose`).
+
+The search is deterministic (its own generator, seeded with ``seed``).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from torchhmc.body.limits import apply_limits
+from torchhmc.body.model import BodyModel
+from torchhmc.body.spec import BodySpec
+from torchhmc.camera.rig import Rig
+from torchhmc.cues.likelihood import CueSettings, Likelihood, PreparedObservation
+from torchhmc.errors import InputError
+from torchhmc.filters.annealed import find_exponent
+from torchhmc.filters.resampling import multinomial
+from torchhmc.observe.hull import HullEstimate, locate_person
+from torchhmc.observe.observation import Observation, Observer
+from torchhmc.sequence.loader import SequenceFolder
+
+log = logging.getLogger("torchhmc")
+
+#: Poses the search starts from, DOF values in degrees (a DOF the body lacks is skipped).
+STANDARD_POSES: dict[str, dict[str, float]] = {
+    "standing": {},
+    "arms_out": {"l_shoulder_abd": 45.0, "r_shoulder_abd": 45.0},
+    "t_pose": {"l_shoulder_abd": 90.0, "r_shoulder_abd": 90.0},
+    "arms_up": {"l_shoulder_abd": 160.0, "r_shoulder_abd": 160.0},
+    "arms_forward": {
+        "l_shoulder_flex": 70.0,
+        "r_shoulder_flex": 70.0,
+        "l_elbow_flex": 30.0,
+        "r_elbow_flex": 30.0,
+    },
+    "stride_left": {
+        "l_hip_flex": 25.0,
+        "r_hip_flex": -15.0,
+        "r_knee_flex": 25.0,
+        "l_shoulder_flex": -20.0,
+        "r_shoulder_flex": 20.0,
+    },
+    "stride_right": {
+        "r_hip_flex": 25.0,
+        "l_hip_flex": -15.0,
+        "l_knee_flex": 25.0,
+        "r_shoulder_flex": -20.0,
+        "l_shoulder_flex": 20.0,
+    },
+    "crouch": {
+        "root_rx": 25.0,
+        "l_hip_flex": 70.0,
+        "r_hip_flex": 70.0,
+        "l_knee_flex": 100.0,
+        "r_knee_flex": 100.0,
+        "l_shoulder_flex": 40.0,
+        "r_shoulder_flex": 40.0,
+    },
+}
+#: The body's scale is kept within this range of the model's (a hull far off it is
+#: more likely a bad silhouette than a person of that size).
+SCALE_RANGE = (0.75, 1.25)
+#: Seconds at the start the body's height is measured over, and how many frames.
+SIZE_SECONDS = 1.0
+SIZE_FRAMES = 5
+#: Frames the two headings (the best and its turn by 180 degrees) are compared on.
+HEADING_FRAMES = 5
+
+
+@dataclass(frozen=True)
+class SearchKnobs:
+    """The annealed searches. particles, layers: of the global search on the first
+    frame; twin_particles, twin_layers: of the search from the best pose turned by
+    180 degrees; follow_particles, follow_layers: of each later frame's search
+    from the previous frame's pose (comparing the two headings). The first
+    layer's spread: metres for the root's position, degrees for the root's tilt,
+    the heading and the limbs; it shrinks by ``shrink`` per layer."""
+
+    particles: int = 3000
+    layers: int = 12
+    twin_particles: int = 2000
+    twin_layers: int = 8
+    follow_particles: int = 600
+    follow_layers: int = 5
+    position_m: float = 0.05
+    tilt_deg: float = 5.0
+    heading_deg: float = 20.0
+    limbs_deg: float = 15.0
+    shrink: float = 0.8
+
+
+@dataclass(frozen=True)
+class AutoInit:
+    """What :func:`auto_initial_pose` found: the subject's body (the model scaled by
+    ``scale``), the first pose (D,) radians and metres, the hull it started from,
+    the stature it measured (metres) and the pose's log-likelihood."""
+
+    subject: BodySpec
+    pose: torch.Tensor
+    hull: HullEstimate
+    stature_m: float
+    scale: float
+    log_likelihood: float
+
+
+def standing_height(spec: BodySpec) -> float:
+    """The model's stature: the highest named point of its neutral pose, metres
+    above the floor (the neutral pose stands on it)."""
+    model = BodyModel.from_spec(spec, dtype=torch.float64)
+    return float(model.forward(model.neutral[None]).points[0, :, 2].max())
+
+
+def _pose_spread(spec: BodySpec, knobs: SearchKnobs) -> torch.Tensor:
+    """(D,) the first layer's std: the root's position, tilt and heading, the limbs."""
+    root = spec.root_segment
+    heading = spec.root_heading_dof
+    std = []
+    for i, dof in enumerate(spec.dofs):
+        if i in root.translation:
+            std.append(knobs.position_m)
+        elif i == heading:
+            std.append(math.radians(knobs.heading_deg))
+        elif dof.kind == "rotation" and i in {d for d, _ in root.rotation}:
+            std.append(math.radians(knobs.tilt_deg))
+        else:
+            std.append(math.radians(knobs.limbs_deg) if dof.kind == "rotation" else 0.0)
+    return torch.tensor(std, dtype=torch.float32)
+
+
+def _standard_poses(spec: BodySpec) -> torch.Tensor:
+    """(K, D) the standard poses of this body, feet on the floor, root at x = y = 0."""
+    poses = torch.tensor(
+        [
+            spec.pose_from_dict({k: v for k, v in pose.items() if k in spec.dof_names})
+            for pose in STANDARD_POSES.values()
+        ],
+        dtype=torch.float64,
+    )
+    model = BodyModel.from_spec(spec, dtype=torch.float64)
+    tz = spec.root_segment.translation[2]
+    # Lower (or raise) each pose so that its lowest named point stands where the
+    # neutral pose's does (the ankles a foot's height above the floor).
+    lowest = model.forward(poses).points[..., 2].amin(dim=-1)
+    neutral_lowest = model.forward(model.neutral[None]).points[0, :, 2].min()
+    poses[:, tz] += neutral_lowest - lowest
+    return poses.float()
+
+
+def anneal(
+    likelihood: Likelihood,
+    observation: PreparedObservation,
+    particles: torch.Tensor,
+    spread: torch.Tensor,
+    layers: int,
+    shrink: float,
+    generator: torch.Generator,
+) -> tuple[torch.Tensor, float]:
+    """The best pose (D,) and its log-likelihood of an annealed search from
+    ``particles`` (N, D): each layer scores all N at once, tempers the scores so
+    that half survive, resamples and moves them by N(0, spread^2) (spread (D,),
+    times ``shrink`` per layer), within the body's limits."""
+    model = likelihood.model
+    lower, upper = model.lower, model.upper
+    x = apply_limits(particles.to(lower), lower, upper)
+    spread = spread.to(lower)
+    best, best_log_l = x[0], -math.inf
+    for layer in range(layers + 1):
+        with torch.inference_mode():
+            log_l = likelihood(x, observation)  # (N,)
+        top = int(torch.argmax(log_l))
+        if float(log_l[top]) > best_log_l:
+            best, best_log_l = x[top].clone(), float(log_l[top])
+        if layer == layers:
+            break
+        beta = find_exponent(log_l[None].double())  # (1,)
+        parents = multinomial((beta[:, None] * log_l[None].double()), [generator])[0]
+        noise = torch.randn(x.shape, generator=generator, dtype=x.dtype) * spread * shrink**layer
+        x = apply_limits(x[parents] + noise, lower, upper)
+    return best, best_log_l
+
+
+def _first_particles(
+    spec: BodySpec,
+    hull: HullEstimate,
+    n: int,
+    knobs: SearchKnobs,
+    generator: torch.Generator,
+    heading: float | None = None,
+) -> torch.Tensor:
+    """(N, D) the search's start: a standard pose each, over the hull's centre, at a
+    heading drawn all round (or ``heading`` +- the heading spread), jittered."""
+    poses = _standard_poses(spec)
+    pick = torch.randint(len(poses), (n,), generator=generator)
+    x = poses[pick].clone()
+    root = spec.root_segment.translation
+    x[:, root[0]] += hull.centre[0]
+    x[:, root[1]] += hull.centre[1]
+    h = spec.root_heading_dof
+    if h is not None:
+        if heading is None:
+            x[:, h] = (torch.rand(n, generator=generator) * 2.0 - 1.0) * math.pi
+        else:
+            x[:, h] = heading
+    spread = _pose_spread(spec, knobs)
+    if h is not None and heading is None:
+        spread[h] = 0.0  # already spread all round
+    return x + torch.randn(x.shape, generator=generator) * spread
+
+
+def _observe_first(
+    seq: SequenceFolder, observer: Observer, start: int
+) -> tuple[list[Observation], float]:
+    """Observations of frames spread over the first second from ``start`` (the first
+    of them at ``start``), and the time between them in frames."""
+    last = min(seq.num_frames - 1, start + max(int(round(SIZE_SECONDS * seq.fps)), 1))
+    indices = sorted({int(i) for i in np.rint(np.linspace(start, last, SIZE_FRAMES))})
+    return [observer.observe(frame) for frame in seq.frames_at(indices)], float(
+        (last - start) / max(len(indices) - 1, 1)
+    )
+
+
+def _check_views(obs: Observation, rig: Rig, seq: SequenceFolder) -> None:
+    """Every camera with an image at the first frame must show someone."""
+    for c, name in enumerate(rig.names):
+        if bool(obs.present[c]) and not bool(obs.silhouette[c].any()):
+            raise InputError(
+                seq.path,
+                "init",
+                f"auto: no silhouette in camera {name!r} at frame {obs.index}, expected the "
+                "person in every camera's view at the first frame (move start=, or give "
+                "init=file init_file=PATH)",
+            )
+
+
+def auto_initial_pose(
+    spec: BodySpec,
+    seq: SequenceFolder,
+    observer: Observer,
+    cues: CueSettings,
+    start: int = 0,
+    device: torch.device | str = "cpu",
+    knobs: SearchKnobs | None = None,
+    seed: int = 0,
+) -> AutoInit:
+    """The subject's body and the first pose at frame ``start`` from the images alone
+    (module docstring). Raises InputError naming the sequence and ``init`` when a
+    camera shows no silhouette at ``start`` or the silhouettes meet nowhere."""
+    knobs = knobs or SearchKnobs()
+    device = torch.device(device)
+    observations, _ = _observe_first(seq, observer, start)
+    first = observations[0]
+    _check_views(first, seq.rig, seq)
+    hulls = [locate_person(o.silhouette, o.present, seq.rig) for o in observations]
+    hull = hulls[0]
+    if hull is None:
+        raise InputError(
+            seq.path,
+            "init",
+            f"auto: the cameras' silhouettes at frame {start} meet nowhere in the space they "
+            "look at, expected one person seen by every camera (check the calibration, or "
+            "give init=file init_file=PATH)",
+        )
+    stature = float(np.median([h.height_m for h in hulls if h is not None]))
+    raw_scale = stature / standing_height(spec)
+    scale = float(np.clip(raw_scale, *SCALE_RANGE))
+    if scale != raw_scale:
+        log.warning(
+            "init=auto: the silhouettes' height %.2f m is %.2f times the model's; "
+            "the body is scaled by %.2f (the limit)",
+            stature,
+            raw_scale,
+            scale,
+        )
+    subject = spec.scaled(scale)
+    model = BodyModel.from_spec(subject, device=device)
+    likelihood = Likelihood(model, seq.rig, cues)
+    prepared = [likelihood.prepare(o) for o in observations]
+    generator = torch.Generator().manual_seed(int(seed))
+    spread = _pose_spread(subject, knobs)
+    h = subject.root_heading_dof
+
+    def search(start_particles: torch.Tensor, frame: int, layers: int, scale_: float = 1.0):
+        return anneal(
+            likelihood,
+            prepared[frame],
+            start_particles.to(device),
+            spread * scale_,
+            layers,
+            knobs.shrink,
+            generator,
+        )
+
+    pose, log_l = search(
+        _first_particles(subject, hull, knobs.particles, knobs, generator), 0, knobs.layers
+    )
+    candidates = [(pose, log_l)]
+    if h is not None:
+        # Silhouettes barely tell front from back: search again facing the other way.
+        twin = _first_particles(
+            subject, hull, knobs.twin_particles, knobs, generator, heading=float(pose[h]) + math.pi
+        )
+        candidates.append(search(twin, 0, knobs.twin_layers))
+    choice = int(np.argmax([c[1] for c in candidates]))
+    if len(candidates) > 1:
+        choice = _choose_heading(candidates, likelihood, prepared, first, subject, knobs, search)
+    pose, log_l = candidates[choice]
+    if h is not None:
+        pose[h] = _wrap(float(pose[h]))
+    log.info(
+        "init=auto: root at (%.2f, %.2f, %.2f) m from the silhouettes' hull, stature "
+        "%.2f m (body x %.2f), heading %.0f deg, log-likelihood %.1f",
+        float(pose[subject.root_segment.translation[0]]),
+        float(pose[subject.root_segment.translation[1]]),
+        float(pose[subject.root_segment.translation[2]]),
+        stature,
+        scale,
+        math.degrees(float(pose[h])) if h is not None else 0.0,
+        log_l,
+    )
+    return AutoInit(subject, pose.cpu(), hull, stature, scale, log_l)
+
+
+def face_votes(model: BodyModel, pose: torch.Tensor, obs: Observation, rig: Rig) -> float:
+    """How well the skin blobs agree with the way ``pose`` (D,) faces: per camera
+    that sees the face (the head turned towards it) a blob at the head counts +1
+    and none -1; per camera behind the head (hair) a blob counts -1 and none +1.
+    0 without a head skin point, a head segment or skin blobs."""
+    spec = model.spec
+    if "head" not in spec.segment_names or not obs.skin_enabled:
+        return 0.0
+    head = spec.segment_names.index("head")
+    points = [p for p in spec.skin_points if spec.points[p].segment == head]
+    if not points:
+        return 0.0
+    kin = model.forward(pose[None].to(model.lower))
+    centre = kin.points[0, points[0]]  # (3,)
+    forward = kin.rotations[0, head] @ torch.tensor([0.0, 1.0, 0.0]).to(centre)
+    rig = rig.to(centre.device, centre.dtype)
+    towards = rig.centres - centre
+    facing = (towards / towards.norm(dim=-1, keepdim=True)) @ forward  # (C,)
+    pixels, depth = rig.project(centre[None])  # (C, 1, 2)
+    radius = float(spec.segments[head].cone.radius_end)
+    reach = 2.0 * radius * rig.K[:, 0, 0] / depth[:, 0].clamp(min=1e-3)  # (C,) pixels
+    gap = (obs.blob_centres.to(centre) - pixels).norm(dim=-1)  # (C, B)
+    blob = ((gap <= reach[:, None]) & obs.blob_valid).any(dim=-1)  # (C,)
+    clear = (facing.abs() > 0.3) & obs.present
+    sign = torch.where(blob, 1.0, -1.0) * torch.sign(facing)
+    return float((sign * clear).sum())
+
+
+def _choose_heading(candidates, likelihood, prepared, first, subject, knobs, search) -> int:
+    """The index of the better of two headings: the face's skin blobs where they
+    tell (:func:`face_votes`), else the summed log-likelihood of each followed
+    over the first frames (a knee bends one way only)."""
+    h = subject.root_heading_dof
+    votes = [face_votes(likelihood.model, c[0], first, likelihood.rig) for c in candidates]
+    totals = []
+    for found, score in candidates:
+        total, previous = score, found
+        for frame in range(1, len(prepared)):
+            start_set = previous[None].expand(knobs.follow_particles, -1)
+            previous, frame_log_l = search(start_set, frame, knobs.follow_layers, 2.0)
+            total += frame_log_l
+        totals.append(total)
+    if votes[0] != votes[1]:
+        choice, why = int(np.argmax(votes)), "the face's skin"
+    else:
+        choice, why = int(np.argmax(totals)), "the first frames' likelihood"
+    log.info(
+        "init=auto: heading %.0f or %.0f deg: face votes %+.0f / %+.0f, log-likelihood %.1f "
+        "/ %.1f over %d frames; %.0f chosen by %s",
+        *(math.degrees(_wrap(float(c[0][h]))) for c in candidates),
+        *votes,
+        *totals,
+        len(prepared),
+        math.degrees(_wrap(float(candidates[choice][0][h]))),
+        why,
+    )
+    return choice
+
+
+def _wrap(angle: float) -> float:
+    """The angle in (-pi, pi], radians."""
+    return math.atan2(math.sin(angle), math.cos(angle))
