@@ -221,7 +221,7 @@ def main() -> None:
         joints, names, frames = data["joints"][0], tuple(data["names"]), data["frames"]
         fps = float(data["fps"])
     errors = joint_errors(joints, names, truth, frames).mean(axis=1)  # (T,)
-    second = max(1, int(round(fps)))
+    second = max(1, round(fps))
     out["root_error_first_frame_mm"] = float(
         joint_errors(joints[:1], names, truth, frames[:1])[0, names.index("pelvis")]
     )

@@ -21,6 +21,7 @@ from torchhmc.observe.observation import (
     Observation,
     Observer,
     check_config,
+    learning_frames,
     observer_for_sequence,
     observer_from_config,
 )
@@ -282,3 +283,39 @@ def test_given_masks_by_default_only_where_the_sequence_has_its_own(
         observer_for_sequence({"segmentation": "background", "learn_frames": 2}, seq).segmentation
         == "background"
     )
+
+
+def test_learning_frames_spread_over_the_clip() -> None:
+    # linspace(0, 99, 5) = 0, 24.75, 49.5, 74.25, 99, rounded half to even.
+    assert learning_frames(100, 5, "clip") == [0, 25, 50, 74, 99]
+    assert learning_frames(100, 5, "start") == [0, 1, 2, 3, 4]
+    assert learning_frames(3, 25, "clip") == [0, 1, 2]  # no more than the clip has
+    assert learning_frames(1, 25, "clip") == [0]
+
+
+@pytest.mark.slow  # 10 rendered rooms: ~10 s quiet; learning_frames' test above is the fast one
+def test_background_from_the_clip_leaves_out_a_person_who_waits_at_the_start(
+    tmp_path: Path,
+) -> None:
+    """The person stands at one place for the first 4 of 10 frames, then elsewhere:
+    the median of the first 5 holds them (the background is wrong there), the median
+    of 5 spread over the clip (frames 0, 2, 4, 7, 9) does not."""
+    rig = load_rig("trinocular")
+    places = [0.25] * 4 + list(np.linspace(0.4, 0.75, 6))
+    views = [
+        [make_scene(70 + t, room=80 + c, x=x, shadow_strength=0.0) for c in range(3)]
+        for t, x in enumerate(places)
+    ]
+    with SequenceWriter(tmp_path / "wait", rig, 25.0, video="png") as writer:
+        for frame in views:
+            writer.write_frame(np.stack([s.image for s in frame]))
+        writer.finish(None, {"source": "test"})
+    seq = open_sequence(tmp_path / "wait")
+    first = next(seq.frames())
+    scores = {}
+    for learn_from in ("clip", "start"):
+        observer = observer_for_sequence({"learn_frames": 5, "learn_from": learn_from}, seq)
+        silhouette = observer.observe(first).silhouette.numpy()
+        scores[learn_from] = [iou(silhouette[c], views[0][c].foreground) for c in range(3)]
+    assert min(scores["clip"]) > 0.85
+    assert max(scores["start"]) < 0.3

@@ -11,8 +11,9 @@ centroid, its lowest and highest points and its volume.
 
 World: metres, z up, the floor at z = 0 (as everywhere in torchhmc). The
 search space is a box around the point nearest to every camera's optical
-axis (the rig's centre), as wide as the cameras are far from it, from below
-the floor to ``top_m``.
+axis (the rig's centre), as wide as the cameras are far from it, from the
+floor to ``TOP_M`` (below the floor, cameras that look down carve cones
+reaching under the feet).
 """
 
 from __future__ import annotations
@@ -29,8 +30,9 @@ from torchhmc.camera.rig import Rig
 #: 3-4 coarse voxels across), the fine one measures them.
 COARSE_M = 0.08
 FINE_M = 0.02
-#: The search box's lowest and highest z, metres (the floor is z = 0).
-BOTTOM_M = -0.3
+#: The search box's lowest and highest z, metres: the floor (z = 0), since cameras that
+#: look down carve cones that reach below a standing person's feet.
+BOTTOM_M = 0.0
 TOP_M = 2.6
 #: The head's top is looked for within this distance of the hull's centroid, seen from
 #: above, metres: the torso's half width, short of a hand held beside the head.
@@ -60,9 +62,9 @@ class HullEstimate:
 
     @property
     def height_m(self) -> float:
-        """The crown above the floor or above the lowest point, whichever is higher
-        (a person in the air is still measured from their feet)."""
-        return self.crown_z - max(self.bottom_z, 0.0)
+        """The crown above the floor: the person's stature when they stand on it (the
+        lowest point is no measure: shadow suppression often takes the feet)."""
+        return self.crown_z
 
 
 def rig_centre(rig: Rig) -> torch.Tensor:
@@ -97,7 +99,9 @@ def inside_silhouettes(
     return out
 
 
-def _grid(lower: np.ndarray, upper: np.ndarray, voxel: float) -> tuple[torch.Tensor, tuple[int, ...]]:
+def _grid(
+    lower: np.ndarray, upper: np.ndarray, voxel: float
+) -> tuple[torch.Tensor, tuple[int, ...]]:
     """Voxel centres (X * Y * Z, 3) of the box [lower, upper], metres, x slowest."""
     axes = [
         torch.arange(lo + voxel / 2, hi, voxel, dtype=torch.float64)

@@ -3,9 +3,10 @@
 1. **Where.** The visual hull of the first frame's silhouettes
    (:func:`torchhmc.observe.hull.locate_person`): its centroid places the
    root over the floor.
-2. **How tall.** The hull's height above the floor, the median over frames
-   spread across the first second (a raised arm or a bent knee in one frame
-   moves it less), scales the body model as a whole
+2. **How tall.** The hull's crown above the floor (its highest point near the
+   centroid's vertical), the highest over frames spread across the first
+   second (a hull only shrinks where a silhouette misses part of the person),
+   scales the body model as a whole
    (:meth:`torchhmc.body.spec.BodySpec.scaled`): stature / the model's
    standing height, kept within ``SCALE_RANGE``.
 3. **Which way and how.** An annealed search over the first frame: particles
@@ -16,8 +17,9 @@
    (the exponent by bisection, as the annealed filters do), resamples and
    moves them by a Gaussian that shrinks layer by layer. Silhouettes barely
    tell front from back, so the search is run again from the best pose turned
-   by 180 degrees, and of the two the one whose estimate scores better over
-   the first frames wins (:func:`auto_initial_pose`).
+   by 180 degrees; of the two, the face's skin blobs decide
+   (:func:`face_votes`), or on a tie the summed log-likelihood of each
+   followed over the first frames (a knee bends one way only).
 
 The search is deterministic (its own generator, seeded with ``seed``).
 """
@@ -26,6 +28,7 @@ from __future__ import annotations
 
 import logging
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -87,8 +90,6 @@ SCALE_RANGE = (0.75, 1.25)
 #: Seconds at the start the body's height is measured over, and how many frames.
 SIZE_SECONDS = 1.0
 SIZE_FRAMES = 5
-#: Frames the two headings (the best and its turn by 180 degrees) are compared on.
-HEADING_FRAMES = 5
 
 
 @dataclass(frozen=True)
@@ -231,16 +232,12 @@ def _first_particles(
     return x + torch.randn(x.shape, generator=generator) * spread
 
 
-def _observe_first(
-    seq: SequenceFolder, observer: Observer, start: int
-) -> tuple[list[Observation], float]:
-    """Observations of frames spread over the first second from ``start`` (the first
-    of them at ``start``), and the time between them in frames."""
-    last = min(seq.num_frames - 1, start + max(int(round(SIZE_SECONDS * seq.fps)), 1))
+def _observe_first(seq: SequenceFolder, observer: Observer, start: int) -> list[Observation]:
+    """Observations of ``SIZE_FRAMES`` frames spread over the first second from
+    ``start``, the first of them at ``start``."""
+    last = min(seq.num_frames - 1, start + max(round(SIZE_SECONDS * seq.fps), 1))
     indices = sorted({int(i) for i in np.rint(np.linspace(start, last, SIZE_FRAMES))})
-    return [observer.observe(frame) for frame in seq.frames_at(indices)], float(
-        (last - start) / max(len(indices) - 1, 1)
-    )
+    return [observer.observe(frame) for frame in seq.frames_at(indices)]
 
 
 def _check_views(obs: Observation, rig: Rig, seq: SequenceFolder) -> None:
@@ -271,7 +268,7 @@ def auto_initial_pose(
     camera shows no silhouette at ``start`` or the silhouettes meet nowhere."""
     knobs = knobs or SearchKnobs()
     device = torch.device(device)
-    observations, _ = _observe_first(seq, observer, start)
+    observations = _observe_first(seq, observer, start)
     first = observations[0]
     _check_views(first, seq.rig, seq)
     hulls = [locate_person(o.silhouette, o.present, seq.rig) for o in observations]
@@ -284,7 +281,10 @@ def auto_initial_pose(
             "look at, expected one person seen by every camera (check the calibration, or "
             "give init=file init_file=PATH)",
         )
-    stature = float(np.median([h.height_m for h in hulls if h is not None]))
+    # The highest of the crowns: a hull only loses height where a silhouette misses
+    # part of the person (a background that kept them, a camera they leave), and a
+    # raised hand beside the head is outside the crown's column.
+    stature = float(max(h.height_m for h in hulls if h is not None))
     raw_scale = stature / standing_height(spec)
     scale = float(np.clip(raw_scale, *SCALE_RANGE))
     if scale != raw_scale:
@@ -303,12 +303,15 @@ def auto_initial_pose(
     spread = _pose_spread(subject, knobs)
     h = subject.root_heading_dof
 
-    def search(start_particles: torch.Tensor, frame: int, layers: int, scale_: float = 1.0):
+    def search(
+        start_particles: torch.Tensor, frame: int, layers: int, widen: float = 1.0
+    ) -> tuple[torch.Tensor, float]:
+        """The anneal from ``start_particles`` on the ``frame``-th observation."""
         return anneal(
             likelihood,
             prepared[frame],
             start_particles.to(device),
-            spread * scale_,
+            spread * widen,
             layers,
             knobs.shrink,
             generator,
@@ -372,7 +375,15 @@ def face_votes(model: BodyModel, pose: torch.Tensor, obs: Observation, rig: Rig)
     return float((sign * clear).sum())
 
 
-def _choose_heading(candidates, likelihood, prepared, first, subject, knobs, search) -> int:
+def _choose_heading(
+    candidates: list[tuple[torch.Tensor, float]],
+    likelihood: Likelihood,
+    prepared: list[PreparedObservation],
+    first: Observation,
+    subject: BodySpec,
+    knobs: SearchKnobs,
+    search: Callable[..., tuple[torch.Tensor, float]],
+) -> int:
     """The index of the better of two headings: the face's skin blobs where they
     tell (:func:`face_votes`), else the summed log-likelihood of each followed
     over the first frames (a knee bends one way only)."""

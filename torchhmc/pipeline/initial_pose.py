@@ -17,8 +17,8 @@ import torch
 from torchhmc.body.spec import BodySpec
 from torchhmc.cues.likelihood import CueSettings
 from torchhmc.errors import InputError
-from torchhmc.observe.observation import Observer
 from torchhmc.motion.retarget import retarget, subject_from_recording
+from torchhmc.observe.observation import Observer
 from torchhmc.pipeline.auto_init import auto_initial_pose
 from torchhmc.pipeline.config_files import pose_values, read_yaml
 from torchhmc.sequence.loader import SequenceFolder

@@ -1,0 +1,188 @@
+"""init=auto: the visual hull against known scenes, the body's scale, the first pose
+found in a rendered walk, the default where there is no truth, and bad input."""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import math
+
+import cv2
+import numpy as np
+import pytest
+import torch
+from scenes import rendered_scene
+
+from torchhmc.body.model import BodyModel
+from torchhmc.camera.calibration import load_rig
+from torchhmc.cues.likelihood import CueSettings
+from torchhmc.errors import InputError
+from torchhmc.observe.hull import locate_person, rig_centre
+from torchhmc.observe.observation import Observer, observer_for_sequence
+from torchhmc.pipeline.auto_init import SearchKnobs, auto_initial_pose, standing_height
+from torchhmc.pipeline.initial_pose import resolve_init
+from torchhmc.pipeline.settings import TrackerSettings
+from torchhmc.sequence.loader import open_sequence
+
+#: A small search for the fast suite (the default's 3000 x 12 takes tens of seconds here).
+SMALL = SearchKnobs(
+    particles=800,
+    layers=8,
+    twin_particles=500,
+    twin_layers=5,
+    follow_particles=100,
+    follow_layers=2,
+)
+
+
+def _cylinder_silhouettes(centre: tuple[float, float], radius: float, top: float):
+    """Silhouettes (C, H, W) of a solid upright cylinder on the floor in the default rig:
+    dense points of its volume projected, each pixel they hit set, small gaps closed."""
+    rig = load_rig("trinocular")
+    rng = np.random.default_rng(0)
+    n = 400_000
+    r = radius * np.sqrt(rng.random(n))
+    a = rng.random(n) * 2 * np.pi
+    points = np.stack(
+        [centre[0] + r * np.cos(a), centre[1] + r * np.sin(a), rng.random(n) * top], axis=-1
+    )
+    pixels, _ = rig.project(torch.tensor(points, dtype=torch.float32))
+    w, h = rig.image_sizes[0]
+    masks = np.zeros((rig.num_cameras, h, w), np.uint8)
+    for c in range(rig.num_cameras):
+        xy = np.rint(pixels[c].numpy()).astype(int)
+        keep = (xy[:, 0] >= 0) & (xy[:, 0] < w) & (xy[:, 1] >= 0) & (xy[:, 1] < h)
+        masks[c, xy[keep, 1], xy[keep, 0]] = 1
+        masks[c] = cv2.morphologyEx(masks[c], cv2.MORPH_CLOSE, np.ones((3, 3), np.uint8))
+    return torch.from_numpy(masks.astype(bool)), rig
+
+
+def test_hull_of_a_cylinder_gives_its_centre_floor_and_top() -> None:
+    silhouettes, rig = _cylinder_silhouettes((0.6, -0.4), 0.2, 1.5)
+    hull = locate_person(silhouettes, torch.ones(3, dtype=torch.bool), rig)
+    assert hull is not None
+    # Three views of a cylinder carve a body a little larger than it: the centre
+    # stays, the floor and the top are met within a voxel or two.
+    assert hull.centre[0] == pytest.approx(0.6, abs=0.02)
+    assert hull.centre[1] == pytest.approx(-0.4, abs=0.02)
+    assert hull.bottom_z == pytest.approx(0.0, abs=0.03)
+    assert hull.top_z == pytest.approx(1.5, abs=0.05)
+    assert hull.crown_z == pytest.approx(1.5, abs=0.05)
+    # The cylinder's volume, 0.188 m^3, and not much more.
+    assert 0.18 < hull.volume_m3 < 0.30
+    # One camera's silhouette moved elsewhere: the cones meet nowhere near, so no person.
+    moved = silhouettes.clone()
+    moved[1] = torch.roll(moved[1], 250, dims=1)
+    far = locate_person(moved, torch.ones(3, dtype=torch.bool), rig)
+    assert far is None or math.dist(far.centre[:2], (0.6, -0.4)) > 0.3
+
+
+def test_rig_centre_is_where_the_axes_meet() -> None:
+    rig = load_rig("trinocular")
+    centre = rig_centre(rig)
+    # Every optical axis passes within 0.5 m of it (the default rig aims at the middle).
+    for c, axis in zip(rig.centres.double(), rig.optical_axes.double(), strict=True):
+        offset = centre - c
+        assert float(torch.linalg.norm(offset - (offset @ axis) * axis)) < 0.5
+
+
+def test_hull_of_the_rendered_scene_finds_the_person(scene) -> None:
+    obs = scene.observations[scene.frame]
+    hull = locate_person(obs.silhouette, obs.present, scene.likelihood.rig)
+    assert hull is not None
+    spec = scene.model.spec
+    points = scene.model.forward(scene.pose[None]).points[0]
+    pelvis = points[spec.point_names.index("pelvis")]
+    head_top = points[spec.point_names.index("head_top")]
+    assert math.dist(hull.centre[:2], pelvis[:2].tolist()) < 0.06
+    assert hull.bottom_z == pytest.approx(0.0, abs=0.06)
+    assert hull.crown_z == pytest.approx(float(head_top[2]), abs=0.08)
+
+
+def test_scaled_body_is_a_similar_body() -> None:
+    base = BodyModel.load("cones22")
+    bigger = BodyModel.from_spec(base.spec.scaled(1.1))
+    torch.testing.assert_close(
+        bigger.forward(bigger.neutral[None]).points, 1.1 * base.forward(base.neutral[None]).points
+    )
+    torch.testing.assert_close(bigger.radius_start, 1.1 * base.radius_start)
+    assert standing_height(bigger.spec) == pytest.approx(1.1 * standing_height(base.spec))
+    with pytest.raises(InputError, match="scale"):
+        base.spec.scaled(0.0)
+
+
+@pytest.fixture(scope="module")
+def walk(tmp_path_factory: pytest.TempPathFactory):
+    return rendered_scene(tmp_path_factory.mktemp("auto"), "walking", 2.0, 0.2)
+
+
+def test_auto_init_finds_a_rendered_walker(walk) -> None:
+    seq = open_sequence(walk.path)
+    spec = BodyModel.load("cones22").spec
+    found = auto_initial_pose(spec, seq, observer_for_sequence({}, seq), CueSettings(), knobs=SMALL)
+    truth = walk.model.forward(walk.poses[0][None]).points[0]
+    model = BodyModel.from_spec(found.subject)
+    points = model.forward(found.pose[None]).points[0]
+    names = spec.point_names
+    pelvis = names.index("pelvis")
+    assert math.dist(points[pelvis, :2].tolist(), truth[pelvis, :2].tolist()) < 0.1
+    # The walker's body (its fit to the truth) against the scale found from the hull.
+    assert found.scale == pytest.approx(
+        standing_height(walk.model.spec) / standing_height(spec), abs=0.06
+    )
+    joints = model.evaluation_index
+    error = (points[joints] - truth[joints]).norm(dim=-1).mean()
+    assert float(error) < 0.2
+
+
+def test_init_auto_is_the_default_without_truth(walk, caplog: pytest.LogCaptureFixture) -> None:
+    assert TrackerSettings().init is None
+    seq = open_sequence(walk.path)
+    with caplog.at_level(logging.INFO, logger="torchhmc"):
+        assert resolve_init(None, seq) == "ground_truth"
+        assert resolve_init("file", seq) == "file"
+    assert not caplog.records
+    bare = dataclasses.replace(seq, ground_truth=None)
+    with caplog.at_level(logging.INFO, logger="torchhmc"):
+        assert resolve_init(None, bare) == "auto"
+    lines = [r.getMessage() for r in caplog.records]
+    assert len(lines) == 1 and "so init=auto" in lines[0]
+
+
+class _BlindCamera(Observer):
+    """An observer whose camera 1 sees nothing."""
+
+    def __init__(self, inner: Observer) -> None:
+        self.inner = inner
+
+    def observe(self, frame):
+        obs = self.inner.observe(frame)
+        silhouette = obs.silhouette.clone()
+        silhouette[1] = False
+        return dataclasses.replace(obs, silhouette=silhouette)
+
+
+def test_no_silhouette_in_a_camera_is_a_one_line_error(walk) -> None:
+    seq = open_sequence(walk.path)
+    blind = _BlindCamera(observer_for_sequence({}, seq))
+    spec = BodyModel.load("cones22").spec
+    with pytest.raises(InputError) as error:
+        auto_initial_pose(spec, seq, blind, CueSettings(), knobs=SMALL)
+    message = str(error.value)
+    assert "\n" not in message
+    assert message.startswith(f"{seq.path}: init: auto: no silhouette in camera 'cam1'")
+
+
+@pytest.mark.slow
+def test_auto_init_with_the_default_search(walk) -> None:
+    """The default knobs: the first pose within 120 mm of the truth, heading within 30 deg."""
+    seq = open_sequence(walk.path)
+    spec = BodyModel.load("cones22").spec
+    found = auto_initial_pose(spec, seq, observer_for_sequence({}, seq), CueSettings())
+    model = BodyModel.from_spec(found.subject)
+    joints = model.joints(found.pose[None])[0]
+    truth = walk.model.joints(walk.poses[0][None])[0]
+    assert float((joints - truth).norm(dim=-1).mean()) < 0.12
+    h = spec.root_heading_dof
+    turn = float(found.pose[h] - walk.poses[0, h])
+    assert abs(math.degrees(math.atan2(math.sin(turn), math.cos(turn)))) < 30
