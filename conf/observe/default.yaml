@@ -17,6 +17,10 @@ learn_frames: 25
 # in the first second is still left out of the median) or "start" (the first
 # learn_frames). A person who stands still through the whole clip needs plates.
 learn_from: clip
+# Learn it again with the person masked out: per frame and camera, where the
+# other cameras' visual hull puts them (docs/observe.md). Helps where the person
+# covers a pixel in most frames (walking along a camera's line of sight).
+learn_refine: true
 
 # Background model: "statistical" (per-pixel mean and sigma, shadow test
 # on brightness ratio and chroma; the default, see docs/observe.md for the

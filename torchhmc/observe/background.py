@@ -134,11 +134,12 @@ class MaskCleaner:
         return mask
 
 
-class _StatisticalCamera:
+class StatisticalCamera:
     """One camera's per-pixel mean and sigma, and the buffers its test works in."""
 
     def __init__(self, mean: np.ndarray, sigma: np.ndarray, knobs: SegmentKnobs) -> None:
         h, w = mean.shape[:2]
+        self.statistics = (mean.astype(np.float32), sigma.astype(np.float32))
         self.size = (w, h)
         self.size_half = (max(w // 2, 1), max(h // 2, 1))
         self.mean = np.clip(np.rint(mean), 0, 255).astype(np.uint8)
@@ -243,7 +244,7 @@ class BackgroundModel:
 
     def __init__(
         self,
-        cameras: Sequence[_StatisticalCamera | _Mog2Camera | None],
+        cameras: Sequence[StatisticalCamera | _Mog2Camera | None],
         image_size: tuple[int, int],
         knobs: SegmentKnobs,
     ) -> None:
@@ -255,6 +256,12 @@ class BackgroundModel:
     @property
     def num_cameras(self) -> int:
         return len(self._cameras)
+
+    def statistics(self, camera: int) -> tuple[np.ndarray, np.ndarray] | None:
+        """Camera ``camera``'s per-pixel mean (H, W, 3) float32 and sigma (H, W), grey
+        levels, for the statistical model; None for MOG2 or a camera without a model."""
+        model = self._cameras[camera]
+        return model.statistics if isinstance(model, StatisticalCamera) else None
 
     @property
     def ready(self) -> np.ndarray:
@@ -277,12 +284,12 @@ class BackgroundModel:
         c, h, w = plates.shape[:3]
         present = np.ones(c, bool) if present is None else np.asarray(present, bool)
         sigma = np.full((h, w), knobs.noise_sigma, np.float32)
-        cameras: list[_StatisticalCamera | _Mog2Camera | None] = []
+        cameras: list[StatisticalCamera | _Mog2Camera | None] = []
         for cam in range(c):
             if not present[cam]:
                 cameras.append(None)
             elif knobs.model == "statistical":
-                cameras.append(_StatisticalCamera(plates[cam].astype(np.float32), sigma, knobs))
+                cameras.append(StatisticalCamera(plates[cam].astype(np.float32), sigma, knobs))
             else:
                 mog = _Mog2Camera(knobs)
                 mog.learn(plates[cam], 1.0)  # rate 1: the plate is the whole model
@@ -307,7 +314,7 @@ class BackgroundModel:
         _check_images(images[0])
         present = np.asarray(present, bool)
         c, h, w = images.shape[1:4]
-        cameras: list[_StatisticalCamera | _Mog2Camera | None] = []
+        cameras: list[StatisticalCamera | _Mog2Camera | None] = []
         for cam in range(c):
             stack = images[present[:, cam], cam]
             if len(stack) == 0:
@@ -321,7 +328,7 @@ class BackgroundModel:
                     centre = np.rint(median).astype(np.int16)  # int16: half float32's memory
                     mad = np.median(np.abs(stack.astype(np.int16) - centre), axis=0)
                     sigma = np.maximum(sigma, 1.4826 * mad.mean(axis=-1)).astype(np.float32)
-                cameras.append(_StatisticalCamera(median, sigma, knobs))
+                cameras.append(StatisticalCamera(median, sigma, knobs))
             else:
                 mog = _Mog2Camera(knobs)
                 for image in stack:

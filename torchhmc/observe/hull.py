@@ -99,7 +99,7 @@ def inside_silhouettes(
     return out
 
 
-def _grid(
+def grid_centres(
     lower: np.ndarray, upper: np.ndarray, voxel: float
 ) -> tuple[torch.Tensor, tuple[int, ...]]:
     """Voxel centres (X * Y * Z, 3) of the box [lower, upper], metres, x slowest."""
@@ -111,7 +111,7 @@ def _grid(
     return torch.stack([m.reshape(-1) for m in mesh], dim=-1), tuple(len(a) for a in axes)
 
 
-def _largest_group(occupied: np.ndarray) -> np.ndarray:
+def largest_group(occupied: np.ndarray) -> np.ndarray:
     """The voxels (X, Y, Z) bool of the largest group of columns touching from above."""
     columns = occupied.sum(axis=2)  # (X, Y) voxels per column
     count, labels = cv2.connectedComponents((columns > 0).astype(np.uint8), connectivity=8)
@@ -132,9 +132,9 @@ def _carve(
     rig: Rig,
 ) -> tuple[np.ndarray, np.ndarray]:
     """The largest group's voxel centres (V, 3) and its (X, Y, Z) bool occupancy."""
-    centres, shape = _grid(lower, upper, voxel)
+    centres, shape = grid_centres(lower, upper, voxel)
     occupied = inside_silhouettes(centres, silhouettes, cameras, rig).cpu().numpy()
-    person = _largest_group(occupied.reshape(shape))
+    person = largest_group(occupied.reshape(shape))
     return centres.numpy()[person.reshape(-1)], person
 
 

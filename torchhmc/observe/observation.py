@@ -27,8 +27,10 @@ import numpy as np
 import torch
 import yaml
 
+from torchhmc.camera.rig import Rig
 from torchhmc.errors import InputError
 from torchhmc.observe.background import MODELS, BackgroundModel, SegmentKnobs
+from torchhmc.observe.clip_background import learn_clip_background
 from torchhmc.observe.skin import SkinBlobs, SkinDetector, SkinKnobs
 from torchhmc.resources import config_file
 from torchhmc.sequence.loader import Frame, SequenceFolder
@@ -235,6 +237,7 @@ _RULES: dict[str, tuple[str, Any, Any]] = {
     "segmentation": ("choice", ("auto", *SEGMENTATIONS), None),
     "learn_frames": ("int", 1, 100_000),
     "learn_from": ("choice", LEARN_FROM, None),
+    "learn_refine": ("bool", None, None),
     "model": ("choice", MODELS, None),
     "threshold": ("float", 0.1, 200.0),
     "noise_sigma": ("float", 0.1, 100.0),
@@ -328,12 +331,16 @@ def observer_from_config(
     colour: bool,
     device: str | torch.device = "cpu",
     source: str = DEFAULT_SOURCE,
+    rig: Rig | None = None,
 ) -> Observer:
     """An :class:`Observer` from conf/observe knobs (a plain dict; missing keys take the defaults).
 
     background: what segmentation "background" learns from: plates
-    (C, H, W, 3) uint8 BGR, or the first frames of the sequence (a list of
+    (C, H, W, 3) uint8 BGR, or frames of the sequence (a list of
     :class:`Frame`); ignored for "given". colour: False for grey sources.
+    rig: the sequence's cameras; with frames and ``learn_refine``, the
+    background is learned again with the person masked out by the other
+    cameras (:func:`torchhmc.observe.clip_background.learn_clip_background`).
     Raises :class:`InputError` naming ``observe.<key>`` for a bad knob, and
     ``observe.segmentation`` when "background" has nothing to learn from.
     """
@@ -348,7 +355,10 @@ def observer_from_config(
         elif background is not None and len(background) > 0:
             images = np.stack([f.images for f in background])
             present = np.stack([np.asarray(f.present, bool) for f in background])
-            model = BackgroundModel.from_frames(images, present, knobs)
+            if k["learn_refine"] and rig is not None:
+                model = learn_clip_background(images, present, rig, knobs)
+            else:
+                model = BackgroundModel.from_frames(images, present, knobs)
         else:
             raise InputError(
                 source,
@@ -406,7 +416,7 @@ def observer_for_sequence(
         if background is None:
             indices = learning_frames(sequence.num_frames, k["learn_frames"], k["learn_from"])
             background = list(sequence.frames_at(indices))
-    return observer_from_config(cfg, background, sequence.colour, device, source)
+    return observer_from_config(cfg, background, sequence.colour, device, source, sequence.rig)
 
 
 def learning_frames(num_frames: int, count: int, learn_from: str = "clip") -> list[int]:
