@@ -4,8 +4,9 @@
    (:func:`torchhmc.observe.hull.locate_person`): its centroid places the
    root over the floor.
 2. **How tall.** The hull's crown above the floor (its highest point near the
-   centroid's vertical), the highest over frames spread across the first
-   second (a hull only shrinks where a silhouette misses part of the person),
+   centroid's vertical), the median over frames spread across the first
+   second (a hand held over the head in some, a silhouette that misses part
+   of the person in others, moves it less),
    scales the body model as a whole
    (:meth:`torchhmc.body.spec.BodySpec.scaled`): stature / the model's
    standing height, kept within ``SCALE_RANGE``.
@@ -281,10 +282,9 @@ def auto_initial_pose(
             "look at, expected one person seen by every camera (check the calibration, or "
             "give init=file init_file=PATH)",
         )
-    # The highest of the crowns: a hull only loses height where a silhouette misses
-    # part of the person (a background that kept them, a camera they leave), and a
-    # raised hand beside the head is outside the crown's column.
-    stature = float(max(h.height_m for h in hulls if h is not None))
+    # The median of the crowns: a hand held over the head in some of the frames, or a
+    # silhouette that misses part of the person in others, moves it less.
+    stature = float(np.median([h.height_m for h in hulls if h is not None]))
     raw_scale = stature / standing_height(spec)
     scale = float(np.clip(raw_scale, *SCALE_RANGE))
     if scale != raw_scale:
