@@ -6,6 +6,7 @@ from __future__ import annotations
 import dataclasses
 import logging
 import math
+from pathlib import Path
 
 import cv2
 import numpy as np
@@ -40,7 +41,7 @@ def _cylinder_silhouettes(centre: tuple[float, float], radius: float, top: float
     dense points of its volume projected, each pixel they hit set, small gaps closed."""
     rig = load_rig("trinocular")
     rng = np.random.default_rng(0)
-    n = 400_000
+    n = 150_000
     r = radius * np.sqrt(rng.random(n))
     a = rng.random(n) * 2 * np.pi
     points = np.stack(
@@ -186,3 +187,19 @@ def test_auto_init_with_the_default_search(walk) -> None:
     h = spec.root_heading_dof
     turn = float(found.pose[h] - walk.poses[0, h])
     assert abs(math.degrees(math.atan2(math.sin(turn), math.cos(turn)))) < 30
+
+
+def test_hull_of_the_real_bodytrack_frame_stands_where_parsec_puts_the_person(
+    bodytrack: Path,
+) -> None:
+    """PARSEC bodytrack's own pose of this frame (InitialPose.txt: rotation (3), then
+    its torso's translation (3), millimetres, in the calibration's world) against
+    the hull of the frame's given masks (4 real cameras)."""
+    seq = open_sequence(bodytrack)
+    obs = observer_for_sequence({}, seq).observe(next(seq.frames()))
+    hull = locate_person(obs.silhouette, obs.present, seq.rig)
+    assert hull is not None
+    numbers = [float(v) for v in (bodytrack / "InitialPose.txt").read_text().split()]
+    torso = np.array(numbers[3:6]) / 1000.0
+    assert math.dist(hull.centre[:2], torso[:2]) < 0.05
+    assert 1.5 < hull.crown_z < 2.0  # a standing adult
