@@ -313,9 +313,11 @@ def test_background_from_the_clip_leaves_out_a_person_who_waits_at_the_start(
     seq = open_sequence(tmp_path / "wait")
     first = next(seq.frames())
     scores = {}
-    for learn_from in ("clip", "start"):
-        observer = observer_for_sequence({"learn_frames": 5, "learn_from": learn_from}, seq)
-        silhouette = observer.observe(first).silhouette.numpy()
-        scores[learn_from] = [iou(silhouette[c], views[0][c].foreground) for c in range(3)]
-    assert min(scores["clip"]) > 0.85
-    assert max(scores["start"]) < 0.3
+    for learn_from, refine in (("clip", False), ("start", False), ("clip", True)):
+        knobs = {"learn_frames": 5, "learn_from": learn_from, "learn_refine": refine}
+        silhouette = observer_for_sequence(knobs, seq).observe(first).silhouette.numpy()
+        scores[learn_from, refine] = [iou(silhouette[c], views[0][c].foreground) for c in range(3)]
+    # The plain median (no masked passes) shows what spreading the frames does.
+    assert min(scores["clip", False]) > 0.85
+    assert max(scores["start", False]) < 0.3
+    assert min(scores["clip", True]) > 0.85  # the masked passes keep it

@@ -18,9 +18,11 @@
    (the exponent by bisection, as the annealed filters do), resamples and
    moves them by a Gaussian that shrinks layer by layer. Silhouettes barely
    tell front from back, so the search is run again from the best pose turned
-   by 180 degrees; of the two, the face's skin blobs decide
-   (:func:`face_votes`), or on a tie the summed log-likelihood of each
-   followed over the first frames (a knee bends one way only).
+   by 180 degrees; of the two, the way the hull travels over the first
+   second decides when it travels at least ``WALK_M`` (people walk
+   forwards), else the face's skin blobs (:func:`face_votes`), else the
+   summed log-likelihood of each followed over the first frames (a knee
+   bends one way only).
 
 The search is deterministic (its own generator, seeded with ``seed``).
 """
@@ -88,6 +90,9 @@ STANDARD_POSES: dict[str, dict[str, float]] = {
 #: The body's scale is kept within this range of the model's (a hull far off it is
 #: more likely a bad silhouette than a person of that size).
 SCALE_RANGE = (0.75, 1.25)
+#: A hull centre that travels this far over the first second, metres, is a walk: the
+#: person faces the way they go.
+WALK_M = 0.3
 #: Seconds at the start the body's height is measured over, and how many frames.
 SIZE_SECONDS = 1.0
 SIZE_FRAMES = 5
@@ -329,7 +334,10 @@ def auto_initial_pose(
         candidates.append(search(twin, 0, knobs.twin_layers))
     choice = int(np.argmax([c[1] for c in candidates]))
     if len(candidates) > 1:
-        choice = _choose_heading(candidates, likelihood, prepared, first, subject, knobs, search)
+        walked = [(h_.centre[0], h_.centre[1]) for h_ in hulls if h_ is not None]
+        choice = _choose_heading(
+            candidates, likelihood, prepared, first, subject, knobs, search, walked
+        )
     pose, log_l = candidates[choice]
     if h is not None:
         pose[h] = _wrap(float(pose[h]))
@@ -383,10 +391,13 @@ def _choose_heading(
     subject: BodySpec,
     knobs: SearchKnobs,
     search: Callable[..., tuple[torch.Tensor, float]],
+    walked: list[tuple[float, float]],
 ) -> int:
-    """The index of the better of two headings: the face's skin blobs where they
-    tell (:func:`face_votes`), else the summed log-likelihood of each followed
-    over the first frames (a knee bends one way only)."""
+    """The index of the better of two headings: the way the person walks where the
+    hull's centre (``walked``: (x, y) per frame over the first second, metres)
+    travels at least ``WALK_M``; else the face's skin blobs where they tell
+    (:func:`face_votes`); else the summed log-likelihood of each followed over
+    the first frames (a knee bends one way only)."""
     h = subject.root_heading_dof
     votes = [face_votes(likelihood.model, c[0], first, likelihood.rig) for c in candidates]
     totals = []
@@ -397,7 +408,17 @@ def _choose_heading(
             previous, frame_log_l = search(start_set, frame, knobs.follow_layers, 2.0)
             total += frame_log_l
         totals.append(total)
-    if votes[0] != votes[1]:
+    # People walk forwards: a hull that travels far enough over the first second
+    # tells the heading best (the face is a few pixels across at 5 m).
+    travel = np.subtract(walked[-1], walked[0]) if len(walked) > 1 else np.zeros(2)
+    if float(np.hypot(*travel)) >= WALK_M:
+        # At heading 0 the body faces +y: heading theta faces (-sin theta, cos theta).
+        along = [
+            float(-math.sin(float(c[0][h])) * travel[0] + math.cos(float(c[0][h])) * travel[1])
+            for c in candidates
+        ]
+        choice, why = int(np.argmax(along)), f"the walk ({float(np.hypot(*travel)):.2f} m)"
+    elif votes[0] != votes[1]:
         choice, why = int(np.argmax(votes)), "the face's skin"
     else:
         choice, why = int(np.argmax(totals)), "the first frames' likelihood"
