@@ -27,8 +27,10 @@ import numpy as np
 import torch
 import yaml
 
+from torchhmc.camera.rig import Rig
 from torchhmc.errors import InputError
 from torchhmc.observe.background import MODELS, BackgroundModel, SegmentKnobs
+from torchhmc.observe.clip_background import learn_clip_background
 from torchhmc.observe.edges import EdgeKnobs, edge_maps
 from torchhmc.observe.skin import SkinBlobs, SkinDetector, SkinKnobs
 from torchhmc.resources import config_file
@@ -37,6 +39,8 @@ from torchhmc.sequence.loader import Frame, SequenceFolder
 logger = logging.getLogger("torchhmc")
 
 SEGMENTATIONS = ("background", "given")
+#: Which frames a background model without plates learns from (``observe.learn_from``).
+LEARN_FROM = ("clip", "start")
 DEFAULT_SOURCE = "conf/observe/default.yaml"
 
 
@@ -243,6 +247,8 @@ class Observer:
 _RULES: dict[str, tuple[str, Any, Any]] = {
     "segmentation": ("choice", ("auto", *SEGMENTATIONS), None),
     "learn_frames": ("int", 1, 100_000),
+    "learn_from": ("choice", LEARN_FROM, None),
+    "learn_refine": ("bool", None, None),
     "model": ("choice", MODELS, None),
     "threshold": ("float", 0.1, 200.0),
     "noise_sigma": ("float", 0.1, 100.0),
@@ -340,12 +346,16 @@ def observer_from_config(
     colour: bool,
     device: str | torch.device = "cpu",
     source: str = DEFAULT_SOURCE,
+    rig: Rig | None = None,
 ) -> Observer:
     """An :class:`Observer` from conf/observe knobs (a plain dict; missing keys take the defaults).
 
     background: what segmentation "background" learns from: plates
-    (C, H, W, 3) uint8 BGR, or the first frames of the sequence (a list of
+    (C, H, W, 3) uint8 BGR, or frames of the sequence (a list of
     :class:`Frame`); ignored for "given". colour: False for grey sources.
+    rig: the sequence's cameras; with frames and ``learn_refine``, the
+    background is learned again with the person masked out by the other
+    cameras (:func:`torchhmc.observe.clip_background.learn_clip_background`).
     Raises :class:`InputError` naming ``observe.<key>`` for a bad knob, and
     ``observe.segmentation`` when "background" has nothing to learn from.
     """
@@ -360,7 +370,10 @@ def observer_from_config(
         elif background is not None and len(background) > 0:
             images = np.stack([f.images for f in background])
             present = np.stack([np.asarray(f.present, bool) for f in background])
-            model = BackgroundModel.from_frames(images, present, knobs)
+            if k["learn_refine"] and rig is not None:
+                model = learn_clip_background(images, present, rig, knobs)
+            else:
+                model = BackgroundModel.from_frames(images, present, knobs)
         else:
             raise InputError(
                 source,
@@ -401,7 +414,8 @@ def observer_for_sequence(
     device: str | torch.device = "cpu",
     source: str = DEFAULT_SOURCE,
 ) -> Observer:
-    """:func:`observer_from_config` for a sequence: its plates, else its first ``learn_frames``.
+    """:func:`observer_from_config` for a sequence: its plates, else ``learn_frames`` of its
+    frames (spread over the clip, or its first: ``learn_from``, :func:`learning_frames`).
 
     segmentation "auto" (the default) is "given" for a sequence with its own
     foreground masks (bodytrack's FG*; said in one logged line), else "background".
@@ -419,5 +433,23 @@ def observer_for_sequence(
     if k["segmentation"] == "background":
         background = sequence.background()
         if background is None:
-            background = list(sequence.frames(0, k["learn_frames"]))
-    return observer_from_config(cfg, background, sequence.colour, device, source)
+            indices = learning_frames(sequence.num_frames, k["learn_frames"], k["learn_from"])
+            background = list(sequence.frames_at(indices))
+    return observer_from_config(cfg, background, sequence.colour, device, source, sequence.rig)
+
+
+def learning_frames(num_frames: int, count: int, learn_from: str = "clip") -> list[int]:
+    """The frames (ascending, unique) a background model without plates learns from.
+
+    ``clip``: ``count`` frames spread evenly over the whole clip, first and
+    last included, so that a person who moves at all uncovers each pixel in
+    most of them (the per-pixel median is then the empty scene); ``start``:
+    the first ``count``. A person who stands still through the whole clip
+    stays in the median either way: such a recording needs plates.
+    """
+    count = max(1, min(int(count), int(num_frames)))
+    if learn_from == "start":
+        return list(range(count))
+    if learn_from != "clip":
+        raise ValueError(f"learn_from {learn_from!r}, expected one of {LEARN_FROM}")
+    return sorted({int(i) for i in np.rint(np.linspace(0, num_frames - 1, count))})

@@ -117,8 +117,18 @@ def build_tracker(settings: TrackerSettings, seq: SequenceFolder) -> Tracker:
         cues = cue_settings(*group_values("cues", settings.cues, sources.get("cues")))
     observe_raw, observe_source = group_values("observe", settings.observe, sources.get("observe"))
     spec = body_spec(settings.body, sources.get("body"))
+    # The observer comes first: init=auto finds the first pose in what it sees.
+    observer = observer_for_sequence(observe_raw, seq, device=device, source=observe_source)
     subject, pose = initial_pose(
-        settings.init, settings.init_file, spec, seq, settings.start, settings.origin
+        settings.init,
+        settings.init_file,
+        spec,
+        seq,
+        settings.start,
+        settings.origin,
+        observer=observer,
+        cues=cues,
+        device=device,
     )
     # The filter's partition set decides the partition-aware likelihood's stages too.
     subject = subject.with_partition_set(str(filter_raw.get("partition_set", "paper")))
@@ -166,7 +176,6 @@ def build_tracker(settings: TrackerSettings, seq: SequenceFolder) -> Tracker:
             raise
         # A filter's own check names the option; the user's file is the filter group's.
         raise InputError(filter_source, f"filter.{exc.field}", exc.problem) from None
-    observer = observer_for_sequence(observe_raw, seq, device=device, source=observe_source)
     return Tracker(
         model,
         likelihood,
