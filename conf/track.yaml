@@ -25,7 +25,7 @@ search_diagnostic: true       # with ground truth: score the truth's pose agains
 overlay: true                 # overlay videos of the estimate (H.264, one per camera and a mosaic)
 plot: true                    # errors.png: joint error per frame and per joint (with ground truth)
 tensorboard: true             # a TensorBoard log
-compile: false                # torch.compile the likelihood's hot kernels
+compile: false                # the likelihood's kernel through torch.compile (cues backend torch-compile)
 progress: true
 
 # Hydra writes nothing itself: the run folder is staged and renamed into place

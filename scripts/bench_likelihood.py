@@ -9,9 +9,15 @@ each setting in a fresh process, the observation already in memory).
 rig, observed with the default observer). 4 cameras: the real PARSEC
 bodytrack frame with its foreground masks (grey: no skin cue).
 
+``--backend`` picks the likelihood's sample-counts kernel (torchhmc/cues/backends.py):
+auto (numba on CPU), numba, torch, torch-compile (the compile-friendly torch form
+under torch.compile: its first call compiles, outside the timing). ``--cpu-time``
+reports the process's CPU time per call instead of the wall clock (with one thread:
+a figure less shaken by other processes on a busy machine).
+
 Usage: python scripts/bench_likelihood.py [--particles 100 1000 ...] [--cameras 3|4]
-       [--compile] [--no-hidden] [--dual area|samples] [--repeats 5] [--along 5 --across 4]
-       [--loops compiled|tensor]
+       [--backend auto|numba|torch|torch-compile] [--no-hidden] [--dual area|samples]
+       [--repeats 5] [--along 5 --across 4] [--cpu-time]
 """
 
 from __future__ import annotations
@@ -77,28 +83,22 @@ def run_one(args: argparse.Namespace, particles: int) -> dict:
         dual_method=args.dual,
         pattern_along=args.along,
         pattern_across=args.across,
+        backend=args.backend,
     )
-    from torchhmc.compiled import use_cpu_loops
-
-    use_cpu_loops(args.loops == "compiled")
     likelihood = lk.Likelihood(model, rig, settings)
     prepared = likelihood.prepare(obs)
     gen = torch.Generator().manual_seed(0)
     poses = pose + 0.05 * torch.randn(particles, model.num_dofs, generator=gen)
-    if args.compile:
-        from torchhmc.body.geometry import use_compiled_kernels
-
-        use_compiled_kernels()
+    clock = time.process_time if args.cpu_time else time.perf_counter
     with torch.inference_mode():
-        if args.compile:
-            likelihood(poses[:8], prepared)  # compile on a few particles, outside the memory figure
+        likelihood(poses[:8], prepared)  # compiles (numba, torch.compile) outside the figures
         before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
         likelihood(poses, prepared)  # warm-up
         times = []
         for _ in range(args.repeats):
-            start = time.perf_counter()
+            start = clock()
             likelihood(poses, prepared)
-            times.append(time.perf_counter() - start)
+            times.append(clock() - start)
         peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     best = min(times)
     return {
@@ -109,11 +109,11 @@ def run_one(args: argparse.Namespace, particles: int) -> dict:
         "peak_mb": round(max(peak - before, 0) / 1024, 1),
         "hidden_parts": settings.hidden_parts,
         "dual_method": settings.dual_method,
-        "compiled": args.compile,
+        "backend": args.backend,
+        "clock": "cpu" if args.cpu_time else "wall",
         "points_per_cone": args.along * args.across,
         "skin": obs.skin_enabled,
         "threads": torch.get_num_threads(),
-        "loops": args.loops,
     }
 
 
@@ -123,17 +123,19 @@ def main() -> None:
     )
     parser.add_argument("--particles", type=int, nargs="+", default=[100, 1000, 3000, 10000, 30000])
     parser.add_argument("--cameras", type=int, choices=(3, 4), default=3)
-    parser.add_argument("--compile", action="store_true")
     parser.add_argument("--no-hidden", action="store_true")
     parser.add_argument("--dual", choices=("area", "samples"), default="area")
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--along", type=int, default=5, help="sample points along each cone")
     parser.add_argument("--across", type=int, default=4, help="sample points across each cone")
     parser.add_argument(
-        "--loops",
-        choices=("compiled", "tensor"),
-        default="compiled",
-        help="compiled: the numba CPU loops (torchhmc.compiled), tensor: torch only",
+        "--backend",
+        choices=("auto", "numba", "torch", "torch-compile"),
+        default="auto",
+        help="the likelihood's sample-counts kernel (torchhmc/cues/backends.py)",
+    )
+    parser.add_argument(
+        "--cpu-time", action="store_true", help="CPU time per call instead of the wall clock"
     )
     parser.add_argument("--single", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args()
@@ -151,8 +153,8 @@ def main() -> None:
             str(args.repeats),
         ]
         command += ["--along", str(args.along), "--across", str(args.across)]
-        command += ["--loops", args.loops]
-        command += ["--compile"] * args.compile + ["--no-hidden"] * args.no_hidden
+        command += ["--backend", args.backend]
+        command += ["--cpu-time"] * args.cpu_time + ["--no-hidden"] * args.no_hidden
         subprocess.run(command, check=True)
 
 

@@ -5,13 +5,13 @@ absent), and the device and dtype a test runs on.
 per device of ``--device`` (cpu by default; cuda, a comma list, or all) and dtype of
 ``--dtype`` (float32 by default; float64, a comma list, or all). Tests on a CUDA
 device carry the ``cuda`` marker, so the GPU machine runs just those with
-``pytest --device cuda --dtype float32,float64 -m cuda``. ``tensor_path`` turns the
-compiled CPU loops off for one test, so that CPU runs the tensor code a GPU runs.
+``pytest --device cuda --dtype float32,float64 -m cuda``. The tensor code is the only
+code of the kinematics, the projection and the cone geometry, so a test of them on CPU
+runs what a GPU runs; the likelihood names its kernel backend (``CueSettings.backend``).
 """
 
 from __future__ import annotations
 
-from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -19,7 +19,6 @@ import pytest
 import torch
 from scenes import rendered_scene
 
-from torchhmc import compiled
 from torchhmc.body.model import BodyModel
 from torchhmc.camera.calibration import load_rig
 from torchhmc.camera.rig import Rig
@@ -103,16 +102,6 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
     for item in items:
         if item.get_closest_marker("cuda") is not None:
             item.add_marker(skip)
-
-
-@pytest.fixture
-def tensor_path() -> Iterator[None]:
-    """The tensor code only, as on a GPU: the compiled CPU loops off for this test."""
-    compiled.use_cpu_loops(False)
-    try:
-        yield
-    finally:
-        compiled.use_cpu_loops(True)
 
 
 @pytest.fixture(scope="session")

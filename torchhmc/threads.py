@@ -2,7 +2,7 @@
 
 A torchhmc process runs four pools of worker threads: torch's intra-op pool
 (OpenMP, with MKL and oneDNN under it), torch's inter-op pool, numba's pool
-for the compiled CPU loops (its ``omp`` threading layer: a second OpenMP
+for the likelihood's compiled CPU loop (its ``omp`` threading layer: a second OpenMP
 runtime, the system's libgomp beside torch's own) and OpenCV's (background
 subtraction, skin detection). By default every OpenMP worker spins for a
 while after each parallel region (libgomp: 300 000 turns) waiting for the
@@ -17,8 +17,8 @@ PASSIVE`` for libgomp and ``KMP_BLOCKTIME=0`` for Intel's OpenMP). The
 runtimes read these variables when they are loaded, so it must run before
 torch or numba are imported: ``torchhmc.apps`` calls it when it is imported,
 before any app module imports torch. :func:`set_threads` then sizes every
-pool to one count; the compiled loops follow torch's count at each launch
-(:func:`torchhmc.compiled.set_threads`), so torch's is the one to read.
+pool to one count; the compiled loop follows torch's count at each launch
+(torchhmc/cues/counts_numba.py), so torch's is the one to read.
 
 The library takes the count as a plain setting; the apps turn their
 ``threads=`` option into it (default: :func:`default_threads`, the cores this
@@ -81,7 +81,10 @@ def set_threads(count: int) -> None:
     import cv2
     import torch
 
-    from torchhmc.compiled import numba
+    try:
+        import numba
+    except ImportError:  # the likelihood's torch backend serves
+        numba = None
 
     torch.set_num_threads(count)
     if torch.get_num_interop_threads() != count:

@@ -11,3 +11,4 @@ hidden_parts: true           # closed-form hidden part removal for the sample po
 placement: image             # sample points placed in the image from the projected axis, or world (3D)
 dual_method: area            # area (fast, from the model's points) or samples (silhouette pixels)
 block: 1024                  # poses per block (bounds memory; 30 000 particles stay under 1 GB)
+backend: auto                # the sample-counts kernel: auto (numba on CPU, else torch), numba, torch, torch-compile

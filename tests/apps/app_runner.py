@@ -22,7 +22,7 @@ from pathlib import Path
 import cv2
 import torch
 
-from torchhmc.compiled import numba
+from torchhmc.cues.counts_numba import numba
 
 
 @dataclass(frozen=True)

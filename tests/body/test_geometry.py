@@ -6,8 +6,6 @@ import numpy as np
 import pytest
 import torch
 
-from torchhmc import compiled
-from torchhmc.body import occlusion_cpu
 from torchhmc.body.geometry import project_cones, silhouette_points, stratified_pattern
 from torchhmc.body.model import BodyModel
 from torchhmc.camera.rig import Rig
@@ -200,30 +198,3 @@ def test_image_placement_matches_world_placement(model: BodyModel, rig: Rig) -> 
     assert (world.visible == image.visible).float().mean() > 0.97
     with pytest.raises(ValueError, match="expected 'world' or 'image'"):
         project_cones(model, kin, rig, pattern, placement="screen")
-
-
-@pytest.mark.skipif(compiled.numba is None, reason="numba is not installed")
-@pytest.mark.parametrize("placement", ["world", "image"])
-def test_compiled_occlusion_equals_the_dense_test(
-    model: BodyModel, rig: Rig, placement: str
-) -> None:
-    from torchhmc.body.geometry import hidden_by_others
-
-    gen = torch.Generator().manual_seed(13)
-    poses = model.neutral + 0.5 * torch.randn(4, 100, 22, generator=gen)
-    cones = project_cones(
-        model,
-        model.forward(poses),
-        rig,
-        stratified_pattern(5, 4),
-        hidden_parts=False,
-        placement=placement,
-    )
-    radius = torch.stack([model.radius_start, model.radius_end], dim=-1)
-    dense = hidden_by_others(cones.sample_pixels, cones.sample_depth, cones.images(), radius)
-    compiled = occlusion_cpu.hidden_by_others_cpu(
-        cones.sample_pixels, cones.sample_depth, cones.images(), radius
-    )
-    assert compiled.shape == dense.shape == (4, 100, 3, 10, 20)
-    assert dense.float().mean() > 0.02
-    assert torch.equal(dense, compiled)

@@ -8,8 +8,6 @@ import numpy as np
 import pytest
 import torch
 
-from torchhmc import compiled
-from torchhmc.body import kinematics_cpu
 from torchhmc.body.limits import apply_limits, reflect_into, within_limits
 from torchhmc.body.model import BodyModel
 from torchhmc.errors import BodySpecError
@@ -63,14 +61,13 @@ def test_one_rotation_per_dof_by_hand(model: BodyModel, dofs, point, reference, 
 
 
 def test_hand_cases_on_the_device(
-    model: BodyModel, device: torch.device, dtype: torch.dtype, tensor_path: None
+    model: BodyModel, device: torch.device, dtype: torch.dtype
 ) -> None:
     """The hand cases in one batch, through the tensor code, on --device and --dtype."""
     on_device = BodyModel.from_spec(model.spec, device, dtype)
     poses = torch.tensor(
         [model.spec.pose_from_dict(dofs) for dofs, *_ in HAND_CASES], dtype=dtype, device=device
     )  # (cases, D)
-    assert not kinematics_cpu.serves(poses)  # on CPU too: the code a GPU runs
     points = on_device.forward(poses).points
     assert points.device.type == device.type and points.dtype == dtype
     index = {name: i for i, name in enumerate(model.spec.point_names)}
@@ -208,24 +205,3 @@ def test_resized_body_moves_children_and_end_points(model: BodyModel) -> None:
     np.testing.assert_allclose(p["r_shoulder"] - p["pelvis"], [0.25, 0, 0.45], atol=1e-9)
     with pytest.raises(BodySpecError, match=r"segments\.tail: unknown segment"):
         model.spec.resized(lengths={"tail": 1.0})
-
-
-@pytest.mark.skipif(compiled.numba is None, reason="numba is not installed")
-def test_compiled_kinematics_equal_the_tensor_version(model: BodyModel) -> None:
-    gen = torch.Generator().manual_seed(21)
-    poses = model.neutral + 0.8 * torch.randn(4, 50, model.num_dofs, generator=gen)
-    assert kinematics_cpu.serves(poses)
-    fast = model.forward(poses)
-    compiled.use_cpu_loops(False)
-    try:
-        slow = model.forward(poses)
-    finally:
-        compiled.use_cpu_loops(True)
-    for a, b in zip(fast, slow, strict=True):
-        assert a.shape == b.shape
-        torch.testing.assert_close(a, b, atol=2e-6, rtol=1e-5)
-    # poses that need a gradient (retargeting) keep the differentiable tensor version
-    wanted = poses.clone().requires_grad_(True)
-    assert not kinematics_cpu.serves(wanted)
-    model.joints(wanted).sum().backward()
-    assert wanted.grad is not None and wanted.grad.abs().sum() > 0

@@ -7,8 +7,6 @@ import numpy as np
 import pytest
 import torch
 
-from torchhmc import compiled
-from torchhmc.camera import projection_cpu
 from torchhmc.camera.calibration import load_rig
 from torchhmc.camera.rig import Rig, matrix_to_rodrigues
 
@@ -49,13 +47,12 @@ def test_fast_path_matches_opencv(rig: Rig, dtype: torch.dtype) -> None:
 
 
 def test_projection_on_the_device_matches_opencv(
-    rig: Rig, device: torch.device, dtype: torch.dtype, tensor_path: None
+    rig: Rig, device: torch.device, dtype: torch.dtype
 ) -> None:
     """The tensor code (what a GPU runs), on --device and --dtype, distortion included."""
     points = _points_in_view(rig, 4 * 50, seed=4)
     expected = _opencv(rig, points.numpy())  # (C, 200, 2)
     batched = points.to(device, dtype).reshape(4, 50, 3)
-    assert not projection_cpu.serves(batched)  # on CPU too
     pixels, depth = rig.to(device, dtype).project(batched)
     assert pixels.shape == (4, 3, 50, 2) and depth.shape == (4, 3, 50)
     assert pixels.device.type == device.type and pixels.dtype == dtype
@@ -89,22 +86,3 @@ def test_bodytrack_projection_matches_opencv(bodytrack) -> None:
     )
     pixels, _ = rig.project(points)
     np.testing.assert_allclose(pixels.numpy(), _opencv(rig, points.numpy()), atol=1e-3)
-
-
-@pytest.mark.skipif(compiled.numba is None, reason="numba is not installed")
-def test_compiled_projection_matches_opencv_and_the_tensor_version(rig: Rig) -> None:
-    points = _points_in_view(rig, 4 * 150, seed=3)
-    expected = _opencv(rig, points.numpy())  # (C, 600, 2)
-    batched = points.float().reshape(4, 150, 3)
-    assert projection_cpu.serves(batched)
-    fast, fast_depth = rig.project(batched)
-    compiled.use_cpu_loops(False)
-    try:
-        slow, slow_depth = rig.project(batched)
-    finally:
-        compiled.use_cpu_loops(True)
-    assert fast.shape == (4, 3, 150, 2) and fast_depth.shape == (4, 3, 150)
-    torch.testing.assert_close(fast, slow, atol=1e-3, rtol=1e-5)
-    torch.testing.assert_close(fast_depth, slow_depth, atol=1e-5, rtol=1e-5)
-    got = fast.permute(1, 0, 2, 3).reshape(3, 600, 2).double().numpy()
-    np.testing.assert_allclose(got, expected, atol=2e-3)

@@ -8,7 +8,6 @@ import math
 import pytest
 import torch
 
-from torchhmc import compiled
 from torchhmc.body.model import BodyModel
 from torchhmc.cues.likelihood import CueSettings, Likelihood, cue_settings
 from torchhmc.errors import InputError
@@ -196,65 +195,3 @@ def test_shipped_cue_groups_load(name: str) -> None:
     weights = {cue: getattr(settings, cue) for cue in ("silhouette", "dual", "skin")}
     on = {cue for cue, w in weights.items() if w > 0}
     assert on == ({"silhouette", "dual", "skin"} if name == "all" else {name})
-
-
-@pytest.mark.slow
-def test_compiled_kernels_give_the_eager_numbers(scene) -> None:
-    from torchhmc.body.geometry import use_compiled_kernels
-
-    poses = scene.pose + 0.05 * torch.randn(64, 22, generator=torch.Generator().manual_seed(3))
-    eager = scene.likelihood(poses, scene.obs)
-    use_compiled_kernels()
-    try:
-        compiled = scene.likelihood(poses, scene.obs)
-    finally:
-        use_compiled_kernels(False)
-    assert torch.allclose(eager, compiled, atol=1e-4)
-
-
-@pytest.mark.skipif(compiled.numba is None, reason="numba is not installed")
-def test_likelihood_on_the_device_gives_the_cpu_loops_costs(
-    scene, device: torch.device, dtype: torch.dtype, tensor_path: None
-) -> None:
-    """The tensor code (what a GPU runs) on --device and --dtype against the compiled CPU
-    pass (an implementation of its own, float32) on the same frame."""
-    gen = torch.Generator().manual_seed(5)
-    poses = scene.pose + 0.15 * torch.randn(2, 100, 22, generator=gen)
-    compiled.use_cpu_loops(True)
-    try:
-        expected = scene.likelihood.costs(poses, scene.obs)
-    finally:
-        compiled.use_cpu_loops(False)
-    model = BodyModel.from_spec(scene.model.spec, device, dtype)
-    likelihood = Likelihood(model, scene.likelihood.rig, scene.likelihood.settings)
-    moved = poses.to(device, dtype)
-    assert not compiled.serves(moved)  # on CPU too
-    prepared = likelihood.prepare(scene.observations[scene.frame])
-    got = likelihood.costs(moved, prepared)
-    log_l = likelihood(moved, prepared)
-    assert log_l.shape == (2, 100) and log_l.dtype == dtype and log_l.device.type == device.type
-    for cue in ("silhouette", "dual", "skin"):
-        # (the silhouette cues' costs are in torch's default dtype, whatever the poses')
-        assert got[cue].shape == (2, 100) and got[cue].device.type == device.type, cue
-        assert expected[cue].std() > 0.01, cue  # the poses really differ
-        # a point on a pixel border may land either side: allow a stray point
-        torch.testing.assert_close(got[cue].cpu().float(), expected[cue], atol=2e-3, rtol=0)
-
-
-@pytest.mark.skipif(compiled.numba is None, reason="numba is not installed")
-@pytest.mark.parametrize("partition", [None, 0, 1])
-def test_the_compiled_cpu_pass_gives_the_tensor_costs(scene, partition: int | None) -> None:
-    gen = torch.Generator().manual_seed(4)
-    poses = scene.pose + 0.15 * torch.randn(3, 200, 22, generator=gen)
-    fast = scene.likelihood.costs(poses, scene.obs, partition)
-    compiled.use_cpu_loops(False)
-    try:
-        tensor = scene.likelihood.costs(poses, scene.obs, partition)
-    finally:
-        compiled.use_cpu_loops(True)
-    for cue in ("silhouette", "dual"):
-        assert fast[cue].shape == (3, 200)
-        assert fast[cue].std() > 0.01, cue  # the poses really differ
-        # a point on a pixel border may land either side: allow a stray point
-        assert torch.allclose(fast[cue], tensor[cue], atol=2e-3), cue
-    assert torch.allclose(fast["skin"], tensor["skin"], atol=1e-5)

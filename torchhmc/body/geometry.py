@@ -25,8 +25,6 @@ from typing import NamedTuple
 
 import torch
 
-from torchhmc import compiled
-from torchhmc.body import occlusion_cpu
 from torchhmc.body.model import BodyModel, Kinematics
 from torchhmc.camera.rig import Rig, distort_to_pixels
 
@@ -283,7 +281,7 @@ def hidden_by_others_culled(
 
         picked = ConeImages(*(pick(v) for v in images))
         radius_a, radius_d = r_a[o_idx, None], dr[o_idx, None]
-        covered = _kernels["pairs"](px, py, pd, picked, radius_a, radius_d, margin).to(torch.int32)
+        covered = _pair_cover(px, py, pd, picked, radius_a, radius_d, margin).to(torch.int32)
         hidden.index_put_((row,), covered, accumulate=True)  # any cover hides: counts > 0
     return hidden.reshape(*lead, S, K) > 0
 
@@ -353,21 +351,6 @@ def _image_samples(
     return pixels, front, z
 
 
-# The two pointwise kernels of the hot path; use_compiled_kernels swaps in
-# torch.compile'd versions (eager stays the default: tests never need a compiler).
-_EAGER = {"samples": _sample_projection, "pairs": _pair_cover}
-_kernels = dict(_EAGER)
-
-
-def use_compiled_kernels(enabled: bool = True) -> None:
-    """Run the sample projection and the occlusion pair test through torch.compile
-    (first call 5-30 s of compilation), or back in eager mode with ``False``."""
-    if enabled:
-        _kernels.update({name: torch.compile(fn, dynamic=True) for name, fn in _EAGER.items()})
-    else:
-        _kernels.update(_EAGER)
-
-
 class ProjectedAxes(NamedTuple):
     """The cones of some poses seen by every camera, without sample points.
 
@@ -424,6 +407,7 @@ def project_cones(
     segments: torch.Tensor | None = None,
     hidden_parts: bool = True,
     placement: str = "world",
+    dense: bool = False,
 ) -> ProjectedCones:
     """Project the cones of ``kin`` (leading dims ...) into every camera of ``rig``,
     with the pattern's sample points and their visibility (see :class:`ProjectedCones`).
@@ -435,8 +419,10 @@ def project_cones(
     point (with distortion); "image" places it in the image from the
     projected axis and radii (cheaper; within 0.5 px of "world" for 95 % of
     points on a rendered walking frame). ``margin``: metres
-    an occluder must be nearer to hide a point; ``chunk``: poses per block of
-    the occlusion test.
+    an occluder must be nearer to hide a point. The occlusion test runs on the
+    (segment, occluder) pairs that can overlap, gathered in blocks of ``chunk``
+    poses (fastest eager); ``dense`` tests every pair instead (fixed shapes, as
+    torch.compile and GPUs want; the same result).
     """
     starts, ends, radius_metres, axis_pixels, axis_depth, radius_pixels, cap_pixels = project_axes(
         model, kin, rig, segments
@@ -444,7 +430,7 @@ def project_cones(
     lead = starts.shape[:-2]
     C, S, K = rig.num_cameras, starts.shape[-2], pattern.shape[0]
     if placement == "world":
-        sample_pixels, sample_depth, z = _kernels["samples"](
+        sample_pixels, sample_depth, z = _sample_projection(
             starts,
             ends,
             radius_metres[:, 0],
@@ -463,11 +449,9 @@ def project_cones(
     else:
         raise ValueError(f"placement: got {placement!r}, expected 'world' or 'image'")
     in_front = z > 0
-    if hidden_parts and S > 1 and compiled.serves(sample_pixels):
+    if hidden_parts and S > 1 and dense:
         images = cone_images(axis_pixels, axis_depth, radius_pixels, cap_pixels)
-        hidden = occlusion_cpu.hidden_by_others_cpu(
-            sample_pixels, sample_depth, images, radius_metres, margin
-        )
+        hidden = hidden_by_others(sample_pixels, sample_depth, images, radius_metres, margin)
         visible = in_front & ~hidden
     elif hidden_parts and S > 1:
         per_pose = (sample_pixels, sample_depth, axis_pixels, axis_depth, radius_pixels, cap_pixels)

@@ -14,7 +14,6 @@ from typing import NamedTuple
 
 import torch
 
-from torchhmc.body import kinematics_cpu
 from torchhmc.body.spec import BodySpec, load_body_spec
 from torchhmc.resources import config_file
 
@@ -154,8 +153,6 @@ class BodyModel:
 
     def forward(self, poses: torch.Tensor) -> Kinematics:
         """Frames and named points of ``poses`` (..., D), radians and metres."""
-        if kinematics_cpu.serves(poses):
-            return Kinematics(*kinematics_cpu.forward_cpu(self, poses))
         angles = self._gather_dofs(poses, self.rot_dofs)  # (..., S, slots)
         local = None
         for k in range(self.rot_dofs.shape[1]):

@@ -17,7 +17,6 @@ from dataclasses import dataclass, replace
 import kornia
 import torch
 
-from torchhmc.camera import projection_cpu
 from torchhmc.errors import CalibrationError
 
 
@@ -84,8 +83,6 @@ class Rig:
         optical axis. Points at or behind a camera (depth <= 0) get finite but
         meaningless pixels: mask them with ``depth > 0``.
         """
-        if projection_cpu.serves(points) and self.K.dtype == torch.float32:
-            return projection_cpu.project_cpu(points, self.R, self.t, self.K, self.dist)
         cam = self.to_camera(points)
         depth = cam[..., 2]
         z = depth.clamp(min=1e-6)

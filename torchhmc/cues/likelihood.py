@@ -18,21 +18,20 @@ from typing import Any
 
 import torch
 
-from torchhmc import compiled
-from torchhmc.body.geometry import project_axes, project_cones, stratified_pattern
-from torchhmc.body.model import BodyModel, Kinematics
+from torchhmc.body.geometry import cone_images, project_axes, stratified_pattern
+from torchhmc.body.model import BodyModel
 from torchhmc.camera.rig import Rig
-from torchhmc.cues import samples_cpu
-from torchhmc.cues.dual import dual_area_cost, dual_area_cost_from_covered, dual_cost, sample_areas
+from torchhmc.cues.backends import BACKEND_NAMES, select_backend
+from torchhmc.cues.counts import PLACEMENTS, SampleScene
+from torchhmc.cues.dual import dual_area_cost_from_covered, dual_cost
 from torchhmc.cues.masks import MaskLookup
-from torchhmc.cues.silhouette import silhouette_cost, silhouette_cost_from_counts
+from torchhmc.cues.silhouette import silhouette_cost_from_counts
 from torchhmc.cues.skin import skin_cost
 from torchhmc.errors import InputError
 from torchhmc.observe.observation import Observation
 
 CUES = ("silhouette", "dual", "skin")
 DUAL_METHODS = ("area", "samples")
-PLACEMENTS = ("image", "world")
 
 
 @dataclass(frozen=True)
@@ -43,8 +42,9 @@ class CueSettings:
     removal on or off, where the pattern is placed ("image": from the
     projected axis, or "world": every point projected; see
     torchhmc.body.geometry.project_cones), how the dual cue measures coverage
-    ("area" or "samples", see torchhmc.cues.dual), and how many poses one
-    block holds."""
+    ("area" or "samples", see torchhmc.cues.dual), how many poses one
+    block holds, and which backend of the sample-counts kernel runs
+    ("auto", "numba", "torch" or "torch-compile": torchhmc/cues/backends.py)."""
 
     silhouette: float = 1.0
     dual: float = 1.0
@@ -57,6 +57,7 @@ class CueSettings:
     placement: str = "image"
     dual_method: str = "area"
     block: int = 1024
+    backend: str = "auto"
 
 
 def cue_settings(raw: dict[str, Any], source: str = "conf/cues") -> CueSettings:
@@ -76,6 +77,11 @@ def cue_settings(raw: dict[str, Any], source: str = "conf/cues") -> CueSettings:
             if value not in DUAL_METHODS:
                 raise InputError(
                     source, f"cues.{key}", f"got {value!r}, expected one of {list(DUAL_METHODS)}"
+                )
+        elif key == "backend":
+            if value not in BACKEND_NAMES:
+                raise InputError(
+                    source, f"cues.{key}", f"got {value!r}, expected one of {list(BACKEND_NAMES)}"
                 )
         elif kind is bool:
             if not isinstance(value, bool):
@@ -201,78 +207,45 @@ class Likelihood:
         total = s.silhouette * cost["silhouette"] + s.dual * cost["dual"] + s.skin * cost["skin"]
         return -s.sharpness * total
 
-    def _compiled_counts_serve(self, poses: torch.Tensor) -> bool:
-        """The compiled CPU pass computes the silhouette and dual costs in one go
-        (cues/samples_cpu.py) for image-placed patterns and the dual cue by area."""
-        s = self.settings
-        return (
-            compiled.serves(poses)
-            and s.placement == "image"
-            and (s.dual == 0 or s.dual_method == "area")
-        )
-
     def _block_costs(
         self, poses: torch.Tensor, obs: PreparedObservation, m: int
     ) -> dict[str, torch.Tensor]:
         s = self.settings
-        kin = self.model.forward(poses)
         zero = poses.new_zeros(poses.shape[0])
         out = {"silhouette": zero, "dual": zero, "skin": zero}
-        if s.silhouette > 0 or s.dual > 0:
-            compiled = self._compiled_counts_serve(poses)
-            out.update(
-                (self._silhouette_compiled if compiled else self._silhouette_tensor)(kin, obs, m)
-            )
-        points = self._skin_points[m]
-        if s.skin > 0 and obs.skin_enabled and len(points) > 0:
-            pixels, depth = self.rig.project(kin.points[:, points])
-            out["skin"] = skin_cost(
-                pixels, depth, obs.blob_centres, obs.blob_valid, obs.present, s.skin_max_distance_px
-            )
-        return out
-
-    def _silhouette_compiled(
-        self, kin: Kinematics, obs: PreparedObservation, m: int
-    ) -> dict[str, torch.Tensor]:
-        """Silhouette and dual costs from the compiled CPU pass's counts."""
-        s = self.settings
-        seen, hits, covered = samples_cpu.sample_counts(
-            project_axes(self.model, kin, self.rig, self._segments[m]),
-            self.pattern,
-            obs.masks,
-            hidden_parts=s.hidden_parts,
-        )
-        out = {}
-        if s.silhouette > 0:
-            out["silhouette"] = silhouette_cost_from_counts(seen, hits, obs.present)
-        if s.dual > 0:
-            out["dual"] = dual_area_cost_from_covered(covered, obs.silhouette_area, obs.present)
-        return out
-
-    def _silhouette_tensor(
-        self, kin: Kinematics, obs: PreparedObservation, m: int
-    ) -> dict[str, torch.Tensor]:
-        """Silhouette and dual costs from the projected sample points (any device)."""
-        s = self.settings
-        cones = project_cones(
+        by_area = s.dual > 0 and s.dual_method == "area"
+        skin = s.skin > 0 and obs.skin_enabled and len(self._skin_points[m]) > 0
+        scene = SampleScene(
             self.model,
-            kin,
             self.rig,
             self.pattern,
-            segments=self._segments[m],
+            # no sample points where neither silhouette cue reads them
+            self._segments[m] if s.silhouette > 0 or by_area else self._segments[m][:0],
+            self._skin_points[m] if skin else self._skin_points[m][:0],
+            obs.masks,
             hidden_parts=s.hidden_parts,
-            chunk=s.block,
             placement=s.placement,
         )
-        inside = obs.masks.lookup(cones.sample_pixels.flatten(-3, -2)).reshape(cones.visible.shape)
-        out = {}
+        counts = select_backend(s.backend, poses).counts(poses, scene)
         if s.silhouette > 0:
-            out["silhouette"] = silhouette_cost(inside, cones.visible, obs.present)
-        if s.dual > 0 and s.dual_method == "samples":
-            out["dual"] = dual_cost(cones.images(), obs.samples, obs.samples_valid, obs.present)
-        elif s.dual > 0:
-            areas = sample_areas(cones.axis_pixels, cones.radius_pixels, self.pattern)
-            out["dual"] = dual_area_cost(
-                inside, cones.visible, areas, obs.silhouette_area, obs.present
+            out["silhouette"] = silhouette_cost_from_counts(counts.seen, counts.hits, obs.present)
+        if by_area:
+            out["dual"] = dual_area_cost_from_covered(
+                counts.covered, obs.silhouette_area, obs.present
+            )
+        elif s.dual > 0:  # by silhouette samples: the cones' images against every sample, torch
+            axes = project_axes(self.model, self.model.forward(poses), self.rig, self._segments[m])
+            images = cone_images(
+                axes.axis_pixels, axes.axis_depth, axes.radius_pixels, axes.cap_pixels
+            )
+            out["dual"] = dual_cost(images, obs.samples, obs.samples_valid, obs.present)
+        if skin:
+            out["skin"] = skin_cost(
+                counts.skin_pixels,
+                counts.skin_depth,
+                obs.blob_centres,
+                obs.blob_valid,
+                obs.present,
+                s.skin_max_distance_px,
             )
         return out

@@ -34,8 +34,9 @@ class TrackerSettings:
     DOF values in degrees and metres, or an .npz with ``pose``); init_noise:
     the initial particles' spread in units of the dynamics' std;
     dynamics_scale: multiplies the filter's random walk (and refine stage);
-    device: ``cpu``, ``cuda`` or ``cuda:N``; compile: the hot kernels
-    torch.compiled. ``sources`` names where a group given as a mapping came
+    device: ``cpu``, ``cuda`` or ``cuda:N``; compile: the likelihood's
+    kernel through torch.compile (its ``torch-compile`` backend, whatever
+    ``cues.backend`` says). ``sources`` names where a group given as a mapping came
     from (an app passes the file Hydra read), and ``origin`` the settings
     themselves, for error messages.
     """

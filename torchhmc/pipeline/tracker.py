@@ -10,6 +10,7 @@ these settings; nothing here reads Hydra or OmegaConf objects.
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -130,11 +131,9 @@ def build_tracker(settings: TrackerSettings, seq: SequenceFolder) -> Tracker:
         fps=fps,
         scale=settings.dynamics_scale,
     )
+    if settings.compile:  # the likelihood's own backend: nothing process-wide changes
+        cues = dataclasses.replace(cues, backend="torch-compile")
     likelihood = Likelihood(model, seq.rig, cues)
-    if settings.compile:
-        from torchhmc.body.geometry import use_compiled_kernels
-
-        use_compiled_kernels()
     for key, option in CONVERTED_FILTER_KEYS.items():
         if key in filter_raw:
             options[option] = refine_std_from_config(

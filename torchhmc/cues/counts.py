@@ -1,0 +1,86 @@
+"""The hot path's kernel contract: what a sample-counts kernel takes and returns.
+
+A kernel scores a batch of poses against one frame: forward kinematics, each
+scored cone projected into every camera (with distortion), the stratified
+sample pattern placed on it, hidden part removal, the silhouette mask looked
+up under every visible point, and the head's and hands' projections. It
+returns only sums per (pose, camera) and the few skin points, from which the
+cues compute their costs (silhouette.py, dual.py, skin.py). Every backend
+(torchhmc/cues/backends.py: torch, torch-compile, numba) keeps this contract
+and gives the same counts; tests/cues/test_counts_parity.py checks it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Protocol
+
+import torch
+
+from torchhmc.body.model import BodyModel
+from torchhmc.camera.rig import Rig
+from torchhmc.cues.masks import MaskLookup
+
+PLACEMENTS = ("image", "world")
+
+
+@dataclass(frozen=True)
+class SampleScene:
+    """What the poses are scored against: one frame, one set of scored segments.
+
+    model, rig: on one device and dtype (the poses'). pattern: (K, 2) strata
+    centres (body.geometry.stratified_pattern). segments: (S',) long, the scored
+    segments (only they hide each other). skin_points: (P',) long, indices of
+    the model's named points to project for the skin cue. masks: the
+    silhouettes (C, H, W) as a MaskLookup. hidden_parts: hidden part removal on;
+    margin: metres an occluder must be nearer to hide a point. placement:
+    "image" (the pattern placed from the projected axis) or "world" (every
+    point projected), as body.geometry.project_cones.
+    """
+
+    model: BodyModel
+    rig: Rig
+    pattern: torch.Tensor
+    segments: torch.Tensor
+    skin_points: torch.Tensor
+    masks: MaskLookup
+    hidden_parts: bool = True
+    placement: str = "image"
+    margin: float = 0.02
+
+    def __post_init__(self) -> None:
+        if self.placement not in PLACEMENTS:
+            raise ValueError(f"placement: got {self.placement!r}, expected 'world' or 'image'")
+
+
+@dataclass(frozen=True)
+class SampleCounts:
+    """A kernel's result for poses (..., D).
+
+    seen: (..., C) int32, visible sample points (in front of the camera, not
+    hidden). hits: (..., C) int32, those on the silhouette. covered: (..., C)
+    float64, the image area (square pixels) those stand for
+    (cues.dual.sample_areas). skin_pixels: (..., C, P', 2) pixels and
+    skin_depth: (..., C, P') metres, the skin points in every camera.
+    """
+
+    seen: torch.Tensor
+    hits: torch.Tensor
+    covered: torch.Tensor
+    skin_pixels: torch.Tensor
+    skin_depth: torch.Tensor
+
+
+class CountsBackend(Protocol):
+    """One implementation of the contract. ``serves`` says whether it can score
+    poses on ``device`` in ``dtype`` (``grad``: the poses need a gradient kept)."""
+
+    name: str
+
+    def serves(self, device: torch.device, dtype: torch.dtype, grad: bool) -> str | None:
+        """None where it serves, else the reason it does not (one line)."""
+        ...
+
+    def counts(self, poses: torch.Tensor, scene: SampleScene) -> SampleCounts:
+        """The counts of poses (..., D), radians and metres."""
+        ...

@@ -1,0 +1,101 @@
+"""The sample-counts kernel in torch: the tensor code of the body, the rig and
+the cone geometry, on any device, in any float dtype, with gradients.
+
+``torch``: eager, the occlusion test culled to the (segment, occluder) pairs
+that can overlap (body.geometry.hidden_by_others_culled: fastest eager).
+``torch-compile``: the same formulas in a compile-friendly form under
+torch.compile: blocks of a fixed number of poses (the last one padded), the
+dense occlusion test (body.geometry.hidden_by_others: fixed shapes, no
+data-dependent gather), so one graph serves every call of a frame size.
+"""
+
+from __future__ import annotations
+
+from dataclasses import fields
+from typing import Any
+
+import torch
+
+from torchhmc.body.geometry import project_cones
+from torchhmc.cues.counts import SampleCounts, SampleScene
+from torchhmc.cues.dual import sample_areas
+
+
+def tensor_counts(poses: torch.Tensor, scene: SampleScene, dense: bool = False) -> SampleCounts:
+    """The contract (cues/counts.py) with tensors; ``dense``: the occlusion test over
+    every (segment, occluder) pair instead of the culled pairs (same result)."""
+    kin = scene.model.forward(poses)
+    cones = project_cones(
+        scene.model,
+        kin,
+        scene.rig,
+        scene.pattern,
+        margin=scene.margin,
+        segments=scene.segments,
+        hidden_parts=scene.hidden_parts,
+        placement=scene.placement,
+        dense=dense,
+    )
+    inside = scene.masks.lookup(cones.sample_pixels.flatten(-3, -2)).reshape(cones.visible.shape)
+    on = inside & cones.visible
+    areas = sample_areas(cones.axis_pixels, cones.radius_pixels, scene.pattern)
+    # where, not a product: points far behind a camera can have overflowing areas
+    covered = torch.where(on, areas, torch.zeros_like(areas)).flatten(-2).sum(-1)
+    skin_pixels, skin_depth = scene.rig.project(kin.points[..., scene.skin_points, :])
+    return SampleCounts(
+        seen=cones.visible.flatten(-2).sum(-1).to(torch.int32),
+        hits=on.flatten(-2).sum(-1).to(torch.int32),
+        covered=covered.to(torch.float64),
+        skin_pixels=skin_pixels,
+        skin_depth=skin_depth,
+    )
+
+
+class TorchBackend:
+    """The contract in eager torch: any device and dtype, gradients kept."""
+
+    name = "torch"
+
+    def serves(self, device: torch.device, dtype: torch.dtype, grad: bool) -> str | None:
+        return None if dtype.is_floating_point else f"poses must be floating point, got {dtype}"
+
+    def counts(self, poses: torch.Tensor, scene: SampleScene) -> SampleCounts:
+        return tensor_counts(poses, scene)
+
+
+class CompiledTorchBackend:
+    """The contract under torch.compile, in blocks of ``block`` poses (the first
+    call of a new scene shape compiles, 10-60 s on CPU)."""
+
+    name = "torch-compile"
+
+    def __init__(self, block: int = 1024) -> None:
+        self.block = block
+        self._compiled: Any = None
+
+    def serves(self, device: torch.device, dtype: torch.dtype, grad: bool) -> str | None:
+        return None if dtype.is_floating_point else f"poses must be floating point, got {dtype}"
+
+    def counts(self, poses: torch.Tensor, scene: SampleScene) -> SampleCounts:
+        if self._compiled is None:
+            self._compiled = torch.compile(_dense_counts, dynamic=False)
+        lead, D = poses.shape[:-1], poses.shape[-1]
+        flat = poses.reshape(-1, D)
+        if flat.shape[0] == 0:
+            return tensor_counts(poses, scene)
+        parts = []
+        for i in range(0, flat.shape[0], self.block):
+            chunk = flat[i : i + self.block]
+            size = chunk.shape[0]
+            if size < self.block:  # padded with copies of its first pose: one graph for all
+                chunk = torch.cat([chunk, chunk[:1].expand(self.block - size, D)])
+            parts.append(self._compiled(chunk, scene))
+        joined = {}
+        for field in fields(SampleCounts):
+            values = torch.cat([getattr(part, field.name) for part in parts])[: flat.shape[0]]
+            joined[field.name] = values.reshape(*lead, *values.shape[1:])
+        return SampleCounts(**joined)
+
+
+def _dense_counts(poses: torch.Tensor, scene: SampleScene) -> SampleCounts:
+    return tensor_counts(poses, scene, dense=True)
