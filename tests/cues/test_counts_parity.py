@@ -21,9 +21,11 @@ import pytest
 import torch
 
 from torchhmc.body.geometry import project_axes
+from torchhmc.body.model import BodyModel
 from torchhmc.cues.backends import BACKENDS, select_backend
 from torchhmc.cues.counts import SampleCounts, SampleScene
 from torchhmc.cues.likelihood import CueSettings, Likelihood, cue_settings
+from torchhmc.cues.masks import MaskLookup
 from torchhmc.errors import InputError
 
 BACKEND_PARAMS = [
@@ -67,10 +69,7 @@ def _scene(likelihood: Likelihood, obs, partition: int = -1, **options) -> Sampl
 
 @pytest.fixture(scope="module")
 def cases(scene) -> dict[str, Case]:
-    """The scenes' poses and reference counts (float64, CPU, torch)."""
-    model = dataclasses.replace(scene.model)
-    from torchhmc.body.model import BodyModel
-
+    """The scenes' poses (float64) and the torch backend's counts on CPU per dtype."""
     model = BodyModel.from_spec(scene.model.spec, "cpu", torch.float64)
     likelihood = Likelihood(model, scene.likelihood.rig, CueSettings())
     obs = likelihood.prepare(scene.observations[scene.frame])
@@ -120,9 +119,7 @@ def cases(scene) -> dict[str, Case]:
 
 
 def _moved(scene: SampleScene, device: torch.device, dtype: torch.dtype) -> SampleScene:
-    from torchhmc.body.model import BodyModel
-    from torchhmc.cues.masks import MaskLookup
-
+    """The scene on ``device`` in ``dtype`` (the model rebuilt from its spec)."""
     masks = scene.masks
     return dataclasses.replace(
         scene,
