@@ -1,4 +1,5 @@
-"""Likelihood evaluations per second: all three cues, R × N particles, C cameras.
+"""Likelihood evaluations per second: the paper's three cues (and the edge cue with
+``--edge W``), R × N particles, C cameras.
 
 Prints one JSON line per setting with particles, cameras, ms_per_eval (one
 call scoring all particles), evals_per_s (particles scored per second) and
@@ -84,6 +85,7 @@ def run_one(args: argparse.Namespace, particles: int) -> dict:
         pattern_along=args.along,
         pattern_across=args.across,
         backend=args.backend,
+        edge=args.edge,
     )
     likelihood = lk.Likelihood(model, rig, settings)
     prepared = likelihood.prepare(obs)
@@ -110,6 +112,7 @@ def run_one(args: argparse.Namespace, particles: int) -> dict:
         "hidden_parts": settings.hidden_parts,
         "dual_method": settings.dual_method,
         "backend": args.backend,
+        "edge": args.edge,
         "clock": "cpu" if args.cpu_time else "wall",
         "points_per_cone": args.along * args.across,
         "skin": obs.skin_enabled,
@@ -135,6 +138,9 @@ def main() -> None:
         help="the likelihood's sample-counts kernel (torchhmc/cues/backends.py)",
     )
     parser.add_argument(
+        "--edge", type=float, default=0.0, help="the edge cue's weight (0: the paper's three cues)"
+    )
+    parser.add_argument(
         "--cpu-time", action="store_true", help="CPU time per call instead of the wall clock"
     )
     parser.add_argument("--single", action="store_true", help=argparse.SUPPRESS)
@@ -153,7 +159,7 @@ def main() -> None:
             str(args.repeats),
         ]
         command += ["--along", str(args.along), "--across", str(args.across)]
-        command += ["--backend", args.backend]
+        command += ["--backend", args.backend, "--edge", str(args.edge)]
         command += ["--cpu-time"] * args.cpu_time + ["--no-hidden"] * args.no_hidden
         subprocess.run(command, check=True)
 
