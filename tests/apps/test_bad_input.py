@@ -176,8 +176,8 @@ CASES = [
     Case(
         "weights-zero",
         "track",
-        _track("cues.silhouette=0", "cues.dual=0", "cues.skin=0"),
-        "the weights silhouette, dual and skin are all 0",
+        _track("cues.silhouette=0", "cues.dual=0", "cues.skin=0", "cues.edge=0"),
+        "the weights silhouette, dual, skin and edge are all 0",
     ),
     Case("noise-negative", "track", _track("init_noise=-1"), "track: init_noise: got -1"),
     Case("overlay-text", "track", _track("overlay=maybe"), "track: overlay: got 'maybe'"),
