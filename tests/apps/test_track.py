@@ -260,3 +260,17 @@ def test_a_filter_constructors_refusal_names_the_filter_file(
     assert done.returncode == 2, done.stderr
     assert "apf.yaml: filter.crossover: got 2, expected a number in [0, 1]" in done.stderr
     assert len(done.stderr.strip().splitlines()) == 1
+
+
+def test_edge_maps_are_made_only_for_the_edge_cue(sequence: Path) -> None:
+    """The observer makes edge maps where the likelihood reads them (cues=all_edges, the
+    default), not for the paper's cues alone (cues=all): they cost time every frame."""
+    from torchhmc.pipeline import TrackerSettings, build_tracker
+    from torchhmc.sequence.loader import open_sequence
+
+    seq = open_sequence(sequence)
+    frame = next(seq.frames())
+    with_edges = build_tracker(TrackerSettings(budget=60), seq)
+    without = build_tracker(TrackerSettings(budget=60, cues="all"), seq)
+    assert with_edges.observer.observe(frame).edges is not None
+    assert without.observer.observe(frame).edges is None

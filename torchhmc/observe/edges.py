@@ -48,19 +48,26 @@ def edge_maps(
         if knobs.dilate_px > 1
         else None
     )
+    margin = max(knobs.dilate_px, 1) + int(np.ceil(3 * knobs.blur_px)) + 2
     for cam in range(c):  # per camera: OpenCV filters take one image
         mask = silhouette[cam].view(np.uint8)
         if not present[cam] or not mask.any():
             continue
-        grey = cv2.cvtColor(images[cam], cv2.COLOR_BGR2GRAY).astype(np.float32)
+        # Only the box around the silhouette (and what the dilation and the blur reach)
+        # can hold edges: a person fills a fifth of the image or less.
+        x, y, bw, bh = cv2.boundingRect(mask)
+        x0, y0 = max(x - margin, 0), max(y - margin, 0)
+        x1, y1 = min(x + bw + margin, w), min(y + bh + margin, h)
+        box = (slice(y0, y1), slice(x0, x1))
+        grey = cv2.cvtColor(images[cam][box], cv2.COLOR_BGR2GRAY).astype(np.float32)
         magnitude = cv2.magnitude(
             cv2.Sobel(grey, cv2.CV_32F, 1, 0, ksize=3), cv2.Sobel(grey, cv2.CV_32F, 0, 1, ksize=3)
         )
-        near = (cv2.dilate(mask, kernel) if kernel is not None else mask) > 0
+        near = (cv2.dilate(mask[box], kernel) if kernel is not None else mask[box]) > 0
         magnitude[~near] = 0.0
         reference = float(np.percentile(magnitude[near], knobs.percentile))
         strength = np.clip(magnitude / max(reference, 1e-6), 0.0, 1.0)
         if knobs.blur_px > 0:
             strength = cv2.GaussianBlur(strength, (0, 0), knobs.blur_px)
-        out[cam] = np.round(strength * 255.0).astype(np.uint8)
+        out[cam][box] = np.round(strength * 255.0).astype(np.uint8)
     return out

@@ -117,6 +117,8 @@ def build_tracker(settings: TrackerSettings, seq: SequenceFolder) -> Tracker:
     else:
         cues = cue_settings(*group_values("cues", settings.cues, sources.get("cues")))
     observe_raw, observe_source = group_values("observe", settings.observe, sources.get("observe"))
+    if cues.edge == 0:  # no edge cue, no edge maps: they cost a few ms per frame
+        observe_raw = {**observe_raw, "edges": False}
     spec = body_spec(settings.body, sources.get("body"))
     # The observer comes first: init=auto finds the first pose in what it sees.
     observer = observer_for_sequence(observe_raw, seq, device=device, source=observe_source)
