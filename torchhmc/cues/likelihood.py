@@ -20,6 +20,7 @@ from typing import Any
 import torch
 
 from torchhmc.body.geometry import (
+    ProjectedAxes,
     cone_images,
     hidden_by_others,
     project_axes,
@@ -211,15 +212,21 @@ class Likelihood:
         return flat.to(device=self.model.device, dtype=torch.long), width
 
     def skin_points_visible(
-        self, kin: Kinematics, pixels: torch.Tensor, depth: torch.Tensor, m: int
+        self,
+        kin: Kinematics,
+        pixels: torch.Tensor,
+        depth: torch.Tensor,
+        m: int,
+        axes: ProjectedAxes | None = None,
     ) -> torch.Tensor:
         """(..., C, P) bool: each skin point of partition ``m`` (pixels (..., C, P, 2), depth
         (..., C, P) metres) in front of the camera and not behind another segment's surface
         (closed-form hidden part removal, torchhmc.body.geometry.hidden_by_others, with
         the segments partitions 0..m place as occluders; a point's own segment never hides
-        it)."""
+        it). ``axes``: the segments' projected axes when the caller has them already."""
         flat, width = self._skin_slots[m]
-        axes = project_axes(self.model, kin, self.rig, self._segments[m])
+        if axes is None:
+            axes = project_axes(self.model, kin, self.rig, self._segments[m])
         images = cone_images(axes.axis_pixels, axes.axis_depth, axes.radius_pixels, axes.cap_pixels)
         lead, segments = pixels.shape[:-2], self._segments[m].numel()
         # Empty slots sit far outside every image, so they are never inside a cone.
@@ -299,11 +306,9 @@ class Likelihood:
         # The torch-side parts (the dual cue by samples, hidden skin points, the edge cue)
         # share one forward pass and one projection of the axes.
         kin: Kinematics | None = None
-        axes = None
+        axes: ProjectedAxes | None = None
         if (s.dual > 0 and not by_area) or (skin and s.skin_hidden == "skip") or s.edge > 0:
             kin = self.model.forward(poses)
-        if (s.dual > 0 and not by_area) or s.edge > 0:
-            assert kin is not None
             axes = project_axes(self.model, kin, self.rig, self._segments[m])
         if s.dual > 0 and not by_area:  # by silhouette samples: the cones' images, torch
             assert axes is not None
@@ -315,7 +320,9 @@ class Likelihood:
             visible = None
             if s.skin_hidden == "skip":
                 assert kin is not None
-                visible = self.skin_points_visible(kin, counts.skin_pixels, counts.skin_depth, m)
+                visible = self.skin_points_visible(
+                    kin, counts.skin_pixels, counts.skin_depth, m, axes
+                )
             out["skin"] = skin_cost(
                 counts.skin_pixels,
                 counts.skin_depth,
