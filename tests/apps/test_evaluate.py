@@ -176,6 +176,7 @@ def test_changed_settings_are_refused_not_mixed_in(study: Path) -> None:
     assert (study / "results.csv").read_text() == before
 
 
+@pytest.mark.slow  # 20 s of process start-up; the grid itself runs in the fast suite
 def test_joblib_runs_jobs_in_parallel_processes(tmp_path: Path) -> None:
     out = tmp_path / "joblib"
     done = _evaluate_process(
