@@ -136,6 +136,7 @@ def test_tensorboard_has_frames_and_hparams(study: Path) -> None:
     )
 
 
+@pytest.mark.slow  # 28 s: a whole grid tracked twice
 def test_a_study_killed_halfway_ends_with_the_same_table(study: Path, tmp_path: Path) -> None:
     out = tmp_path / "resumed"
     job = subprocess.Popen(
