@@ -6,6 +6,9 @@ issue 14) fails the tie tests here and the report test's shared rank.
 
 from __future__ import annotations
 
+import json
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -14,7 +17,7 @@ import pytest
 from torchhmc.evaluate.metrics import CRITERIA, MetricSettings, study_metrics
 from torchhmc.evaluate.paired import Estimate, interval_ranks, paired_difference, pool
 from torchhmc.evaluate.ranking import rank_criterion
-from torchhmc.evaluate.records import ResultsStore
+from torchhmc.evaluate.records import ResultsStore, paired_draws
 from torchhmc.evaluate.report import write_report
 
 B = 2000
@@ -104,12 +107,11 @@ def test_rank_criterion_ties_with_draws_and_is_strict_without() -> None:
     assert tied.overall_mean["condensation"] == tied.overall_mean["qrs"] == 1.0
 
 
-def test_a_study_folders_report_ranks_by_paired_intervals(tmp_path: Path) -> None:
-    """Records with draws (as torchhmc-evaluate writes them) -> results.csv -> report.md:
-    the paired section, and CONDENSATION and QRS sharing rank 1 on RMSE."""
-    store = ResultsStore(tmp_path)
+def _write_study(folder: Path, offsets: dict[str, float], seed: int = 0) -> ResultsStore:
+    """Records with draws, as torchhmc-evaluate writes them, for walk at budgets 100, 200."""
+    store = ResultsStore(folder)
     for budget in (100, 200):
-        for name, m in _simulated_cell(budget, OFFSETS).items():
+        for name, m in _simulated_cell(budget, offsets).items():
             key = f"walk__{name}__b{budget}"
             record = {
                 "key": key,
@@ -123,13 +125,20 @@ def test_a_study_folders_report_ranks_by_paired_intervals(tmp_path: Path) -> Non
                 "search": {},
                 "fps": 10.0,
                 "seconds": 1.0,
-                "seed": 0,
+                "seed": seed,
                 "label": None,
                 "device": "cpu",
                 "code_version": "test",
                 "fingerprint": "f",
             }
             store.write(record, {f"draws_{k}": v for k, v in m.draws.items()})
+    return store
+
+
+def test_a_study_folders_report_ranks_by_paired_intervals(tmp_path: Path) -> None:
+    """Records with draws (as torchhmc-evaluate writes them) -> results.csv -> report.md:
+    the paired section, and CONDENSATION and QRS sharing rank 1 on RMSE."""
+    store = _write_study(tmp_path, OFFSETS)
     store.aggregate()
     text = write_report(tmp_path).read_text()
     assert "## Paired differences" in text
@@ -141,8 +150,42 @@ def test_a_study_folders_report_ranks_by_paired_intervals(tmp_path: Path) -> Non
         if line.startswith("| ") and not line.startswith("| filter")
     }
     assert ranks == {"condensation": "1", "qrs": "1", "partitioned": "3"}
-    paired = text.split("## Paired differences")[1]
+    claims = text.split("## The paper's claims, tested")[1]
+    # Table 2 ranks PARTITIONED above QRS and CONDENSATION on RMSE; here it is 0.2 m worse
+    row = next(x for x in claims.splitlines() if "| partitioned < qrs:" in x and "RMSE" in x)
+    assert "**reversed**" in row
+    row = next(x for x in claims.splitlines() if "| qrs < condensation:" in x and "RMSE" in x)
+    assert "**within noise**" in row
+    paired = text.split("## Paired differences")[1].split("## The paper")[0]
     line = next(x for x in paired.splitlines() if x.startswith("| condensation | partitioned"))
     assert "**" in line.split("|")[3]  # resolved: bold
     line = next(x for x in paired.splitlines() if x.startswith("| condensation | qrs"))
     assert "**" not in line.split("|")[3]
+
+
+def test_two_folders_pair_when_their_jobs_share_seed_and_runs(tmp_path: Path) -> None:
+    """scripts/paired_difference.py --b-results: B from another folder (the same filter
+    name there) pairs run by run; a folder run with another seed does not pair."""
+    _write_study(tmp_path / "a", {"condensation": 0.0})
+    _write_study(tmp_path / "b", {"condensation": 0.05})
+    _write_study(tmp_path / "c", {"condensation": 0.05}, seed=1)
+    script = Path(__file__).parents[2] / "scripts" / "paired_difference.py"
+
+    def run(other: str) -> list[dict]:
+        args = [str(tmp_path / "a"), "condensation", "condensation", "--b-results"]
+        done = subprocess.run(
+            [sys.executable, str(script), *args, str(tmp_path / other)],
+            capture_output=True,
+            text=True,
+            check=True,
+        )
+        return [json.loads(line) for line in done.stdout.splitlines()]
+
+    *cells, pooled = run("b")
+    assert [c["budget"] for c in cells] == [100, 200]
+    assert pooled["resolved"] and pooled["ci95"][1] < 0  # A is 50 mm lower
+    assert pooled["p"].startswith("p < ")
+    assert [c["paired"] for c in run("c")] == [False, False]
+    jobs = ResultsStore(tmp_path / "a").jobs_with_draws()
+    with pytest.raises(ValueError, match="two jobs of one filter"):
+        paired_draws(jobs + jobs)

@@ -146,6 +146,42 @@ def bootstrap_interval(
 
 
 @dataclass(frozen=True)
+class PValue:
+    """A two-sided p-value; ``bound``: every draw fell on one side of 0, so ``value`` is the
+    smallest p the draws can resolve and the true one is below it."""
+
+    value: float
+    bound: bool = False
+
+    def __str__(self) -> str:
+        return f"p < {self.value:.3g}" if self.bound else f"p = {self.value:.3g}"
+
+
+def bootstrap_p_value(value: float, draws: np.ndarray, runs: int = 0) -> PValue:
+    """The two-sided p-value of ``value`` = 0 that inverts :func:`bootstrap_interval`.
+
+    The interval at confidence c excludes 0 exactly when p < 1 - c (up to one draw): with
+    the draws re-centred on ``value`` as there, s is the share on the far side of 0, and p
+    is the 1 - c whose tail share (:func:`expanded_alpha`, for ``runs``; 0: not expanded,
+    p = 2 s) equals s. ``draws`` (B,): the paired draws of a difference.
+    """
+    centred = draws - draws.mean() + value
+    far = np.mean(centred <= 0.0) if value >= 0.0 else np.mean(centred >= 0.0)
+    bound = bool(far == 0.0)
+    share = 1.0 / draws.size if bound else float(far)
+    if share >= 0.5:
+        return PValue(1.0)
+    if runs < 3:
+        return PValue(min(1.0, 2.0 * share), bound)
+    # expanded_alpha falls from 0.5 (c = 0) towards 0 (c = 1): bisect c for the tail share.
+    lo, hi = 0.0, 1.0 - 1e-12
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if expanded_alpha(mid, runs) > share else (lo, mid)
+    return PValue(1.0 - 0.5 * (lo + hi), bound)
+
+
+@dataclass(frozen=True)
 class StudyMetrics:
     """The criteria of one (sequence, filter, budget) cell.
 

@@ -22,7 +22,7 @@ import fcntl
 import io
 import json
 import subprocess
-from collections.abc import Iterator, Mapping
+from collections.abc import Iterable, Iterator, Mapping
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
@@ -46,6 +46,49 @@ METRIC_COLUMNS = (
 #: The search diagnostic (torchhmc.pipeline.search), NaN in records made before it.
 SEARCH_COLUMNS = ("cue_fault_share", "search_gap_nats")
 TAIL_COLUMNS = ("fps", "seconds", "seed", "label", "device", "code_version", "fingerprint")
+
+
+#: criterion -> (sequence, budget, filter) -> a job's bootstrap draws (B,)
+StudyDraws = dict[str, dict[tuple[str, int, str], np.ndarray]]
+
+
+def paired_draws(jobs: Iterable[tuple[Mapping[str, Any], Mapping[str, np.ndarray]]]) -> StudyDraws:
+    """The draws of the jobs that pair: criterion -> (sequence, budget, filter) -> (B,).
+
+    A (sequence, budget) cell counts when every job in it has draws and they share the
+    seed, run count, renderings, clip settings and bootstrap count (hence the resampled
+    run indices, torchhmc.evaluate.metrics.bootstrap_weights, and run r's rendering);
+    records made before the draws were kept, or a cell mixing settings, are left out.
+    ``jobs``: (record, draws) pairs, from one results folder or several
+    (:meth:`ResultsStore.jobs_with_draws`); a filter name must be unique per cell.
+    """
+    cells: dict[tuple[str, int], list[tuple[Mapping[str, Any], Mapping[str, np.ndarray]]]] = {}
+    for record, found in jobs:
+        cells.setdefault((str(record["sequence"]), int(record["budget"])), []).append(
+            (record, found)
+        )
+    out: StudyDraws = {}
+    for (sequence, budget), cell in cells.items():
+        pairing = {
+            (
+                r.get("seed"),
+                r.get("runs"),
+                r.get("renderings"),
+                json.dumps((r.get("settings") or {}).get("sequence"), sort_keys=True),
+                tuple(sorted((k, v.shape) for k, v in d.items())),
+            )
+            for r, d in cell
+        }
+        if len(pairing) != 1 or not cell[0][1]:
+            continue
+        names = [str(r["filter"]) for r, _ in cell]
+        if len(set(names)) != len(names):
+            raise ValueError(f"two jobs of one filter in cell {sequence!r} at budget {budget}")
+        for record, found in cell:
+            for criterion, values in found.items():
+                key = (sequence, budget, str(record["filter"]))
+                out.setdefault(criterion, {})[key] = np.asarray(values, np.float64)
+    return out
 
 
 def job_key(sequence: str, filter_name: str, budget: int) -> str:
@@ -161,34 +204,20 @@ class ResultsStore:
             rows.append(row)
         return rows
 
-    def draws(self) -> dict[str, dict[tuple[str, int, str], np.ndarray]]:
-        """criterion -> (sequence, budget, filter) -> that job's bootstrap draws (B,).
-
-        Only paired draws: a (sequence, budget) cell counts when every job in it has
-        draws and they share seed, runs and bootstrap count (hence the resampled run
-        indices, torchhmc.evaluate.metrics.bootstrap_weights); records made before the
-        draws were kept, or a cell mixing settings, are left out.
-        """
-        cells: dict[tuple[str, int], list[tuple[dict[str, Any], dict[str, np.ndarray]]]] = {}
+    def jobs_with_draws(self) -> list[tuple[dict[str, Any], dict[str, np.ndarray]]]:
+        """Every record with its bootstrap draws (criterion -> (B,); empty for records made
+        before the draws were kept)."""
+        jobs = []
         for record in self.records():
-            path = self.records_dir / f"{record['key']}.npz"
-            with np.load(path) as data:
+            with np.load(self.records_dir / f"{record['key']}.npz") as data:
                 found = {k[len("draws_") :]: data[k] for k in data.files if k.startswith("draws_")}
-            cell = (str(record["sequence"]), int(record["budget"]))
-            cells.setdefault(cell, []).append((record, found))
-        out: dict[str, dict[tuple[str, int, str], np.ndarray]] = {}
-        for (sequence, budget), jobs in cells.items():
-            pairing = {
-                (r.get("seed"), r.get("runs"), tuple(sorted((k, v.shape) for k, v in d.items())))
-                for r, d in jobs
-            }
-            if len(pairing) != 1 or not jobs[0][1]:
-                continue
-            for record, found in jobs:
-                for criterion, values in found.items():
-                    key = (sequence, budget, str(record["filter"]))
-                    out.setdefault(criterion, {})[key] = np.asarray(values, np.float64)
-        return out
+            jobs.append((record, found))
+        return jobs
+
+    def draws(self) -> StudyDraws:
+        """criterion -> (sequence, budget, filter) -> that job's bootstrap draws (B,):
+        :func:`paired_draws` of this folder's jobs."""
+        return paired_draws(self.jobs_with_draws())
 
     def aggregate(self) -> list[dict[str, Any]]:
         """Rewrite results.csv and results.json from the records, under a lock so that

@@ -23,6 +23,7 @@ from matplotlib.ticker import FuncFormatter, NullFormatter, NullLocator
 
 from torchhmc.atomic import atomic_write
 from torchhmc.errors import InputError
+from torchhmc.evaluate.claims import TEXT_CLAIMS, ClaimCheck, check_claims, table2_claims
 from torchhmc.evaluate.paired import Estimate, paired_difference, pool
 from torchhmc.evaluate.ranking import (
     CRITERIA,
@@ -447,6 +448,55 @@ def _paired_section(results: Results, ranking: Ranking, draws: Mapping[str, Draw
     return [*lines, "| " + " | ".join(heads) + " |", "|" + "---|" * len(heads), *rows, ""]
 
 
+#: Table 2's pairs, then section 4.2's statements (torchhmc.evaluate.claims).
+PAPER_CLAIMS = (*table2_claims(), *TEXT_CLAIMS)
+
+
+def _claims_section(checks: list[ClaimCheck]) -> list[str]:
+    """The paper's statements, one paired test each, and a count of the verdicts."""
+    heads = ["source", "criterion", "claim", "budgets", "cells", "A − B [95 %]", "p", "Holm p"]
+    rows = []
+    for c in checks:
+        m = METRICS[c.claim.criterion]
+        unit = m.label.split("(")[-1].rstrip(")")
+        budgets = "all" if c.claim.budgets is None else "–".join(map(str, c.claim.budgets))
+        if c.difference is None or c.p is None or c.p_holm is None:
+            diff, p, p_holm = "–", "–", "–"
+        else:
+            d = c.difference
+            diff = f"{d.value * m.scale:+.1f} [{d.lo * m.scale:+.1f}, {d.hi * m.scale:+.1f}] {unit}"
+            p, p_holm = str(c.p).removeprefix("p = "), f"{c.p_holm:.3g}"
+        claim = f"{c.claim.lower} < {c.claim.higher}: **{c.verdict}**"
+        rows.append(
+            "| "
+            + " | ".join([c.claim.source, m.label, claim, budgets, str(c.cells), diff, p, p_holm])
+            + " |"
+        )
+    count = {v: sum(c.verdict == v for c in checks) for v in ("reproduced", "reversed")}
+    noise = sum(c.verdict == "within noise" for c in checks)
+    held = sum(c.verdict != "within noise" and (c.p_holm or 1.0) < 0.05 for c in checks)
+    return [
+        "## The paper's claims, tested",
+        "",
+        "Each of the paper's statements about the filters' order, as \"A is lower than B\": "
+        "Table 2's pairs (every two filters it ranks apart, over all cells) and section "
+        '4.2\'s sentences read literally ("few particles": budgets up to 500; "many", '
+        '"N > 1000": 2000). A − B is pooled over the cells both filters have, paired by run, '
+        "with its 95 % bootstrap interval and the two-sided p-value that inverts it (p < x: "
+        "every draw on one side). **reproduced**: the interval lies below 0; **reversed**: "
+        "above; **within noise**: the runs do not order the two (not evidence that they are "
+        "equal). Holm p: adjusted over every claim of the table (family-wise 5 %).",
+        "",
+        f"{count['reproduced']} reproduced, {count['reversed']} reversed, {noise} within noise "
+        f"of {len(checks)}; {held} of the resolved ones hold after Holm's adjustment.",
+        "",
+        "| " + " | ".join(heads) + " |",
+        "|" + "---|" * len(heads),
+        *rows,
+        "",
+    ]
+
+
 def _ranking_section(ranking: Ranking) -> list[str]:
     tied = all(cr.method == "intervals" for cr in ranking.criteria.values())
     rule = (
@@ -624,6 +674,7 @@ def write_report(results_dir: Path) -> Path:
     lines += _ranking_section(ranking)
     if any(cr.method == "intervals" for cr in ranking.criteria.values()):
         lines += ["", *_paired_section(results, ranking, draws)]
+        lines += ["", *_claims_section(check_claims(_rows(results), draws, PAPER_CLAIMS))]
     text = "\n".join(lines).rstrip("\n") + "\n"
 
     def write(tmp: Path) -> None:
