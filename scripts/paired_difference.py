@@ -1,7 +1,7 @@
 """Paired difference of two filters in a study folder, per (sequence, budget) and pooled.
 
     python scripts/paired_difference.py RESULTS_DIR FILTER_A FILTER_B [--criterion rmse_mm]
-        [--b-results OTHER_DIR]
+        [--b-results OTHER_DIR] [--budgets 100,200]
 
 Run r of A and run r of B track the same rendering from the same seed, and jobs with
 the same seed, runs and bootstrap count resample the same run indices, so the
@@ -40,6 +40,11 @@ def main() -> int:
         help="take B from this study folder (another cue set, say); its jobs must share the "
         "seed, runs, renderings and clips with RESULTS_DIR's to pair",
     )
+    parser.add_argument(
+        "--budgets",
+        type=lambda text: {int(b) for b in text.split(",")},
+        help="only these budgets, comma-separated (default: every budget both have)",
+    )
     args = parser.parse_args()
     jobs = []
     for folder, name, label in (
@@ -58,7 +63,11 @@ def main() -> int:
         ]
     draws = paired_draws(jobs).get(args.criterion, {})
     rows = {(r["sequence"], int(r["budget"]), r["filter"]): r for r, _ in jobs}
-    cells = sorted({(s, b) for s, b, f in rows if f == "A" and (s, b, "B") in rows})
+    cells = sorted(
+        (s, b)
+        for s, b, f in rows
+        if f == "A" and (s, b, "B") in rows and (args.budgets is None or b in args.budgets)
+    )
     pairs: list[tuple[Estimate, Estimate]] = []
     for sequence, budget in cells:
         if (sequence, budget, "A") not in draws or (sequence, budget, "B") not in draws:

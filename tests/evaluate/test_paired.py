@@ -171,8 +171,8 @@ def test_two_folders_pair_when_their_jobs_share_seed_and_runs(tmp_path: Path) ->
     _write_study(tmp_path / "c", {"condensation": 0.05}, seed=1)
     script = Path(__file__).parents[2] / "scripts" / "paired_difference.py"
 
-    def run(other: str) -> list[dict]:
-        args = [str(tmp_path / "a"), "condensation", "condensation", "--b-results"]
+    def run(other: str, *more: str) -> list[dict]:
+        args = [str(tmp_path / "a"), "condensation", "condensation", *more, "--b-results"]
         done = subprocess.run(
             [sys.executable, str(script), *args, str(tmp_path / other)],
             capture_output=True,
@@ -186,6 +186,8 @@ def test_two_folders_pair_when_their_jobs_share_seed_and_runs(tmp_path: Path) ->
     assert pooled["resolved"] and pooled["ci95"][1] < 0  # A is 50 mm lower
     assert pooled["p"].startswith("p < ")
     assert [c["paired"] for c in run("c")] == [False, False]
+    only, pooled_100 = run("b", "--budgets", "100")
+    assert only["budget"] == 100 and pooled_100["cells"] == 1
     jobs = ResultsStore(tmp_path / "a").jobs_with_draws()
     with pytest.raises(ValueError, match="two jobs of one filter"):
         paired_draws(jobs + jobs)
