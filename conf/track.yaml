@@ -19,6 +19,18 @@ threads: null                 # threads of every pool (torch, numba, OpenCV); nu
 init: null                    # null: ground_truth where the sequence has truth, else auto; ground_truth (fit to the truth's first frames), file, or auto (found in the images: docs/tracking.md)
 init_file: null               # with init=file: a YAML of DOF values (degrees, metres) or an .npz with `pose`
 init_noise: 1.0               # the initial particles' spread, in units of the dynamics' std
+auto_init:                    # init=auto's search for the first pose (docs/tracking.md); the defaults are SearchKnobs' (torchhmc/pipeline/auto_init.py)
+  particles: 3000             # particles of the search on the first frame (an integer >= 1)
+  layers: 12                  # its annealing layers (an integer >= 1)
+  twin_particles: 2000        # particles of the second search, from the best pose turned by 180 degrees
+  twin_layers: 8              # its layers
+  follow_particles: 600       # particles of each short search that follows a heading over the first second
+  follow_layers: 5            # their layers
+  position_m: 0.05            # the first layer's spread of the root's position, metres (> 0)
+  tilt_deg: 5.0               # of the root's tilt (lean), degrees (> 0)
+  heading_deg: 20.0           # of the heading, degrees (> 0)
+  limbs_deg: 15.0             # of every other rotation (limbs, neck, head), degrees (> 0)
+  shrink: 0.8                 # the spread's factor per layer (> 0 and < 1)
 start: 0                      # first frame
 frames: null                  # how many frames (null: to the end)
 search_diagnostic: true       # with ground truth: score the truth's pose against the estimate (docs/tracking.md)

@@ -181,6 +181,39 @@ CASES = [
     ),
     Case("noise-negative", "track", _track("init_noise=-1"), "track: init_noise: got -1"),
     Case("overlay-text", "track", _track("overlay=maybe"), "track: overlay: got 'maybe'"),
+    # track: init=auto's search (checked whatever init is: before any work)
+    Case(
+        "auto-init-particles-zero",
+        "track",
+        _track("auto_init.particles=0"),
+        "track: auto_init.particles: got 0, expected an integer >= 1",
+    ),
+    Case(
+        "auto-init-shrink-above-one",
+        "track",
+        _track("auto_init.shrink=1.5"),
+        "track: auto_init.shrink: got 1.5, expected a number > 0 and < 1",
+    ),
+    Case(
+        "auto-init-layers-text",
+        "track",
+        _track("auto_init.layers=abc"),
+        "track: auto_init.layers: got 'abc', expected an integer",
+    ),
+    # Hydra itself refuses a key the block lacks (the whole console script, WHOLE) ...
+    Case(
+        "auto-init-unknown",
+        "track",
+        _track("auto_init.foo=1"),
+        "config: Could not override 'auto_init.foo'",
+    ),
+    # ... and torchhmc one added to it
+    Case(
+        "auto-init-unknown-added",
+        "track",
+        _track("+auto_init.foo=1"),
+        "track: auto_init.foo: unknown option, expected one of ['particles',",
+    ),
     # track: the run folder
     Case(
         "out-not-empty",
@@ -344,6 +377,12 @@ CASES = [
         "evaluate.yaml: budget: got 'abc'",
     ),
     Case(
+        "evaluate-auto-init-spread-zero",
+        "evaluate",
+        ("data={ws}/seq", "out={ws}/study", "runs=2", "auto_init.heading_deg=0"),
+        "evaluate.yaml: auto_init.heading_deg: got 0.0, expected a number > 0",
+    ),
+    Case(
         "evaluate-users-folder",
         "evaluate",
         ("data={ws}/seq", "out={ws}/mine", "runs=2", "progress=false"),
@@ -449,8 +488,9 @@ def _check(case: Case, ws: Path, code: object, stderr: str, before: dict[str, st
 
 #: Failing while Hydra itself reads the configs: only the console script shows these.
 HYDRA_TIME = ("body-yaml-syntax", "body-binary", "body-string-limit")
-#: Run through the whole console script in-process in the fast suite too (one per app).
-WHOLE = ("budget-text", "synth-users-partial", "draw-pose-text")
+#: Run through the whole console script in-process in the fast suite too (one per app, and
+#: a key only Hydra refuses).
+WHOLE = ("budget-text", "synth-users-partial", "draw-pose-text", "auto-init-unknown")
 
 
 @pytest.mark.parametrize("case", CASES, ids=[c.id for c in CASES])

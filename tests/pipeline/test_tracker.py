@@ -11,6 +11,7 @@ import yaml
 
 from torchhmc.errors import InputError
 from torchhmc.pipeline import TrackerSettings
+from torchhmc.pipeline.auto_init import SearchKnobs
 from torchhmc.pipeline.config_files import group_values
 from torchhmc.pipeline.tracker import body_spec
 from torchhmc.resources import config_dir
@@ -45,12 +46,40 @@ def test_the_library_never_imports_hydra_or_omegaconf() -> None:
         ({"init": "file"}, "init_file"),
         ({"device": "gpu"}, "device"),
         ({"compile": "yes"}, "compile"),
+        ({"auto_init": {"particles": 500}}, "auto_init"),
     ],
 )
 def test_bad_settings_are_refused_naming_the_field(change: dict, field: str) -> None:
     with pytest.raises(InputError) as caught:
         TrackerSettings(**change)
     assert caught.value.source == "settings" and caught.value.field == field
+
+
+@pytest.mark.parametrize(
+    ("knob", "value"),
+    [
+        ("particles", 0),
+        ("layers", 2.5),
+        ("twin_layers", True),
+        ("follow_particles", "600"),
+        ("position_m", 0.0),
+        ("heading_deg", -20.0),
+        ("limbs_deg", float("nan")),
+        ("shrink", 1.5),
+        ("shrink", 1.0),
+        ("shrink", 0),
+    ],
+)
+def test_bad_search_knobs_are_refused_naming_the_knob(knob: str, value: object) -> None:
+    with pytest.raises(InputError) as caught:
+        TrackerSettings(auto_init=SearchKnobs(**{knob: value}))
+    assert caught.value.field == f"auto_init.{knob}" and "\n" not in str(caught.value)
+
+
+def test_search_knobs_on_their_bounds_are_taken() -> None:
+    knobs = SearchKnobs(particles=1, layers=1, tilt_deg=1e-3, shrink=0.999)
+    assert TrackerSettings(auto_init=knobs).auto_init == knobs
+    assert TrackerSettings().auto_init == SearchKnobs()
 
 
 def test_a_group_by_name_is_its_shipped_file_and_a_mapping_keeps_its_source() -> None:

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import shutil
 import time
+from dataclasses import asdict
 from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
@@ -39,7 +40,7 @@ from torchhmc.apps.common import (
     text,
     user_errors_exit,
 )
-from torchhmc.apps.pipeline import device_from_config, settings_from_config
+from torchhmc.apps.pipeline import device_from_config, search_knobs, settings_from_config
 from torchhmc.atomic import claim_folder
 from torchhmc.body.spec import parse_body_spec
 from torchhmc.errors import InputError
@@ -161,6 +162,7 @@ def main(cfg: DictConfig) -> None:
     start = integer(cfg, "start", SOURCE, minimum=0)
     count = integer(cfg, "frames", SOURCE, minimum=1, optional=True)
     number(cfg, "init_noise", SOURCE, minimum=0.0)
+    knobs = search_knobs(cfg, SOURCE)
     dynamics_scale = number(cfg, "dynamics_scale", SOURCE, above=0.0)
     tensorboard, progress, diagnose = (
         flag(cfg, k, SOURCE) for k in ("tensorboard", "progress", "search_diagnostic")
@@ -208,6 +210,8 @@ def main(cfg: DictConfig) -> None:
         "dynamics_scale": dynamics_scale,
         # Only when set: the fingerprints of studies made before renderings stay the same.
         **({"renderings": renderings} if renderings > 1 else {}),
+        # Only with init=auto (the one start they change): other studies' fingerprints stay.
+        **({"auto_init": asdict(knobs)} if cfg.init == "auto" else {}),
     }
     stamp = fingerprint(settings)
     measure = metric_settings(settings["metrics"], seed)

@@ -29,7 +29,7 @@ from torchhmc.apps.common import (
     text,
     user_errors_exit,
 )
-from torchhmc.apps.pipeline import device_from_config, settings_from_config
+from torchhmc.apps.pipeline import device_from_config, search_knobs, settings_from_config
 from torchhmc.atomic import PARTIAL, StagedFolder
 from torchhmc.body.spec import BodySpec, parse_body_spec
 from torchhmc.errors import InputError
@@ -86,6 +86,7 @@ def main(cfg: DictConfig) -> None:
     start = integer(cfg, "start", SOURCE, minimum=0)
     count = integer(cfg, "frames", SOURCE, minimum=1, optional=True)
     number(cfg, "init_noise", SOURCE, minimum=0.0)
+    search_knobs(cfg, SOURCE)  # read again into the settings below
     for key in FLAGS:
         flag(cfg, key, SOURCE)  # read again as plain bools below
     data = text(cfg, "data", SOURCE, "FOLDER or a built-in name")

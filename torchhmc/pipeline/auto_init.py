@@ -32,7 +32,7 @@ from __future__ import annotations
 import logging
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import numpy as np
 import torch
@@ -96,6 +96,8 @@ WALK_M = 0.3
 #: Seconds at the start the body's height is measured over, and how many frames.
 SIZE_SECONDS = 1.0
 SIZE_FRAMES = 5
+#: The knobs' name in conf/ (``auto_init.particles=...``) and in TrackerSettings, for errors.
+KNOBS_NAME = "auto_init"
 
 
 @dataclass(frozen=True)
@@ -105,7 +107,13 @@ class SearchKnobs:
     180 degrees; follow_particles, follow_layers: of each later frame's search
     from the previous frame's pose (comparing the two headings). The first
     layer's spread: metres for the root's position, degrees for the root's tilt,
-    the heading and the limbs; it shrinks by ``shrink`` per layer."""
+    the heading and the limbs; it shrinks by ``shrink`` per layer.
+
+    These defaults are the only ones (conf/track.yaml's ``auto_init`` block mirrors
+    them). Checked when made: the counts are integers >= 1, the spreads numbers
+    > 0 and ``shrink`` in (0, 1); a bad one is an InputError naming
+    ``auto_init.<knob>`` (the name of the block in conf/ and in TrackerSettings).
+    """
 
     particles: int = 3000
     layers: int = 12
@@ -118,6 +126,27 @@ class SearchKnobs:
     heading_deg: float = 20.0
     limbs_deg: float = 15.0
     shrink: float = 0.8
+
+    def __post_init__(self) -> None:
+        for knob in fields(self):
+            value = getattr(self, knob.name)
+            if isinstance(knob.default, int):  # the counts
+                good = not isinstance(value, bool) and isinstance(value, int) and value >= 1
+                expected = "an integer >= 1"
+            else:
+                below_one = knob.name == "shrink"  # a spread that grows would never settle
+                good = (
+                    not isinstance(value, bool)
+                    and isinstance(value, int | float)
+                    and math.isfinite(value)
+                    and value > 0
+                    and (value < 1 or not below_one)
+                )
+                expected = "a number > 0 and < 1" if below_one else "a number > 0"
+            if not good:
+                raise InputError(
+                    None, f"{KNOBS_NAME}.{knob.name}", f"got {value!r}, expected {expected}"
+                )
 
 
 @dataclass(frozen=True)

@@ -19,7 +19,7 @@ from torchhmc.cues.likelihood import CueSettings
 from torchhmc.errors import InputError
 from torchhmc.motion.retarget import retarget, subject_from_recording
 from torchhmc.observe.observation import Observer
-from torchhmc.pipeline.auto_init import auto_initial_pose
+from torchhmc.pipeline.auto_init import SearchKnobs, auto_initial_pose
 from torchhmc.pipeline.config_files import pose_values, read_yaml
 from torchhmc.sequence.loader import SequenceFolder
 
@@ -54,6 +54,7 @@ def initial_pose(
     observer: Observer | None = None,
     cues: CueSettings | None = None,
     device: torch.device | str = "cpu",
+    knobs: SearchKnobs | None = None,
 ) -> tuple[BodySpec, torch.Tensor]:
     """The subject's body and the first pose (D,), radians and metres.
 
@@ -62,7 +63,8 @@ def initial_pose(
     and the pose in ``init_file``, a YAML of DOF values (degrees, metres) or an
     .npz holding ``pose`` (D,) in radians and metres; ``auto``: ``spec`` scaled
     to the silhouettes' height and the pose searched in the first frames, seen
-    through ``observer`` and scored with ``cues``
+    through ``observer``, scored with ``cues`` and searched with ``knobs`` (None:
+    the defaults, :class:`torchhmc.pipeline.auto_init.SearchKnobs`)
     (:func:`torchhmc.pipeline.auto_init.auto_initial_pose`); None: as
     :func:`resolve_init` says. ``source`` names the settings in errors about
     ``init`` and ``init_file``.
@@ -71,7 +73,9 @@ def initial_pose(
     if init == "auto":
         if observer is None:
             raise ValueError("init=auto needs the observer that sees the sequence")
-        found = auto_initial_pose(spec, seq, observer, cues or CueSettings(), start, device)
+        found = auto_initial_pose(
+            spec, seq, observer, cues or CueSettings(), start, device, knobs=knobs
+        )
         return found.subject, found.pose
     if init == "ground_truth":
         truth = seq.ground_truth

@@ -17,6 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from torchhmc.errors import InputError
+from torchhmc.pipeline.auto_init import SearchKnobs
 from torchhmc.pipeline.config_files import check_device
 from torchhmc.pipeline.initial_pose import INIT_MODES
 
@@ -33,7 +34,8 @@ class TrackerSettings:
     there); init: ``ground_truth``, ``file`` (with ``init_file``, a YAML of
     DOF values in degrees and metres, or an .npz with ``pose``), ``auto`` (found
     in the images: torchhmc.pipeline.auto_init) or None (``ground_truth`` where
-    the sequence has ground truth, else ``auto``); init_noise:
+    the sequence has ground truth, else ``auto``); auto_init: the search of
+    ``init=auto`` (its particles, layers and spreads, checked when made); init_noise:
     the initial particles' spread in units of the dynamics' std;
     dynamics_scale: multiplies the filter's random walk (and refine stage);
     device: ``cpu``, ``cuda`` or ``cuda:N``; compile: the likelihood's
@@ -52,6 +54,7 @@ class TrackerSettings:
     start: int = 0
     init: str | None = None
     init_file: str | Path | None = None
+    auto_init: SearchKnobs = field(default_factory=SearchKnobs)
     init_noise: float = 1.0
     dynamics_scale: float = 1.0
     device: str = "cpu"
@@ -88,6 +91,12 @@ class TrackerSettings:
                 self.origin,
                 "init_file",
                 "init=file needs init_file=PATH (YAML of DOF values or .npz)",
+            )
+        if not isinstance(self.auto_init, SearchKnobs):
+            raise InputError(
+                self.origin,
+                "auto_init",
+                f"got {self.auto_init!r}, expected a torchhmc.pipeline.auto_init.SearchKnobs",
             )
         if not isinstance(self.compile, bool):
             raise InputError(self.origin, "compile", f"got {self.compile!r}, expected a bool")

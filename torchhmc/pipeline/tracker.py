@@ -132,6 +132,7 @@ def build_tracker(settings: TrackerSettings, seq: SequenceFolder) -> Tracker:
         observer=observer,
         cues=cues,
         device=device,
+        knobs=settings.auto_init,
     )
     # The filter's partition set decides the partition-aware likelihood's stages too.
     subject = subject.with_partition_set(str(filter_raw.get("partition_set", "paper")))
