@@ -10,8 +10,7 @@ import pytest
 import yaml
 
 from torchhmc.errors import InputError
-from torchhmc.pipeline import TrackerSettings
-from torchhmc.pipeline.auto_init import SearchKnobs
+from torchhmc.pipeline import SearchKnobs, TrackerSettings
 from torchhmc.pipeline.config_files import group_values
 from torchhmc.pipeline.tracker import body_spec
 from torchhmc.resources import config_dir

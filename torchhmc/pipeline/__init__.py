@@ -21,6 +21,7 @@ from typing import Any
 
 _EXPORTS = {
     "TrackerSettings": "torchhmc.pipeline.settings",
+    "SearchKnobs": "torchhmc.pipeline.auto_init",
     "Tracker": "torchhmc.pipeline.tracker",
     "build_tracker": "torchhmc.pipeline.tracker",
 }

@@ -35,7 +35,8 @@ class TrackerSettings:
     DOF values in degrees and metres, or an .npz with ``pose``), ``auto`` (found
     in the images: torchhmc.pipeline.auto_init) or None (``ground_truth`` where
     the sequence has ground truth, else ``auto``); auto_init: the search of
-    ``init=auto`` (its particles, layers and spreads, checked when made); init_noise:
+    ``init=auto``, a :class:`torchhmc.pipeline.auto_init.SearchKnobs` (its
+    particles, layers and spreads, each checked when made); init_noise:
     the initial particles' spread in units of the dynamics' std;
     dynamics_scale: multiplies the filter's random walk (and refine stage);
     device: ``cpu``, ``cuda`` or ``cuda:N``; compile: the likelihood's
