@@ -1,4 +1,5 @@
-"""Every backend of the sample-counts kernel gives the same counts (cues/counts.py).
+"""Every backend of the sample-counts kernel gives the same counts and edge sums
+(cues/counts.py).
 
 One test, parametrised over every backend (numba, torch, torch-compile: the
 last one slow, it compiles) x dtype (float32, float64) x scene, on the
@@ -9,8 +10,13 @@ Scenes: perturbed poses of a rendered frame; the most foreshortened of many
 random poses (a limb's axis within a few degrees of a viewing ray: the end
 discs' ellipses and the placement's degenerate normal); the most occluded
 (limbs across the torso and each other); the torso partition alone; the
-pattern placed in the world; hidden part removal off; a body half behind a
-camera.
+pattern placed in the world; hidden part removal off (and no edge maps); a
+body half behind a camera; bodies half outside the images; the outlines read
+without sample points. Every scene but one reads the edge maps under the
+cones' outlines: among them cones seen end-on (foreshortened), behind a
+camera (behind_camera) and outline points outside the image (border, whose
+edge map is a synthetic one, non-zero everywhere in the image and different
+from pixel to pixel: a read's rounding, clamping or out-of-image 0 shows).
 """
 
 from __future__ import annotations
@@ -24,6 +30,7 @@ from torchhmc.body.geometry import project_axes
 from torchhmc.body.model import BodyModel
 from torchhmc.cues.backends import BACKENDS, select_backend
 from torchhmc.cues.counts import SampleCounts, SampleScene
+from torchhmc.cues.edges import outline_points
 from torchhmc.cues.likelihood import CueSettings, Likelihood, cue_settings
 from torchhmc.cues.masks import MaskLookup
 from torchhmc.errors import InputError
@@ -45,7 +52,10 @@ SCENES = [
     "world",
     "no_hidden",
     "behind_camera",
+    "border",
+    "edges_only",
 ]
+EDGE_POINTS = 6
 
 
 @dataclasses.dataclass(frozen=True)
@@ -63,6 +73,8 @@ def _scene(likelihood: Likelihood, obs, partition: int = -1, **options) -> Sampl
         likelihood._segments[partition],
         likelihood._skin_points[partition],
         obs.masks,
+        edges=obs.edges,
+        edge_points=EDGE_POINTS,
         **options,
     )
 
@@ -96,14 +108,34 @@ def cases(scene) -> dict[str, Case]:
     centre = likelihood.rig.centres[0]
     behind = perturbed[:20].clone()
     behind[:, :3] = centre + 0.05 * torch.randn(20, 3, generator=gen, dtype=torch.float64)
+    # border: bodies moved 1.5-3 m sideways and up, half out of some camera's image
+    shift = torch.rand(300, 3, generator=gen, dtype=torch.float64)
+    shift = shift * torch.tensor([6.0, 6.0, 1.5], dtype=torch.float64) - torch.tensor(
+        [3.0, 3.0, 0.0], dtype=torch.float64
+    )
+    moved = perturbed[torch.arange(300) % 40] + torch.nn.functional.pad(
+        shift, (0, model.num_dofs - 3)
+    )
+    pixels, valid = outline_points(project_axes(model, model.forward(moved), likelihood.rig), 6)
+    x, y = pixels[..., 0], pixels[..., 1]
+    outside = (x < 0) | (x >= obs.edges.width) | (y < 0) | (y >= obs.edges.height)
+    outside = (outside & valid[..., None]).flatten(-2).sum(-1)  # (N, C)
+    straddles = ((outside > 10) & (valid.sum(-1) * 2 * EDGE_POINTS > outside + 10)).sum(-1)
+    border = moved[straddles.argsort(descending=True, stable=True)[:30]]
+    assert (straddles.sort(descending=True).values[:30] >= 1).all()
+    C, H, W = likelihood.rig.num_cameras, obs.edges.height, obs.edges.width
+    ramp = torch.arange(C)[:, None, None] * 29 + torch.arange(H)[:, None] * 13 + torch.arange(W) * 7
+    busy = MaskLookup.from_masks((ramp % 251 + 1).to(torch.uint8))  # 1..251, no 0 inside
     scenes = {
         "perturbed": (perturbed, base),
         "foreshortened": (foreshortened, base),
         "occluded": (occluded, base),
         "torso": (perturbed, _scene(likelihood, obs, partition=0)),
         "world": (perturbed, dataclasses.replace(base, placement="world")),
-        "no_hidden": (occluded, dataclasses.replace(base, hidden_parts=False)),
+        "no_hidden": (occluded, dataclasses.replace(base, hidden_parts=False, edges=None)),
         "behind_camera": (behind, base),
+        "border": (border, dataclasses.replace(base, edges=busy)),
+        "edges_only": (perturbed, dataclasses.replace(base, samples=False)),
     }
     return {
         name: Case(
@@ -120,7 +152,7 @@ def cases(scene) -> dict[str, Case]:
 
 def _moved(scene: SampleScene, device: torch.device, dtype: torch.dtype) -> SampleScene:
     """The scene on ``device`` in ``dtype`` (the model rebuilt from its spec)."""
-    masks = scene.masks
+    masks, edges = scene.masks, scene.edges
     return dataclasses.replace(
         scene,
         model=BodyModel.from_spec(scene.model.spec, device, dtype),
@@ -129,6 +161,9 @@ def _moved(scene: SampleScene, device: torch.device, dtype: torch.dtype) -> Samp
         segments=scene.segments.to(device),
         skin_points=scene.skin_points.to(device),
         masks=MaskLookup(masks.flat.to(device), masks.height, masks.width),
+        edges=None
+        if edges is None
+        else MaskLookup(edges.flat.to(device), edges.height, edges.width),
     )
 
 
@@ -149,6 +184,8 @@ def test_every_backend_gives_the_reference_counts(
     assert got.seen.shape == got.hits.shape == got.covered.shape == (N, C)
     assert got.skin_pixels.shape == (N, C, P, 2) and got.skin_pixels.dtype == dtype
     assert got.seen.dtype == got.hits.dtype == torch.int32 and got.covered.dtype == torch.float64
+    assert got.edge_strength.shape == got.edge_count.shape == (N, C)
+    assert got.edge_strength.dtype == torch.float64 and got.edge_count.dtype == torch.int32
     # Against the torch backend in the same dtype, and in float64. Where a cone crosses a
     # camera's plane (behind_camera, camera 0) its far end projects through a depth near 0
     # to pixels of 1e6 and more, where float32 rounding moves whole segments' points:
@@ -167,7 +204,11 @@ def _cameras(counts: SampleCounts, index: slice) -> SampleCounts:
 
 
 def _assert_same_counts(got: SampleCounts, want: SampleCounts, exact: bool) -> None:
+    _assert_same_edge_sums(got, want, exact)
     seen, hits, covered = got.seen.cpu(), got.hits.cpu(), got.covered.cpu()
+    if not want.seen.any():  # no sample points placed (edges_only)
+        assert not seen.any() and not hits.any() and not covered.any()
+        return
     # the poses differ: the counts are not all alike
     assert (want.seen * 1000 + want.hits).unique().numel() > 10
     # A point within rounding of a pixel border or of an occluder's outline may land
@@ -186,6 +227,21 @@ def _assert_same_counts(got: SampleCounts, want: SampleCounts, exact: bool) -> N
     )
 
 
+def _assert_same_edge_sums(got: SampleCounts, want: SampleCounts, exact: bool) -> None:
+    """The same cones have outlines (the point counts equal, exactly), and the edge sums
+    are the same integer sums of reads / 255 but for a stray point that lands on the
+    other side of a pixel border: it moves its (pose, camera) sum by at most 1 (one
+    read), in at most 0.5 % of them (float64; float32: 2 reads, 3 %)."""
+    count, strength = got.edge_count.cpu(), got.edge_strength.cpu()
+    assert torch.equal(count, want.edge_count)
+    if not want.edge_count.any():  # no edge maps in the scene
+        assert not strength.any()
+        return
+    apart = (strength - want.edge_strength).abs()
+    assert float(apart.max()) <= (1.0 if exact else 2.0)
+    assert float((apart > 1e-9).float().mean()) <= (0.005 if exact else 0.03)
+
+
 def test_the_scenes_exercise_the_hard_cases(cases: dict[str, Case]) -> None:
     """Occlusion hides points, the torso partition scores fewer points, world placement
     moves them, and behind camera 0 nothing of the body is seen by it."""
@@ -198,6 +254,23 @@ def test_the_scenes_exercise_the_hard_cases(cases: dict[str, Case]) -> None:
         seen["behind_camera"][:, 0].float().mean() < 0.8 * seen["perturbed"][:20, 0].float().mean()
     )
     assert (expected["behind_camera"].skin_depth[:, 0] < 0).any()
+    # the outlines: every cone's 2 x 6 points where it has outlines; end-on cones have
+    # none (foreshortened), nor do those crossing camera 0's plane (behind_camera)
+    edge_count = {name: counts.edge_count for name, counts in expected.items()}
+    every = 2 * EDGE_POINTS * cases["perturbed"].scene.segments.numel()
+    assert (edge_count["perturbed"] <= every).all() and (edge_count["perturbed"] > 0).all()
+    assert (edge_count["foreshortened"].amin(-1) < every).all()
+    assert (
+        edge_count["behind_camera"][:, 0].float().mean()
+        < 0.8 * edge_count["perturbed"][:20, 0].float().mean()
+    )
+    assert not edge_count["no_hidden"].any()  # no edge maps: nothing read
+    for name in ("perturbed", "foreshortened", "occluded", "torso", "border"):
+        # the outlines meet edges, and not all alike
+        assert (expected[name].edge_strength * 255).unique().numel() > 10, name
+    assert not expected["edges_only"].seen.any()
+    assert torch.equal(edge_count["edges_only"], edge_count["perturbed"])
+    assert torch.equal(expected["edges_only"].edge_strength, expected["perturbed"].edge_strength)
 
 
 def test_the_selection_rule() -> None:
@@ -224,9 +297,11 @@ def test_a_likelihood_follows_its_backend(scene) -> None:
     poses = scene.pose + 0.1 * torch.randn(2, 30, 22, generator=torch.Generator().manual_seed(2))
     rig = scene.likelihood.rig
     by = {
-        name: Likelihood(scene.model, rig, CueSettings(backend=name)).costs(poses, scene.obs)
+        name: Likelihood(scene.model, rig, CueSettings(edge=2.0, backend=name)).costs(
+            poses, scene.obs
+        )
         for name in ("numba", "torch", "auto")
     }
-    for cue in ("silhouette", "dual", "skin"):
+    for cue in ("silhouette", "dual", "skin", "edge"):
         torch.testing.assert_close(by["numba"][cue], by["auto"][cue], atol=0, rtol=0)
         torch.testing.assert_close(by["numba"][cue], by["torch"][cue], atol=4e-3, rtol=0)

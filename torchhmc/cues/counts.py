@@ -3,9 +3,10 @@
 A kernel scores a batch of poses against one frame: forward kinematics, each
 scored cone projected into every camera (with distortion), the stratified
 sample pattern placed on it, hidden part removal, the silhouette mask looked
-up under every visible point, and the head's and hands' projections. It
-returns only sums per (pose, camera) and the few skin points, from which the
-cues compute their costs (silhouette.py, dual.py, skin.py). Every backend
+up under every visible point, the edge map read under every cone's outline
+points, and the head's and hands' projections. It returns only sums per
+(pose, camera) and the few skin points, from which the cues compute their
+costs (silhouette.py, dual.py, edges.py, skin.py). Every backend
 (torchhmc/cues/backends.py: torch, torch-compile, numba) keeps this contract
 and gives the same counts; tests/cues/test_counts_parity.py checks it.
 """
@@ -35,7 +36,12 @@ class SampleScene:
     silhouettes (C, H, W) as a MaskLookup. hidden_parts: hidden part removal on;
     margin: metres an occluder must be nearer to hide a point. placement:
     "image" (the pattern placed from the projected axis) or "world" (every
-    point projected), as body.geometry.project_cones.
+    point projected), as body.geometry.project_cones. samples: False places
+    no sample points (seen, hits and covered are 0: neither silhouette cue
+    reads them) while the segments' outlines are still read. edges: the edge
+    maps (C, H, W) uint8 as a MaskLookup, read under the segments' outline
+    points (cues.edges.outline_points, ``edge_points`` per side of each cone);
+    None reads none (the edge sums are 0).
     """
 
     model: BodyModel
@@ -47,10 +53,15 @@ class SampleScene:
     hidden_parts: bool = True
     placement: str = "image"
     margin: float = 0.02
+    samples: bool = True
+    edges: MaskLookup | None = None
+    edge_points: int = 6
 
     def __post_init__(self) -> None:
         if self.placement not in PLACEMENTS:
             raise ValueError(f"placement: got {self.placement!r}, expected 'world' or 'image'")
+        if self.edge_points < 1:
+            raise ValueError(f"edge_points: got {self.edge_points}, expected an integer >= 1")
 
 
 @dataclass(frozen=True)
@@ -62,6 +73,11 @@ class SampleCounts:
     float64, the image area (square pixels) those stand for
     (cues.dual.sample_areas). skin_pixels: (..., C, P', 2) pixels and
     skin_depth: (..., C, P') metres, the skin points in every camera.
+    edge_strength: (..., C) float64, the edge map's values under the outline
+    points of the cones that have outlines (cues.edges.outline_points' valid),
+    summed as integers and divided by 255 (so in [0, 1] units per point);
+    edge_count: (..., C) int32, how many points those are (2 ``edge_points``
+    per such cone). Both 0 where the scene has no edge maps.
     """
 
     seen: torch.Tensor
@@ -69,6 +85,8 @@ class SampleCounts:
     covered: torch.Tensor
     skin_pixels: torch.Tensor
     skin_depth: torch.Tensor
+    edge_strength: torch.Tensor
+    edge_count: torch.Tensor
 
 
 class CountsBackend(Protocol):

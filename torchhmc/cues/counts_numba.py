@@ -3,11 +3,13 @@
 One pass per pose does what the torch backend does in some hundred tensor
 operations: forward kinematics, the cones' axes projected into every camera
 (OpenCV distortion), the sample pattern placed on each cone, hidden part
-removal, the mask lookup and the sums, and the skin points' projection.
+removal, the mask lookup and the sums, the outline points placed from the
+projected axes and the edge map read under them, and the skin points'
+projection.
 Nothing of size (poses × cameras × segments × points) is stored: per pose
 the loop keeps a few arrays of (segments × points) and writes its sums.
 The formulas are the torch backend's (counts_torch.py: the tensor code of
-body/model.py, camera/rig.py, body/geometry.py and cues/masks.py);
+body/model.py, camera/rig.py, body/geometry.py, cues/edges.py and cues/masks.py);
 tests/cues/test_counts_parity.py holds every backend to the same counts.
 
 Poses are shared among numba's threads in blocks of a few; a block's
@@ -25,6 +27,7 @@ import numpy as np
 import torch
 
 from torchhmc.cues.counts import SampleCounts, SampleScene
+from torchhmc.cues.edges import outline_fractions
 
 try:
     import numba
@@ -46,17 +49,18 @@ BLOCK = 16  # poses per block of a thread's work (scratch allocated once per blo
 
 # Rows of a camera's cone table (S columns): geometry.ConeImages' terms, then each
 # cone's box in the image (with its radius and end discs) and nearest surface for
-# the culling, its radius in metres, and whether it can hide anything (both ends in
-# front of the camera).
+# the culling, its radius in metres, whether it can hide anything (both ends in
+# front of the camera), and the end's projected radius and depth as project_axes
+# gives them (the outline's validity and offsets, cues.edges.outline_points).
 AX, AY, WX, WY, INV_LEN_SQ, RHO_A, DRHO, CAP_A, CAP_B, ZA, DZ = range(11)
-X0, X1, Y0, Y1, NEAR, R_A, DR, OCCLUDES = range(11, 19)
-CONE_ROWS = 19
+X0, X1, Y0, Y1, NEAR, R_A, DR, OCCLUDES, RHO_B, ZB = range(11, 21)
+CONE_ROWS = 21
 # Rows of a camera's point table (S × K): pixels, front-surface depth, the point's
 # own depth (in front of the camera: > 0) and the image area it stands for.
 QX, QY, FRONT, DEPTH, AREA = range(5)
 POINT_ROWS = 5
 # Rows of the typed constants (the poses' float type: float32 arithmetic stays float32)
-ZERO, HALF, ONE, TWO, PAD, TINY = range(6)
+ZERO, HALF, ONE, TWO, PAD, TINY, EPS = range(7)
 
 
 @_jit()
@@ -199,6 +203,7 @@ def _cone_table(
         z_b = cones[ZA, j] + cones[DZ, j]
         cones[NEAR, j] = min(cones[ZA, j], z_b) - max(r_a, r_a + dr)
         cones[OCCLUDES, j] = 1.0 if cones[ZA, j] > 0 and z_b > 0 else 0.0
+        cones[RHO_B, j], cones[ZB, j] = rp1, z1
 
 
 @_jit(inline="always")
@@ -362,6 +367,48 @@ def _count(
     return seen, hits, area
 
 
+@_jit(inline="always")
+def _edge_sums(
+    cones: np.ndarray,
+    fractions: np.ndarray,
+    edges: np.ndarray,
+    c: int,
+    height: int,
+    width: int,
+    const: np.ndarray,
+) -> tuple[int, int]:
+    """cues.edges.outline_points and edge_sums in camera c: the edge map's values
+    (MaskLookup.read: floor(x + 1.5) clamped to the padded image, 0 outside it) summed
+    over the outline points of every cone with outlines (both ends in front of the
+    camera, the projected axis longer than the larger projected radius), and their
+    count. fractions (P,): the points' places along the axis (edges.outline_fractions)."""
+    zero, one, pad, eps = const[ZERO], const[ONE], const[PAD], const[EPS]
+    x_max, y_max = one * (width + 1), one * (height + 1)
+    base = c * (height + 2) * (width + 2)
+    total, count = 0, 0
+    for j in range(cones.shape[1]):
+        ax, ay, wx, wy = cones[AX, j], cones[AY, j], cones[WX, j], cones[WY, j]
+        rho_a, rho_b = cones[RHO_A, j], cones[RHO_B, j]
+        length = math.sqrt(wx * wx + wy * wy)
+        if not (min(cones[ZA, j], cones[ZB, j]) > zero and length > max(rho_a, rho_b)):
+            continue  # end-on, or behind the camera: no outline lines
+        norm = max(length, eps)
+        nx, ny = -wy / norm, wx / norm
+        for k in range(fractions.shape[0]):
+            t = fractions[k]
+            cx, cy = ax + t * wx, ay + t * wy
+            r = (one - t) * rho_a + t * rho_b
+            ox, oy = nx * r, ny * r
+            for sign in range(2):  # the normal's side, then the other
+                px, py = (cx + ox, cy + oy) if sign == 0 else (cx - ox, cy - oy)
+                # the int clamp too: a NaN pixel never reads outside the buffer
+                x = min(max(int(min(max(px + pad, zero), x_max)), 0), width + 1)
+                y = min(max(int(min(max(py + pad, zero), y_max)), 0), height + 1)
+                total += edges[base + y * (width + 2) + x]
+        count += 2 * fractions.shape[0]
+    return total, count
+
+
 @_jit(parallel=True)
 def sample_counts_loop(
     poses: np.ndarray,
@@ -390,11 +437,19 @@ def sample_counts_loop(
     margin: float,
     hidden_parts: bool,
     world_placement: bool,
+    samples: bool,
+    edge_reads: bool,
+    edges: np.ndarray,
+    edge_height: int,
+    edge_width: int,
+    fractions: np.ndarray,
     seen: np.ndarray,
     hits: np.ndarray,
     covered: np.ndarray,
     skin_pixels: np.ndarray,
     skin_depth: np.ndarray,
+    edge_strength: np.ndarray,
+    edge_count: np.ndarray,
 ) -> None:
     """Every pose's counts per camera.
 
@@ -402,15 +457,19 @@ def sample_counts_loop(
     (S',) the scored segments; skin_segments (P',), skin_local (P', 3) the skin
     points; the Rig's R, t, K, dist and centres (C, ...); pattern (K, 2); masks the
     MaskLookup buffer of (C, height + 2, width + 2); margin in the poses' dtype.
+    samples: place and count the sample points (else seen, hits, covered are 0).
+    edge_reads: read edges, the edge maps' MaskLookup buffer of (C, edge_height +
+    2, edge_width + 2), under the outline points at fractions (P,) of each axis.
     Writes seen, hits (N, C) int32, covered (N, C) float64, skin_pixels
-    (N, C, P', 2) and skin_depth (N, C, P').
+    (N, C, P', 2), skin_depth (N, C, P'), edge_strength (N, C) float64 and
+    edge_count (N, C) int32.
     """
     n_poses, cameras = poses.shape[0], R.shape[0]
     S, n_points = segments.shape[0], pattern.shape[0]
     dtype = poses.dtype
-    const = np.empty(6, dtype)
-    const[ZERO], const[HALF], const[ONE], const[TWO], const[PAD], const[TINY] = (
-        0.0, 0.5, 1.0, 2.0, 1.5, 1e-12
+    const = np.empty(7, dtype)
+    const[ZERO], const[HALF], const[ONE], const[TWO], const[PAD], const[TINY], const[EPS] = (
+        0.0, 0.5, 1.0, 2.0, 1.5, 1e-12, 1e-6
     )  # fmt: skip
     along, across = pattern[:, 0].copy(), pattern[:, 1].copy()
     root = np.empty(n_points, dtype)  # the front surface sits r sqrt(1 - s^2) nearer
@@ -462,20 +521,31 @@ def sample_counts_loop(
                     skin_pixels[n, c, i, 0], skin_pixels[n, c, i, 1] = u, v
                     skin_depth[n, c, i] = z
             for c in range(cameras):
+                seen[n, c], hits[n, c], covered[n, c] = 0, 0, 0.0
+                edge_strength[n, c], edge_count[n, c] = 0.0, 0
+                if not (samples or edge_reads):
+                    continue
                 _cone_table(c, starts, ends, R, t, K, dist, centres, const, cones)
-                if world_placement:
-                    _place_in_world(
-                        c, starts, ends, R, t, K, dist, centres, cones, along, across, root,
-                        const, points,
-                    )  # fmt: skip
-                else:
-                    _place_in_image(cones, along, across, root, const, points)
-                hidden[:, :] = False
-                if hidden_parts and S > 1:
-                    _hide(cones, points, margin, const, hidden)
-                seen[n, c], hits[n, c], covered[n, c] = _count(
-                    points, hidden, masks, c, height, width, const
-                )
+                if samples:
+                    if world_placement:
+                        _place_in_world(
+                            c, starts, ends, R, t, K, dist, centres, cones, along, across, root,
+                            const, points,
+                        )  # fmt: skip
+                    else:
+                        _place_in_image(cones, along, across, root, const, points)
+                    hidden[:, :] = False
+                    if hidden_parts and S > 1:
+                        _hide(cones, points, margin, const, hidden)
+                    seen[n, c], hits[n, c], covered[n, c] = _count(
+                        points, hidden, masks, c, height, width, const
+                    )
+                if edge_reads:
+                    total, count = _edge_sums(
+                        cones, fractions, edges, c, edge_height, edge_width, const
+                    )
+                    # the integer sum divided once, as cues.edges.edge_sums
+                    edge_strength[n, c], edge_count[n, c] = total / 255.0, count
 
 
 def _array(x: torch.Tensor, dtype: torch.dtype | None = None) -> np.ndarray:
@@ -509,6 +579,14 @@ class NumbaBackend:
         covered = np.empty((n, C), np.float64)
         skin_pixels = np.empty((n, C, P, 2), flat.dtype)
         skin_depth = np.empty((n, C, P), flat.dtype)
+        edge_strength = np.empty((n, C), np.float64)
+        edge_count = np.empty((n, C), np.int32)
+        edges = scene.edges
+        if edges is None:  # nothing read: a one-byte stand-in keeps the loop's types
+            edge_buffer, edge_height, edge_width = np.zeros(1, np.uint8), 0, 0
+        else:
+            edge_buffer, edge_height, edge_width = _array(edges.flat), edges.height, edges.width
+        fractions = _array(outline_fractions(scene.edge_points, dtype, "cpu"))
         if n:
             # as many threads as torch (joblib jobs with threads=1 stay on one core)
             numba.set_num_threads(
@@ -542,16 +620,30 @@ class NumbaBackend:
                 flat.dtype.type(scene.margin),
                 bool(scene.hidden_parts),
                 scene.placement == "world",
+                bool(scene.samples),
+                edges is not None,
+                edge_buffer,
+                edge_height,
+                edge_width,
+                fractions,
                 seen,
                 hits,
                 covered,
                 skin_pixels,
                 skin_depth,
+                edge_strength,
+                edge_count,
             )
 
         def back(a: np.ndarray, *tail: int) -> torch.Tensor:
             return torch.from_numpy(a).reshape(*lead, C, *tail)
 
         return SampleCounts(
-            back(seen), back(hits), back(covered), back(skin_pixels, P, 2), back(skin_depth, P)
+            back(seen),
+            back(hits),
+            back(covered),
+            back(skin_pixels, P, 2),
+            back(skin_depth, P),
+            back(edge_strength),
+            back(edge_count),
         )

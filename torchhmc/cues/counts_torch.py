@@ -16,38 +16,58 @@ from typing import Any
 
 import torch
 
-from torchhmc.body.geometry import project_cones
+from torchhmc.body.geometry import ProjectedAxes, ProjectedCones, project_axes, project_cones
 from torchhmc.cues.counts import SampleCounts, SampleScene
 from torchhmc.cues.dual import sample_areas
+from torchhmc.cues.edges import edge_sums, outline_points
 
 
 def tensor_counts(poses: torch.Tensor, scene: SampleScene, dense: bool = False) -> SampleCounts:
     """The contract (cues/counts.py) with tensors; ``dense``: the occlusion test over
     every (segment, occluder) pair instead of the culled pairs (same result)."""
     kin = scene.model.forward(poses)
-    cones = project_cones(
-        scene.model,
-        kin,
-        scene.rig,
-        scene.pattern,
-        margin=scene.margin,
-        segments=scene.segments,
-        hidden_parts=scene.hidden_parts,
-        placement=scene.placement,
-        dense=dense,
-    )
-    inside = scene.masks.lookup(cones.sample_pixels.flatten(-3, -2)).reshape(cones.visible.shape)
-    on = inside & cones.visible
-    areas = sample_areas(cones.axis_pixels, cones.radius_pixels, scene.pattern)
-    # where, not a product: points far behind a camera can have overflowing areas
-    covered = torch.where(on, areas, torch.zeros_like(areas)).flatten(-2).sum(-1)
+    lead, C = poses.shape[:-1], scene.rig.num_cameras
+    axes: ProjectedCones | ProjectedAxes | None = None
+    if scene.samples:
+        axes = project_cones(
+            scene.model,
+            kin,
+            scene.rig,
+            scene.pattern,
+            margin=scene.margin,
+            segments=scene.segments,
+            hidden_parts=scene.hidden_parts,
+            placement=scene.placement,
+            dense=dense,
+        )
+        inside = scene.masks.lookup(axes.sample_pixels.flatten(-3, -2)).reshape(axes.visible.shape)
+        on = inside & axes.visible
+        areas = sample_areas(axes.axis_pixels, axes.radius_pixels, scene.pattern)
+        # where, not a product: points far behind a camera can have overflowing areas
+        covered = torch.where(on, areas, torch.zeros_like(areas)).flatten(-2).sum(-1)
+        seen = axes.visible.flatten(-2).sum(-1).to(torch.int32)
+        hits = on.flatten(-2).sum(-1).to(torch.int32)
+    else:
+        seen = hits = torch.zeros(*lead, C, dtype=torch.int32, device=poses.device)
+        covered = torch.zeros(*lead, C, dtype=torch.float64, device=poses.device)
+    if scene.edges is not None:
+        if axes is None:
+            axes = project_axes(scene.model, kin, scene.rig, scene.segments)
+        pixels, valid = outline_points(axes, scene.edge_points)
+        strength = scene.edges.read(pixels.flatten(-3, -2)).reshape(pixels.shape[:-1])
+        edge_strength, edge_count = edge_sums(strength, valid)
+    else:
+        edge_strength = torch.zeros(*lead, C, dtype=torch.float64, device=poses.device)
+        edge_count = torch.zeros(*lead, C, dtype=torch.int32, device=poses.device)
     skin_pixels, skin_depth = scene.rig.project(kin.points[..., scene.skin_points, :])
     return SampleCounts(
-        seen=cones.visible.flatten(-2).sum(-1).to(torch.int32),
-        hits=on.flatten(-2).sum(-1).to(torch.int32),
+        seen=seen,
+        hits=hits,
         covered=covered.to(torch.float64),
         skin_pixels=skin_pixels,
         skin_depth=skin_depth,
+        edge_strength=edge_strength,
+        edge_count=edge_count,
     )
 
 

@@ -31,7 +31,7 @@ from torchhmc.camera.rig import Rig
 from torchhmc.cues.backends import BACKEND_NAMES, select_backend
 from torchhmc.cues.counts import PLACEMENTS, SampleScene
 from torchhmc.cues.dual import dual_area_cost_from_covered, dual_cost
-from torchhmc.cues.edges import edge_cost, outline_points
+from torchhmc.cues.edges import edge_cost_from_sums
 from torchhmc.cues.masks import MaskLookup
 from torchhmc.cues.silhouette import silhouette_cost_from_counts
 from torchhmc.cues.skin import skin_cost
@@ -285,16 +285,20 @@ class Likelihood:
         out = {name: zero for name in CUES}
         by_area = s.dual > 0 and s.dual_method == "area"
         skin = s.skin > 0 and obs.skin_enabled and len(self._skin_points[m]) > 0
+        if s.edge > 0 and obs.edges is None:
+            raise InputError("cues", "cues.edge", "needs edge maps, expected observe.edges: true")
         scene = SampleScene(
             self.model,
             self.rig,
             self.pattern,
-            # no sample points where neither silhouette cue reads them
-            self._segments[m] if s.silhouette > 0 or by_area else self._segments[m][:0],
+            self._segments[m],
             self._skin_points[m] if skin else self._skin_points[m][:0],
             obs.masks,
             hidden_parts=s.hidden_parts,
             placement=s.placement,
+            samples=s.silhouette > 0 or by_area,  # no sample points where no cue reads them
+            edges=obs.edges if s.edge > 0 else None,
+            edge_points=s.edge_points,
         )
         counts = select_backend(s.backend, poses).counts(poses, scene)
         if s.silhouette > 0:
@@ -303,11 +307,13 @@ class Likelihood:
             out["dual"] = dual_area_cost_from_covered(
                 counts.covered, obs.silhouette_area, obs.present
             )
-        # The torch-side parts (the dual cue by samples, hidden skin points, the edge cue)
-        # share one forward pass and one projection of the axes.
+        if s.edge > 0:
+            out["edge"] = edge_cost_from_sums(counts.edge_strength, counts.edge_count, obs.present)
+        # The torch-side parts (the dual cue by samples, hidden skin points) share one
+        # forward pass and one projection of the axes.
         kin: Kinematics | None = None
         axes: ProjectedAxes | None = None
-        if (s.dual > 0 and not by_area) or (skin and s.skin_hidden == "skip") or s.edge > 0:
+        if (s.dual > 0 and not by_area) or (skin and s.skin_hidden == "skip"):
             kin = self.model.forward(poses)
             axes = project_axes(self.model, kin, self.rig, self._segments[m])
         if s.dual > 0 and not by_area:  # by silhouette samples: the cones' images, torch
@@ -332,13 +338,4 @@ class Likelihood:
                 s.skin_max_distance_px,
                 visible,
             )
-        if s.edge > 0:
-            if obs.edges is None:
-                raise InputError(
-                    "cues", "cues.edge", "needs edge maps, expected observe.edges: true"
-                )
-            assert axes is not None
-            pixels, valid = outline_points(axes, s.edge_points)
-            strength = obs.edges.read(pixels.flatten(-3, -2)).reshape(pixels.shape[:-1])
-            out["edge"] = edge_cost(strength, valid, obs.present)
         return out
