@@ -1,5 +1,7 @@
 """The edge cue: edge maps by hand, outlines against OpenCV's projection, the cost's range,
-and the cue on a rendered frame (it prefers the true pose to a moved limb)."""
+the cue on a rendered frame (it prefers the true pose to a moved limb), and the
+likelihood's edge cue from the kernel's sums against the torch reference (outline
+points, map reads, edge_cost)."""
 
 from __future__ import annotations
 
@@ -10,14 +12,16 @@ import cv2
 import numpy as np
 import pytest
 import torch
+import yaml
 
 from torchhmc.body.geometry import ProjectedAxes, project_axes
 from torchhmc.body.model import BodyModel
 from torchhmc.camera.rig import matrix_to_rodrigues
-from torchhmc.cues.edges import edge_cost, outline_points
-from torchhmc.cues.likelihood import Likelihood, cue_settings
+from torchhmc.cues.edges import edge_cost, edge_cost_from_sums, edge_sums, outline_points
+from torchhmc.cues.likelihood import Likelihood, PreparedObservation, cue_settings
 from torchhmc.errors import InputError
 from torchhmc.observe.edges import EdgeKnobs, edge_maps
+from torchhmc.resources import config_file
 
 
 def test_edge_maps_keep_the_edges_near_the_silhouette_only() -> None:
@@ -129,6 +133,17 @@ def test_edge_cost_range_and_absent_cameras() -> None:
     )
     none_valid = torch.zeros_like(valid)
     torch.testing.assert_close(edge_cost(full, none_valid, present), torch.ones(2))
+    # the sums the kernels return: strength / 255 over the valid cones' points, their count
+    strength = torch.arange(2 * 3 * 4 * 6).reshape(2, 3, 4, 6).to(torch.uint8)
+    valid[0, 1, 2] = False
+    total, count = edge_sums(strength, valid)
+    assert count.dtype == torch.int32 and count.tolist() == [[24, 18, 24], [24, 24, 24]]
+    assert total.dtype == torch.float64
+    assert float(total[0, 1]) == (sum(range(24, 48)) - sum(range(36, 42))) / 255
+    mean = total / count
+    torch.testing.assert_close(
+        edge_cost_from_sums(total, count, present), (1 - mean.float()).mean(-1)
+    )
 
 
 def test_the_edge_cue_prefers_the_true_limbs(scene) -> None:
@@ -165,3 +180,51 @@ def test_edge_settings_are_checked_and_the_paper_cues_are_unchanged(scene) -> No
     settings = dataclasses.replace(scene.likelihood.settings, edge=1.0)
     with pytest.raises(InputError, match=r"cues\.edge: needs edge maps"):
         Likelihood(scene.model, scene.likelihood.rig, settings)(poses, without)
+
+
+def _reference_edge_cost(
+    likelihood: Likelihood, poses: torch.Tensor, obs: PreparedObservation, m: int
+) -> torch.Tensor:
+    """The edge cue as the likelihood computed it before the kernel read the outlines:
+    torch kinematics, project_axes, outline_points, MaskLookup.read, edge_cost."""
+    model = likelihood.model
+    axes = project_axes(model, model.forward(poses), likelihood.rig, likelihood._segments[m])
+    pixels, valid = outline_points(axes, likelihood.settings.edge_points)
+    assert obs.edges is not None
+    strength = obs.edges.read(pixels.flatten(-3, -2)).reshape(pixels.shape[:-1])
+    return edge_cost(strength, valid, obs.present)
+
+
+@pytest.mark.parametrize("backend", ["numba", "torch"])
+def test_the_default_likelihood_equals_the_torch_edge_reference(scene, backend: str) -> None:
+    """cues=all_edges (the default likelihood), every partition: the edge cost from the
+    kernel's sums equals the reference's, and the log-likelihood equals the paper's
+    three cues minus sharpness x weight x the reference's edge cost. torch: within float
+    rounding (1e-6 in cost). numba computes its outline points in its own float
+    arithmetic: a point within rounding of a pixel border may read its neighbour,
+    moving a cost by at most 1 / (points x cameras), about 1e-3, so 90 % of poses are
+    held to 1e-6 and all to 3e-3."""
+    raw = yaml.safe_load(config_file("cues", "all_edges").read_text())
+    settings = cue_settings({**raw, "backend": backend}, "all_edges")
+    assert settings.edge > 0
+    rig = scene.likelihood.rig
+    default = Likelihood(scene.model, rig, settings)
+    paper = Likelihood(scene.model, rig, dataclasses.replace(settings, edge=0.0))
+    gen = torch.Generator().manual_seed(5)
+    poses = scene.pose + 0.1 * torch.randn(2, 40, scene.model.num_dofs, generator=gen)
+    weight = settings.sharpness * settings.edge
+    for m in range(default.num_partitions):
+        reference = _reference_edge_cost(default, poses, scene.obs, m)
+        assert float(reference.std()) > 0.005  # the poses differ in the cue
+        cost = default.costs(poses, scene.obs, partition=m)["edge"]
+        log_p = default(poses, scene.obs, partition=m)
+        want = paper(poses, scene.obs, partition=m) - weight * reference
+        apart = (cost - reference).abs()
+        if backend == "torch":
+            assert float(apart.max()) < 1e-6
+            torch.testing.assert_close(log_p, want, atol=1e-4, rtol=1e-6)
+        else:
+            assert float(apart.max()) < 3e-3 and float((apart < 1e-6).float().mean()) >= 0.9
+            close = (log_p - want).abs() <= 1e-4 + 1e-6 * want.abs()
+            assert float(close.float().mean()) >= 0.9
+            assert float((log_p - want).abs().max()) <= weight * 3e-3 + 1e-4
