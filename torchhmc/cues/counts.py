@@ -31,8 +31,9 @@ class SampleScene:
 
     model, rig: on one device and dtype (the poses'). pattern: (K, 2) strata
     centres (body.geometry.stratified_pattern). segments: (S',) long, the scored
-    segments (only they hide each other). skin_points: (P',) long, indices of
-    the model's named points to project for the skin cue. masks: the
+    segments (only they hide each other; their outlines are read). skin_points:
+    (P',) long, indices of the model's named points to project for the skin
+    cue. masks: the
     silhouettes (C, H, W) as a MaskLookup. hidden_parts: hidden part removal on;
     margin: metres an occluder must be nearer to hide a point. placement:
     "image" (the pattern placed from the projected axis) or "world" (every

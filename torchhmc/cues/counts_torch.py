@@ -1,5 +1,6 @@
-"""The sample-counts kernel in torch: the tensor code of the body, the rig and
-the cone geometry, on any device, in any float dtype, with gradients.
+"""The sample-counts kernel in torch: the tensor code of the body, the rig, the
+cone geometry and the edge cue's outlines (cues/edges.py), on any device, in any
+float dtype, with gradients.
 
 ``torch``: eager, the occlusion test culled to the (segment, occluder) pairs
 that can overlap (body.geometry.hidden_by_others_culled: fastest eager).
