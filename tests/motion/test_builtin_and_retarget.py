@@ -55,7 +55,13 @@ def test_subject_lengths_measured_from_the_recording(model: BodyModel) -> None:
 
 
 @pytest.mark.parametrize(
-    ("name", "limit_mm"), [("walking", 3.0), ("jumping_jacks", 2.0), ("pointing", 4.0)]
+    ("name", "limit_mm"),
+    [
+        ("walking", 3.0),
+        # the other two with make test-slow (5 s each): make test stays under 6 minutes
+        pytest.param("jumping_jacks", 2.0, marks=pytest.mark.slow),
+        pytest.param("pointing", 4.0, marks=pytest.mark.slow),
+    ],
 )
 def test_retarget_recovers_reachable_motions(model: BodyModel, name: str, limit_mm: float) -> None:
     motion = builtin_motion(model.spec, name, seconds=4.0, fps=25.0, seed=3)
@@ -109,9 +115,18 @@ def _recording(name: str, family: str, seconds: float | None) -> np.ndarray:
     return joints if seconds is None else joints[: int(seconds * 25)]
 
 
-@pytest.mark.parametrize(("name", "family"), SHARED_FILES)
+#: One file of each skeleton family for make test (3 s each); every file, whole, below.
+FAST_SHARED_FILES = [
+    f
+    if f[0] in ("cmu/13_30.amc", "cmu/01_01.bvh", "bandai-namco/dataset-1_walk_normal_001.bvh")
+    else pytest.param(*f, marks=pytest.mark.slow)
+    for f in SHARED_FILES
+]
+
+
+@pytest.mark.parametrize(("name", "family"), FAST_SHARED_FILES)
 def test_retarget_residual_on_shared_recordings(model: BodyModel, name: str, family: str) -> None:
-    """The first 3 s of every shared file at 25 fps (the whole files: the slow test below)."""
+    """The first 3 s of a shared file at 25 fps (the whole files: the slow test below)."""
     from torchhmc.motion.skeleton_map import MAPPED_JOINTS
 
     result = retarget(model.spec, _recording(name, family, 3.0), MAPPED_JOINTS)
