@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
-from app_runner import run_app
+from app_runner import Finished, run_app
 
 from torchhmc.apps import evaluate
 from torchhmc.body.model import BodyModel
@@ -81,17 +81,22 @@ def test_the_shipped_block_is_search_knobs_defaults(app: str) -> None:
     assert {k: type(v) for k, v in block.items()} == {k: type(v) for k, v in defaults.items()}
 
 
+def _track_auto(sequence: Path, out: Path, *more: str) -> Finished:
+    """torchhmc-track with init=auto on ``sequence`` into ``out``, the overrides ``more``."""
+    return run_app(
+        "torchhmc.apps.track",
+        f"data={sequence}",
+        f"out={out}",
+        "init=auto",
+        "progress=false",
+        *more,
+    )
+
+
 def test_track_overrides_reach_the_search(
     sequence: Path, tmp_path: Path, received: list[SearchKnobs]
 ) -> None:
-    done = run_app(
-        "torchhmc.apps.track",
-        f"data={sequence}",
-        f"out={tmp_path / 'run'}",
-        "init=auto",
-        "progress=false",
-        *OVERRIDES,
-    )
+    done = _track_auto(sequence, tmp_path / "run", *OVERRIDES)
     assert done.returncode == 2 and "recorder: init: stopped before the search" in done.stderr
     assert received == [ASKED]
     assert not (tmp_path / "run").exists()
@@ -151,12 +156,6 @@ def test_evaluate_fingerprints_the_knobs_only_with_init_auto(
 def test_track_without_overrides_searches_with_the_defaults(
     sequence: Path, tmp_path: Path, received: list[SearchKnobs]
 ) -> None:
-    done = run_app(
-        "torchhmc.apps.track",
-        f"data={sequence}",
-        f"out={tmp_path / 'run'}",
-        "init=auto",
-        "progress=false",
-    )
+    done = _track_auto(sequence, tmp_path / "run")
     assert done.returncode == 2, done.stderr
     assert received == [SearchKnobs()]
