@@ -2,8 +2,8 @@
 integration, against the interval it inverts, Holm by hand, verdicts on simulated cells.
 
 Mutants tried: the p-value without the run-count expansion (2 x the tail share) fails
-the Student's t comparison (mean log ratio -0.23 against 0.03); a verdict from the point value alone
-fails the within-noise case; a claim's budget range ignored fails the cell count.
+the Student's t comparisons (mean log ratio -0.23 against 0.03); a verdict from the point
+value alone fails the within-noise case; a claim's budget range ignored fails the cell count.
 """
 
 from __future__ import annotations
@@ -66,10 +66,18 @@ def test_p_value_inverts_the_interval(seed: int) -> None:
                 assert excluded == (p < 1 - confidence), (value, p, iv)
 
 
-def test_p_value_is_a_bound_when_every_draw_is_on_one_side() -> None:
+def test_far_tails_come_from_a_normal_fit_and_match_the_t_test() -> None:
+    """t = 6 on 30 runs (p 1.2e-6): no draw of 4000 lies beyond 0, the normal fit's tail with
+    the expansion gives the t-test's p; a value at 0 gives p = 1."""
+    ratios = []
+    for seed in range(10):
+        x = np.random.default_rng(seed).normal(0.0, 1.0, 30)
+        x += 6.0 * x.std(ddof=1) / math.sqrt(30) - x.mean()
+        p = bootstrap_p_value(float(x.mean()), _bootstrap_means(x, 4000, seed), runs=30)
+        assert p.normal_tail and str(p).endswith("(normal tail)")
+        ratios.append(math.log(p.value / _student_t_two_sided(6.0, 29)))
+    assert abs(np.mean(ratios)) < 0.3
     draws = np.random.default_rng(0).normal(0.0, 1.0, 1000)
-    p = bootstrap_p_value(10.0, draws, runs=30)
-    assert p.bound and str(p).startswith("p < ")
     assert bootstrap_p_value(0.0, draws, runs=30).value == 1.0
 
 

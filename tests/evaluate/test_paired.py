@@ -184,7 +184,7 @@ def test_two_folders_pair_when_their_jobs_share_seed_and_runs(tmp_path: Path) ->
     *cells, pooled = run("b")
     assert [c["budget"] for c in cells] == [100, 200]
     assert pooled["resolved"] and pooled["ci95"][1] < 0  # A is 50 mm lower
-    assert pooled["p"].startswith("p < ")
+    assert pooled["p"].endswith("(normal tail)")  # no draw beyond 0
     assert [c["paired"] for c in run("c")] == [False, False]
     only, pooled_100 = run("b", "--budgets", "100")
     assert only["budget"] == 100 and pooled_100["cells"] == 1

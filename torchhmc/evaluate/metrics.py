@@ -147,14 +147,25 @@ def bootstrap_interval(
 
 @dataclass(frozen=True)
 class PValue:
-    """A two-sided p-value; ``bound``: every draw fell on one side of 0, so ``value`` is the
-    smallest p the draws can resolve and the true one is below it."""
+    """A two-sided p-value; ``normal_tail``: fewer than :data:`TAIL_DRAWS` draws fell beyond
+    0, and the tail share came from a normal fit to the draws (their mean and spread)."""
 
     value: float
-    bound: bool = False
+    normal_tail: bool = False
 
     def __str__(self) -> str:
-        return f"p < {self.value:.3g}" if self.bound else f"p = {self.value:.3g}"
+        if self.normal_tail:  # below 1e-8 the normal cdf's doubles no longer resolve the tail
+            return (
+                "p < 1e-08 (normal tail)"
+                if self.value < 1e-8
+                else f"p ≈ {self.value:.2g} (normal tail)"
+            )
+        return f"p = {self.value:.3g}"
+
+
+#: Below this many draws beyond 0 the empirical tail share is too coarse (1000 draws
+#: resolve p down to about 0.005, while Holm over 60 claims needs 0.0008).
+TAIL_DRAWS = 5
 
 
 def bootstrap_p_value(value: float, draws: np.ndarray, runs: int = 0) -> PValue:
@@ -163,22 +174,30 @@ def bootstrap_p_value(value: float, draws: np.ndarray, runs: int = 0) -> PValue:
     The interval at confidence c excludes 0 exactly when p < 1 - c (up to one draw): with
     the draws re-centred on ``value`` as there, s is the share on the far side of 0, and p
     is the 1 - c whose tail share (:func:`expanded_alpha`, for ``runs``; 0: not expanded,
-    p = 2 s) equals s. ``draws`` (B,): the paired draws of a difference.
+    p = 2 s) equals s. Where fewer than :data:`TAIL_DRAWS` draws lie beyond 0, s is the
+    normal tail Phi(-|value| / sd(draws)) where that is below TAIL_DRAWS / B (for normal
+    draws the same s; with the expansion p is then the t-test's), else TAIL_DRAWS / B.
+    ``draws`` (B,): the paired draws of a difference.
     """
     centred = draws - draws.mean() + value
-    far = np.mean(centred <= 0.0) if value >= 0.0 else np.mean(centred >= 0.0)
-    bound = bool(far == 0.0)
-    share = 1.0 / draws.size if bound else float(far)
+    beyond = int(np.sum(centred <= 0.0)) if value >= 0.0 else int(np.sum(centred >= 0.0))
+    share, normal = beyond / draws.size, False
+    if beyond < TAIL_DRAWS:
+        # Past the draws' resolution: the normal fit's tail where it is smaller, never
+        # more than the TAIL_DRAWS / B the draws show (skewed draws keep their bound).
+        spread = float(draws.std())
+        fit = NormalDist().cdf(-abs(value) / spread) if spread > 0 else 0.0
+        share, normal = min(fit, TAIL_DRAWS / draws.size), fit < TAIL_DRAWS / draws.size
     if share >= 0.5:
-        return PValue(1.0)
+        return PValue(1.0, normal)
     if runs < 3:
-        return PValue(min(1.0, 2.0 * share), bound)
+        return PValue(min(1.0, 2.0 * share), normal)
     # expanded_alpha falls from 0.5 (c = 0) towards 0 (c = 1): bisect c for the tail share.
     lo, hi = 0.0, 1.0 - 1e-12
     for _ in range(60):
         mid = 0.5 * (lo + hi)
         lo, hi = (mid, hi) if expanded_alpha(mid, runs) > share else (lo, mid)
-    return PValue(1.0 - 0.5 * (lo + hi), bound)
+    return PValue(1.0 - 0.5 * (lo + hi), normal)
 
 
 @dataclass(frozen=True)

@@ -465,7 +465,7 @@ def _claims_section(checks: list[ClaimCheck]) -> list[str]:
         else:
             d = c.difference
             diff = f"{d.value * m.scale:+.1f} [{d.lo * m.scale:+.1f}, {d.hi * m.scale:+.1f}] {unit}"
-            p, p_holm = str(c.p).removeprefix("p = "), f"{c.p_holm:.3g}"
+            p, p_holm = str(c.p).removeprefix("p = ").removeprefix("p "), f"{c.p_holm:.2g}"
         claim = f"{c.claim.lower} < {c.claim.higher}: **{c.verdict}**"
         rows.append(
             "| "
@@ -482,8 +482,9 @@ def _claims_section(checks: list[ClaimCheck]) -> list[str]:
         "Table 2's pairs (every two filters it ranks apart, over all cells) and section "
         '4.2\'s sentences read literally ("few particles": budgets up to 500; "many", '
         '"N > 1000": 2000). A − B is pooled over the cells both filters have, paired by run, '
-        "with its 95 % bootstrap interval and the two-sided p-value that inverts it (p < x: "
-        "every draw on one side). **reproduced**: the interval lies below 0; **reversed**: "
+        'with its 95 % bootstrap interval and the two-sided p-value that inverts it ("normal '
+        'tail": fewer than 5 draws beyond 0, the tail from a normal fit to the draws). '
+        "**reproduced**: the interval lies below 0; **reversed**: "
         "above; **within noise**: the runs do not order the two (not evidence that they are "
         "equal). Holm p: adjusted over every claim of the table (family-wise 5 %).",
         "",
