@@ -138,6 +138,18 @@ def test_rank_filters_reports_the_missing_filter_and_compares_on_the_present_one
     assert (a.same, a.spearman) == (1, pytest.approx(0.4))
 
 
+def test_a_filter_beyond_the_papers_leaves_the_agreement_as_it_was() -> None:
+    """A filter of ours, best everywhere, is ranked but the paper's are compared among
+    themselves: without that rule the same-rank count would drop (every rank one lower)."""
+    rows = _hand_rows()
+    ours = [
+        dict(r, filter="partitioned_annealed", rmse_mm=1.0) for r in rows if r["filter"] == "qrs"
+    ]
+    with_ours = rank_filters(rows + ours)
+    assert with_ours.criteria["rmse_mm"].overall["partitioned_annealed"] == 1
+    assert with_ours.agreement == rank_filters(rows).agreement
+
+
 def test_a_nan_value_drops_the_cell_for_every_filter() -> None:
     rows = _hand_rows()
     for r in rows:

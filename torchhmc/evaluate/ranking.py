@@ -283,6 +283,17 @@ def rank_filters(
         c: rank_criterion(rows, c, compared, None if draws is None else draws.get(c))
         for c in criteria
     }
-    agree = {c: agreement(by_criterion[c].overall, c) for c in criteria}
+    # Table 2 ranks the paper's five among themselves: a filter of ours in the results
+    # would push theirs down a place, so the agreement ranks them without it.
+    theirs = tuple(f for f in compared if f in PAPER_RANKS)
+    agree = {
+        c: agreement(
+            by_criterion[c].overall
+            if theirs == compared
+            else rank_criterion(rows, c, theirs, None if draws is None else draws.get(c)).overall,
+            c,
+        )
+        for c in criteria
+    }
     sequences = tuple(sorted({str(r["sequence"]) for r in rows}))
     return Ranking(compared, missing, sequences, by_criterion, agree)

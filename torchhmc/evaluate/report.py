@@ -88,6 +88,7 @@ FILTER_LABELS: dict[str, str] = {
     "partitioned": "PARTITIONED",
     "partitioned_qrs": "PARTITIONED QRS",
     "apf": "APF",
+    "partitioned_annealed": "PARTITIONED ANNEALED (torchhmc)",
 }
 # Fixed per filter so that one filter has one colour and marker in every figure.
 _COLOURS = ("tab:gray", "tab:orange", "tab:blue", "tab:red", "tab:green", "tab:purple")
