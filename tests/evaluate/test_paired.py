@@ -191,3 +191,19 @@ def test_two_folders_pair_when_their_jobs_share_seed_and_runs(tmp_path: Path) ->
     jobs = ResultsStore(tmp_path / "a").jobs_with_draws()
     with pytest.raises(ValueError, match="two jobs of one filter"):
         paired_draws(jobs + jobs)
+
+
+def test_study_means_prints_the_figure_and_its_interval(tmp_path: Path) -> None:
+    """scripts/study_means.py: with one sequence the mean is the record's own figure and
+    its interval the record's (the same draws, the same expansion)."""
+    store = _write_study(tmp_path, OFFSETS)
+    script = Path(__file__).parents[2] / "scripts" / "study_means.py"
+    done = subprocess.run(
+        [sys.executable, str(script), str(tmp_path)], capture_output=True, text=True, check=True
+    )
+    row = next(line for line in done.stdout.splitlines() if line.startswith("| partitioned |"))
+    record = store.read("walk__partitioned__b100")
+    assert record is not None
+    m = record["metrics"]
+    expected = f"{m['rmse_mm']:.1f} [{m['rmse_mm_lo']:.1f}, {m['rmse_mm_hi']:.1f}]"
+    assert row.split("|")[2].strip() == expected

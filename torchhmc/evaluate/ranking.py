@@ -137,7 +137,8 @@ class Ranking:
     agreement: dict[str, Agreement]
 
 
-def _order_filters(names: Iterable[str]) -> tuple[str, ...]:
+def order_filters(names: Iterable[str]) -> tuple[str, ...]:
+    """The distinct ``names``: the paper's five in its order, then any other, sorted."""
     present = set(names)
     return tuple(f for f in FILTERS if f in present) + tuple(sorted(present - set(FILTERS)))
 
@@ -158,7 +159,7 @@ def rank_criterion(
     with draws for every counted job the ranks tie within the intervals (the module
     docstring), otherwise they are strict.
     """
-    compared = _order_filters(r["filter"] for r in rows) if filters is None else tuple(filters)
+    compared = order_filters(r["filter"] for r in rows) if filters is None else tuple(filters)
     column = {f: i for i, f in enumerate(compared)}
     sequences = sorted({str(r["sequence"]) for r in rows})
     # (sequence, budget) -> values of the compared filters, NaN where a row is absent
@@ -277,7 +278,7 @@ def rank_filters(
     ``rows`` as for :func:`rank_criterion`, with a value for each criterion;
     ``draws``: criterion -> its draws per job (:data:`Draws`), where there are any.
     """
-    compared = _order_filters(r["filter"] for r in rows)
+    compared = order_filters(r["filter"] for r in rows)
     missing = tuple(f for f in FILTERS if f not in compared)
     by_criterion = {
         c: rank_criterion(rows, c, compared, None if draws is None else draws.get(c))
