@@ -61,7 +61,11 @@ def main() -> int:
             for record, found in store.jobs_with_draws()
             if record["filter"] == name
         ]
-    draws = paired_draws(jobs).get(args.criterion, {})
+    try:
+        draws = paired_draws(jobs).get(args.criterion, {})
+    except ValueError as exc:  # a folder of labelled jobs (a tuning sweep): one filter twice
+        print(f"{args.results}: {exc}, expected one job per filter", file=sys.stderr)
+        return 2
     rows = {(r["sequence"], int(r["budget"]), r["filter"]): r for r, _ in jobs}
     cells = sorted(
         (s, b)

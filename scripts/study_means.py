@@ -31,7 +31,11 @@ def main() -> int:
     if not store.records_dir.is_dir():
         print(f"{store.records_dir}: no such folder, expected a study folder", file=sys.stderr)
         return 2
-    draws = store.draws().get(args.criterion, {})
+    try:
+        draws = store.draws().get(args.criterion, {})
+    except ValueError as exc:  # a folder of labelled jobs (a tuning sweep): one filter twice
+        print(f"{store.records_dir}: {exc}, expected one job per filter", file=sys.stderr)
+        return 2
     rows = {(r["sequence"], int(r["budget"]), r["filter"]): r for r in store.rows()}
     sequences = sorted({s for s, _, _ in rows})
     budgets = sorted({b for _, b, _ in rows})

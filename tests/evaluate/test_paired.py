@@ -207,3 +207,26 @@ def test_study_means_prints_the_figure_and_its_interval(tmp_path: Path) -> None:
     m = record["metrics"]
     expected = f"{m['rmse_mm']:.1f} [{m['rmse_mm_lo']:.1f}, {m['rmse_mm_hi']:.1f}]"
     assert row.split("|")[2].strip() == expected
+
+
+def test_a_folder_with_one_filter_twice_in_a_cell_is_one_line_and_status_2(
+    tmp_path: Path,
+) -> None:
+    """A tuning sweep's folder (labelled jobs: one filter twice per cell) cannot be paired
+    by filter name: the scripts say so in one line instead of a traceback."""
+    store = _write_study(tmp_path, {"condensation": 0.0})
+    record = store.read("walk__condensation__b100")
+    assert record is not None
+    arrays = dict(np.load(store.records_dir / "walk__condensation__b100.npz"))
+    store.write({**record, "key": "walk__condensation__b100__x2", "label": "x2"}, arrays)
+    scripts = Path(__file__).parents[2] / "scripts"
+    for script, args in (
+        ("study_means.py", [str(tmp_path)]),
+        ("paired_difference.py", [str(tmp_path), "condensation", "condensation"]),
+    ):
+        done = subprocess.run(
+            [sys.executable, str(scripts / script), *args], capture_output=True, text=True
+        )
+        assert done.returncode == 2, done.stderr
+        assert len(done.stderr.strip().splitlines()) == 1
+        assert "two jobs of one filter" in done.stderr
