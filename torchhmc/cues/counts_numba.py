@@ -1,26 +1,37 @@
 """The sample-counts kernel on CPU as one compiled loop over poses (numba).
 
-One pass per pose does what the torch backend does in some hundred tensor
-operations: forward kinematics, the cones' axes projected into every camera
-(OpenCV distortion), the sample pattern placed on each cone, hidden part
-removal, the mask lookup and the sums, the outline points placed from the
-projected axes and the edge map read under them, and the skin points'
-projection.
-Nothing of size (poses × cameras × segments × points) is stored: per pose
-the loop keeps a few arrays of (segments × points) and writes its sums.
-The formulas are the torch backend's (counts_torch.py: the tensor code of
-body/model.py, camera/rig.py, body/geometry.py, cues/edges.py and cues/masks.py);
-tests/cues/test_counts_parity.py holds every backend to the same counts.
+One pass over a block of poses does what the torch backend does in some
+hundred tensor operations: forward kinematics, the cones' axes projected into
+every camera (OpenCV distortion), the sample pattern placed on each cone,
+hidden part removal, the mask lookup and the sums, the outline points placed
+from the projected axes and the edge map read under them, and the skin
+points' projection. The formulas are the torch backend's (counts_torch.py:
+the tensor code of body/model.py, camera/rig.py, body/geometry.py,
+cues/edges.py and cues/masks.py); tests/cues/test_counts_parity.py holds
+every backend to the same counts.
 
-Poses are shared among numba's threads in blocks of a few; a block's
-scratch arrays are allocated once. The loop is generic in the float type:
-float32 and float64 inputs each get a machine-code version (compiled on
-first use, then cached on disk).
+Why the layout: the poses of one block are the SIMD lanes. Every scratch array
+ends in a lane axis of :data:`LANES` poses, and every innermost loop runs over
+it with the same control flow for each lane, so the compiler turns each into
+vector instructions (16 float32 poses per AVX-512 instruction, 8 with AVX2).
+Poses near each other (a particle cloud) mostly agree on what a branch would
+decide (which occluders can hide a segment), so a test a whole block fails is
+skipped for all of its lanes at once; where lanes disagree, the test is a
+mask. Nothing of size (poses × cameras × segments × points) is stored: a
+block keeps arrays of (segments × points × lanes) and writes its sums.
+
+Arithmetic stays in the poses' float type (float32 poses: float32 throughout,
+as the torch backend computes them). fastmath is on without ``nnan``/``ninf``:
+reassociation and fused multiply-adds move the last bits (the parity test's
+tolerance), while NaN pixels stay well-defined and clamp inside the buffers.
+float32 and float64 each get a machine-code version (compiled on first use,
+then cached on disk). Blocks are shared among numba's threads.
 """
 
 from __future__ import annotations
 
 import math
+import weakref
 from typing import Any
 
 import numpy as np
@@ -34,130 +45,161 @@ try:
 except ImportError:  # the torch backend serves
     numba = None
 
+#: Fast-math flags: reassociation, contraction, reciprocals, no signed zeros; not
+#: ``nnan``/``ninf``, under which a NaN pixel's clamps could be optimised away.
+FASTMATH = {"nsz", "arcp", "contract", "afn", "reassoc"}
+
 
 def _jit(**options: Any) -> Any:
-    """numba.njit(cache=True, **options) where numba is installed; else the plain
-    function (never run: the registry offers this backend only with numba)."""
+    """numba.njit(cache=True, fastmath, error_model="numpy", **options) where numba is
+    installed (numpy's error model: a division by 0 gives inf instead of a branch per
+    division); else the plain function (never run: the registry offers this backend
+    only with numba)."""
 
     def wrap(fn: Any) -> Any:
-        return numba.njit(cache=True, **options)(fn) if numba is not None else fn
+        if numba is None:
+            return fn
+        return numba.njit(cache=True, fastmath=FASTMATH, error_model="numpy", **options)(fn)
 
     return wrap
 
 
-BLOCK = 16  # poses per block of a thread's work (scratch allocated once per block)
+GROUP = 4  # points per culling group of hidden part removal (a tighter box)
+LANES = 32  # poses per block: the SIMD lanes (the vector loops run 8 wide x 4 interleaved)
 
-# Rows of a camera's cone table (S columns): geometry.ConeImages' terms, then each
-# cone's box in the image (with its radius and end discs) and nearest surface for
-# the culling, its radius in metres, whether it can hide anything (both ends in
-# front of the camera), and the end's projected radius and depth as project_axes
-# gives them (the outline's validity and offsets, cues.edges.outline_points).
+# Rows of a camera's cone table (CONE_ROWS, S, LANES): geometry.ConeImages' terms,
+# then each cone's box in the image (with its radius and end discs) and nearest
+# surface for the culling, whether it can hide anything
+# (both ends in front of the camera), the end's projected radius and depth as
+# project_axes gives them (the outline's validity and offsets,
+# cues.edges.outline_points), the axis' length and unit normal in the image, and
+# whether the cone has outlines (1) or not (0).
 AX, AY, WX, WY, INV_LEN_SQ, RHO_A, DRHO, CAP_A, CAP_B, ZA, DZ = range(11)
-X0, X1, Y0, Y1, NEAR, R_A, DR, OCCLUDES, RHO_B, ZB = range(11, 21)
-CONE_ROWS = 21
-# Rows of a camera's point table (S × K): pixels, front-surface depth, the point's
-# own depth (in front of the camera: > 0) and the image area it stands for.
+X0, X1, Y0, Y1, NEAR, OCCLUDES, RHO_B, ZB, LENGTH, NX, NY, OUTLINED = range(11, 23)
+CONE_ROWS = 23
+# Rows of a segment's point table in a camera (POINT_ROWS, K, LANES): pixels, front-surface
+# depth, the point's own depth (in front of the camera: > 0) and the image area
+# it stands for.
 QX, QY, FRONT, DEPTH, AREA = range(5)
 POINT_ROWS = 5
 # Rows of the typed constants (the poses' float type: float32 arithmetic stays float32)
-ZERO, HALF, ONE, TWO, PAD, TINY, EPS = range(7)
+ZERO, HALF, ONE, TWO, PAD, TINY, EPS, NEAR_Z, DEGENERATE, INV_POINTS = range(10)
+CONSTANTS = 10
 
 
-@_jit()
-def _frames(
-    pose: np.ndarray,
-    order: np.ndarray,
-    parents: np.ndarray,
-    offsets: np.ndarray,
-    rot_dofs: np.ndarray,
-    rot_axes: np.ndarray,
-    trans_dofs: np.ndarray,
-    rotations: np.ndarray,
-    origins: np.ndarray,
-    local: np.ndarray,
-    step: np.ndarray,
-    product: np.ndarray,
-) -> None:
-    """BodyModel.forward for one pose (D,): writes rotations (S, 3, 3) and origins (S, 3);
-    local, step, product (3, 3) scratch."""
-    slots = rot_dofs.shape[1]
-    for s in order:
-        for a in range(3):
-            for b in range(3):
-                local[a, b] = 1.0 if a == b else 0.0
-        for k in range(slots):
-            dof = rot_dofs[s, k]
-            if dof < 0:
-                continue  # an empty slot: the identity (multiplying by it changes no bit)
-            angle = pose[dof]
-            sin, cos = math.sin(angle), math.cos(angle)
-            x, y, z = rot_axes[s, k, 0], rot_axes[s, k, 1], rot_axes[s, k, 2]
-            # Rodrigues: I + sin [a]x + (1 - cos) [a]x^2, as model._axis_rotations
-            one_c = 1.0 - cos
-            step[0, 0] = 1.0 - one_c * (y * y + z * z)
-            step[0, 1] = -sin * z + one_c * x * y
-            step[0, 2] = sin * y + one_c * x * z
-            step[1, 0] = sin * z + one_c * x * y
-            step[1, 1] = 1.0 - one_c * (x * x + z * z)
-            step[1, 2] = -sin * x + one_c * y * z
-            step[2, 0] = -sin * y + one_c * x * z
-            step[2, 1] = sin * x + one_c * y * z
-            step[2, 2] = 1.0 - one_c * (x * x + y * y)
-            for a in range(3):
-                for b in range(3):
-                    product[a, b] = (
-                        local[a, 0] * step[0, b]
-                        + local[a, 1] * step[1, b]
-                        + local[a, 2] * step[2, b]
-                    )
-            local[:, :] = product
-        p = parents[s]
-        o0 = offsets[s, 0] + (pose[trans_dofs[s, 0]] if trans_dofs[s, 0] >= 0 else 0.0)
-        o1 = offsets[s, 1] + (pose[trans_dofs[s, 1]] if trans_dofs[s, 1] >= 0 else 0.0)
-        o2 = offsets[s, 2] + (pose[trans_dofs[s, 2]] if trans_dofs[s, 2] >= 0 else 0.0)
-        if p < 0:
-            rotations[s] = local
-            origins[s, 0], origins[s, 1], origins[s, 2] = o0, o1, o2
-            continue
-        for a in range(3):
-            for b in range(3):
-                rotations[s, a, b] = (
-                    rotations[p, a, 0] * local[0, b]
-                    + rotations[p, a, 1] * local[1, b]
-                    + rotations[p, a, 2] * local[2, b]
-                )
-            origins[s, a] = origins[p, a] + (
-                rotations[p, a, 0] * o0 + rotations[p, a, 1] * o1 + rotations[p, a, 2] * o2
-            )
-
-
-@_jit()
+@_jit(inline="always")
 def _project(
     R: np.ndarray,
     t: np.ndarray,
     K: np.ndarray,
     dist: np.ndarray,
     c: int,
-    px: float,
-    py: float,
-    pz: float,
-) -> tuple[float, float, float]:
-    """Rig.project of one world point (metres) into camera c: pixels u, v and depth."""
-    xc = R[c, 0, 0] * px + R[c, 0, 1] * py + R[c, 0, 2] * pz + t[c, 0]
-    yc = R[c, 1, 0] * px + R[c, 1, 1] * py + R[c, 1, 2] * pz + t[c, 1]
-    zc = R[c, 2, 0] * px + R[c, 2, 1] * py + R[c, 2, 2] * pz + t[c, 2]
-    z = max(zc, 1e-6)
-    x, y = xc / z, yc / z
+    px: np.ndarray,
+    py: np.ndarray,
+    pz: np.ndarray,
+    const: np.ndarray,
+    u: np.ndarray,
+    v: np.ndarray,
+    z: np.ndarray,
+) -> None:
+    """Rig.project of world points (LANES,) each, metres, into camera c: writes pixels
+    u, v and depth z (LANES,)."""
+    one, two, near = const[ONE], const[TWO], const[NEAR_Z]
+    r00, r01, r02, t0 = R[c, 0, 0], R[c, 0, 1], R[c, 0, 2], t[c, 0]
+    r10, r11, r12, t1 = R[c, 1, 0], R[c, 1, 1], R[c, 1, 2], t[c, 1]
+    r20, r21, r22, t2 = R[c, 2, 0], R[c, 2, 1], R[c, 2, 2], t[c, 2]
     k1, k2, p1, p2, k3 = dist[c, 0], dist[c, 1], dist[c, 2], dist[c, 3], dist[c, 4]
-    r2 = x * x + y * y
-    radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
-    xy = x * y
-    xd = x * radial + 2.0 * p1 * xy + p2 * (r2 + 2.0 * x * x)
-    yd = y * radial + p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * xy
-    return K[c, 0, 0] * xd + K[c, 0, 1] * yd + K[c, 0, 2], K[c, 1, 1] * yd + K[c, 1, 2], zc
+    fx, skew, cx, fy, cy = K[c, 0, 0], K[c, 0, 1], K[c, 0, 2], K[c, 1, 1], K[c, 1, 2]
+    for lane in range(px.shape[0]):
+        xw, yw, zw = px[lane], py[lane], pz[lane]
+        xc = r00 * xw + r01 * yw + r02 * zw + t0
+        yc = r10 * xw + r11 * yw + r12 * zw + t1
+        zc = r20 * xw + r21 * yw + r22 * zw + t2
+        inv = one / max(zc, near)
+        x, y = xc * inv, yc * inv
+        r2 = x * x + y * y
+        radial = one + r2 * (k1 + r2 * (k2 + r2 * k3))
+        xy = x * y
+        xd = x * radial + two * p1 * xy + p2 * (r2 + two * x * x)
+        yd = y * radial + p1 * (r2 + two * y * y) + two * p2 * xy
+        u[lane] = fx * xd + skew * yd + cx
+        v[lane] = fy * yd + cy
+        z[lane] = zc
 
 
-@_jit()
+@_jit(inline="always")
+def _frames(
+    poses: np.ndarray,
+    order: np.ndarray,
+    parents: np.ndarray,
+    offsets: np.ndarray,
+    rot_dofs: np.ndarray,
+    rot_axes: np.ndarray,
+    trans_dofs: np.ndarray,
+    const: np.ndarray,
+    rotations: np.ndarray,
+    origins: np.ndarray,
+    local: np.ndarray,
+    sines: np.ndarray,
+    cosines: np.ndarray,
+) -> None:
+    """BodyModel.forward for a block of poses (D, LANES): writes rotations
+    (S, 3, 3, LANES) and origins (S, 3, LANES); local (3, 3, LANES), sines and
+    cosines (LANES,) scratch. Products in model._axis_rotations' order."""
+    zero, one = const[ZERO], const[ONE]
+    lanes = poses.shape[1]
+    for s in order:
+        for a in range(3):
+            for b in range(3):
+                value = one if a == b else zero
+                for lane in range(lanes):
+                    local[a, b, lane] = value
+        for k in range(rot_dofs.shape[1]):
+            dof = rot_dofs[s, k]
+            if dof < 0:
+                continue  # an empty slot: the identity (multiplying by it changes no bit)
+            for lane in range(lanes):  # libm calls: no SIMD sine here, kept apart
+                sines[lane] = math.sin(poses[dof, lane])
+                cosines[lane] = math.cos(poses[dof, lane])
+            x, y, z = rot_axes[s, k, 0], rot_axes[s, k, 1], rot_axes[s, k, 2]
+            xx, yy, zz, xy, xz, yz = x * x, y * y, z * z, x * y, x * z, y * z
+            for lane in range(lanes):
+                # Rodrigues: I + sin [a]x + (1 - cos) [a]x^2, as model._axis_rotations
+                sin, one_c = sines[lane], one - cosines[lane]
+                s00, s01, s02 = one - one_c * (yy + zz), -sin * z + one_c * xy, sin * y + one_c * xz
+                s10, s11, s12 = sin * z + one_c * xy, one - one_c * (xx + zz), -sin * x + one_c * yz
+                s20, s21, s22 = -sin * y + one_c * xz, sin * x + one_c * yz, one - one_c * (xx + yy)
+                for a in range(3):  # local = local @ step, row by row
+                    l0, l1, l2 = local[a, 0, lane], local[a, 1, lane], local[a, 2, lane]
+                    local[a, 0, lane] = l0 * s00 + l1 * s10 + l2 * s20
+                    local[a, 1, lane] = l0 * s01 + l1 * s11 + l2 * s21
+                    local[a, 2, lane] = l0 * s02 + l1 * s12 + l2 * s22
+        p = parents[s]
+        d0, d1, d2 = trans_dofs[s, 0], trans_dofs[s, 1], trans_dofs[s, 2]
+        for lane in range(lanes):
+            o0 = offsets[s, 0] + (poses[d0, lane] if d0 >= 0 else zero)
+            o1 = offsets[s, 1] + (poses[d1, lane] if d1 >= 0 else zero)
+            o2 = offsets[s, 2] + (poses[d2, lane] if d2 >= 0 else zero)
+            if p < 0:
+                for a in range(3):
+                    for b in range(3):
+                        rotations[s, a, b, lane] = local[a, b, lane]
+                origins[s, 0, lane], origins[s, 1, lane], origins[s, 2, lane] = o0, o1, o2
+                continue
+            for a in range(3):
+                q0, q1, q2 = (
+                    rotations[p, a, 0, lane],
+                    rotations[p, a, 1, lane],
+                    rotations[p, a, 2, lane],
+                )
+                for b in range(3):
+                    rotations[s, a, b, lane] = (
+                        q0 * local[0, b, lane] + q1 * local[1, b, lane] + q2 * local[2, b, lane]
+                    )
+                origins[s, a, lane] = origins[p, a, lane] + (q0 * o0 + q1 * o1 + q2 * o2)
+
+
+@_jit(inline="always")
 def _cone_table(
     c: int,
     starts: np.ndarray,
@@ -167,78 +209,106 @@ def _cone_table(
     K: np.ndarray,
     dist: np.ndarray,
     centres: np.ndarray,
+    radii: np.ndarray,
     const: np.ndarray,
+    ends_pixels: np.ndarray,
     cones: np.ndarray,
 ) -> None:
     """geometry.project_axes and cone_images in camera c for cones from starts to
-    ends (S, 3), metres: fills the rows AX..OCCLUDES of cones (CONE_ROWS, S); R_A and
-    DR are set by the caller."""
-    half, one = const[HALF], const[ONE]
+    ends (S, 3, LANES), metres, of radii (2, S) (start, growth to the end), metres:
+    fills cones (CONE_ROWS, S, LANES). ends_pixels (6, LANES) scratch: the ends'
+    projections stand apart from the table, so the loop that reads them vectorises."""
+    zero, half, one, tiny, near = const[ZERO], const[HALF], const[ONE], const[TINY], const[NEAR_Z]
+    degenerate = const[DEGENERATE]
     focal = half * (K[c, 0, 0] + K[c, 1, 1])
+    gx, gy, gz = centres[c, 0], centres[c, 1], centres[c, 2]
     for j in range(starts.shape[0]):
-        u0, v0, z0 = _project(R, t, K, dist, c, starts[j, 0], starts[j, 1], starts[j, 2])
-        u1, v1, z1 = _project(R, t, K, dist, c, ends[j, 0], ends[j, 1], ends[j, 2])
-        r_a, dr = cones[R_A, j], cones[DR, j]
-        rp0 = focal * r_a / max(z0, 1e-6)
-        rp1 = focal * (r_a + dr) / max(z1, 1e-6)
-        e0, e1, e2 = ends[j, 0] - starts[j, 0], ends[j, 1] - starts[j, 1], ends[j, 2] - starts[j, 2]
-        length = math.sqrt(e0 * e0 + e1 * e1 + e2 * e2)
-        g0 = half * (starts[j, 0] + ends[j, 0]) - centres[c, 0]
-        g1 = half * (starts[j, 1] + ends[j, 1]) - centres[c, 1]
-        g2 = half * (starts[j, 2] + ends[j, 2]) - centres[c, 2]
-        ray = math.sqrt(g0 * g0 + g1 * g1 + g2 * g2)
-        cos_view = abs((e0 / length) * g0 + (e1 / length) * g1 + (e2 / length) * g2) / ray
-        wx, wy = u1 - u0, v1 - v0
-        cones[AX, j], cones[AY, j], cones[WX, j], cones[WY, j] = u0, v0, wx, wy
-        cones[INV_LEN_SQ, j] = one / max(wx * wx + wy * wy, 1e-9)
-        cones[RHO_A, j], cones[DRHO, j] = rp0, rp1 - rp0
-        cones[CAP_A, j], cones[CAP_B, j] = rp0 * cos_view, rp1 * cos_view
-        cones[ZA, j], cones[DZ, j] = z0, z1 - z0
-        # the culling's terms, as geometry.hidden_by_others_culled
-        rho_b = cones[RHO_A, j] + cones[DRHO, j]
-        reach = max(max(cones[RHO_A, j], rho_b), max(cones[CAP_A, j], cones[CAP_B, j]))
-        bx, by = u0 + wx, v0 + wy
-        cones[X0, j], cones[X1, j] = min(u0, bx) - reach, max(u0, bx) + reach
-        cones[Y0, j], cones[Y1, j] = min(v0, by) - reach, max(v0, by) + reach
-        z_b = cones[ZA, j] + cones[DZ, j]
-        cones[NEAR, j] = min(cones[ZA, j], z_b) - max(r_a, r_a + dr)
-        cones[OCCLUDES, j] = 1.0 if cones[ZA, j] > 0 and z_b > 0 else 0.0
-        cones[RHO_B, j], cones[ZB, j] = rp1, z1
+        _project(R, t, K, dist, c, starts[j, 0], starts[j, 1], starts[j, 2], const,
+                 ends_pixels[0], ends_pixels[1], ends_pixels[2])  # fmt: skip
+        _project(R, t, K, dist, c, ends[j, 0], ends[j, 1], ends[j, 2], const,
+                 ends_pixels[3], ends_pixels[4], ends_pixels[5])  # fmt: skip
+        r_a, dr = radii[0, j], radii[1, j]
+        for lane in range(starts.shape[2]):
+            u0, v0, z0 = ends_pixels[0, lane], ends_pixels[1, lane], ends_pixels[2, lane]
+            u1, v1, z1 = ends_pixels[3, lane], ends_pixels[4, lane], ends_pixels[5, lane]
+            rp0 = focal * r_a / max(z0, near)
+            rp1 = focal * (r_a + dr) / max(z1, near)
+            s0, s1, s2 = starts[j, 0, lane], starts[j, 1, lane], starts[j, 2, lane]
+            e0, e1, e2 = ends[j, 0, lane] - s0, ends[j, 1, lane] - s1, ends[j, 2, lane] - s2
+            length = math.sqrt(e0 * e0 + e1 * e1 + e2 * e2)
+            g0 = half * (s0 + ends[j, 0, lane]) - gx
+            g1 = half * (s1 + ends[j, 1, lane]) - gy
+            g2 = half * (s2 + ends[j, 2, lane]) - gz
+            ray = math.sqrt(g0 * g0 + g1 * g1 + g2 * g2)
+            cos_view = abs((e0 / length) * g0 + (e1 / length) * g1 + (e2 / length) * g2) / ray
+            wx, wy = u1 - u0, v1 - v0
+            cones[AX, j, lane], cones[AY, j, lane] = u0, v0
+            cones[WX, j, lane], cones[WY, j, lane] = wx, wy
+            cones[ZA, j, lane], cones[ZB, j, lane] = z0, z1
+            length_sq = wx * wx + wy * wy
+            cones[INV_LEN_SQ, j, lane] = one / max(length_sq, degenerate)
+            cones[RHO_A, j, lane], cones[DRHO, j, lane] = rp0, rp1 - rp0
+            cap_a, cap_b = rp0 * cos_view, rp1 * cos_view
+            cones[CAP_A, j, lane], cones[CAP_B, j, lane] = cap_a, cap_b
+            cones[DZ, j, lane] = z1 - z0
+            # the culling's terms, as geometry.hidden_by_others_culled
+            reach = max(max(rp0, rp1), max(cap_a, cap_b))
+            bx, by = u0 + wx, v0 + wy
+            cones[X0, j, lane], cones[X1, j, lane] = min(u0, bx) - reach, max(u0, bx) + reach
+            cones[Y0, j, lane], cones[Y1, j, lane] = min(v0, by) - reach, max(v0, by) + reach
+            cones[NEAR, j, lane] = min(z0, z1) - max(r_a, r_a + dr)
+            cones[OCCLUDES, j, lane] = one if (z0 > zero) & (z1 > zero) else zero
+            cones[RHO_B, j, lane] = rp1
+            # the axis' length and normal in the image: (w_y, -w_x) / |w|, the side that
+            # world placement's cross(axis, ray) lands on; (1, 0) for an axis seen end-on
+            image_length = math.sqrt(length_sq)
+            inv = one / max(image_length, tiny)
+            long_enough = image_length > degenerate
+            cones[LENGTH, j, lane] = image_length
+            cones[NX, j, lane] = wy * inv if long_enough else one
+            cones[NY, j, lane] = -wx * inv if long_enough else zero
+            # outlines: both ends in front of the camera, longer than wide in the image
+            outlined = (min(z0, z1) > zero) & (image_length > max(rp0, rp1))
+            cones[OUTLINED, j, lane] = one if outlined else zero
 
 
 @_jit(inline="always")
 def _place_in_image(
+    j: int,
     cones: np.ndarray,
     along: np.ndarray,
     across: np.ndarray,
     root: np.ndarray,
+    radii: np.ndarray,
     const: np.ndarray,
     points: np.ndarray,
 ) -> None:
     """geometry._image_samples and dual.sample_areas: the pattern (along, across, and
-    root = sqrt(1 - across^2), each (K,)) on every cone of the table, from its
-    projected axis; fills points (POINT_ROWS, S, K)."""
-    zero, one, two = const[ZERO], const[ONE], const[TWO]
-    count = one * along.shape[0]
-    for j in range(cones.shape[1]):
-        ax, ay, wx, wy = cones[AX, j], cones[AY, j], cones[WX, j], cones[WY, j]
-        rho_a, drho, za, dz = cones[RHO_A, j], cones[DRHO, j], cones[ZA, j], cones[DZ, j]
-        r_a, dr = cones[R_A, j], cones[DR, j]
-        length = math.sqrt(wx * wx + wy * wy)
-        # (w_y, -w_x): the side that world placement's cross(axis, ray) lands on
-        nx, ny = (wy / length, -wx / length) if length > 1e-9 else (one, zero)
-        for k in range(along.shape[0]):  # no branch: SIMD lanes
-            rho = rho_a + along[k] * drho
-            points[QX, j, k] = ax + along[k] * wx + (across[k] * rho) * nx
-            points[QY, j, k] = ay + along[k] * wy + (across[k] * rho) * ny
-            z = za + along[k] * dz
-            points[FRONT, j, k] = z - (r_a + along[k] * dr) * root[k]
-            points[DEPTH, j, k] = z
-            points[AREA, j, k] = length * two * rho / count
+    root = sqrt(1 - across^2), each (K,)) on cone j of the table, from its projected
+    axis; fills points (POINT_ROWS, K, LANES)."""
+    two = const[TWO]
+    inv_points = const[INV_POINTS]
+    r_a, dr = radii[0, j], radii[1, j]
+    for k in range(along.shape[0]):
+        f, s, r = along[k], across[k], root[k]
+        for lane in range(cones.shape[2]):
+            rho = cones[RHO_A, j, lane] + f * cones[DRHO, j, lane]
+            offset = s * rho
+            points[QX, k, lane] = (
+                cones[AX, j, lane] + f * cones[WX, j, lane] + offset * cones[NX, j, lane]
+            )
+            points[QY, k, lane] = (
+                cones[AY, j, lane] + f * cones[WY, j, lane] + offset * cones[NY, j, lane]
+            )
+            z = cones[ZA, j, lane] + f * cones[DZ, j, lane]
+            points[FRONT, k, lane] = z - (r_a + f * dr) * r
+            points[DEPTH, k, lane] = z
+            points[AREA, k, lane] = cones[LENGTH, j, lane] * two * rho * inv_points
 
 
-@_jit()
+@_jit(inline="always")
 def _place_in_world(
+    j: int,
     c: int,
     starts: np.ndarray,
     ends: np.ndarray,
@@ -251,89 +321,200 @@ def _place_in_world(
     along: np.ndarray,
     across: np.ndarray,
     root: np.ndarray,
+    radii: np.ndarray,
     const: np.ndarray,
+    world: np.ndarray,
     points: np.ndarray,
 ) -> None:
     """geometry.silhouette_points and _sample_projection: the pattern spread across each
-    cone in 3D, perpendicular to the axis and the ray to camera c, every point
-    projected; fills points (POINT_ROWS, S, K) as :func:`_place_in_image`."""
-    half, two, tiny = const[HALF], const[TWO], const[TINY]
-    count = const[ONE] * along.shape[0]
-    for j in range(starts.shape[0]):
-        e0, e1, e2 = ends[j, 0] - starts[j, 0], ends[j, 1] - starts[j, 1], ends[j, 2] - starts[j, 2]
-        g0 = half * (starts[j, 0] + ends[j, 0]) - centres[c, 0]
-        g1 = half * (starts[j, 1] + ends[j, 1]) - centres[c, 1]
-        g2 = half * (starts[j, 2] + ends[j, 2]) - centres[c, 2]
+    cone j in 3D, perpendicular to the axis and the ray to camera c, every point
+    projected; fills points (POINT_ROWS, K, LANES) as :func:`_place_in_image`;
+    world (6, LANES) scratch."""
+    half, two, tiny, degenerate = const[HALF], const[TWO], const[TINY], const[DEGENERATE]
+    inv_points = const[INV_POINTS]
+    gx, gy, gz = centres[c, 0], centres[c, 1], centres[c, 2]
+    lanes = starts.shape[2]
+    r_a, dr = radii[0, j], radii[1, j]
+    for lane in range(lanes):  # the unit perpendicular h, in world[3:6]
+        s0, s1, s2 = starts[j, 0, lane], starts[j, 1, lane], starts[j, 2, lane]
+        e0, e1, e2 = ends[j, 0, lane] - s0, ends[j, 1, lane] - s1, ends[j, 2, lane] - s2
+        g0 = half * (s0 + ends[j, 0, lane]) - gx
+        g1 = half * (s1 + ends[j, 1, lane]) - gy
+        g2 = half * (s2 + ends[j, 2, lane]) - gz
         h0, h1, h2 = e1 * g2 - e2 * g1, e2 * g0 - e0 * g2, e0 * g1 - e1 * g0
         norm = math.sqrt(h0 * h0 + h1 * h1 + h2 * h2)
-        if not norm > 1e-9:  # the axis points at the camera: any perpendicular will do
+        if not norm > degenerate:  # the axis points at the camera: any perpendicular
             h0, h1, h2 = e1 - e2, e2 - e0, e0 - e1
             norm = math.sqrt(h0 * h0 + h1 * h1 + h2 * h2)
-        norm = max(norm, tiny)
-        h0, h1, h2 = h0 / norm, h1 / norm, h2 / norm
-        wx, wy = cones[WX, j], cones[WY, j]
-        length = math.sqrt(wx * wx + wy * wy)
-        for k in range(along.shape[0]):
-            r = cones[R_A, j] + along[k] * cones[DR, j]
-            offset = across[k] * r
-            u, v, z = _project(
-                R, t, K, dist, c,
-                starts[j, 0] + along[k] * e0 + offset * h0,
-                starts[j, 1] + along[k] * e1 + offset * h1,
-                starts[j, 2] + along[k] * e2 + offset * h2,
-            )  # fmt: skip
-            points[QX, j, k], points[QY, j, k] = u, v
-            points[FRONT, j, k] = z - r * root[k]
-            points[DEPTH, j, k] = z
-            rho = cones[RHO_A, j] + along[k] * cones[DRHO, j]
-            points[AREA, j, k] = length * two * rho / count
+        inv = const[ONE] / max(norm, tiny)
+        world[3, lane], world[4, lane], world[5, lane] = h0 * inv, h1 * inv, h2 * inv
+    for k in range(along.shape[0]):
+        f, s = along[k], across[k]
+        for lane in range(lanes):
+            r = r_a + f * dr
+            offset = s * r
+            for a in range(3):
+                start = starts[j, a, lane]
+                world[a, lane] = (
+                    start + f * (ends[j, a, lane] - start) + offset * world[3 + a, lane]
+                )
+        _project(R, t, K, dist, c, world[0], world[1], world[2], const,
+                 points[QX, k], points[QY, k], points[DEPTH, k])  # fmt: skip
+        for lane in range(lanes):
+            r = r_a + f * dr
+            points[FRONT, k, lane] = points[DEPTH, k, lane] - r * root[k]
+            rho = cones[RHO_A, j, lane] + f * cones[DRHO, j, lane]
+            points[AREA, k, lane] = cones[LENGTH, j, lane] * two * rho * inv_points
 
 
 @_jit(inline="always")
 def _hide(
-    cones: np.ndarray, points: np.ndarray, margin: float, const: np.ndarray, hidden: np.ndarray
+    j: int,
+    cones: np.ndarray,
+    points: np.ndarray,
+    radii: np.ndarray,
+    margin: float,
+    const: np.ndarray,
+    boxes: np.ndarray,
+    test: np.ndarray,
+    hidden: np.ndarray,
 ) -> None:
-    """geometry.hidden_by_others_culled: hidden (S, K) True where another cone's front
-    surface is more than ``margin`` metres nearer over the point. A (segment,
-    occluder) pair is tested only where the segment's points' box meets the
-    occluder's and the occluder's nearest surface is nearer than the segment's
-    farthest point; then point by point, without branches."""
-    zero, half, one, tiny = const[ZERO], const[HALF], const[ONE], const[TINY]
-    S, n_points = hidden.shape
-    for j in range(S):
-        qx, qy, front = points[QX, j], points[QY, j], points[FRONT, j]
-        sx0, sx1, sy0, sy1, far = qx[0], qx[0], qy[0], qy[0], front[0]
-        for k in range(1, n_points):
-            sx0, sx1 = min(sx0, qx[k]), max(sx1, qx[k])
-            sy0, sy1 = min(sy0, qy[k]), max(sy1, qy[k])
-            far = max(far, front[k])
-        for o in range(S):
-            if (
-                o == j
-                or cones[OCCLUDES, o] == 0
-                or sx0 > cones[X1, o]
-                or sx1 < cones[X0, o]
-                or sy0 > cones[Y1, o]
-                or sy1 < cones[Y0, o]
-                or not cones[NEAR, o] < far - margin
-            ):
+    """geometry.hidden_by_others_culled for segment j, whose points (POINT_ROWS, K,
+    LANES) are placed: hidden (K, LANES) 1 where another cone's front surface is more
+    than ``margin`` metres nearer over the point, else 0.
+
+    The culling is exact (it skips only tests that cannot cover): a (segment,
+    occluder) pair is tested in the lanes where the box of the segment's points
+    meets the occluder's (its image lies inside) and the occluder's nearest surface
+    is nearer than the segment's farthest point; then the same for each group of
+    :data:`GROUP` points, whose boxes are tighter; a test no lane needs is skipped
+    for the block; the rest point by point, lanes as masks. boxes (groups + 1, 5,
+    LANES) (x0, x1, y0, y1, farthest front: each group's, the whole segment's last)
+    and test (LANES,) scratch."""
+    S, (n_points, lanes) = cones.shape[1], hidden.shape
+    groups = boxes.shape[0] - 1
+    for g in range(groups):  # the groups' boxes, then their union
+        k0 = g * GROUP
+        for lane in range(lanes):
+            boxes[g, 0, lane] = boxes[g, 1, lane] = points[QX, k0, lane]
+            boxes[g, 2, lane] = boxes[g, 3, lane] = points[QY, k0, lane]
+            boxes[g, 4, lane] = points[FRONT, k0, lane]
+        for k in range(k0 + 1, min(k0 + GROUP, n_points)):
+            for lane in range(lanes):
+                qx, qy = points[QX, k, lane], points[QY, k, lane]
+                boxes[g, 0, lane] = min(boxes[g, 0, lane], qx)
+                boxes[g, 1, lane] = max(boxes[g, 1, lane], qx)
+                boxes[g, 2, lane] = min(boxes[g, 2, lane], qy)
+                boxes[g, 3, lane] = max(boxes[g, 3, lane], qy)
+                boxes[g, 4, lane] = max(boxes[g, 4, lane], points[FRONT, k, lane])
+    boxes[groups] = boxes[0]
+    for g in range(1, groups):
+        for lane in range(lanes):
+            for side in range(0, 4, 2):
+                boxes[groups, side, lane] = min(boxes[groups, side, lane], boxes[g, side, lane])
+            for side in range(1, 5, 2):
+                boxes[groups, side, lane] = max(boxes[groups, side, lane], boxes[g, side, lane])
+            boxes[groups, 4, lane] = max(boxes[groups, 4, lane], boxes[g, 4, lane])
+    for o in range(S):
+        if o == j or not _culled_test(cones, o, boxes[groups], margin, const, test):
+            continue
+        for g in range(groups):
+            if not _culled_test(cones, o, boxes[g], margin, const, test):
                 continue
-            ax, ay, wx, wy = cones[AX, o], cones[AY, o], cones[WX, o], cones[WY, o]
-            inv_len_sq, rho_a, drho = cones[INV_LEN_SQ, o], cones[RHO_A, o], cones[DRHO, o]
-            cap_a, cap_b, za, dz = cones[CAP_A, o], cones[CAP_B, o], cones[ZA, o], cones[DZ, o]
-            r_a, dr = cones[R_A, o], cones[DR, o]
-            for k in range(n_points):  # geometry.cover and the occluder's front surface
-                dx, dy = qx[k] - ax, qy[k] - ay
-                tau_free = (dx * wx + dy * wy) * inv_len_sq
-                tau = min(max(tau_free, zero), one)
-                ex, ey = dx - tau * wx, dy - tau * wy
-                dist_sq = ex * ex + ey * ey
-                cap = cap_a if tau_free < half else cap_b
-                rho = rho_a + tau * drho if tau_free >= zero and tau_free <= one else cap
-                rho_sq = rho * rho
-                ratio_sq = min(dist_sq / max(rho_sq, tiny), one)
-                surface = za + tau * dz - (r_a + tau * dr) * math.sqrt(one - ratio_sq)
-                hidden[j, k] |= (dist_sq < rho_sq) & (surface < front[k] - margin)
+            k0 = g * GROUP
+            _cover(cones, points, radii, margin, const, test, hidden, o, k0,
+                   min(k0 + GROUP, n_points))  # fmt: skip
+
+
+@_jit(inline="always")
+def _culled_test(
+    cones: np.ndarray,
+    o: int,
+    box: np.ndarray,
+    margin: float,
+    const: np.ndarray,
+    test: np.ndarray,
+) -> bool:
+    """test (LANES,) 1 where occluder o can cover a point of box (5, LANES) (it can
+    hide, its image box meets the points' box, its nearest surface is nearer than the
+    farthest point by the margin), else 0; whether any lane is 1."""
+    zero, one = const[ZERO], const[ONE]
+    needed = 0
+    for lane in range(test.shape[0]):
+        tested = (
+            (cones[OCCLUDES, o, lane] != zero)
+            & (box[0, lane] <= cones[X1, o, lane])
+            & (box[1, lane] >= cones[X0, o, lane])
+            & (box[2, lane] <= cones[Y1, o, lane])
+            & (box[3, lane] >= cones[Y0, o, lane])
+            & (cones[NEAR, o, lane] < box[4, lane] - margin)
+        )
+        test[lane] = one if tested else zero  # a 0/1 float: lanes of one width
+        needed += tested
+    return needed > 0
+
+
+@_jit(inline="always")
+def _cover(
+    cones: np.ndarray,
+    points: np.ndarray,
+    radii: np.ndarray,
+    margin: float,
+    const: np.ndarray,
+    test: np.ndarray,
+    hidden: np.ndarray,
+    o: int,
+    k0: int,
+    k1: int,
+) -> None:
+    """geometry.cover and the occluder's front surface: marks hidden (K, LANES) the
+    points k0..k1 (POINT_ROWS, K, LANES) that occluder o covers nearer by the margin,
+    in the lanes of test."""
+    zero, half, one = const[ZERO], const[HALF], const[ONE]
+    lanes = test.shape[0]
+    r_a, dr = radii[0, o], radii[1, o]
+    for k in range(k0, k1):
+        for lane in range(lanes):
+            dx = points[QX, k, lane] - cones[AX, o, lane]
+            dy = points[QY, k, lane] - cones[AY, o, lane]
+            wx, wy = cones[WX, o, lane], cones[WY, o, lane]
+            tau_free = (dx * wx + dy * wy) * cones[INV_LEN_SQ, o, lane]
+            tau = min(max(tau_free, zero), one)
+            ex, ey = dx - tau * wx, dy - tau * wy
+            dist_sq = ex * ex + ey * ey
+            cap = cones[CAP_A, o, lane] if tau_free < half else cones[CAP_B, o, lane]
+            inside = (tau_free >= zero) & (tau_free <= one)
+            rho = cones[RHO_A, o, lane] + tau * cones[DRHO, o, lane] if inside else cap
+            rho_sq = rho * rho
+            # The occluder's front surface z(t) - r(t) sqrt(1 - d^2 / rho^2) nearer
+            # than the point by the margin, squared so as to need no root and no
+            # division: gap < r sqrt(...) <=> gap < 0 or gap^2 rho^2 < r^2 (rho^2 - d^2)
+            gap = cones[ZA, o, lane] + tau * cones[DZ, o, lane] - (points[FRONT, k, lane] - margin)
+            radius = r_a + tau * dr
+            nearer = (gap < zero) | (gap * gap * rho_sq < radius * radius * (rho_sq - dist_sq))
+            covered = (dist_sq < rho_sq) & nearer
+            hidden[k, lane] = max(hidden[k, lane], test[lane] if covered else zero)
+
+
+@_jit(inline="always")
+def _pixel(x: float, y: float, height: int, width: int, const: np.ndarray) -> np.int32:
+    """MaskLookup.read's index into one camera's padded image: floor(x + 1.5) clamped
+    to the padded image; the int clamp too, so a NaN pixel never reads outside."""
+    zero, pad = const[ZERO], const[PAD]
+    x_max, y_max = const[ONE] * (width + 1), const[ONE] * (height + 1)
+    low, right, bottom = np.int32(0), np.int32(width + 1), np.int32(height + 1)
+    col = min(max(np.int32(min(max(x + pad, zero), x_max)), low), right)
+    row = min(max(np.int32(min(max(y + pad, zero), y_max)), low), bottom)
+    return row * np.int32(width + 2) + col
+
+
+@_jit(inline="always")
+def _gather(buffer: np.ndarray, index: np.ndarray, values: np.ndarray) -> None:
+    """values[i] = buffer[index[i]] for the flat (n,) index, as floats: the one scalar
+    loop of a read (a data-dependent address keeps the compiler from vectorising the
+    loops around it, so the reads stand apart)."""
+    for i in range(index.shape[0]):
+        values[i] = buffer[index[i]]
 
 
 @_jit(inline="always")
@@ -345,26 +526,34 @@ def _count(
     height: int,
     width: int,
     const: np.ndarray,
-) -> tuple[int, int, float]:
-    """The visible points (in front of camera c, not hidden), those on its silhouette
-    (MaskLookup.lookup: floor(x + 1.5) clamped to the padded image) and the area they
-    stand for."""
-    zero, pad = const[ZERO], const[PAD]
-    x_max, y_max = const[ONE] * (width + 1), const[ONE] * (height + 1)
-    base = c * (height + 2) * (width + 2)
-    seen, hits, area = 0, 0, 0.0
-    S, n_points = hidden.shape
-    for j in range(S):
-        for k in range(n_points):
-            visible = (points[DEPTH, j, k] > zero) & ~hidden[j, k]
-            # the int clamp too: a NaN pixel never reads outside the buffer
-            x = min(max(int(min(max(points[QX, j, k] + pad, zero), x_max)), 0), width + 1)
-            y = min(max(int(min(max(points[QY, j, k] + pad, zero), y_max)), 0), height + 1)
-            on = visible & (masks[base + y * (width + 2) + x] != 0)
-            seen += visible
-            hits += on
-            area += points[AREA, j, k] if on else 0.0  # not a product: areas can overflow
-    return seen, hits, area
+    index: np.ndarray,
+    values: np.ndarray,
+    seen: np.ndarray,
+    hits: np.ndarray,
+    area: np.ndarray,
+) -> None:
+    """Per lane: the visible points (POINT_ROWS, K, LANES) of a segment (in front of
+    camera c, not hidden), those on its silhouette (MaskLookup.lookup) and the image
+    area they stand for, added to seen, hits and area (LANES,), in the poses' float
+    type (whole numbers stay exact far beyond a pattern's points). index (K, LANES)
+    int32 and values (K, LANES) float scratch; hidden (K, LANES) 0 or 1."""
+    zero, one = const[ZERO], const[ONE]
+    base = np.int32(c * (height + 2) * (width + 2))
+    n_points, lanes = hidden.shape
+    for k in range(n_points):
+        for lane in range(lanes):
+            index[k, lane] = base + _pixel(
+                points[QX, k, lane], points[QY, k, lane], height, width, const
+            )
+    _gather(masks, index.reshape(-1), values.reshape(-1))
+    for k in range(n_points):
+        for lane in range(lanes):  # floats and selects, no branch: SIMD lanes
+            visible = one - hidden[k, lane] if points[DEPTH, k, lane] > zero else zero
+            on = visible if values[k, lane] != zero else zero
+            seen[lane] += visible
+            hits[lane] += on
+            # a select, not a product: an area can overflow to inf
+            area[lane] += points[AREA, k, lane] if on != zero else zero
 
 
 @_jit(inline="always")
@@ -376,37 +565,45 @@ def _edge_sums(
     height: int,
     width: int,
     const: np.ndarray,
-) -> tuple[int, int]:
-    """cues.edges.outline_points and edge_sums in camera c: the edge map's values
-    (MaskLookup.read: floor(x + 1.5) clamped to the padded image, 0 outside it) summed
-    over the outline points of every cone with outlines (both ends in front of the
-    camera, the projected axis longer than the larger projected radius), and their
-    count. fractions (P,): the points' places along the axis (edges.outline_fractions)."""
-    zero, one, pad, eps = const[ZERO], const[ONE], const[PAD], const[EPS]
-    x_max, y_max = one * (width + 1), one * (height + 1)
-    base = c * (height + 2) * (width + 2)
-    total, count = 0, 0
+    index: np.ndarray,
+    values: np.ndarray,
+    total: np.ndarray,
+    count: np.ndarray,
+) -> None:
+    """cues.edges.outline_points and edge_sums in camera c, per lane: the edge map's
+    values (MaskLookup.read: 0 outside the image) summed over the outline points of
+    every cone with outlines (both ends in front of the camera, the projected axis
+    longer than the larger projected radius), and their count; written to total and
+    count (LANES,) in the poses' float type (whole numbers, exact). fractions (P,):
+    the points' places along the axis (edges.outline_fractions). index (S, 2 P,
+    LANES) int32 and values (S, 2 P, LANES) float scratch."""
+    zero, one, eps = const[ZERO], const[ONE], const[EPS]
+    base = np.int32(c * (height + 2) * (width + 2))
+    n_fractions, lanes = fractions.shape[0], cones.shape[2]
     for j in range(cones.shape[1]):
-        ax, ay, wx, wy = cones[AX, j], cones[AY, j], cones[WX, j], cones[WY, j]
-        rho_a, rho_b = cones[RHO_A, j], cones[RHO_B, j]
-        length = math.sqrt(wx * wx + wy * wy)
-        if not (min(cones[ZA, j], cones[ZB, j]) > zero and length > max(rho_a, rho_b)):
-            continue  # end-on, or behind the camera: no outline lines
-        norm = max(length, eps)
-        nx, ny = -wy / norm, wx / norm
-        for k in range(fractions.shape[0]):
-            t = fractions[k]
-            cx, cy = ax + t * wx, ay + t * wy
-            r = (one - t) * rho_a + t * rho_b
-            ox, oy = nx * r, ny * r
-            for sign in range(2):  # the normal's side, then the other
-                px, py = (cx + ox, cy + oy) if sign == 0 else (cx - ox, cy - oy)
-                # the int clamp too: a NaN pixel never reads outside the buffer
-                x = min(max(int(min(max(px + pad, zero), x_max)), 0), width + 1)
-                y = min(max(int(min(max(py + pad, zero), y_max)), 0), height + 1)
-                total += edges[base + y * (width + 2) + x]
-        count += 2 * fractions.shape[0]
-    return total, count
+        for k in range(n_fractions):
+            f = fractions[k]
+            for lane in range(lanes):
+                inv = one / max(cones[LENGTH, j, lane], eps)
+                wx, wy = cones[WX, j, lane], cones[WY, j, lane]
+                cx, cy = cones[AX, j, lane] + f * wx, cones[AY, j, lane] + f * wy
+                r = (one - f) * cones[RHO_A, j, lane] + f * cones[RHO_B, j, lane]
+                ox, oy = -wy * inv * r, wx * inv * r
+                # the normal's side, then the other
+                index[j, k, lane] = base + _pixel(cx + ox, cy + oy, height, width, const)
+                index[j, n_fractions + k, lane] = base + _pixel(
+                    cx - ox, cy - oy, height, width, const
+                )
+    _gather(edges, index.reshape(-1), values.reshape(-1))
+    points = one * (2 * n_fractions)
+    for lane in range(lanes):
+        total[lane], count[lane] = zero, zero
+    for j in range(cones.shape[1]):
+        for k in range(2 * n_fractions):
+            for lane in range(lanes):
+                total[lane] += values[j, k, lane] if cones[OUTLINED, j, lane] != zero else zero
+        for lane in range(lanes):
+            count[lane] += points if cones[OUTLINED, j, lane] != zero else zero
 
 
 @_jit(parallel=True)
@@ -453,109 +650,176 @@ def sample_counts_loop(
 ) -> None:
     """Every pose's counts per camera.
 
-    poses (N, D); the BodyModel's tables (order: segments parents first); segments
-    (S',) the scored segments; skin_segments (P',), skin_local (P', 3) the skin
-    points; the Rig's R, t, K, dist and centres (C, ...); pattern (K, 2); masks the
-    MaskLookup buffer of (C, height + 2, width + 2); margin in the poses' dtype.
-    samples: place and count the sample points (else seen, hits, covered are 0).
-    edge_reads: read edges, the edge maps' MaskLookup buffer of (C, edge_height +
-    2, edge_width + 2), under the outline points at fractions (P,) of each axis.
-    Writes seen, hits (N, C) int32, covered (N, C) float64, skin_pixels
-    (N, C, P', 2), skin_depth (N, C, P'), edge_strength (N, C) float64 and
-    edge_count (N, C) int32.
+    poses (D, N) (a pose per column: the lanes' axis last); the BodyModel's
+    tables (order: segments parents first); segments (S',) the scored segments;
+    skin_segments (P',), skin_local (P', 3) the skin points; the Rig's R, t, K,
+    dist and centres (C, ...); pattern (K, 2); masks the MaskLookup buffer of
+    (C, height + 2, width + 2); margin in the poses' dtype. samples: place and
+    count the sample points (else seen, hits, covered are 0). edge_reads: read
+    edges, the edge maps' MaskLookup buffer of (C, edge_height + 2, edge_width +
+    2), under the outline points at fractions (P,) of each axis. Writes seen,
+    hits (N, C) int32, covered (N, C) float64, skin_pixels (N, C, P', 2),
+    skin_depth (N, C, P'), edge_strength (N, C) float64 and edge_count (N, C)
+    int32.
     """
-    n_poses, cameras = poses.shape[0], R.shape[0]
-    S, n_points = segments.shape[0], pattern.shape[0]
+    n_poses, cameras = poses.shape[1], R.shape[0]
+    S, n_points, n_skin = segments.shape[0], pattern.shape[0], skin_segments.shape[0]
     dtype = poses.dtype
-    const = np.empty(7, dtype)
-    const[ZERO], const[HALF], const[ONE], const[TWO], const[PAD], const[TINY], const[EPS] = (
-        0.0, 0.5, 1.0, 2.0, 1.5, 1e-12, 1e-6
-    )  # fmt: skip
+    const = np.empty(CONSTANTS, dtype)
+    const[ZERO], const[HALF], const[ONE], const[TWO], const[PAD] = 0.0, 0.5, 1.0, 2.0, 1.5
+    const[TINY], const[EPS], const[NEAR_Z], const[DEGENERATE] = 1e-12, 1e-6, 1e-6, 1e-9
+    const[INV_POINTS] = 1.0 / n_points  # the pattern's points per cone: each stands for 1/K
     along, across = pattern[:, 0].copy(), pattern[:, 1].copy()
     root = np.empty(n_points, dtype)  # the front surface sits r sqrt(1 - s^2) nearer
     for k in range(n_points):
         root[k] = math.sqrt(max(const[ONE] - across[k] * across[k], const[ZERO]))
-    for block in numba.prange((n_poses + BLOCK - 1) // BLOCK):
-        rotations = np.empty((rot_dofs.shape[0], 3, 3), dtype)
-        origins = np.empty((rot_dofs.shape[0], 3), dtype)
-        local, step, product = (
-            np.empty((3, 3), dtype),
-            np.empty((3, 3), dtype),
-            np.empty((3, 3), dtype),
+    radii = np.empty((2, S), dtype)  # each scored cone's radius at its start and growth
+    for j in range(S):
+        radii[0, j] = radius_start[segments[j]]
+        radii[1, j] = radius_end[segments[j]] - radius_start[segments[j]]
+    for block in numba.prange((n_poses + LANES - 1) // LANES):
+        first = block * LANES
+        used = min(n_poses, first + LANES) - first
+        lane_poses = np.empty((poses.shape[0], LANES), dtype)
+        for d in range(poses.shape[0]):
+            for lane in range(LANES):  # a short last block repeats its last pose
+                lane_poses[d, lane] = poses[d, first + min(lane, used - 1)]
+        rotations = np.empty((rot_dofs.shape[0], 3, 3, LANES), dtype)
+        origins = np.empty((rot_dofs.shape[0], 3, LANES), dtype)
+        local = np.empty((3, 3, LANES), dtype)
+        sines, cosines = np.empty(LANES, dtype), np.empty(LANES, dtype)
+        starts, ends = np.empty((S, 3, LANES), dtype), np.empty((S, 3, LANES), dtype)
+        cones = np.empty((CONE_ROWS, S, LANES), dtype)
+        points = np.empty((POINT_ROWS, n_points, LANES), dtype)  # one segment's
+        hidden = np.empty((n_points, LANES), dtype)
+        world, boxes, test = (
+            np.empty((6, LANES), dtype),
+            np.empty(((n_points + GROUP - 1) // GROUP + 1, 5, LANES), dtype),
+            np.empty(LANES, dtype),
         )
-        starts, ends = np.empty((S, 3), dtype), np.empty((S, 3), dtype)
-        cones = np.empty((CONE_ROWS, S), dtype)
-        points = np.empty((POINT_ROWS, S, n_points), dtype)
-        hidden = np.empty((S, n_points), np.bool_)
-        for j in range(S):
-            cones[R_A, j] = radius_start[segments[j]]
-            cones[DR, j] = radius_end[segments[j]] - radius_start[segments[j]]
-        for n in range(block * BLOCK, min(n_poses, (block + 1) * BLOCK)):
-            _frames(
-                poses[n], order, parents, offsets, rot_dofs, rot_axes, trans_dofs,
-                rotations, origins, local, step, product,
-            )  # fmt: skip
-            for j in range(S):  # BodyModel.cone_endpoints
-                s = segments[j]
-                for a in range(3):
+        # the sums in the float type too: one lane width through every loop
+        sums = np.empty((5, LANES), dtype)  # seen, hits, area, edge total, edge count
+        skin_world = np.empty((3, LANES), dtype)
+        ends_pixels = np.empty((6, LANES), dtype)
+        point_index = np.empty((n_points, LANES), np.int32)
+        point_values = np.empty((n_points, LANES), dtype)
+        edge_index = np.empty((S, 2 * fractions.shape[0], LANES), np.int32)
+        edge_values = np.empty((S, 2 * fractions.shape[0], LANES), dtype)
+        skin_u, skin_v, skin_z = (
+            np.empty(LANES, dtype),
+            np.empty(LANES, dtype),
+            np.empty(LANES, dtype),
+        )
+        _frames(lane_poses, order, parents, offsets, rot_dofs, rot_axes, trans_dofs, const,
+                rotations, origins, local, sines, cosines)  # fmt: skip
+        for j in range(S):  # BodyModel.cone_endpoints
+            s = segments[j]
+            for a in range(3):
+                for lane in range(LANES):
                     direction = (
-                        rotations[s, a, 0] * cone_axes[s, 0]
-                        + rotations[s, a, 1] * cone_axes[s, 1]
-                        + rotations[s, a, 2] * cone_axes[s, 2]
+                        rotations[s, a, 0, lane] * cone_axes[s, 0]
+                        + rotations[s, a, 1, lane] * cone_axes[s, 1]
+                        + rotations[s, a, 2, lane] * cone_axes[s, 2]
                     )
-                    starts[j, a] = origins[s, a]
-                    ends[j, a] = origins[s, a] + direction * cone_lengths[s]
-            for i in range(skin_segments.shape[0]):  # the skin points, as BodyModel.forward
-                s, lx, ly, lz = (
-                    skin_segments[i],
-                    skin_local[i, 0],
-                    skin_local[i, 1],
-                    skin_local[i, 2],
-                )
-                rot = rotations[s]
-                p0 = origins[s, 0] + (rot[0, 0] * lx + rot[0, 1] * ly + rot[0, 2] * lz)
-                p1 = origins[s, 1] + (rot[1, 0] * lx + rot[1, 1] * ly + rot[1, 2] * lz)
-                p2 = origins[s, 2] + (rot[2, 0] * lx + rot[2, 1] * ly + rot[2, 2] * lz)
-                for c in range(cameras):
-                    u, v, z = _project(R, t, K, dist, c, p0, p1, p2)
-                    skin_pixels[n, c, i, 0], skin_pixels[n, c, i, 1] = u, v
-                    skin_depth[n, c, i] = z
+                    starts[j, a, lane] = origins[s, a, lane]
+                    ends[j, a, lane] = origins[s, a, lane] + direction * cone_lengths[s]
+        for i in range(n_skin):  # the skin points, as BodyModel.forward
+            s, lx, ly, lz = skin_segments[i], skin_local[i, 0], skin_local[i, 1], skin_local[i, 2]
+            for a in range(3):
+                for lane in range(LANES):
+                    skin_world[a, lane] = origins[s, a, lane] + (
+                        rotations[s, a, 0, lane] * lx
+                        + rotations[s, a, 1, lane] * ly
+                        + rotations[s, a, 2, lane] * lz
+                    )
             for c in range(cameras):
-                seen[n, c], hits[n, c], covered[n, c] = 0, 0, 0.0
-                edge_strength[n, c], edge_count[n, c] = 0.0, 0
-                if not (samples or edge_reads):
-                    continue
-                _cone_table(c, starts, ends, R, t, K, dist, centres, const, cones)
-                if samples:
-                    if world_placement:
-                        _place_in_world(
-                            c, starts, ends, R, t, K, dist, centres, cones, along, across, root,
-                            const, points,
-                        )  # fmt: skip
-                    else:
-                        _place_in_image(cones, along, across, root, const, points)
-                    hidden[:, :] = False
-                    if hidden_parts and S > 1:
-                        _hide(cones, points, margin, const, hidden)
-                    seen[n, c], hits[n, c], covered[n, c] = _count(
-                        points, hidden, masks, c, height, width, const
-                    )
-                if edge_reads:
-                    total, count = _edge_sums(
-                        cones, fractions, edges, c, edge_height, edge_width, const
-                    )
-                    # the integer sum divided once, as cues.edges.edge_sums
-                    edge_strength[n, c], edge_count[n, c] = total / 255.0, count
+                _project(R, t, K, dist, c, skin_world[0], skin_world[1], skin_world[2], const,
+                         skin_u, skin_v, skin_z)  # fmt: skip
+                for lane in range(used):
+                    skin_pixels[first + lane, c, i, 0] = skin_u[lane]
+                    skin_pixels[first + lane, c, i, 1] = skin_v[lane]
+                    skin_depth[first + lane, c, i] = skin_z[lane]
+        for c in range(cameras):
+            sums[:, :] = const[ZERO]
+            if samples or edge_reads:
+                _cone_table(
+                    c, starts, ends, R, t, K, dist, centres, radii, const, ends_pixels, cones
+                )
+            for j in range(S * samples):  # a segment at a time: its points stay in L1
+                if world_placement:
+                    _place_in_world(j, c, starts, ends, R, t, K, dist, centres, cones, along,
+                                    across, root, radii, const, world, points)  # fmt: skip
+                else:
+                    _place_in_image(j, cones, along, across, root, radii, const, points)
+                hidden[:, :] = const[ZERO]
+                if hidden_parts and S > 1:
+                    _hide(j, cones, points, radii, margin, const, boxes, test, hidden)
+                _count(points, hidden, masks, c, height, width, const, point_index, point_values,
+                       sums[0], sums[1], sums[2])  # fmt: skip
+            if edge_reads:
+                _edge_sums(cones, fractions, edges, c, edge_height, edge_width, const,
+                           edge_index, edge_values, sums[3], sums[4])  # fmt: skip
+            for lane in range(used):
+                n = first + lane
+                seen[n, c], hits[n, c] = np.int32(sums[0, lane]), np.int32(sums[1, lane])
+                covered[n, c] = sums[2, lane]
+                # the integer sum divided once, as cues.edges.edge_sums
+                edge_strength[n, c] = np.float64(sums[3, lane]) / 255.0
+                edge_count[n, c] = np.int32(sums[4, lane])
 
 
 def _array(x: torch.Tensor, dtype: torch.dtype | None = None) -> np.ndarray:
     return x.detach().to(dtype or x.dtype).contiguous().numpy()
 
 
+class _Tables:
+    """The loop's numpy tables of a BodyModel or Rig per float type, made on first use
+    and kept while the object lives (a model's tables are its own: it is frozen), so
+    a call converts only what changes from call to call (poses, scene)."""
+
+    def __init__(self) -> None:
+        self._kept: dict[int, tuple[weakref.ref, dict[torch.dtype, tuple[np.ndarray, ...]]]] = {}
+
+    def get(self, owner: Any, dtype: torch.dtype, make: Any) -> tuple[np.ndarray, ...]:
+        key = id(owner)
+        entry = self._kept.get(key)
+        if entry is None or entry[0]() is not owner:  # new, or an id reused after a free
+            entry = (weakref.ref(owner, lambda _, key=key: self._kept.pop(key, None)), {})
+            self._kept[key] = entry
+        by_dtype = entry[1]
+        if dtype not in by_dtype:
+            by_dtype[dtype] = make(owner, dtype)
+        return by_dtype[dtype]
+
+
+def _model_tables(model: Any, dtype: torch.dtype) -> tuple[np.ndarray, ...]:
+    return (
+        torch.cat(list(model.levels)).cpu().numpy(),
+        _array(model.parents),
+        _array(model.offsets, dtype),
+        _array(model.rot_dofs),
+        _array(model.rot_axes, dtype),
+        _array(model.trans_dofs),
+        _array(model.cone_axes, dtype),
+        _array(model.cone_lengths, dtype),
+        _array(model.radius_start, dtype),
+        _array(model.radius_end, dtype),
+        _array(model.point_segments.cpu()),
+        _array(model.point_local.cpu(), dtype),
+    )
+
+
+def _rig_tables(rig: Any, dtype: torch.dtype) -> tuple[np.ndarray, ...]:
+    return tuple(_array(x, dtype) for x in (rig.R, rig.t, rig.K, rig.dist, rig.centres))
+
+
 class NumbaBackend:
     """The contract on CPU, one compiled loop over poses (float32 or float64)."""
 
     name = "numba"
+
+    def __init__(self) -> None:
+        self._tables = _Tables()
 
     def serves(self, device: torch.device, dtype: torch.dtype, grad: bool) -> str | None:
         if numba is None:
@@ -572,13 +836,14 @@ class NumbaBackend:
         model, rig = scene.model, scene.rig
         dtype = poses.dtype
         lead, C = poses.shape[:-1], rig.num_cameras
-        flat = _array(poses.reshape(-1, poses.shape[-1]))
-        n, P = flat.shape[0], scene.skin_points.shape[0]
+        # a pose per column: the loop's lanes are poses
+        columns = _array(poses.reshape(-1, poses.shape[-1]).T)
+        n, P = columns.shape[1], scene.skin_points.shape[0]
         seen = np.empty((n, C), np.int32)
         hits = np.empty((n, C), np.int32)
         covered = np.empty((n, C), np.float64)
-        skin_pixels = np.empty((n, C, P, 2), flat.dtype)
-        skin_depth = np.empty((n, C, P), flat.dtype)
+        skin_pixels = np.empty((n, C, P, 2), columns.dtype)
+        skin_depth = np.empty((n, C, P), columns.dtype)
         edge_strength = np.empty((n, C), np.float64)
         edge_count = np.empty((n, C), np.int32)
         edges = scene.edges
@@ -588,36 +853,25 @@ class NumbaBackend:
             edge_buffer, edge_height, edge_width = _array(edges.flat), edges.height, edges.width
         fractions = _array(outline_fractions(scene.edge_points, dtype, "cpu"))
         if n:
-            # as many threads as torch (joblib jobs with threads=1 stay on one core)
-            numba.set_num_threads(
-                max(1, min(torch.get_num_threads(), numba.config.NUMBA_NUM_THREADS))
-            )
-            skin = scene.skin_points.cpu()
+            # as many threads as torch (joblib jobs with threads=1 stay on one core);
+            # numba's count is per calling thread, so it is set where it differs
+            threads = max(1, min(torch.get_num_threads(), numba.config.NUMBA_NUM_THREADS))
+            if numba.get_num_threads() != threads:
+                numba.set_num_threads(threads)
+            *body, point_segments, point_local = self._tables.get(model, dtype, _model_tables)
+            skin = scene.skin_points.cpu().numpy()
             sample_counts_loop(
-                flat,
-                torch.cat(list(model.levels)).cpu().numpy(),
-                _array(model.parents),
-                _array(model.offsets, dtype),
-                _array(model.rot_dofs),
-                _array(model.rot_axes, dtype),
-                _array(model.trans_dofs),
-                _array(model.cone_axes, dtype),
-                _array(model.cone_lengths, dtype),
-                _array(model.radius_start, dtype),
-                _array(model.radius_end, dtype),
+                columns,
+                *body,
                 _array(scene.segments.to(torch.long)),
-                _array(model.point_segments.cpu()[skin]),
-                _array(model.point_local.cpu()[skin], dtype),
-                _array(rig.R, dtype),
-                _array(rig.t, dtype),
-                _array(rig.K, dtype),
-                _array(rig.dist, dtype),
-                _array(rig.centres, dtype),
+                point_segments[skin],
+                point_local[skin],
+                *self._tables.get(rig, dtype, _rig_tables),
                 _array(scene.pattern, dtype),
                 _array(scene.masks.flat),
                 scene.masks.height,
                 scene.masks.width,
-                flat.dtype.type(scene.margin),
+                columns.dtype.type(scene.margin),
                 bool(scene.hidden_parts),
                 scene.placement == "world",
                 bool(scene.samples),
