@@ -65,7 +65,7 @@ def _jit(**options: Any) -> Any:
 
 
 GROUP = 4  # points per culling group of hidden part removal (a tighter box)
-LANES = 32  # poses per block: the SIMD lanes (the vector loops run 8 wide x 4 interleaved)
+LANES = 64  # poses per block: the SIMD lanes (a vector loop runs 8 or 16 wide, 4 interleaved)
 
 # Rows of a camera's cone table (CONE_ROWS, S, LANES): geometry.ConeImages' terms,
 # then each cone's box in the image (with its radius and end discs) and nearest
