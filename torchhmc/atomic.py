@@ -80,10 +80,61 @@ def is_empty_dir(folder: Path) -> bool:
     return folder.is_dir() and not any(folder.iterdir())
 
 
+#: The longest file name most file systems take (bytes), where the folder does not say.
+NAME_MAX = 255
+#: What a staged folder or an atomic write adds to a name: ``.partial``, or the
+#: ``.NAME.XXXXXXXX.ext`` of a temporary file beside it.
+NAME_SLACK = 24
+
+
+def check_name(name: str, source: str | Path, field: str, what: str = "a name") -> str:
+    """Refuse ``name`` (a user's string that becomes one file or folder name inside a
+    folder torchhmc writes) unless it stays there: no ``/`` or ``\\``, not ``.`` or
+    ``..``, no NUL, and short enough for torchhmc's own suffixes."""
+    problem = None
+    if not name or name.strip() != name:
+        problem = "is empty or starts or ends with a space"
+    elif any(c in name for c in "/\\\0") or name in (".", ".."):
+        problem = "would leave its folder (a path separator, '.' or '..')"
+    elif len(os.fsencode(name)) > NAME_MAX - NAME_SLACK:
+        problem = f"is {len(os.fsencode(name))} bytes long"
+    if problem is not None:
+        raise InputError(
+            source,
+            field,
+            f"{name!r} {problem}, expected {what}: one file name of at most "
+            f"{NAME_MAX - NAME_SLACK} bytes, without path separators or '..'",
+        )
+    return name
+
+
+def remove_inside(folder: Path, root: Path) -> None:
+    """Remove ``folder`` (what a killed attempt left) only where it lies inside ``root``,
+    a folder torchhmc marked: nothing outside a marked folder is ever deleted."""
+    if not is_ours(root):
+        raise InputError(root, None, f"has no {MARKER} marker, so nothing in it is removed")
+    inside = folder.resolve(), root.resolve()
+    if inside[0] == inside[1] or not inside[0].is_relative_to(inside[1]):
+        raise InputError(folder, None, f"lies outside {root}, so it is not removed")
+    if folder.is_dir() and not folder.is_symlink():
+        shutil.rmtree(folder)
+    elif folder.exists() or folder.is_symlink():
+        folder.unlink()
+
+
 def check_writable_parent(folder: Path, field: str = "out") -> None:
-    """Refuse ``folder`` when it, or the nearest existing folder above it, cannot be written."""
+    """Refuse ``folder`` when it, or the nearest existing folder above it, cannot be written,
+    or when its name is too long for the ``.partial`` sibling it is staged in."""
     if folder.exists() and not folder.is_dir():
         raise InputError(folder, field, "is a file, expected a folder (new or empty)")
+    size = len(os.fsencode(folder.name))
+    if size + NAME_SLACK > NAME_MAX:
+        raise InputError(
+            str(folder)[:60] + "...",
+            field,
+            f"its last name is {size} bytes long, expected at most {NAME_MAX - NAME_SLACK} "
+            "(the file system takes 255, and torchhmc adds .partial)",
+        )
     parent = folder.parent
     while not parent.exists():
         parent = parent.parent

@@ -109,6 +109,9 @@ def ws(tmp_path_factory: pytest.TempPathFactory) -> Path:
     (root / "mine" / "notes.txt").write_text("my notes")
     (root / "work.partial").mkdir()
     (root / "work.partial" / "thesis.txt").write_text("years of it")
+    # a user's folder where a label with '..' would lead (issue #25: it was deleted)
+    (root / "victim").mkdir()
+    (root / "victim" / "thesis.txt").write_text("years of it")
     # init files
     (root / "broken.yaml").write_text("root_tx: [1, 2\nneck_flex: 3\n")
     (root / "binary.yaml").write_bytes(bytes(range(256)) * 4)
@@ -381,6 +384,30 @@ CASES = [
         "evaluate",
         ("data={ws}/seq", "out={ws}/study", "runs=2", "auto_init.heading_deg=0"),
         "evaluate.yaml: auto_init.heading_deg: got 0.0, expected a number > 0",
+    ),
+    Case(
+        "evaluate-label-escapes",
+        "evaluate",
+        ("data={ws}/seq", "out={ws}/study", "runs=2", "label=x/../../../victim"),
+        "evaluate.yaml: label: 'x/../../../victim' would leave its folder",
+    ),
+    Case(
+        "evaluate-label-subfolder",
+        "evaluate",
+        ("data={ws}/seq", "out={ws}/study", "runs=2", "label=dyn/2"),
+        "evaluate.yaml: label: 'dyn/2' would leave its folder",
+    ),
+    Case(
+        "evaluate-label-long",
+        "evaluate",
+        ("data={ws}/seq", "out={ws}/study", "runs=2", "label=" + "l" * 240),
+        "evaluate.yaml: label: 'llll",
+    ),
+    Case(
+        "out-name-too-long",
+        "track",
+        ("data={ws}/seq", "out={ws}/" + "r" * 250, "progress=false"),
+        "out: its last name is 250 bytes long, expected at most 231",
     ),
     Case(
         "evaluate-users-folder",

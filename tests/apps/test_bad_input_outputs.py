@@ -258,3 +258,27 @@ def test_the_clip_is_resampled_alone_with_the_numbers_of_the_whole() -> None:
     for first, count in ((0, 51), (7, 10), (40, 100), (51, 3)):
         part = resample(motion, 25.0, first, count)
         np.testing.assert_array_equal(part.positions, whole.positions[first : first + count])
+
+
+def test_nothing_outside_a_marked_folder_is_removed(tmp_path: Path) -> None:
+    """A job's leftovers are removed only inside the marked study folder (issue #25: a
+    label with '..' led the removal of a killed job's TensorBoard folder to a user's)."""
+    from torchhmc.atomic import mark, remove_inside
+
+    study, victim = tmp_path / "study", tmp_path / "victim"
+    (study / "tensorboard" / "job").mkdir(parents=True)
+    victim.mkdir()
+    (victim / "thesis.txt").write_text("years")
+    with pytest.raises(InputError, match=r"has no \.torchhmc marker"):
+        remove_inside(study / "tensorboard" / "job", study)
+    mark(study, "study")
+    with pytest.raises(InputError, match="lies outside"):
+        remove_inside(study / "tensorboard" / "x" / ".." / ".." / ".." / "victim", study)
+    with pytest.raises(InputError, match="lies outside"):
+        remove_inside(study, study)
+    (study / "link").symlink_to(victim)
+    with pytest.raises(InputError, match="lies outside"):
+        remove_inside(study / "link", study)
+    assert (victim / "thesis.txt").read_text() == "years"
+    remove_inside(study / "tensorboard" / "job", study)
+    assert not (study / "tensorboard" / "job").exists() and (study / "tensorboard").is_dir()

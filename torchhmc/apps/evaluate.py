@@ -13,7 +13,6 @@ has its criteria recomputed from its stored estimates, without tracking again.
 
 from __future__ import annotations
 
-import shutil
 import time
 from dataclasses import asdict
 from datetime import datetime, timezone
@@ -41,7 +40,7 @@ from torchhmc.apps.common import (
     user_errors_exit,
 )
 from torchhmc.apps.pipeline import device_from_config, search_knobs, settings_from_config
-from torchhmc.atomic import claim_folder
+from torchhmc.atomic import check_name, claim_folder, remove_inside
 from torchhmc.body.spec import parse_body_spec
 from torchhmc.errors import InputError
 from torchhmc.evaluate.blocks import block_seed, block_sizes, join_results, join_search
@@ -120,8 +119,7 @@ def log_tensorboard(
     """Per frame the tags ``torchhmc-track`` logs too (torchhmc.viz.tensorboard: joint
     error mean and per joint, ESS, likelihood calls, fps) and the study's RMSE,
     dispersion and bias; the final metrics as hparams. errors_mm: (R, T, J)."""
-    if folder.exists():
-        shutil.rmtree(folder)  # what a killed attempt of this job left
+    remove_inside(folder, folder.parents[1])  # what a killed attempt of this job left
     log = TrackingLog(folder)
     try:
         per_joint = errors_mm.mean(axis=0)  # (T, J) over runs
@@ -167,14 +165,22 @@ def main(cfg: DictConfig) -> None:
     tensorboard, progress, diagnose = (
         flag(cfg, k, SOURCE) for k in ("tensorboard", "progress", "search_diagnostic")
     )
+    label = None
     if cfg.get("label") is not None:
-        text(cfg, "label", SOURCE, "a name suffix")
+        label = check_name(text(cfg, "label", SOURCE, "a name suffix"), SOURCE, "label")
     device = device_from_config(cfg, SOURCE)
+    clips = plain(cfg.sequences, "sequences")
+    filter_cfg = group_node(cfg, "filter")
+    filter_name = str(filter_cfg.get("name", choices.get("filter")))
+    # the record's file name (a clip or filter name from a user's preset, the label) must
+    # stay inside records/: checked before the study folder is claimed
+    name = data if data in clips else Path(data).name
+    key = job_key(name, filter_name, budget) + ("" if label is None else f"__{label}")
+    check_name(key, group_source("study", choices), "job", "a job name")
     # The study folder is used in place and resumed (its jobs add records to it): a new,
     # empty or marked study folder; Hydra's own hydra/ folder for this launch may be there.
     store = ResultsStore(claim_folder(Path(out), "study", allowed=("hydra",)))
     spec = parse_body_spec(group_node(cfg, "body"), group_source("body", choices))
-    clips = plain(cfg.sequences, "sequences")
 
     def rendering(k: int) -> tuple[str, Any, dict[str, Any]]:
         return study_sequence(
@@ -187,14 +193,11 @@ def main(cfg: DictConfig) -> None:
             rendering=k,
         )
 
-    name, seq, identity = rendering(0)
+    _, seq, identity = rendering(0)
     if seq.ground_truth is None:
         raise InputError(seq.path, "ground_truth", "the study needs sequences with ground truth")
     start, stop = frame_range(start, count, seq.num_frames, SOURCE, seq.path)
     seq.check_truth_covers(start, stop)
-    filter_cfg = group_node(cfg, "filter")
-    filter_name = str(filter_cfg.get("name", choices.get("filter")))
-    key = job_key(name, filter_name, budget) + ("" if cfg.label is None else f"__{cfg.label}")
     settings = {
         "sequence": identity,
         "filter": filter_cfg,
