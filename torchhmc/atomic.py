@@ -12,6 +12,11 @@ Folders (a sequence, a track run, a drawing, a study): one policy for every app.
   ``OUT`` is either the old output or the whole new one, never a mix.
 - An existing non-empty ``OUT`` is refused unless ``overwrite``; with it, a
   marked ``OUT`` is replaced whole, an unmarked one is still refused.
+- One writer per ``OUT``: a :class:`StagedFolder` holds a lock (``.OUT.lock``
+  beside it, the ``filelock`` library) from before it touches ``OUT.partial``
+  until it is committed or given up; a second process asking for the same
+  ``OUT`` is refused, naming the holder (its pid, host and start time, from
+  the ``.partial``'s marker).
 """
 
 from __future__ import annotations
@@ -19,10 +24,14 @@ from __future__ import annotations
 import json
 import os
 import shutil
+import socket
 import tempfile
+import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
+
+from filelock import FileLock, Timeout
 
 from torchhmc.errors import InputError
 
@@ -70,9 +79,18 @@ def is_ours(folder: Path) -> bool:
     return folder.is_dir() and marker_of(folder) is not None
 
 
-def mark(folder: Path, kind: str, state: str = "complete") -> None:
-    """Mark ``folder`` as torchhmc's own output of ``kind`` (sequence, track, draw, study)."""
-    record = {"kind": kind, "state": state, "note": "made by torchhmc; it may replace this folder"}
+def mark(
+    folder: Path, kind: str, state: str = "complete", holder: dict[str, Any] | None = None
+) -> None:
+    """Mark ``folder`` as torchhmc's own output of ``kind`` (sequence, track, draw, study);
+    ``holder``: who is writing it (an unfinished folder: pid, host, since)."""
+    record: dict[str, Any] = {
+        "kind": kind,
+        "state": state,
+        "note": "made by torchhmc; it may replace this folder",
+    }
+    if holder is not None:
+        record["holder"] = holder
     atomic_write(folder / MARKER, lambda tmp: tmp.write_text(json.dumps(record) + "\n"))
 
 
@@ -188,15 +206,25 @@ class StagedFolder:
         self.check(self.out, overwrite, field, error, kind)
         self.partial = self.out.with_name(self.out.name + PARTIAL)
         self.old = self.out.with_name(self.out.name + OLD)
-        try:
-            _clear_ours(self.partial, self.out, field)
-            _clear_ours(self.old, self.out, field)
-        except InputError as exc:
-            raise error(exc.source, exc.field, exc.problem) from None
-        self.partial.mkdir(parents=True)
-        mark(self.partial, kind, state="unfinished")
-        self.path = self.partial
         self.committed = False
+        self._lock = _writer_lock(self.out, self.partial, field, error)
+        try:
+            try:
+                _clear_ours(self.partial, self.out, field)
+                _clear_ours(self.old, self.out, field)
+            except InputError as exc:
+                raise error(exc.source, exc.field, exc.problem) from None
+            self.partial.mkdir(parents=True)
+            holder = {
+                "pid": os.getpid(),
+                "host": socket.gethostname(),
+                "since": time.strftime("%Y-%m-%d %H:%M:%S %Z"),
+            }
+            mark(self.partial, kind, state="unfinished", holder=holder)
+        except BaseException:
+            self._lock.release()
+            raise
+        self.path = self.partial
 
     @staticmethod
     def check(
@@ -247,15 +275,22 @@ class StagedFolder:
         after staging leaves nothing behind."""
         if not self.committed and is_ours(self.partial):
             shutil.rmtree(self.partial)
+        self.release()
+
+    def release(self) -> None:
+        """Let another process write ``out`` (after :meth:`commit` or :meth:`discard`)."""
+        self._lock.release()
 
     def __enter__(self) -> StagedFolder:
         return self
 
     def __exit__(self, kind: type[BaseException] | None, *rest: object) -> None:
-        # a user's mistake: nothing to inspect; anything else (a crash, a kill) keeps
-        # the unfinished folder, marked, for a look and for the next run to clear
-        if kind is not None and issubclass(kind, InputError):
+        # a user's mistake or an interruption (Ctrl-C, SIGTERM): nothing to inspect;
+        # anything else (a crash) keeps the unfinished folder, marked, for a look and for
+        # the next run to clear
+        if kind is not None and issubclass(kind, InputError | KeyboardInterrupt):
             self.discard()
+        self.release()
 
     def commit(self) -> Path:
         """Mark the staged folder complete and swap it in for ``out`` (the old one is removed)."""
@@ -269,7 +304,32 @@ class StagedFolder:
             self.partial.rename(self.out)
         self.committed = True
         self.path = self.out
+        self.release()
         return self.out
+
+
+def _writer_lock(out: Path, partial: Path, field: str, error: type[InputError]) -> FileLock:
+    """The lock of ``out``'s one writer (``.OUT.lock`` beside it), taken now; refused in one
+    line naming the holder (from ``partial``'s marker) when another process holds it."""
+    lock = FileLock(out.with_name(f".{out.name}.lock"), timeout=0)
+    try:
+        lock.acquire()
+    except Timeout:
+        holder = (marker_of(partial) or {}).get("holder") or {}
+        who = (
+            f"pid {holder.get('pid')} on {holder.get('host')} since {holder.get('since')}"
+            if holder
+            else "starting up"
+        )
+        raise error(
+            out,
+            field,
+            f"another torchhmc process is writing it ({who}, into {partial.name}); "
+            "wait for it to end, or choose another out=",
+        ) from None
+    except OSError as exc:
+        raise error(out, field, f"cannot take its lock ({exc.strerror})") from None
+    return lock
 
 
 def claim_folder(

@@ -29,13 +29,15 @@ import numpy as np
 import pytest
 from omegaconf import DictConfig, OmegaConf, open_dict
 
-from torchhmc.atomic import mark
+from torchhmc.atomic import StagedFolder, mark
 from torchhmc.body.model import BodyModel
 from torchhmc.camera.calibration import load_rig
 from torchhmc.sequence import format as fmt
 from torchhmc.sequence.writer import SequenceWriter
 
 FRAMES = 4
+#: Staged folders the workspace keeps open (their one-writer locks held) for the module.
+_HELD: list[StagedFolder] = []
 
 
 def _write_sequence(out: Path) -> None:
@@ -109,6 +111,8 @@ def ws(tmp_path_factory: pytest.TempPathFactory) -> Path:
     (root / "mine" / "notes.txt").write_text("my notes")
     (root / "work.partial").mkdir()
     (root / "work.partial" / "thesis.txt").write_text("years of it")
+    # a run being written by another process (here: this one, holding its lock)
+    _HELD.append(StagedFolder(root / "busy", "track", overwrite=False))
     # a user's folder where a label with '..' would lead (issue #25: it was deleted)
     (root / "victim").mkdir()
     (root / "victim" / "thesis.txt").write_text("years of it")
@@ -243,6 +247,12 @@ CASES = [
         "/proc/torchhmc-run: out: /proc cannot be written",
     ),
     # track: the sequence, checked when opened
+    Case(
+        "out-being-written",
+        "track",
+        ("data={ws}/seq", "out={ws}/busy", "overwrite=true", "progress=false"),
+        "busy: out: another torchhmc process is writing it (pid",
+    ),
     Case(
         "truth-shorter",
         "track",

@@ -46,7 +46,8 @@ def test_overwrite_replaces_the_whole_folder_never_a_mix(tmp_path: Path) -> None
     _stage(out, {"estimates.npz": "second"}, overwrite=True)  # a rerun with overlay=false
     assert (out / "estimates.npz").read_text() == "second"
     assert not (out / "overlay").exists()  # the old run's overlays went with it
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["run"]  # no .partial, no .old
+    # no .partial, no .old: only the one-writer lock, hidden, stays beside it
+    assert sorted(p.name for p in tmp_path.iterdir()) == [".run.lock", "run"]
 
 
 def test_a_staged_folder_not_committed_leaves_out_as_it_was(tmp_path: Path) -> None:
@@ -56,6 +57,7 @@ def test_a_staged_folder_not_committed_leaves_out_as_it_was(tmp_path: Path) -> N
     (staged.path / "a.txt").write_text("half")
     assert (out / "a.txt").read_text() == "kept"  # a crash here changes nothing in out
     assert marker_of(staged.path)["state"] == "unfinished"
+    staged.release()  # the process that crashed: its lock went with it
     # a user's mistake found after staging leaves nothing behind
     with pytest.raises(InputError), StagedFolder(out, "track", overwrite=True):
         raise InputError("x", "y", "z")
@@ -282,3 +284,33 @@ def test_nothing_outside_a_marked_folder_is_removed(tmp_path: Path) -> None:
     assert (victim / "thesis.txt").read_text() == "years"
     remove_inside(study / "tensorboard" / "job", study)
     assert not (study / "tensorboard" / "job").exists() and (study / "tensorboard").is_dir()
+
+
+def test_one_writer_per_out(tmp_path: Path) -> None:
+    """A second writer of one out= is refused, naming the first, and leaves its files alone
+    (issue #25: two torchhmc-track on one out= mixed their files)."""
+    out = tmp_path / "run"
+    first = StagedFolder(out, "track", overwrite=False)
+    (first.path / "estimates.npz").write_text("first")
+    with pytest.raises(
+        InputError, match=rf"another torchhmc process is writing it \(pid {os.getpid()} on "
+    ):
+        StagedFolder(out, "track", overwrite=True)
+    assert (first.path / "estimates.npz").read_text() == "first"
+    assert marker_of(first.path)["holder"]["pid"] == os.getpid()
+    first.commit()
+    second = StagedFolder(out, "track", overwrite=True)  # the lock went with the commit
+    second.discard()
+    with StagedFolder(out, "track", overwrite=True) as third:  # and with a given-up one
+        pass
+    assert third.path.exists() and (out / "estimates.npz").read_text() == "first"
+    StagedFolder(out, "track", overwrite=True).discard()
+
+
+def test_an_interrupted_staged_folder_leaves_nothing(tmp_path: Path) -> None:
+    """Ctrl-C or SIGTERM while a synth or draw writes: OUT as it was, no marked .partial."""
+    out = tmp_path / "seq"
+    with pytest.raises(KeyboardInterrupt), StagedFolder(out, "sequence", overwrite=False) as s:
+        (s.path / "half.png").write_text("x")
+        raise KeyboardInterrupt
+    assert sorted(p.name for p in tmp_path.iterdir() if not p.name.endswith(".lock")) == []
