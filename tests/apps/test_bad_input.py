@@ -149,7 +149,74 @@ def ws(tmp_path_factory: pytest.TempPathFactory) -> Path:
     (root / "confs" / "body" / "limits.yaml").write_text(
         cones.replace("limits_deg: [-40, 60]", "limits_deg: [-40, sixty]", 1)
     )
+    _export_inputs(root)
+    _study_inputs(root)
     return root
+
+
+def _export_inputs(root: Path) -> None:
+    """Run folders for torchhmc-export: a good one, one with a NaN, a truncated one; a
+    user's folder holding a joints.trc; a file where a folder belongs."""
+    import torch
+
+    from torchhmc.export.run_folder import body_arrays
+
+    model = BodyModel.load("cones22")
+    poses = np.zeros((1, 3, len(model.spec.dofs)), np.float32)
+    arrays = {
+        "joints": model.joints(torch.from_numpy(poses)).numpy(),
+        "poses": poses,
+        "names": np.array(model.spec.evaluation_joint_names),
+        "dof_names": np.array(model.spec.dof_names),
+        "frames": np.arange(3),
+        "fps": np.float64(25.0),
+        **body_arrays(model.spec),
+    }
+    for name, change in (("exprun", {}), ("exprun_nan", {"joints": arrays["joints"].copy()})):
+        (root / name).mkdir()
+        if "joints" in change:
+            change["joints"][0, 1, 2] = np.nan
+        np.savez_compressed(root / name / "estimates.npz", **(arrays | change))
+    (root / "exprun_cut").mkdir()
+    whole = (root / "exprun" / "estimates.npz").read_bytes()
+    (root / "exprun_cut" / "estimates.npz").write_bytes(whole[: len(whole) // 2])
+    (root / "mocap").mkdir()
+    (root / "mocap" / "joints.trc").write_text("a user's own marker file\n")
+    (root / "afile").write_text("a file\n")
+
+
+def _study_inputs(root: Path) -> None:
+    """Study folders for torchhmc-report, each with one record broken: its .npz deleted or
+    truncated, the record missing a key."""
+    from torchhmc.evaluate.records import METRIC_COLUMNS, ResultsStore
+
+    record = {
+        "key": "seq__condensation__b10",
+        "sequence": "seq",
+        "filter": "condensation",
+        "budget": 10,
+        "runs": 2,
+        "frames": 4,
+        "particles": 10,
+        "metrics": {f"{m}{s}": 1.0 for m in METRIC_COLUMNS for s in ("", "_lo", "_hi")},
+        **{k: 1.0 for k in ("fps", "seconds")},
+        "seed": 0,
+        "label": None,
+        "device": "cpu",
+        "code_version": "test",
+        "fingerprint": "0",
+    }
+    for name in ("study_no_npz", "study_cut_npz", "study_no_key"):
+        store = ResultsStore(root / name)
+        mark(store.root, "study")
+        store.write(record, {"draws_rmse_mm": np.ones(8)})
+        store.aggregate()
+    (root / "study_no_npz" / "records" / "seq__condensation__b10.npz").unlink()
+    cut = root / "study_cut_npz" / "records" / "seq__condensation__b10.npz"
+    cut.write_bytes(cut.read_bytes()[:40])
+    broken = {k: v for k, v in record.items() if k != "filter"}
+    path = root / "study_no_key" / "records" / "seq__condensation__b10.json"
+    path.write_text(json.dumps(broken))
 
 
 @dataclass(frozen=True)
@@ -419,6 +486,68 @@ CASES = [
         ("data={ws}/seq", "out={ws}/" + "r" * 250, "progress=false"),
         "out: its last name is 250 bytes long, expected at most 231",
     ),
+    # export (argparse)
+    Case(
+        "export-over-users-trc",
+        "export",
+        ("{ws}/exprun", "--out", "{ws}/mocap"),
+        "mocap: --out: holds files it did not write (no .torchhmc marker)",
+    ),
+    Case(
+        "export-over-a-run",
+        "export",
+        ("{ws}/exprun", "--out", "{ws}/busy.partial"),
+        "busy.partial: --out: holds a torchhmc track",
+    ),
+    Case(
+        "export-fps-inf",
+        "export",
+        ("{ws}/exprun", "--fps", "inf", "--out", "{ws}/exported"),
+        "torchhmc-export: --fps: got inf, expected a number > 0",
+    ),
+    Case(
+        "export-out-a-file",
+        "export",
+        ("{ws}/exprun", "--out", "{ws}/afile"),
+        "afile: --out: is a file, expected a folder",
+    ),
+    Case(
+        "export-out-read-only",
+        "export",
+        ("{ws}/exprun", "--out", "/proc/torchhmc-export"),
+        "/proc/torchhmc-export: --out: /proc cannot be written",
+    ),
+    Case(
+        "export-truncated-estimates",
+        "export",
+        ("{ws}/exprun_cut", "--out", "{ws}/exported"),
+        "exprun_cut/estimates.npz: unreadable (",
+    ),
+    Case(
+        "export-nan",
+        "export",
+        ("{ws}/exprun_nan", "--out", "{ws}/exported"),
+        "exprun_nan/estimates.npz: joints: run 0 has NaN or infinite values in 1 frame(s)",
+    ),
+    # report (argparse)
+    Case(
+        "report-record-npz-deleted",
+        "report",
+        ("{ws}/study_no_npz",),
+        "records/seq__condensation__b10.npz: unreadable (",
+    ),
+    Case(
+        "report-record-npz-truncated",
+        "report",
+        ("{ws}/study_cut_npz",),
+        "records/seq__condensation__b10.npz: unreadable (",
+    ),
+    Case(
+        "report-record-missing-key",
+        "report",
+        ("{ws}/study_no_key",),
+        "records/seq__condensation__b10.json: filter: missing, expected a whole record",
+    ),
     Case(
         "evaluate-users-folder",
         "evaluate",
@@ -446,10 +575,18 @@ def _args(case: Case, ws: Path) -> list[str]:
     return [a.replace("{ws}", str(ws)) for a in case.args]
 
 
+#: The apps on argparse: ``main(argv)`` returns the status their console script exits with.
+ARGPARSE = ("export", "report")
+
+
 def _in_process(app: str, args: list[str]) -> tuple[object, str]:
     """The console script ``torchhmc-APP args`` run in this process (Hydra included)."""
     module = importlib.import_module(f"torchhmc.apps.{app}")
     stderr = io.StringIO()
+    if app in ARGPARSE:
+        with redirect_stderr(stderr):
+            code = module.main(args)
+        return code, stderr.getvalue()
     with (
         mock.patch.object(sys, "argv", [f"torchhmc-{app}", *args]),
         redirect_stderr(stderr),
@@ -532,10 +669,10 @@ WHOLE = ("budget-text", "synth-users-partial", "draw-pose-text", "auto-init-unkn
 
 @pytest.mark.parametrize("case", CASES, ids=[c.id for c in CASES])
 def test_mistake_in_process(case: Case, ws: Path) -> None:
-    if case.id == "out-read-only" and not Path("/proc/self").exists():
+    if case.id.endswith("out-read-only") and not Path("/proc/self").exists():
         pytest.skip("no /proc here")
     before = _snapshot(ws)
-    whole = case.id in HYDRA_TIME or case.id in WHOLE
+    whole = case.id in HYDRA_TIME or case.id in WHOLE or case.app in ARGPARSE
     code, stderr = (_in_process if whole else _composed)(case.app, _args(case, ws))
     _check(case, ws, code, stderr, before)
 

@@ -59,7 +59,8 @@ def test_an_older_run_folder_is_exported(tmp_path: Path, capsys: pytest.CaptureF
     assert main([str(run), "--fps", "25"]) == 0
     assert "joints.trc" in capsys.readouterr().out
     export = run / "export"
-    assert sorted(p.name for p in export.iterdir()) == sorted(EXPORT_FILES)
+    # a run folder torchhmc did not mark: its export/ is a marked folder of its own
+    assert sorted(p.name for p in export.iterdir()) == sorted([".torchhmc", *EXPORT_FILES])
     estimates = np.load(run / "estimates.npz")
     names = [str(n) for n in estimates["names"]]
     # the subject's body measured again on the joints: its BVH gives them back
@@ -104,3 +105,54 @@ def test_bad_input_is_one_line(tmp_path: Path, capsys: pytest.CaptureFixture) ->
     _refused([str(broken)], capsys, "miss the joints by")
     for folder in (old, broken):
         assert not (folder / "export").exists()  # nothing written on a refusal
+
+
+def test_exports_never_replace_a_users_files(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    """--out DIR: new, empty, or written by torchhmc-export before (replaced whole); a folder
+    of the user's (their joints.trc) is refused; a marked run's export/ is rewritten in
+    place (issue #25)."""
+    from torchhmc.atomic import mark
+
+    run = _run_folder(tmp_path / "run", current=True)
+    out = tmp_path / "out"
+    assert main([str(run), "--out", str(out)]) == 0
+    (out / "joints.json").write_text("stale")
+    assert main([str(run), "--out", str(out), "--run", "1"]) == 0  # its own: replaced whole
+    assert json.loads((out / "joints.json").read_text())["run"] == 1
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    (mine / "joints.trc").write_text("my markers")
+    _refused([str(run), "--out", str(mine)], capsys, "--out: holds files it did not write")
+    assert (mine / "joints.trc").read_text() == "my markers"
+    mark(run, "track")
+    (run / "export").mkdir()
+    (run / "export" / "joints.trc").write_text("track's own")
+    assert main([str(run)]) == 0
+    assert (run / "export" / "joints.trc").read_text().startswith("PathFileType")
+    assert not (run / "export" / ".torchhmc").exists()
+
+
+def test_a_missing_value_is_the_formats_own(tmp_path: Path) -> None:
+    """A NaN in an estimate: blank in the TRC (a missing marker), null in joints.json
+    (valid JSON), never the word nan."""
+    from torchhmc.export.joints_json import write_joints_json
+    from torchhmc.export.trc import write_trc
+
+    joints = np.ones((3, 2, 3))
+    joints[1, 0, 2] = np.nan
+    poses = np.zeros((3, 2))
+    poses[2, 1] = np.inf
+    write_trc(tmp_path / "j.trc", joints, ["a", "b"], np.arange(3), 25.0)
+    text = (tmp_path / "j.trc").read_text()
+    assert "nan" not in text.lower()
+    assert text.splitlines()[7].split("\t")[5:8] == ["1000.000"] * 3  # marker b is there
+    assert text.splitlines()[7].split("\t")[2:5] == ["", "", ""]
+    write_joints_json(
+        tmp_path / "j.json", joints, ["a", "b"], np.arange(3), 25.0, poses, ["x", "y"], ["m", "m"]
+    )
+    record = json.loads((tmp_path / "j.json").read_text(), parse_constant=_no_constant)
+    assert record["joints"][1][0] == [1.0, 1.0, None] and record["poses"][2] == [0.0, None]
+
+
+def _no_constant(name: str) -> None:
+    raise AssertionError(f"{name} is not JSON")

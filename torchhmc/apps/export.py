@@ -12,7 +12,7 @@ import sys
 from pathlib import Path
 
 from torchhmc.errors import InputError
-from torchhmc.export.run_folder import load_run, write_exports
+from torchhmc.export.run_folder import export_run, load_run
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -37,12 +37,16 @@ def main(argv: list[str] | None = None) -> int:
         help="the recording's frame rate, for run folders that do not record it",
     )
     parser.add_argument(
-        "--out", type=Path, default=None, help="where to write (default RUN_DIR/export)"
+        "--out",
+        type=Path,
+        default=None,
+        help="where to write (default RUN_DIR/export): a new or empty folder, or one "
+        "torchhmc-export wrote before (replaced whole); never a folder of your own files",
     )
     args = parser.parse_args(argv)
     try:
         motion = load_run(args.run_dir, args.run, args.fps)
-        paths = write_exports(args.out or args.run_dir / "export", motion)
+        paths = export_run(args.run_dir, args.out, motion)
     except InputError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

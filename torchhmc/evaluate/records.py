@@ -22,6 +22,8 @@ import fcntl
 import io
 import json
 import subprocess
+import zipfile
+import zlib
 from collections.abc import Iterable, Iterator, Mapping
 from contextlib import contextmanager
 from pathlib import Path
@@ -177,7 +179,8 @@ class ResultsStore:
         return atomic_write(self.record_path(key), lambda tmp: tmp.write_text(text + "\n"))
 
     def records(self) -> Iterator[dict[str, Any]]:
-        """Every finished record, sorted by sequence, filter and budget."""
+        """Every finished record, sorted by sequence, filter and budget; a record that is
+        not whole (not JSON, a key or metric missing, its .npz gone) is refused, named."""
         if not self.records_dir.is_dir():
             return iter(())
         found = []
@@ -185,9 +188,12 @@ class ResultsStore:
             if path.name.startswith("."):
                 continue  # a temporary file a killed job left behind
             try:
-                found.append(json.loads(path.read_text()))
-            except json.JSONDecodeError as exc:
-                raise InputError(path, None, f"not a valid record ({exc})") from None
+                record = json.loads(path.read_text())
+            except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+                raise InputError(
+                    path, None, f"not a valid record ({exc}); delete it to redo"
+                ) from None
+            found.append(_checked(path, record))
         return iter(sorted(found, key=lambda r: (r["sequence"], r["filter"], int(r["budget"]))))
 
     def rows(self) -> list[dict[str, Any]]:
@@ -209,8 +215,17 @@ class ResultsStore:
         before the draws were kept)."""
         jobs = []
         for record in self.records():
-            with np.load(self.records_dir / f"{record['key']}.npz") as data:
-                found = {k[len("draws_") :]: data[k] for k in data.files if k.startswith("draws_")}
+            path = self.records_dir / f"{record['key']}.npz"
+            try:
+                with np.load(path) as data:
+                    found = {
+                        k[len("draws_") :]: data[k] for k in data.files if k.startswith("draws_")
+                    }
+            except (OSError, ValueError, EOFError, zipfile.BadZipFile, zlib.error) as exc:
+                message = " ".join(str(exc).split()) or type(exc).__name__
+                raise InputError(
+                    path, None, f"unreadable ({message}); delete it and its .json to redo the job"
+                ) from None
             jobs.append((record, found))
         return jobs
 
@@ -238,6 +253,39 @@ class ResultsStore:
             text = json.dumps(rows, indent=2, default=_json_default)
             atomic_write(self.root / "results.json", lambda tmp: tmp.write_text(text + "\n"))
         return rows
+
+
+#: What every record holds at its top level (the table's columns and its file's name).
+RECORD_KEYS = ("key", "metrics", *KEY_COLUMNS, *TAIL_COLUMNS)
+
+
+def _checked(path: Path, record: Any) -> dict[str, Any]:
+    """``record`` (read from ``path``) when it holds what the table reads, else InputError."""
+    if not isinstance(record, dict):
+        raise InputError(path, None, "not a record (a JSON object); delete it to redo the job")
+    missing = [k for k in RECORD_KEYS if k not in record]
+    metrics = record.get("metrics")
+    if not missing and isinstance(metrics, dict):
+        missing = [
+            f"metrics.{m}{s}"
+            for m in METRIC_COLUMNS
+            for s in ("", "_lo", "_hi")
+            if f"{m}{s}" not in metrics
+        ]
+    elif not missing:
+        missing = ["metrics"]
+    if missing:
+        raise InputError(
+            path, missing[0], "missing, expected a whole record; delete it to redo the job"
+        )
+    if not isinstance(record["budget"], int) or record["key"] != path.stem:
+        raise InputError(
+            path,
+            "key",
+            f"{record['key']!r} with budget {record['budget']!r}, expected "
+            f"{path.stem!r} (the file's name) and an integer budget",
+        )
+    return record
 
 
 @contextmanager

@@ -8,6 +8,8 @@
  "joints": [T x J x [x, y, z]] metres,
  "dof_names": [D], "dof_units": [D: "rad" or "m"], "poses": [T x D],
  "bvh_points": {joint name: the BVH joint or End Site that carries it}}
+
+A value the estimate lacks (NaN or infinite) is ``null``: the file is always valid JSON.
 """
 
 from __future__ import annotations
@@ -24,6 +26,12 @@ FORMAT = "torchhmc-joints"
 VERSION = 1
 
 
+def _values(array: np.ndarray, decimals: int) -> list:
+    """``array`` rounded to ``decimals`` as nested lists, non-finite values as None (null)."""
+    array = np.asarray(array, np.float64)
+    return np.where(np.isfinite(array), np.round(array, decimals), None).tolist()
+
+
 def write_joints_json(
     path: str | Path,
     joints: np.ndarray,
@@ -37,7 +45,7 @@ def write_joints_json(
     bvh_points: Mapping[str, str] | None = None,
 ) -> Path:
     """Write joints (T, J, 3) metres and poses (T, D) radians and metres as JSON
-    (rounded to 0.01 mm and 1e-6 rad). Written atomically."""
+    (rounded to 0.01 mm and 1e-6 rad; NaN as null). Written atomically."""
     joints = np.asarray(joints, np.float64)
     frames = np.asarray(frames, np.int64)
     record = {
@@ -49,12 +57,12 @@ def write_joints_json(
         "run": int(run),
         "names": list(names),
         "frames": frames.tolist(),
-        "time_s": np.round(frames / fps, 6).tolist(),
-        "joints": np.round(joints, 5).tolist(),
+        "time_s": _values(frames / fps, 6),
+        "joints": _values(joints, 5),
         "dof_names": list(dof_names),
         "dof_units": list(dof_units),
-        "poses": np.round(np.asarray(poses, np.float64), 6).tolist(),
+        "poses": _values(poses, 6),
         "bvh_points": dict(bvh_points or {}),
     }
-    text = json.dumps(record, separators=(",", ":")) + "\n"
+    text = json.dumps(record, separators=(",", ":"), allow_nan=False) + "\n"
     return atomic_write(path, lambda tmp: tmp.write_text(text))

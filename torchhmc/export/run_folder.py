@@ -18,6 +18,9 @@ estimated joints back.
 from __future__ import annotations
 
 import json
+import math
+import zipfile
+import zlib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -26,6 +29,14 @@ import numpy as np
 import torch
 import yaml
 
+from torchhmc.atomic import (
+    MARKER,
+    StagedFolder,
+    check_writable_parent,
+    is_empty_dir,
+    is_ours,
+    marker_of,
+)
 from torchhmc.body.model import BodyModel
 from torchhmc.body.spec import BodySpec, load_body_spec, parse_body_spec
 from torchhmc.errors import InputError
@@ -90,6 +101,40 @@ def write_exports(folder: str | Path, motion: RunMotion) -> list[Path]:
     return [folder / name for name in EXPORT_FILES]
 
 
+#: The marker kind of a folder torchhmc-export wrote (``--out DIR``).
+EXPORT_KIND = "export"
+
+
+def export_run(run_dir: str | Path, out: str | Path | None, motion: RunMotion) -> list[Path]:
+    """Write ``motion``'s exports for ``torchhmc-export``, never over a user's files.
+
+    ``out`` None: ``RUN_DIR/export``, rewritten in place where RUN_DIR is a marked
+    torchhmc-track run folder (its export/ is torchhmc's). Anywhere else ``out`` must be
+    new, empty, or a folder torchhmc-export wrote before (marked ``export``), which is
+    replaced whole (torchhmc.atomic.StagedFolder): a folder holding a user's joints.trc
+    is refused. Raises :class:`InputError` (field ``--out``) before writing anything.
+    """
+    run_dir = Path(run_dir)
+    folder = run_dir / "export" if out is None else Path(out)
+    if out is None and is_ours(run_dir):
+        check_writable_parent(folder, "--out")
+        return write_exports(folder, motion)
+    if folder.is_dir() and not is_empty_dir(folder):
+        kind = (marker_of(folder) or {}).get("kind")
+        if kind != EXPORT_KIND:
+            what = f"a torchhmc {kind}" if kind else f"files it did not write (no {MARKER} marker)"
+            raise InputError(
+                folder,
+                "--out",
+                f"holds {what}, so nothing there is replaced; expected a new or empty folder, "
+                "or one torchhmc-export wrote before",
+            )
+    with StagedFolder(folder, EXPORT_KIND, overwrite=True, field="--out") as staged:
+        write_exports(staged.path, motion)
+        done = staged.commit()
+    return [done / name for name in EXPORT_FILES]
+
+
 def _base_body(run_dir: Path) -> BodySpec:
     """The body the run was configured with: .hydra/config.yaml's ``body``, else cones22."""
     config = run_dir / ".hydra" / "config.yaml"
@@ -125,11 +170,16 @@ def _subject(base: BodySpec, arrays: Any, joints: np.ndarray, names: tuple[str, 
 def _fps(run_dir: Path, arrays: Any, fps: float | None) -> float:
     """The recording's frame rate: given, else estimates.npz's, else the sequence's."""
     if fps is not None:
-        if not fps > 0:
-            raise InputError("torchhmc-export", "--fps", f"got {fps}, expected > 0")
+        if not (math.isfinite(fps) and fps > 0):
+            raise InputError("torchhmc-export", "--fps", f"got {fps}, expected a number > 0")
         return float(fps)
     if "fps" in arrays:
-        return float(arrays["fps"])
+        stored = float(np.asarray(arrays["fps"]).reshape(-1)[0]) if np.size(arrays["fps"]) else 0
+        if not (math.isfinite(stored) and stored > 0):
+            raise InputError(
+                run_dir / "estimates.npz", "fps", f"got {stored}, expected a number > 0"
+            )
+        return stored
     metrics = run_dir / "metrics.json"
     sequence = None
     if metrics.is_file():
@@ -164,9 +214,13 @@ def load_run(run_dir: str | Path, run: int = 0, fps: float | None = None) -> Run
             run_dir, "estimates.npz", "missing, expected a torchhmc-track run folder holding it"
         )
     try:
-        arrays = dict(np.load(path, allow_pickle=False))
-    except (OSError, ValueError) as exc:
-        raise InputError(path, None, f"unreadable ({exc}), expected a NumPy .npz") from None
+        with np.load(path, allow_pickle=False) as data:
+            arrays = {k: data[k] for k in data.files}
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile, zlib.error) as exc:
+        message = " ".join(str(exc).split()) or type(exc).__name__
+        raise InputError(
+            path, None, f"unreadable ({message}), expected a whole NumPy .npz"
+        ) from None
     for key in ("joints", "poses", "names", "dof_names", "frames"):
         if key not in arrays:
             raise InputError(path, key, "missing, expected torchhmc-track's estimates")
@@ -180,6 +234,16 @@ def load_run(run_dir: str | Path, run: int = 0, fps: float | None = None) -> Run
         raise InputError(
             "torchhmc-export", "--run", f"got {run}, expected 0..{joints.shape[0] - 1}"
         )
+    for key, values in (("joints", joints[run]), ("poses", poses[run])):
+        bad = ~np.isfinite(values).reshape(len(values), -1).all(axis=1)
+        if bad.any():
+            where = np.flatnonzero(bad)
+            raise InputError(
+                path,
+                key,
+                f"run {run} has NaN or infinite values in {len(where)} frame(s) (row "
+                f"{int(where[0])} first), expected finite estimates to export",
+            )
     base = _base_body(run_dir)
     dof_names = tuple(str(n) for n in arrays["dof_names"])
     if dof_names != base.dof_names:

@@ -15,7 +15,9 @@ Positions are millimetres in OpenSim's axes (Y up, X forward:
 :func:`torchhmc.export.axes.to_opensim`); ``Frame#`` is the recording's
 frame number counted from 1 (video frame 0 is ``Frame# 1``) and ``Time`` its
 time in seconds from the recording's first frame, so a clip cut from the
-middle keeps its place in the recording.
+middle keeps its place in the recording. A joint the estimate lacks in a frame
+(any coordinate NaN) is left blank there (X, Y and Z), the TRC convention for a missing marker
+(OpenSim and Pose2Sim read it as a gap), never the word ``nan``.
 """
 
 from __future__ import annotations
@@ -50,6 +52,8 @@ def write_trc(
     if any(not name or any(c.isspace() for c in name) for name in names):
         raise ValueError(f"marker names must be single words, got {list(names)}")
     millimetres = to_opensim(joints) * 1000.0
+    # a marker with any coordinate missing is missing whole (blank X, Y and Z)
+    millimetres[~np.isfinite(millimetres).all(axis=-1)] = np.nan
     lines = [
         f"PathFileType\t4\t(X/Y/Z)\t{path.name}",
         "DataRate\tCameraRate\tNumFrames\tNumMarkers\tUnits\tOrigDataRate"
@@ -60,7 +64,7 @@ def write_trc(
         "",
     ]
     for frame, values in zip(frames, millimetres.reshape(count, -1), strict=True):
-        row = "\t".join(f"{v:.3f}" for v in values)
+        row = "\t".join(f"{v:.3f}" if np.isfinite(v) else "" for v in values)
         lines.append(f"{int(frame) + 1}\t{frame / fps:.6f}\t{row}")
     text = "\n".join(lines) + "\n"
     return atomic_write(path, lambda tmp: tmp.write_text(text))
