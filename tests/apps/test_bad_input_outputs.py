@@ -314,3 +314,57 @@ def test_an_interrupted_staged_folder_leaves_nothing(tmp_path: Path) -> None:
         (s.path / "half.png").write_text("x")
         raise KeyboardInterrupt
     assert sorted(p.name for p in tmp_path.iterdir() if not p.name.endswith(".lock")) == []
+
+
+def test_sigterm_stops_an_app_as_ctrl_c_does(capsys: pytest.CaptureFixture) -> None:
+    """Every app: SIGTERM is one line and status 130, as SIGINT (issue #25: 143, no line)."""
+    from torchhmc.apps.common import user_errors_exit
+
+    before = signal.getsignal(signal.SIGTERM)
+
+    @user_errors_exit
+    def task() -> None:
+        os.kill(os.getpid(), signal.SIGTERM)
+        time.sleep(5)
+        raise AssertionError("not stopped")
+
+    with pytest.raises(SystemExit) as stopped:
+        task()
+    assert stopped.value.code == 130
+    lines = capsys.readouterr().err.splitlines()
+    assert lines == ["interrupted (SIGTERM): nothing was completed or replaced"], lines
+    assert signal.getsignal(signal.SIGTERM) is before
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_an_interrupted_synth_leaves_nothing(tmp_path: Path, sig: signal.Signals) -> None:
+    """Ctrl-C or SIGTERM while synth renders: status 130, one line, no marked .partial."""
+    env = {**os.environ, "OMP_NUM_THREADS": "1", "NUMBA_NUM_THREADS": "1"}
+    out = tmp_path / "seq"
+    run = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "torchhmc.apps.synth",
+            f"out={out}",
+            "seconds=8",
+            "fit_fps=0",
+            "progress=false",
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=env,
+    )
+    partial = tmp_path / "seq.partial"
+    deadline = time.time() + 300
+    while not (partial / "calibration").exists() and time.time() < deadline:
+        time.sleep(0.2)
+    time.sleep(1.0)
+    run.send_signal(sig)
+    _, stderr = run.communicate(timeout=300)
+    lines = [line for line in stderr.splitlines() if line.strip()]
+    assert run.returncode == 130 and len(lines) == 1, stderr
+    assert lines[0].startswith(f"interrupted ({sig.name})"), stderr
+    assert not out.exists() and not partial.exists()

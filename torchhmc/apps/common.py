@@ -13,6 +13,7 @@ import math
 import os
 import signal
 import sys
+import threading
 from collections.abc import Callable, Iterator, Mapping
 from contextlib import contextmanager
 from functools import wraps
@@ -262,7 +263,7 @@ def stop_requests() -> Iterator[StopRequest]:
 
     def handle(signum: int, _frame: Any) -> None:
         if request:
-            raise KeyboardInterrupt  # asked twice: the user means now
+            raise KeyboardInterrupt(signal.Signals(signum).name)  # asked twice: now
         request.signal = signum
 
     previous = {s: signal.signal(s, handle) for s in (signal.SIGINT, signal.SIGTERM)}
@@ -334,14 +335,35 @@ def hydra_entry(hydra_main: Callable[..., Any]) -> Callable[..., Any]:
     return entry
 
 
+@contextmanager
+def terminate_as_interrupt() -> Iterator[None]:
+    """SIGTERM raises KeyboardInterrupt (as Ctrl-C does) in the body of the ``with``, so
+    that every app stops the one way: its staged output given up, one line, status 130.
+    (:func:`stop_requests` inside it takes both signals over for a graceful stop.)"""
+    if threading.current_thread() is not threading.main_thread():
+        yield  # signals reach the main thread only (a launcher's worker thread)
+        return
+
+    def handle(signum: int, _frame: Any) -> None:
+        raise KeyboardInterrupt(signal.Signals(signum).name)
+
+    previous = signal.signal(signal.SIGTERM, handle)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
 def user_errors_exit(task: Callable[..., Any]) -> Callable[..., Any]:
     """Turn an :class:`InputError` (or a config the user broke, e.g. ``~cues``) raised by
-    ``task`` into one clear line and exit status 2; Ctrl-C into one line and 130."""
+    ``task`` into one clear line and exit status 2; Ctrl-C or SIGTERM into one line
+    and 130."""
 
     @wraps(task)
     def wrapper(*args: Any, **kwargs: Any) -> Any:
         try:
-            return task(*args, **kwargs)
+            with terminate_as_interrupt():
+                return task(*args, **kwargs)
         except InputError as exc:
             print(f"error: {exc}", file=sys.stderr)
             sys.exit(2)
@@ -350,8 +372,9 @@ def user_errors_exit(task: Callable[..., Any]) -> Callable[..., Any]:
             message = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
             print(f"error: config: {key}: {message}", file=sys.stderr)
             sys.exit(2)
-        except KeyboardInterrupt:
-            print("interrupted: nothing was completed or replaced", file=sys.stderr)
+        except KeyboardInterrupt as exc:
+            name = exc.args[0] if exc.args else "SIGINT"
+            print(f"interrupted ({name}): nothing was completed or replaced", file=sys.stderr)
             sys.exit(INTERRUPTED_STATUS)
 
     return wrapper
