@@ -12,7 +12,7 @@ Folders (a sequence, a track run, a drawing, a study): one policy for every app.
   ``OUT`` is either the old output or the whole new one, never a mix.
 - An existing non-empty ``OUT`` is refused unless ``overwrite``; with it, a
   marked ``OUT`` is replaced whole, an unmarked one is still refused.
-- One writer per ``OUT``: a :class:`StagedFolder` holds a lock (``.OUT.lock``
+- One writer per ``OUT``: a :class:`StagedFolder` holds a lock (``.OUT.partial.lock``
   beside it, the ``filelock`` library) from before it touches ``OUT.partial``
   until it is committed or given up; a second process asking for the same
   ``OUT`` is refused, naming the holder (its pid, host and start time, from
@@ -309,9 +309,9 @@ class StagedFolder:
 
 
 def _writer_lock(out: Path, partial: Path, field: str, error: type[InputError]) -> FileLock:
-    """The lock of ``out``'s one writer (``.OUT.lock`` beside it), taken now; refused in one
+    """The lock of ``out``'s one writer (``.OUT.partial.lock`` beside it), taken now; refused in one
     line naming the holder (from ``partial``'s marker) when another process holds it."""
-    lock = FileLock(out.with_name(f".{out.name}.lock"), timeout=0)
+    lock = FileLock(out.with_name(f".{out.name}{PARTIAL}.lock"), timeout=0)
     try:
         lock.acquire()
     except Timeout:

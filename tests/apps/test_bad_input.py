@@ -288,6 +288,31 @@ CASES = [
         _track("+auto_init.foo=1"),
         "track: auto_init.foo: unknown option, expected one of ['particles',",
     ),
+    # ... and a whole option added with + (Hydra's own advice for a typo), as a misspelling
+    Case(
+        "added-filter-typo",
+        "track",
+        _track("+filtr=apf"),
+        "track: filtr: unknown option (added by +filtr=apf) (did you mean filter?)",
+    ),
+    Case(
+        "added-budget-typo",
+        "track",
+        _track("+budgte=10"),
+        "track: budgte: unknown option (added by +budgte=10) (did you mean budget?)",
+    ),
+    Case(
+        "evaluate-added-typo",
+        "evaluate",
+        ("data={ws}/seq", "out={ws}/study", "runs=2", "+budgte=10"),
+        "evaluate: budgte: unknown option (added by +budgte=10)",
+    ),
+    Case(
+        "synth-added-typo",
+        "synth",
+        ("out={ws}/new", "++secnds=1"),
+        "synth: secnds: unknown option (added by ++secnds=1) (did you mean seconds?)",
+    ),
     # track: the run folder
     Case(
         "out-not-empty",
@@ -664,7 +689,17 @@ def _check(case: Case, ws: Path, code: object, stderr: str, before: dict[str, st
 HYDRA_TIME = ("body-yaml-syntax", "body-binary", "body-string-limit")
 #: Run through the whole console script in-process in the fast suite too (one per app, and
 #: a key only Hydra refuses).
-WHOLE = ("budget-text", "synth-users-partial", "draw-pose-text", "auto-init-unknown")
+WHOLE = (
+    "budget-text",
+    "synth-users-partial",
+    "draw-pose-text",
+    "auto-init-unknown",
+    # the overrides as typed: only Hydra's own record of them shows the +
+    "added-filter-typo",
+    "added-budget-typo",
+    "evaluate-added-typo",
+    "synth-added-typo",
+)
 
 
 @pytest.mark.parametrize("case", CASES, ids=[c.id for c in CASES])

@@ -47,7 +47,7 @@ def test_overwrite_replaces_the_whole_folder_never_a_mix(tmp_path: Path) -> None
     assert (out / "estimates.npz").read_text() == "second"
     assert not (out / "overlay").exists()  # the old run's overlays went with it
     # no .partial, no .old: only the one-writer lock, hidden, stays beside it
-    assert sorted(p.name for p in tmp_path.iterdir()) == [".run.lock", "run"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == [".run.partial.lock", "run"]
 
 
 def test_a_staged_folder_not_committed_leaves_out_as_it_was(tmp_path: Path) -> None:

@@ -60,7 +60,13 @@ def group_source(group: str, choices: Mapping[str, Any]) -> str:
     of ``GROUP/NAME.yaml`` on Hydra's search path when it can be found there (a user's
     ``--config-dir`` or ``hydra.searchpath`` first), else ``conf/GROUP/NAME.yaml``."""
     choice = choices.get(group)
-    fallback = f"conf/{group}/{choice}.yaml"
+    found = _config_file(f"{group}/{choice}.yaml")
+    return f"conf/{group}/{choice}.yaml" if found is None else str(found)
+
+
+def _config_file(relative: str) -> Path | None:
+    """The config file ``relative`` (``GROUP/NAME.yaml``, ``track.yaml``) as Hydra's search
+    path finds it (a user's ``--config-dir`` first), or None outside a Hydra run."""
     try:
         from hydra.core.hydra_config import HydraConfig
 
@@ -75,10 +81,70 @@ def group_source(group: str, choices: Mapping[str, Any]) -> str:
             folder = config_dir()
         else:
             continue
-        candidate = folder / group / f"{choice}.yaml"
+        candidate = folder / relative
         if candidate.is_file():
-            return str(candidate)
-    return fallback
+            return candidate
+    return None
+
+
+def _yaml_mapping(path: Path | None) -> dict[str, Any]:
+    """The YAML mapping in ``path`` (empty when there is none or it is no mapping)."""
+    import yaml
+
+    if path is None:
+        return {}
+    try:
+        loaded = yaml.safe_load(path.read_text())
+    except (OSError, UnicodeDecodeError, yaml.YAMLError):
+        return {}
+    return loaded if isinstance(loaded, dict) else {}
+
+
+def refuse_added_keys() -> None:
+    """Refuse a Hydra override that adds a key the app does not know (``+filtr=apf``,
+    ``+budgte=10``, ``++filter.sigmaa=1``): Hydra takes them silently, and a misspelt
+    option left at its default is a silently wrong run. Known: the app's config file's
+    keys, the groups of its defaults list and the keys a choice in the global package
+    sets (a study preset). A key added under a known one
+    (``+filter.bogus=1``, ``+auto_init.foo=1``) is checked by that block's reader."""
+    import difflib
+
+    try:
+        from hydra.core.hydra_config import HydraConfig
+
+        hydra_cfg = HydraConfig.get()
+        overrides = list(hydra_cfg.overrides.task)
+        app = str(hydra_cfg.job.config_name)
+        choices = hydra_cfg.runtime.choices
+    except (ImportError, ValueError, OmegaConfBaseException):
+        return
+    primary = _yaml_mapping(_config_file(f"{app}.yaml"))
+    groups = {
+        next(iter(entry))
+        for entry in primary.get("defaults") or []
+        if isinstance(entry, dict) and not str(next(iter(entry))).startswith("override")
+    }
+    known_keys = {str(k) for k in primary if k != "defaults"} | groups
+    for group in groups:  # a choice in the global package adds its keys (conf/study/*.yaml)
+        path = _config_file(f"{group}/{choices.get(group)}.yaml")
+        if path is not None and "@package _global_" in path.read_text(errors="replace")[:500]:
+            known_keys |= {str(k) for k in _yaml_mapping(path) if k != "defaults"}
+    known = sorted(known_keys)
+    for override in overrides:
+        if not override.startswith("+"):
+            continue
+        key = override.lstrip("+").partition("=")[0].strip()
+        top = key.partition(".")[0]
+        if top == "hydra" or top.startswith("hydra/") or not primary:
+            continue
+        if top not in known:
+            close = difflib.get_close_matches(top, known, n=1)
+            hint = f" (did you mean {close[0]}?)" if close else ""
+            raise InputError(
+                app,
+                key,
+                f"unknown option (added by {override}){hint}, expected one of {known}",
+            )
 
 
 # -- options -------------------------------------------------------------------------------
@@ -363,6 +429,7 @@ def user_errors_exit(task: Callable[..., Any]) -> Callable[..., Any]:
     def wrapper(*args: Any, **kwargs: Any) -> Any:
         try:
             with terminate_as_interrupt():
+                refuse_added_keys()
                 return task(*args, **kwargs)
         except InputError as exc:
             print(f"error: {exc}", file=sys.stderr)
