@@ -332,3 +332,46 @@ def test_runs_split_over_renderings(tmp_path: Path) -> None:
         assert data["estimates"].shape[:2] == (2, 3)
         assert data["truth_log_l"].shape == (2, 3)  # one row per rendering
         assert not np.allclose(data["truth_log_l"][0], data["truth_log_l"][1])
+
+
+def test_a_changed_input_is_never_done_before(study: Path, tmp_path: Path) -> None:
+    """The record keeps the contents of what the job read (issue #25: a study resumed after
+    the init pose file or the data's calibration changed said "done before, skipped"):
+    the same job on a changed init file, or on a sequence folder whose calibration
+    changed, is one line and status 2, its record as it was."""
+    import shutil
+
+    pose = tmp_path / "pose.yaml"
+    pose.write_text("l_elbow_flex: 10\n")
+    seq = tmp_path / "walk"
+    shutil.copytree(study / "sequences" / "walk_builtin", seq)
+    job = (
+        f"data={seq}",
+        "filter=condensation",
+        "budget=30",
+        "runs=2",
+        "frames=2",
+        "init=file",
+        f"init_file={pose}",
+        "search_diagnostic=false",
+        "tensorboard=false",
+    )
+    out = tmp_path / "s"
+    first = _evaluate(out, *job)
+    assert first.returncode == 0, first.stderr[-3000:]
+    (record,) = (out / "records").glob("*.json")
+    kept = record.read_text()
+    assert set(json.loads(kept)["inputs"]) == {"init_file", "sequence"}
+    again = _evaluate(out, *job)
+    assert again.returncode == 0 and "done before, skipped" in again.stdout
+    pose.write_text("l_elbow_flex: 20\n")  # the same path, other contents
+    changed = _evaluate(out, *job)
+    lines = changed.stderr.strip().splitlines()
+    assert changed.returncode == 2 and len(lines) == 1, changed.stderr
+    assert "inputs: init_file changed on disk since this job ran" in lines[0], lines
+    pose.write_text("l_elbow_flex: 10\n")
+    calibration = next(p for p in sorted((seq / "calibration").iterdir()) if p.is_file())
+    calibration.write_text(calibration.read_text() + "\n# moved camera\n")
+    changed = _evaluate(out, *job)
+    assert changed.returncode == 2 and "inputs: sequence changed on disk" in changed.stderr
+    assert record.read_text() == kept

@@ -56,8 +56,8 @@ from torchhmc.evaluate.records import (
     code_version,
     job_key,
 )
-from torchhmc.evaluate.sequences import study_sequence
-from torchhmc.fingerprint import fingerprint
+from torchhmc.evaluate.sequences import job_inputs, study_sequence
+from torchhmc.fingerprint import fingerprint, input_identities
 from torchhmc.observe.observation import Observation
 from torchhmc.pipeline.tracker import build_tracker
 from torchhmc.pipeline.tracking import FrameRecord, TrackResult, joint_errors_mm
@@ -182,6 +182,8 @@ def main(cfg: DictConfig) -> None:
     store = ResultsStore(claim_folder(Path(out), "study", allowed=("hydra",)))
     spec = parse_body_spec(group_node(cfg, "body"), group_source("body", choices))
 
+    mocap = None if cfg.get("mocap") is None else Path(str(cfg.mocap))
+
     def rendering(k: int) -> tuple[str, Any, dict[str, Any]]:
         return study_sequence(
             data,
@@ -189,7 +191,7 @@ def main(cfg: DictConfig) -> None:
             Path(str(cfg.sequences_dir)),
             spec,
             group_source("study", choices),
-            mocap=None if cfg.get("mocap") is None else Path(str(cfg.mocap)),
+            mocap=mocap,
             rendering=k,
         )
 
@@ -217,9 +219,16 @@ def main(cfg: DictConfig) -> None:
         **({"auto_init": asdict(knobs)} if cfg.init == "auto" else {}),
     }
     stamp = fingerprint(settings)
+    # what the job reads, by contents (its settings hold paths): a changed file is refused
+    inputs = input_identities(
+        {
+            **job_inputs(data, clips, mocap, group_source("study", choices)),
+            "init_file": None if cfg.init_file is None else Path(str(cfg.init_file)),
+        }
+    )
     measure = metric_settings(settings["metrics"], seed)
     truth = seq.ground_truth
-    if store.is_done(key, stamp, settings):
+    if store.is_done(key, stamp, settings, inputs):
         if (store.read(key) or {}).get("statistics") != STATISTICS_VERSION:
             upgrade_statistics(store, key, truth.joints, list(truth.names), measure)
             print(f"{key}: done before, its statistics recomputed (v{STATISTICS_VERSION})")
@@ -307,6 +316,7 @@ def main(cfg: DictConfig) -> None:
         "code_version": code_version(),
         "fingerprint": stamp,
         "settings": settings,
+        "inputs": inputs,
         "metrics": metrics.flat(),
         "search": search_values,
         "fps": result.fps,

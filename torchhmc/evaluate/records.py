@@ -140,13 +140,22 @@ class ResultsStore:
         except json.JSONDecodeError as exc:
             raise InputError(path, None, f"not a valid record ({exc}); delete it to redo") from None
 
-    def is_done(self, key: str, print_: str, settings: Mapping[str, Any] | None = None) -> bool:
+    def is_done(
+        self,
+        key: str,
+        print_: str,
+        settings: Mapping[str, Any] | None = None,
+        inputs: Mapping[str, Mapping[str, str]] | None = None,
+    ) -> bool:
         """Whether job ``key`` already has a record made with fingerprint ``print_``.
 
         A record made with other settings is an error: mixing them in one table
         would compare unlike jobs, and replacing it would lose a finished job.
         With ``settings`` (those ``print_`` was made from) the message names the
-        settings that changed.
+        settings that changed. ``inputs`` (torchhmc.fingerprint.input_identities:
+        the contents of the files the job reads) must match the record's too: a
+        changed init file, calibration or video is refused the same way. A record
+        made before inputs were kept has none to compare.
         """
         record = self.read(key)
         if record is None:
@@ -164,6 +173,23 @@ class ResultsStore:
                 f"this job was run with other settings ({record.get('fingerprint')} there, "
                 f"{print_} now{changed}); use another out=, or delete the record to redo it",
             )
+        kept = record.get("inputs")
+        if inputs is not None and isinstance(kept, Mapping):
+            changed_inputs = sorted(
+                name
+                for name in set(kept) | set(inputs)
+                if (kept.get(name) or {}).get("identity")
+                != (inputs.get(name) or {}).get("identity")
+            )
+            if changed_inputs:
+                name = changed_inputs[0]
+                path = (inputs.get(name) or kept.get(name) or {}).get("path")
+                raise InputError(
+                    self.record_path(key),
+                    "inputs",
+                    f"{', '.join(changed_inputs)} changed on disk since this job ran ({name}: "
+                    f"{path}); use another out=, or delete the record to redo it",
+                )
         return True
 
     def write(self, record: Mapping[str, Any], arrays: Mapping[str, np.ndarray]) -> Path:

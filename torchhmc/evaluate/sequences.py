@@ -101,6 +101,22 @@ def clip_files(
     return out
 
 
+def job_inputs(
+    data: str, clips: Mapping[str, Mapping[str, Any]], mocap: Path | None, source: str
+) -> dict[str, Path | None]:
+    """The files a job on ``data`` reads besides its settings: a clip's recording files
+    (its rendering follows from its entry), or a sequence folder whole."""
+    if data in clips:
+        files = clip_files(data, clip_entry(data, clips[data], source), mocap, source)
+        from torchhmc.motion.builtin import BUILTIN_MOTIONS
+
+        return {
+            key: None if value is None or value in BUILTIN_MOTIONS else Path(value)
+            for key, value in files.items()
+        }
+    return {"sequence": Path(data)}
+
+
 #: Rendering k > 0 of a clip draws its subject, scene and noise from the entry's seed
 #: plus k times this (the study's clip seeds are small: renderings of two clips never share one).
 RENDERING_SEED_STRIDE = 1000
