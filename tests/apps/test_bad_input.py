@@ -103,6 +103,12 @@ def ws(tmp_path_factory: pytest.TempPathFactory) -> Path:
     shutil.copytree(seq, root / "dup_cams")
     intri = root / "dup_cams" / fmt.CALIBRATION / "intri.yml"
     intri.write_text(intri.read_text().replace("   - cam2\n", "   - cam1\n", 1))
+    # image sizes in the calibration: a string, infinite (issue #25: a 309-digit number, a
+    # traceback)
+    for name, value in (("w_string", '"640"'), ("w_inf", ".inf")):
+        shutil.copytree(seq, root / name)
+        intri = root / name / fmt.CALIBRATION / "intri.yml"
+        intri.write_text(intri.read_text().replace("W_cam0: 640", f"W_cam0: {value}", 1))
     # a synth that died: only its marked .partial lies there
     (root / "died.partial").mkdir()
     mark(root / "died.partial", "sequence", state="unfinished")
@@ -127,6 +133,11 @@ def ws(tmp_path_factory: pytest.TempPathFactory) -> Path:
         "[cam_0]\nname = 'a'\nsize = [640, 480]\n"
         "matrix = [[500, 0, 320], [0, 500, 240], [0, 0, 1]]\n"
         "distortions = ['x', 0, 0, 0]\nrotation = [0, 0, 0]\ntranslation = [0, 0, 3]\n"
+    )
+    (root / "size_nan.toml").write_text(
+        "[cam_0]\nname = 'a'\nsize = [nan, 480]\n"
+        "matrix = [[500, 0, 320], [0, 500, 240], [0, 0, 1]]\n"
+        "distortions = [0, 0, 0, 0]\nrotation = [0, 0, 0]\ntranslation = [0, 0, 3]\n"
     )
     (root / "dup.toml").write_text(
         "".join(
@@ -364,6 +375,18 @@ CASES = [
         "camera name 'cam1' repeats",
     ),
     Case(
+        "calibration-width-string",
+        "track",
+        ("data={ws}/w_string", "out={ws}/run", "progress=false"),
+        "w_string/calibration/intri.yml: W_cam0: got '640', expected a whole number of pixels",
+    ),
+    Case(
+        "calibration-width-inf",
+        "track",
+        ("data={ws}/w_inf", "out={ws}/run", "progress=false"),
+        "w_inf/calibration/intri.yml: W_cam0, H_cam0: got [inf, 480.0], expected whole",
+    ),
+    Case(
         "data-interrupted-synth",
         "track",
         ("data={ws}/died", "out={ws}/run", "progress=false"),
@@ -453,6 +476,12 @@ CASES = [
         "draw",
         ("rig=calibration", "rig.calibration={ws}/strings.toml", "out={ws}/pic"),
         "strings.toml: cam_0.distortions: got 'x'",
+    ),
+    Case(
+        "draw-toml-size-nan",
+        "draw",
+        ("rig=calibration", "rig.calibration={ws}/size_nan.toml", "out={ws}/pic"),
+        "size_nan.toml: cam_0.size: got [nan, 480.0], expected whole numbers of pixels",
     ),
     Case(
         "draw-toml-same-name",

@@ -100,6 +100,26 @@ def _numbers(value: Any, source: Path | str, field: str) -> np.ndarray:
     return array
 
 
+#: The largest image side a calibration may give, pixels (a sanity bound, not a camera's).
+MAX_IMAGE_SIDE = 100_000
+
+
+def _image_size(values: Any, source: Path | str, field: str) -> tuple[int, int]:
+    """An image size (width, height) as whole pixels, each 1..:data:`MAX_IMAGE_SIDE`
+    (``nan``, ``.inf``, ``"640"`` and ``640.5`` are refused, naming the field)."""
+    if isinstance(values, str | bytes) or any(isinstance(v, str | bytes | bool) for v in values):
+        raise CalibrationError(source, field, f"got {values!r}, expected whole numbers of pixels")
+    size = np.asarray(values, dtype=np.float64)
+    if not (np.isfinite(size).all() and (size == np.round(size)).all()) or not (
+        (size >= 1).all() and (size <= MAX_IMAGE_SIDE).all()
+    ):
+        shown = [float(v) for v in size]
+        raise CalibrationError(
+            source, field, f"got {shown}, expected whole numbers of pixels 1..{MAX_IMAGE_SIDE}"
+        )
+    return int(size[0]), int(size[1])
+
+
 def _matrix(value: Any, shape: tuple[int, ...], source: Path | str, field: str) -> np.ndarray:
     if isinstance(value, str | bytes):
         raise CalibrationError(source, field, f"got {value!r}, expected numbers of shape {shape}")
@@ -251,7 +271,13 @@ def _read_easymocap(path: Path, dtype: torch.dtype) -> Rig:
             # EasyMocap itself does not store the image size: assume a centred principal point.
             sizes.append((round(2 * K[-1][0, 2] + 1), round(2 * K[-1][1, 2] + 1)))
         else:
-            sizes.append((int(w.real()), int(h.real())))
+            for node, key in ((w, f"W_{name}"), (h, f"H_{name}")):
+                if not (node.isInt() or node.isReal()):
+                    shown = node.string() if node.isString() else "not a number"
+                    raise CalibrationError(
+                        intri_path, key, f"got {shown!r}, expected a whole number of pixels"
+                    )
+            sizes.append(_image_size([w.real(), h.real()], intri_path, f"W_{name}, H_{name}"))
         rot = extri.getNode(f"Rot_{name}")
         if not rot.empty():
             R.append(_matrix(rot.mat(), (3, 3), extri_path, f"Rot_{name}"))
@@ -325,7 +351,9 @@ def read_toml(
                 "the videos with cv2.fisheye and calibrate them as pinhole cameras)",
             )
         names.append(str(cam.get("name", key)))
-        sizes.append(tuple(int(v) for v in _matrix(cam["size"], (2,), path, f"{key}.size")))
+        sizes.append(
+            _image_size(_matrix(cam["size"], (2,), path, f"{key}.size"), path, f"{key}.size")
+        )
         K.append(_matrix(cam["matrix"], (3, 3), path, f"{key}.matrix"))
         coeffs = _numbers(cam["distortions"], path, f"{key}.distortions")
         if coeffs.size not in (4, 5):
