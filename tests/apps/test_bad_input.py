@@ -249,6 +249,12 @@ CASES = [
     Case("budget-text", "track", _track("budget=abc"), "track: budget: got 'abc'"),
     Case("budget-fraction", "track", _track("budget=150.7"), "track: budget: got 150.7"),
     Case("seed-text", "track", _track("seed=abc"), "track: seed: got 'abc'"),
+    Case(
+        "seed-huge",
+        "track",
+        _track("seed=9300000000000"),
+        "track: seed: got 9300000000000, expected an integer >= 0 and <= 4294967295",
+    ),
     Case("frames-zero", "track", _track("frames=0"), "track: frames: got 0"),
     Case("frames-negative", "track", _track("frames=-5"), "track: frames: got -5"),
     Case("frames-too-many", "track", _track("frames=9"), "track: frames: got 9 from start=0"),
@@ -515,6 +521,18 @@ CASES = [
         "evaluate",
         ("data={ws}/seq", "out={ws}/study", "runs=2", "auto_init.heading_deg=0"),
         "evaluate.yaml: auto_init.heading_deg: got 0.0, expected a number > 0",
+    ),
+    Case(
+        "evaluate-seed-times-renderings",
+        "evaluate",
+        ("data=walk_builtin", "out={ws}/study", "runs=2", "renderings=2", "seed=4294967295"),
+        "evaluate.yaml: seed: got 4294967295 with renderings=2, expected seed * renderings",
+    ),
+    Case(
+        "synth-seed-huge",
+        "synth",
+        ("out={ws}/new", "seed=1e13"),
+        "synth: seed: got 10000000000000, expected an integer >= 0 and <= 4294967295",
     ),
     Case(
         "evaluate-label-escapes",

@@ -157,25 +157,32 @@ def _value(cfg: DictConfig, key: str) -> Any:
         raise InputError("config", key, "must be set on the command line") from None
 
 
+#: The largest ``seed`` an app takes: the run generators are seeded from it times a
+#: million and more (torchhmc.filters.rng), which must stay inside 64 bits.
+MAX_SEED = 2**32 - 1
+
+
 def integer(
     cfg: DictConfig,
     key: str,
     source: str,
     minimum: int | None = None,
     optional: bool = False,
+    maximum: int | None = None,
 ) -> Any:
     """Option ``key`` as an int (``150.7``, ``abc`` and ``true`` are refused), at least
-    ``minimum``; None when ``optional`` and unset."""
+    ``minimum`` and at most ``maximum``; None when ``optional`` and unset."""
     value = _value(cfg, key)
     if value is None and optional:
         return None
-    expected = "an integer" + ("" if minimum is None else f" >= {minimum}")
+    bounds = [f"{op} {b}" for op, b in ((">=", minimum), ("<=", maximum)) if b is not None]
+    expected = "an integer" + (" " + " and ".join(bounds) if bounds else "")
     if isinstance(value, bool) or not isinstance(value, int):
         if isinstance(value, float) and value.is_integer():
             value = int(value)
         else:
             raise InputError(source, key, f"got {value!r}, expected {expected}")
-    if minimum is not None and value < minimum:
+    if (minimum is not None and value < minimum) or (maximum is not None and value > maximum):
         raise InputError(source, key, f"got {value}, expected {expected}")
     return value
 

@@ -27,6 +27,7 @@ from omegaconf import DictConfig
 from tqdm import tqdm
 
 from torchhmc.apps.common import (
+    MAX_SEED,
     apply_threads,
     flag,
     frame_range,
@@ -153,10 +154,17 @@ def main(cfg: DictConfig) -> None:
     data = text(cfg, "data", SOURCE, "a clip's name or a sequence folder")
     budget = integer(cfg, "budget", SOURCE, minimum=1)
     runs = integer(cfg, "runs", SOURCE, minimum=1)
-    seed = integer(cfg, "seed", SOURCE, minimum=0)
+    seed = integer(cfg, "seed", SOURCE, minimum=0, maximum=MAX_SEED)
     renderings = integer(cfg, "renderings", SOURCE, minimum=1)
     if renderings > runs:
         raise InputError(SOURCE, "renderings", f"got {renderings}, expected at most runs={runs}")
+    if block_seed(seed, renderings, renderings - 1) > MAX_SEED:
+        raise InputError(
+            SOURCE,
+            "seed",
+            f"got {seed} with renderings={renderings}, expected seed * renderings "
+            f"<= {MAX_SEED - renderings + 1} (each rendering's runs take seed * renderings + k)",
+        )
     start = integer(cfg, "start", SOURCE, minimum=0)
     count = integer(cfg, "frames", SOURCE, minimum=1, optional=True)
     number(cfg, "init_noise", SOURCE, minimum=0.0)

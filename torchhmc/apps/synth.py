@@ -10,6 +10,7 @@ from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig
 
 from torchhmc.apps.common import (
+    MAX_SEED,
     apply_threads,
     choice,
     flag,
@@ -52,7 +53,7 @@ def main(cfg: DictConfig) -> None:
     seconds = number(cfg, "seconds", SOURCE, above=0.0, maximum=MAX_SECONDS, optional=True)
     start_s = number(cfg, "start", SOURCE, minimum=0.0)
     clip = number(cfg, "clip", SOURCE, above=0.0, maximum=MAX_SECONDS, optional=True)
-    seed = integer(cfg, "seed", SOURCE, minimum=0)
+    seed = integer(cfg, "seed", SOURCE, minimum=0, maximum=MAX_SEED)
     fit_fps = number(cfg, "fit_fps", SOURCE, minimum=0.0)
     overwrite, centre, progress = (
         flag(cfg, k, SOURCE) for k in ("overwrite", "centre", "progress")

@@ -15,6 +15,7 @@ from tqdm import tqdm
 
 from torchhmc.apps.common import (
     INTERRUPTED_STATUS,
+    MAX_SEED,
     apply_threads,
     flag,
     frame_range,
@@ -82,7 +83,7 @@ def main(cfg: DictConfig) -> None:
     # Every option is checked, and the run folder claimed, before any work.
     budget = integer(cfg, "budget", SOURCE, minimum=1)
     runs = integer(cfg, "runs", SOURCE, minimum=1)
-    seed = integer(cfg, "seed", SOURCE, minimum=0)
+    seed = integer(cfg, "seed", SOURCE, minimum=0, maximum=MAX_SEED)
     start = integer(cfg, "start", SOURCE, minimum=0)
     count = integer(cfg, "frames", SOURCE, minimum=1, optional=True)
     number(cfg, "init_noise", SOURCE, minimum=0.0)
