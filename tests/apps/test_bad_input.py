@@ -126,6 +126,7 @@ def ws(tmp_path_factory: pytest.TempPathFactory) -> Path:
     (root / "broken.yaml").write_text("root_tx: [1, 2\nneck_flex: 3\n")
     (root / "binary.yaml").write_bytes(bytes(range(256)) * 4)
     (root / "strings.yaml").write_text("root_tx: abc\n")
+    (root / "wing.yaml").write_text("l_elbow_flex: 10\nl_wing: 10\n")
     (root / "corrupt.npz").write_bytes(b"PK\x03\x04" + b"\x00" * 64)
     # calibrations and rigs
     (root / "binary.toml").write_bytes(b"\xff\xfe\x00\x81" * 50)
@@ -416,6 +417,18 @@ CASES = [
         "track",
         _track("init=file", "init_file={ws}/strings.yaml"),
         "strings.yaml: root_tx: got 'abc', expected a number",
+    ),
+    Case(
+        "init-unknown-dof",
+        "track",
+        _track("init=file", "init_file={ws}/wing.yaml"),
+        "wing.yaml: l_wing: unknown DOF of the body cones22, expected one of",
+    ),
+    Case(
+        "draw-pose-unknown-dof",
+        "draw",
+        ("out={ws}/pic", "+pose.l_wing=10"),
+        "draw: pose.l_wing: unknown DOF of the body cones22",
     ),
     Case(
         "init-corrupt-npz",

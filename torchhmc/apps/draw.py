@@ -42,7 +42,7 @@ def draw_pose(
 ) -> Path:
     """Render ``pose`` (degrees and metres by DOF name) to ``out``/model.png; returns the path."""
     model = BodyModel.from_spec(spec)
-    values = torch.tensor(spec.pose_from_dict(pose), dtype=torch.float32)
+    values = torch.tensor(spec.pose_from_dict(pose, source=SOURCE), dtype=torch.float32)
     cones = project_cones(model, model.forward(values), rig, stratified_pattern(n_along, n_across))
     joint_pixels, joint_depth = rig.project(model.joints(values))
     views = [
@@ -69,10 +69,11 @@ def main(cfg: DictConfig) -> None:
     pose = pose_values(
         plain(cfg.pose, "pose") if cfg.get("pose") is not None else {}, SOURCE, "pose"
     )
-    staged = staged_output(cfg, SOURCE, "draw")
-    save_config(cfg, staged.path)
-    draw_pose(spec, rig, pose, staged.path, along, across, show_samples)
-    out = staged.commit()
+    spec.pose_from_dict(pose, source=SOURCE)  # an unknown DOF: refused before out= is made
+    with staged_output(cfg, SOURCE, "draw") as staged:
+        save_config(cfg, staged.path)
+        draw_pose(spec, rig, pose, staged.path, along, across, show_samples)
+        out = staged.commit()
     print(f"wrote {out / 'model.png'}")
 
 

@@ -250,16 +250,26 @@ class BodySpec:
             neutral[dof] *= factor
         return replace(body, segments=segments, points=points, neutral_pose=tuple(neutral))
 
-    def pose_from_dict(self, values: dict[str, float], degrees: bool = True) -> list[float]:
+    def pose_from_dict(
+        self,
+        values: dict[str, float],
+        degrees: bool = True,
+        source: str | Path | None = None,
+        prefix: str = "pose.",
+    ) -> list[float]:
         """A full pose (D,) from the neutral pose with the named DOFs replaced.
 
         Rotation values are degrees when ``degrees`` (as in config files), else radians.
+        An unknown DOF is refused naming ``source`` (the file the values came from; by
+        default this body's file) and ``prefix + name``.
         """
         pose = list(self.neutral_pose)
         for name, value in values.items():
             if name not in self.dof_names:
                 raise BodySpecError(
-                    self.source, f"pose.{name}", f"unknown DOF, expected one of {self.dof_names}"
+                    self.source if source is None else source,
+                    f"{prefix}{name}",
+                    f"unknown DOF of the body {self.name}, expected one of {list(self.dof_names)}",
                 )
             dof = self.dofs[self.dof_index(name)]
             scale = math.pi / 180.0 if degrees and dof.kind == "rotation" else 1.0

@@ -100,11 +100,37 @@ def initial_pose(
         if not path.is_file():
             raise InputError(path, "init_file", "no such file")
         if path.suffix == ".npz":
-            return spec, _npz_pose(path, len(spec.dofs))
-        return spec, torch.tensor(
-            spec.pose_from_dict(pose_values(read_yaml(path), path)), dtype=torch.float32
-        )
+            return spec, within_limits(spec, _npz_pose(path, len(spec.dofs)), path)
+        values = spec.pose_from_dict(pose_values(read_yaml(path), path), source=path, prefix="")
+        return spec, within_limits(spec, torch.tensor(values, dtype=torch.float32), path)
     raise InputError(source, "init", f"got {init!r}, expected one of {list(INIT_MODES)} or null")
+
+
+def within_limits(spec: BodySpec, pose: torch.Tensor, source: str | Path) -> torch.Tensor:
+    """``pose`` (D,) radians and metres moved into the body's limits, each DOF moved
+    logged by name, from what to what (degrees for rotations), as one warning naming
+    ``source``: the tracker starts from the nearest pose the body can take."""
+    lower = torch.tensor([d.lower for d in spec.dofs], dtype=pose.dtype)
+    upper = torch.tensor([d.upper for d in spec.dofs], dtype=pose.dtype)
+    inside = torch.minimum(torch.maximum(pose, lower), upper)
+    moved = [i for i in range(len(spec.dofs)) if float(inside[i]) != float(pose[i])]
+    if moved:
+
+        def shown(dof_index: int, value: float) -> str:
+            dof = spec.dofs[dof_index]
+            return f"{np.degrees(value):g} deg" if dof.kind == "rotation" else f"{value:g} m"
+
+        log.warning(
+            "init: %s: %d DOF(s) outside the body %s's limits, clamped: %s",
+            source,
+            len(moved),
+            spec.name,
+            ", ".join(
+                f"{spec.dofs[i].name} {shown(i, float(pose[i]))} -> {shown(i, float(inside[i]))}"
+                for i in moved
+            ),
+        )
+    return inside
 
 
 def _npz_pose(path: Path, dofs: int) -> torch.Tensor:
