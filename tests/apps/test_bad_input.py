@@ -464,6 +464,12 @@ CASES = [
     ),
     Case("synth-seconds-huge", "synth", ("out={ws}/new", "seconds=1e6"), "seconds: got 1e+06"),
     Case("synth-fps-text", "synth", ("out={ws}/new", "fps=abc"), "synth: fps: got 'abc'"),
+    Case(
+        "synth-fps-low",
+        "synth",
+        ("out={ws}/new", "fps=0.5", "seconds=2"),
+        "walking: fps: got 0.5, which gives 1 frame(s) in seconds=2 from start=0 s",
+    ),
     Case("synth-fps-zero", "synth", ("out={ws}/new", "fps=0"), "synth: fps: got 0"),
     Case(
         "synth-users-partial",

@@ -96,7 +96,7 @@ def test_recorded_motion_with_its_licence(tmp_path: Path) -> None:
     assert meta["skeleton_map"] == "bandai" and "CC BY-NC 4.0" in meta["licence"]
     assert meta["preset"] == "hard" and meta["num_frames"] == 15
     late = _synth(f"motion={path}", f"out={tmp_path / 'late'}", "seconds=1", "start=50")
-    assert late.returncode == 2 and "start: 50.0 s leaves 0 frames" in late.stderr
+    assert late.returncode == 2 and "start: 50 s leaves 0 frames" in late.stderr
     assert not (tmp_path / "late").exists()
 
 

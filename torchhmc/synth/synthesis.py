@@ -131,10 +131,21 @@ def _clip_bounds(
             seconds,
         )
     if last - first < 2:
+        count = max(0, last - first)
+        if start_s > 0 and total - first < 2 and total >= 2:  # the start is past the end
+            raise InputError(
+                motion,
+                "start",
+                f"{start_s:g} s leaves {count} frames of the motion's {total / fps:.1f} s, "
+                "expected at least 2",
+            )
+        # too few frames at this rate: the frame rate (with seconds) is the cause
+        span = "" if seconds is None else f" in seconds={seconds:g}"
         raise InputError(
             motion,
-            "start",
-            f"{start_s} s leaves {max(0, last - first)} frames, expected at least 2",
+            "fps",
+            f"got {fps:g}, which gives {count} frame(s){span} from start={start_s:g} s, "
+            "expected at least 2 frames (a higher fps or more seconds)",
         )
     if last - first > MAX_SECONDS * fps:
         raise InputError(
