@@ -238,6 +238,13 @@ class StagedFolder:
         where the policy would (for apps that check before long work). ``kind``: what
         may be replaced (a track run never replaces a sequence)."""
         try:
+            if out.is_symlink():  # replaced whole, it would be the link, not its folder
+                raise InputError(
+                    out,
+                    field,
+                    f"is a symbolic link (to {os.readlink(out)}), expected a folder: give the "
+                    "folder itself, or a new name",
+                )
             check_writable_parent(out, field)
             if out.exists() and not is_empty_dir(out):
                 if not overwrite:

@@ -117,6 +117,12 @@ def ws(tmp_path_factory: pytest.TempPathFactory) -> Path:
     (root / "mine" / "notes.txt").write_text("my notes")
     (root / "work.partial").mkdir()
     (root / "work.partial" / "thesis.txt").write_text("years of it")
+    # a link to a drawing torchhmc made, and a link to nowhere
+    (root / "drawn").mkdir()
+    mark(root / "drawn", "draw")
+    (root / "drawn" / "model.png").write_bytes(b"png")
+    (root / "drawn_link").symlink_to(root / "drawn")
+    (root / "dangling").symlink_to(root / "nowhere")
     # a run being written by another process (here: this one, holding its lock)
     _HELD.append(StagedFolder(root / "busy", "track", overwrite=False))
     # a user's folder where a label with '..' would lead (issue #25: it was deleted)
@@ -527,6 +533,18 @@ CASES = [
         ("out={ws}/pic", "pose.l_elbow_flex=abc"),
         "draw: pose.l_elbow_flex: got 'abc'",
     ),
+    Case(
+        "draw-overwrite-a-link",
+        "draw",
+        ("out={ws}/drawn_link", "overwrite=true"),
+        "drawn_link: out: is a symbolic link (to ",
+    ),
+    Case(
+        "draw-a-dangling-link",
+        "draw",
+        ("out={ws}/dangling",),
+        "dangling: out: is a symbolic link (to ",
+    ),
     Case("draw-out-not-empty", "draw", ("out={ws}/mine",), "mine: out: exists and is not empty"),
     # evaluate
     Case(
@@ -649,11 +667,15 @@ CASES = [
 
 
 def _snapshot(root: Path) -> dict[str, str]:
-    """Every file under ``root`` by relative path: its content's hash (folders as 'dir')."""
+    """Every file under ``root`` by relative path: its content's hash (folders as 'dir',
+    links as their target)."""
     found = {}
     for path in sorted(root.rglob("*")):
         key = str(path.relative_to(root))
-        found[key] = "dir" if path.is_dir() else hashlib.sha1(path.read_bytes()).hexdigest()
+        if path.is_symlink():
+            found[key] = f"link to {os.readlink(path)}"
+        else:
+            found[key] = "dir" if path.is_dir() else hashlib.sha1(path.read_bytes()).hexdigest()
     return found
 
 
