@@ -368,3 +368,71 @@ def test_an_interrupted_synth_leaves_nothing(tmp_path: Path, sig: signal.Signals
     assert run.returncode == 130 and len(lines) == 1, stderr
     assert lines[0].startswith(f"interrupted ({sig.name})"), stderr
     assert not out.exists() and not partial.exists()
+
+
+def _damaged_video_sequence(out: Path, frames: int = 10) -> None:
+    """An mp4 sequence without truth whose cam1 video has damaged bytes (header intact):
+    OpenCV decodes some of its frames, not others."""
+    from torchhmc.camera.calibration import load_rig
+    from torchhmc.sequence import format as fmt
+    from torchhmc.sequence.writer import SequenceWriter
+
+    rig = load_rig("trinocular")
+    w, h = rig.image_sizes[0]
+    with SequenceWriter(out, rig, 25.0, video="mp4") as writer:
+        for t in range(frames):
+            images = np.zeros((3, h, w, 3), np.uint8)
+            images[..., 1] = np.arange(w, dtype=np.uint8)
+            images[:, 100:300, 250 + 5 * t : 350 + 5 * t] = 250
+            writer.write_frame(images)
+        writer.finish(None, {})
+    video = out / fmt.VIDEO / "cam1.mp4"
+    data = bytearray(video.read_bytes())
+    first, size = int(len(data) * 0.3), int(len(data) * 0.4)
+    data[first : first + size] = np.random.default_rng(0).bytes(size)
+    video.write_bytes(bytes(data))
+
+
+def test_frames_a_camera_could_not_decode_are_said_and_counted(
+    tmp_path: Path, caplog: pytest.LogCaptureFixture
+) -> None:
+    """Issue #25: a damaged video dropped a camera for 7 of 10 frames with no word in the
+    log or metrics.json; now one warning per camera at the first, and the count per
+    camera in metrics.json (missing_images) and in the log at the end."""
+    from app_runner import run_app
+
+    from torchhmc.sequence.loader import MissingImages, open_sequence
+
+    seq = tmp_path / "seq"
+    _damaged_video_sequence(seq)
+    with caplog.at_level("WARNING", logger="torchhmc"):
+        frames = list(open_sequence(seq).frames())
+    lost = sum(not f.present[1] for f in frames)
+    assert 1 <= lost < 10 and all(f.present[0] and f.present[2] for f in frames)
+    warned = [r.getMessage() for r in caplog.records if "no image could be read" in r.getMessage()]
+    assert len(warned) == 1 and "camera cam1" in warned[0], warned
+    counted = MissingImages(("cam0", "cam1", "cam2"))
+    for frame in frames:
+        counted.add(frame)
+    assert counted.counts == {"cam0": 0, "cam1": lost, "cam2": 0}
+    pose = tmp_path / "pose.yaml"
+    pose.write_text("root_tz: 0.9\n")
+    done = run_app(
+        "torchhmc.apps.track",
+        f"data={seq}",
+        f"out={tmp_path / 'run'}",
+        "init=file",
+        f"init_file={pose}",
+        "budget=30",
+        "frames=6",
+        "overlay=false",
+        "plot=false",
+        "tensorboard=false",
+        "progress=false",
+    )
+    assert done.returncode == 0, done.stderr[-2000:]
+    metrics = json.loads((tmp_path / "run" / "metrics.json").read_text())
+    expected = sum(not f.present[1] for f in frames[:6])
+    assert expected >= 1
+    assert metrics["missing_images"] == {"cam0": 0, "cam1": expected, "cam2": 0}
+    assert f"frames without an image: cam1 {expected} of 6" in done.stdout + done.stderr

@@ -63,7 +63,7 @@ from torchhmc.observe.observation import Observation
 from torchhmc.pipeline.tracker import build_tracker
 from torchhmc.pipeline.tracking import FrameRecord, TrackResult, joint_errors_mm
 from torchhmc.resources import CONFIG_PACKAGE
-from torchhmc.sequence.loader import Frame
+from torchhmc.sequence.loader import Frame, MissingImages
 from torchhmc.viz.tensorboard import TrackingLog
 
 SOURCE = "conf/evaluate.yaml"
@@ -257,7 +257,10 @@ def main(cfg: DictConfig) -> None:
         )
     bar = tqdm(total=(stop - start) * renderings, desc=key, unit="frame", disable=not progress)
 
+    missing = MissingImages(seq.rig.names)
+
     def on_frame(frame: Frame, obs: Observation, record: FrameRecord) -> None:
+        missing.add(frame)
         bar.update()
 
     blocks, searches = [], []
@@ -283,6 +286,7 @@ def main(cfg: DictConfig) -> None:
             searches.append({} if found is None else found.as_dict())
     finally:
         bar.close()
+    missing.report(seq.path)
     result = join_results(blocks)
     frames = np.arange(start, start + result.joints.shape[1])
     index = [truth.names.index(n) for n in result.names]
@@ -331,6 +335,7 @@ def main(cfg: DictConfig) -> None:
         "track_seconds": float(result.seconds.sum()),
         "seconds": time.time() - started,
         "likelihood_calls_per_frame": float(result.calls.mean()),
+        "missing_images": missing.counts,
         "finished": datetime.now(timezone.utc).isoformat(timespec="seconds"),
         "joint_names": list(result.names),
     }

@@ -44,7 +44,7 @@ from torchhmc.pipeline.outputs import (
 from torchhmc.pipeline.tracker import Tracker, build_tracker
 from torchhmc.pipeline.tracking import FrameRecord
 from torchhmc.resources import CONFIG_PACKAGE
-from torchhmc.sequence.loader import Frame, SequenceFolder, open_sequence
+from torchhmc.sequence.loader import Frame, MissingImages, SequenceFolder, open_sequence
 
 BUILTIN_DATA = {"default": "walking"}
 
@@ -130,7 +130,10 @@ def track_into(
         total=stop - start, desc=f"track {seq.path.name}", unit="frame", disable=not progress
     )
 
+    missing = MissingImages(seq.rig.names)
+
     def on_frame(frame: Frame, obs: Observation, record: FrameRecord) -> None:
+        missing.add(frame)
         live(frame, obs, record)
         bar.set_postfix(fps=f"{1.0 / max(record.seconds, 1e-9):.1f}", refresh=False)
         bar.update()
@@ -154,7 +157,9 @@ def track_into(
             "seed": seed,
             "device": str(device),
             "partial": bool(stopped),
+            "missing_images": missing.counts,
         }
+        missing.report(seq.path)
         if stopped:
             settings |= {"stopped_by": stopped.name, "frames_asked": stop - start}
         try:

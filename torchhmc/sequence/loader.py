@@ -128,12 +128,23 @@ class SequenceFolder:
             for source in self._images
         ]
         warned: set[int] = set()
+        missing: set[int] = set()
         try:
             for index in range(start, stop):
                 images = np.zeros((len(sizes), sizes[0][1], sizes[0][0], 3), np.uint8)
                 present = np.zeros(len(sizes), bool)
                 for c, source in enumerate(self._images):
                     image = _next_image(captures[c], source, index)
+                    if image is None and c not in missing:
+                        missing.add(c)
+                        log.warning(
+                            "%s: camera %s, frame %d: no image could be read (a damaged or "
+                            "short video); that camera is left out where it has none "
+                            "(warned once per camera; counted in metrics.json: missing_images)",
+                            self.path,
+                            self.rig.names[c],
+                            index,
+                        )
                     if image is not None:
                         if image.shape != images[c].shape:
                             raise SequenceError(
@@ -179,6 +190,38 @@ class SequenceFolder:
             if k == len(wanted) or wanted[k] != wanted[k - 1] + 1:
                 yield from self.frames(wanted[first], wanted[k - 1] + 1)
                 first = k
+
+
+class MissingImages:
+    """Per camera, how many frames had no image (``Frame.present`` False: a frame the
+    video could not decode, a missing file): the count a run reports, in its log and
+    its metrics, so that a camera dropped silently is never a normal-looking run."""
+
+    def __init__(self, names: Sequence[str]) -> None:
+        self.names = tuple(names)
+        self.frames = 0
+        self._counts = np.zeros(len(self.names), np.int64)
+
+    def add(self, frame: Frame) -> None:
+        """Count the cameras without an image in ``frame``."""
+        self.frames += 1
+        self._counts += ~np.asarray(frame.present, bool)
+
+    @property
+    def counts(self) -> dict[str, int]:
+        """camera name -> frames without an image (every camera, zeros included)."""
+        return {n: int(c) for n, c in zip(self.names, self._counts, strict=True)}
+
+    def report(self, where: str | Path) -> None:
+        """One warning naming each camera that missed images, if any did."""
+        missed = {n: c for n, c in self.counts.items() if c}
+        if missed:
+            log.warning(
+                "%s: frames without an image: %s of %d (tracked without those cameras there)",
+                where,
+                ", ".join(f"{n} {c}" for n, c in missed.items()),
+                self.frames,
+            )
 
 
 def open_sequence(path: str | Path) -> SequenceFolder:
