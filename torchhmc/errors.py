@@ -15,8 +15,9 @@ class InputError(ValueError):
     def __init__(self, source: str | Path | None, field: str | None, problem: str) -> None:
         self.source = str(source) if source is not None else None
         self.field = field
-        self.problem = problem
-        parts = [p for p in (self.source, field, problem) if p]
+        # one line whatever the cause's text (a YAML parser's message spans several)
+        self.problem = " ".join(problem.split()) if "\n" in problem else problem
+        parts = [p for p in (self.source, field, self.problem) if p]
         super().__init__(": ".join(parts))
 
 

@@ -195,6 +195,9 @@ def _export_inputs(root: Path) -> None:
         if "joints" in change:
             change["joints"][0, 1, 2] = np.nan
         np.savez_compressed(root / name / "estimates.npz", **(arrays | change))
+    shutil.copytree(root / "exprun", root / "exprun_hydra")
+    (root / "exprun_hydra" / ".hydra").mkdir()
+    (root / "exprun_hydra" / ".hydra" / "config.yaml").write_text("body:\n  name: [cones22\n")
     (root / "exprun_cut").mkdir()
     whole = (root / "exprun" / "estimates.npz").read_bytes()
     (root / "exprun_cut" / "estimates.npz").write_bytes(whole[: len(whole) // 2])
@@ -631,6 +634,12 @@ CASES = [
         "export",
         ("{ws}/exprun_cut", "--out", "{ws}/exported"),
         "exprun_cut/estimates.npz: unreadable (",
+    ),
+    Case(
+        "export-broken-hydra-config",
+        "export",
+        ("{ws}/exprun_hydra", "--out", "{ws}/exported"),
+        "exprun_hydra/.hydra/config.yaml: line 3: not valid YAML",
     ),
     Case(
         "export-nan",

@@ -142,7 +142,10 @@ def _base_body(run_dir: Path) -> BodySpec:
         try:
             raw = yaml.safe_load(config.read_text()) or {}
         except yaml.YAMLError as exc:
-            raise InputError(config, None, f"not valid YAML ({exc})") from None
+            mark_ = getattr(exc, "problem_mark", None)
+            where = f"line {mark_.line + 1}" if mark_ is not None else None
+            problem = getattr(exc, "problem", None) or "syntax error"
+            raise InputError(config, where, f"not valid YAML ({problem})") from None
         if isinstance(raw, dict) and isinstance(raw.get("body"), dict):
             return parse_body_spec(raw["body"], f"{config}: body")
     return load_body_spec(config_file("body", "cones22"))
