@@ -575,6 +575,18 @@ CASES = [
         "synth: seed: got 10000000000000, expected an integer >= 0 and <= 4294967295",
     ),
     Case(
+        "evaluate-out-under-a-file",
+        "evaluate",
+        ("data={ws}/seq", "out={ws}/afile/study", "runs=2"),
+        "afile/study/hydra/",  # then ": out: cannot be made (Not a directory)"
+    ),
+    Case(
+        "evaluate-out-read-only",
+        "evaluate",
+        ("data={ws}/seq", "out=/proc/torchhmc-study", "runs=2"),
+        "/proc/torchhmc-study: out: cannot be made (No such file or directory)",
+    ),
+    Case(
         "evaluate-label-escapes",
         "evaluate",
         ("data={ws}/seq", "out={ws}/study", "runs=2", "label=x/../../../victim"),
@@ -796,6 +808,9 @@ WHOLE = (
     "added-budget-typo",
     "evaluate-added-typo",
     "synth-added-typo",
+    # Hydra makes a multirun's sweep folder before the task
+    "evaluate-out-under-a-file",
+    "evaluate-out-read-only",
 )
 
 

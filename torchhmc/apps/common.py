@@ -369,6 +369,16 @@ def _undecodable_config() -> str:
     return "a config file"
 
 
+class _TaskState:
+    """Whether the app's task has started in this console-script call (an OSError before
+    it is Hydra's set-up failing on out=, one after it is the app's own)."""
+
+    started = False
+
+
+_TASK = _TaskState()
+
+
 def hydra_entry(hydra_main: Callable[..., Any]) -> Callable[..., Any]:
     """The console script around a ``@hydra.main`` function: what goes wrong while Hydra
     reads the configs (a YAML syntax error or a binary file in a body or rig file, an
@@ -381,8 +391,18 @@ def hydra_entry(hydra_main: Callable[..., Any]) -> Callable[..., Any]:
     def entry(*args: Any, **kwargs: Any) -> Any:
         previous = os.environ.get("HYDRA_FULL_ERROR")
         os.environ["HYDRA_FULL_ERROR"] = "1"  # Hydra re-raises instead of printing
+        _TASK.started = False
         try:
             return hydra_main(*args, **kwargs)
+        except OSError as exc:
+            if _TASK.started:
+                raise  # the app's own failure, not Hydra's set-up
+            # Hydra makes a multirun's sweep folder (under out=) before any job starts
+            print(
+                f"error: {exc.filename}: out: cannot be made ({exc.strerror}), expected out= "
+                "a folder that can be made and written",
+                file=sys.stderr,
+            )
         except yaml.YAMLError as exc:
             mark_ = getattr(exc, "problem_mark", None)
             where = f"{mark_.name}: line {mark_.line + 1}" if mark_ is not None else "config"
@@ -434,6 +454,7 @@ def user_errors_exit(task: Callable[..., Any]) -> Callable[..., Any]:
 
     @wraps(task)
     def wrapper(*args: Any, **kwargs: Any) -> Any:
+        _TASK.started = True
         try:
             with terminate_as_interrupt():
                 refuse_added_keys()
