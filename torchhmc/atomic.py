@@ -340,11 +340,17 @@ def _writer_lock(out: Path, partial: Path, field: str, error: type[InputError]) 
 
 
 def claim_folder(
-    out: str | Path, kind: str, allowed: tuple[str, ...] = (), field: str = "out"
+    out: str | Path,
+    kind: str,
+    allowed: tuple[str, ...] = (),
+    field: str = "out",
+    check_only: bool = False,
 ) -> Path:
     """Use ``out`` in place as a resumable output of ``kind`` (the study): new, empty, or
     already marked as this kind; anything else is refused. ``allowed``: entries that
-    may be there unmarked (what the launcher made for this very run, e.g. Hydra's ``hydra/``)."""
+    may be there unmarked (what the launcher made for this very run, e.g. Hydra's ``hydra/``).
+    ``check_only``: refuse as claiming would, but make and mark nothing (an app that has
+    more to check before it may claim the folder)."""
     out = Path(out)
     check_writable_parent(out, field)
     record = marker_of(out) if out.is_dir() else None
@@ -371,6 +377,7 @@ def claim_folder(
             f"exists, is not empty and is not a torchhmc {kind} folder (no {MARKER} marker); "
             "choose a new or empty folder",
         )
-    out.mkdir(parents=True, exist_ok=True)
-    mark(out, kind)
+    if not check_only:
+        out.mkdir(parents=True, exist_ok=True)
+        mark(out, kind)
     return out

@@ -679,6 +679,12 @@ CASES = [
         "records/seq__condensation__b10.json: filter: missing, expected a whole record",
     ),
     Case(
+        "evaluate-data-nowhere",  # refused with no study marker left in the new out=
+        "evaluate",
+        ("data={ws}/nowhere", "out={ws}/study", "runs=2"),
+        "nowhere' is neither a sequence folder nor a clip of this study",
+    ),
+    Case(
         "evaluate-users-folder",
         "evaluate",
         ("data={ws}/seq", "out={ws}/mine", "runs=2", "progress=false"),
@@ -701,8 +707,9 @@ def _snapshot(root: Path) -> dict[str, str]:
 
 
 def _allowed_new(key: str) -> bool:
-    """What a refused run may leave: Hydra's own sweep folder of a multirun (evaluate)."""
-    return key.startswith("mine/hydra") or key.startswith("study/hydra") or key == "study"
+    """What a refused run may leave: Hydra's own sweep folder of a multirun (evaluate) in
+    the new study folder it made for it; never a study marker, nothing in a user's folder."""
+    return key.startswith("study/hydra") or key == "study"
 
 
 def _args(case: Case, ws: Path) -> list[str]:

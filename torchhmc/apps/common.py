@@ -15,7 +15,7 @@ import signal
 import sys
 import threading
 from collections.abc import Callable, Iterator, Mapping
-from contextlib import contextmanager
+from contextlib import contextmanager, suppress
 from functools import wraps
 from pathlib import Path
 from typing import Any
@@ -309,6 +309,37 @@ def save_config(cfg: DictConfig, folder: Path) -> None:
         record / "overrides.yaml",
         lambda tmp: tmp.write_text(OmegaConf.to_yaml(OmegaConf.create(overrides))),
     )
+
+
+#: What Hydra writes for a multirun launch: ``multirun.yaml`` in its sweep folder, and per
+#: job ``N/.hydra/{config,hydra,overrides}.yaml``.
+_LAUNCH_FILES = ("config.yaml", "hydra.yaml", "overrides.yaml")
+
+
+def discard_launch_record(out: Path) -> None:
+    """Remove what Hydra wrote for this launch inside ``out`` (``out/hydra/DATE/``: its
+    multirun.yaml, the jobs' ``.hydra/`` records) when ``out`` is refused: a user's folder
+    gets nothing new. Only those files by name and folders left empty are removed."""
+    try:
+        from hydra.core.hydra_config import HydraConfig
+
+        sweep = Path(str(HydraConfig.get().sweep.dir))
+    except (ImportError, ValueError, OmegaConfBaseException):
+        return
+    if (
+        not sweep.is_dir()
+        or sweep.parent.name != "hydra"
+        or sweep.parent.parent.resolve() != out.resolve()
+    ):
+        return
+    jobs = [p for p in sweep.iterdir() if p.is_dir() and p.name.isdigit()]
+    for job in jobs:
+        for name in _LAUNCH_FILES:
+            (job / ".hydra" / name).unlink(missing_ok=True)
+    (sweep / "multirun.yaml").unlink(missing_ok=True)
+    for folder in [*(j / ".hydra" for j in jobs), *jobs, sweep, sweep.parent]:
+        with suppress(OSError):
+            folder.rmdir()  # only when empty
 
 
 # -- exits ----------------------------------------------------------------------------------

@@ -29,6 +29,7 @@ from tqdm import tqdm
 from torchhmc.apps.common import (
     MAX_SEED,
     apply_threads,
+    discard_launch_record,
     flag,
     frame_range,
     group_node,
@@ -187,10 +188,21 @@ def main(cfg: DictConfig) -> None:
     check_name(key, group_source("study", choices), "job", "a job name")
     # The study folder is used in place and resumed (its jobs add records to it): a new,
     # empty or marked study folder; Hydra's own hydra/ folder for this launch may be there.
-    store = ResultsStore(claim_folder(Path(out), "study", allowed=("hydra",)))
+    # Checked now; claimed (made and marked) once the job's inputs are checked, or before
+    # a clip is rendered into it: a refused job leaves no study marker.
+    try:
+        claim_folder(Path(out), "study", allowed=("hydra",), check_only=True)
+    except InputError:
+        discard_launch_record(Path(out))  # what Hydra wrote into a folder not ours
+        raise
     spec = parse_body_spec(group_node(cfg, "body"), group_source("body", choices))
-
+    measure = metric_settings(plain(cfg.metrics, "metrics"), seed)
     mocap = None if cfg.get("mocap") is None else Path(str(cfg.mocap))
+    # a clip's entry and recording files are checked here
+    reads = job_inputs(data, clips, mocap, group_source("study", choices))
+
+    def claim() -> ResultsStore:
+        return ResultsStore(claim_folder(Path(out), "study", allowed=("hydra",)))
 
     def rendering(k: int) -> tuple[str, Any, dict[str, Any]]:
         return study_sequence(
@@ -203,11 +215,13 @@ def main(cfg: DictConfig) -> None:
             rendering=k,
         )
 
+    store = claim() if data in clips else None  # the clip is rendered inside the study
     _, seq, identity = rendering(0)
     if seq.ground_truth is None:
         raise InputError(seq.path, "ground_truth", "the study needs sequences with ground truth")
     start, stop = frame_range(start, count, seq.num_frames, SOURCE, seq.path)
     seq.check_truth_covers(start, stop)
+    store = store or claim()
     settings = {
         "sequence": identity,
         "filter": filter_cfg,
@@ -229,12 +243,8 @@ def main(cfg: DictConfig) -> None:
     stamp = fingerprint(settings)
     # what the job reads, by contents (its settings hold paths): a changed file is refused
     inputs = input_identities(
-        {
-            **job_inputs(data, clips, mocap, group_source("study", choices)),
-            "init_file": None if cfg.init_file is None else Path(str(cfg.init_file)),
-        }
+        {**reads, "init_file": None if cfg.init_file is None else Path(str(cfg.init_file))}
     )
-    measure = metric_settings(settings["metrics"], seed)
     truth = seq.ground_truth
     if store.is_done(key, stamp, settings, inputs):
         if (store.read(key) or {}).get("statistics") != STATISTICS_VERSION:
