@@ -41,3 +41,33 @@ def test_an_unknown_dof_names_the_pose_file(tmp_path: Path) -> None:
     with pytest.raises(InputError) as raised:
         initial_pose("file", path, spec, None, 0)  # type: ignore[arg-type]
     assert str(raised.value).startswith(f"{path}: l_wing: unknown DOF of the body cones22")
+
+
+def test_a_camera_that_cannot_see_the_person_is_said(caplog: pytest.LogCaptureFixture) -> None:
+    """Issue #25: a rig whose cameras look away from the person, or a camera inside the
+    person, tracked at a normal-looking error with no warning."""
+    import torch
+
+    from torchhmc.camera.calibration import load_rig
+    from torchhmc.camera.rig import Rig
+    from torchhmc.pipeline.initial_pose import warn_unseen
+
+    model = BodyModel.load("cones22")
+    rig = load_rig("trinocular")
+    pose = torch.tensor(model.spec.neutral_pose, dtype=torch.float32)
+    joints = model.joints(pose)
+    assert warn_unseen(model, rig, pose, "seq") == []  # the default rig sees the walker
+    # each camera turned half round about its own vertical axis, where it stands: looks away
+    flip = torch.diag(torch.tensor([-1.0, 1.0, -1.0]))
+    turned = Rig(rig.names, rig.K, rig.dist, flip @ rig.R, rig.t @ flip, rig.image_sizes)
+    assert torch.allclose(turned.centres, rig.centres, atol=1e-5)
+    # camera 1 moved into the person: its centre onto the pelvis
+    moved = rig.t.clone()
+    moved[1] = -(rig.R[1] @ joints[0])
+    inside = Rig(rig.names, rig.K, rig.dist, rig.R, moved, rig.image_sizes)
+    with caplog.at_level("WARNING", logger="torchhmc"):
+        away = warn_unseen(model, turned, pose, "seq")
+        within = warn_unseen(model, inside, pose, "seq")
+    assert len(away) == 3 and all("sees none of the first pose's" in s for s in away), away
+    assert len(within) == 1 and "camera " + rig.names[1] + " stands 0.00 m" in within[0]
+    assert len([r for r in caplog.records if r.levelname == "WARNING"]) == 4

@@ -425,15 +425,6 @@ def hydra_entry(hydra_main: Callable[..., Any]) -> Callable[..., Any]:
         _TASK.started = False
         try:
             return hydra_main(*args, **kwargs)
-        except OSError as exc:
-            if _TASK.started:
-                raise  # the app's own failure, not Hydra's set-up
-            # Hydra makes a multirun's sweep folder (under out=) before any job starts
-            print(
-                f"error: {exc.filename}: out: cannot be made ({exc.strerror}), expected out= "
-                "a folder that can be made and written",
-                file=sys.stderr,
-            )
         except yaml.YAMLError as exc:
             mark_ = getattr(exc, "problem_mark", None)
             where = f"{mark_.name}: line {mark_.line + 1}" if mark_ is not None else "config"
@@ -446,6 +437,15 @@ def hydra_entry(hydra_main: Callable[..., Any]) -> Callable[..., Any]:
         except (HydraException, OmegaConfBaseException) as exc:
             message = " ".join(str(exc).split())
             print(f"error: config: {message}", file=sys.stderr)
+        except OSError as exc:  # after HydraException: a missing config is an IOError too
+            if _TASK.started or exc.filename is None:
+                raise  # the app's own failure, not Hydra's set-up
+            # Hydra makes a multirun's sweep folder (under out=) before any job starts
+            print(
+                f"error: {exc.filename}: out: cannot be made ({exc.strerror}), expected out= "
+                "a folder that can be made and written",
+                file=sys.stderr,
+            )
         except KeyboardInterrupt:  # while Hydra reads the configs: nothing started yet
             print("interrupted: nothing was started", file=sys.stderr)
             sys.exit(INTERRUPTED_STATUS)

@@ -35,6 +35,7 @@ from torchhmc.atomic import PARTIAL, StagedFolder
 from torchhmc.body.spec import BodySpec, parse_body_spec
 from torchhmc.errors import InputError
 from torchhmc.observe.observation import Observation
+from torchhmc.pipeline.initial_pose import warn_unseen
 from torchhmc.pipeline.outputs import (
     LiveOutputs,
     write_error_plot,
@@ -101,6 +102,7 @@ def main(cfg: DictConfig) -> None:
     tracker = build_tracker(
         settings_from_config(cfg, choices, spec, budget, runs, start, device), seq
     )
+    warn_unseen(tracker.model, seq.rig, tracker.prior_mean, seq.path)
     with StagedFolder(out, "track", overwrite) as staged:
         track_into(staged, cfg, seq, tracker, choices, (start, stop), runs, seed, device)
 

@@ -14,7 +14,9 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from torchhmc.body.model import BodyModel
 from torchhmc.body.spec import BodySpec
+from torchhmc.camera.rig import Rig
 from torchhmc.cues.likelihood import CueSettings
 from torchhmc.errors import InputError
 from torchhmc.motion.retarget import retarget, subject_from_recording
@@ -131,6 +133,42 @@ def within_limits(spec: BodySpec, pose: torch.Tensor, source: str | Path) -> tor
             ),
         )
     return inside
+
+
+#: A camera nearer than this to a joint of the first pose stands inside or against the person.
+INSIDE_M = 0.25
+
+
+def warn_unseen(model: BodyModel, rig: Rig, pose: torch.Tensor, where: str | Path) -> list[str]:
+    """Warn (one line per camera) about the cameras that cannot see the person at the
+    first pose (D,): none of its joints in front of the camera and inside its image (it
+    looks away), or the camera within :data:`INSIDE_M` of a joint (inside the person).
+    Such a camera adds only noise to the likelihood while the run looks normal.
+    Returns the warnings."""
+    joints = model.joints(pose.to(model.lower.device, model.lower.dtype))  # (J, 3)
+    rig = rig.to(joints.device, joints.dtype)
+    pixels, depth = rig.project(joints)  # (C, J, 2), (C, J)
+    said = []
+    names = model.spec.evaluation_joint_names
+    for c, name in enumerate(rig.names):
+        w, h = rig.image_sizes[c]
+        u, v = pixels[c, :, 0], pixels[c, :, 1]
+        inside = (depth[c] > 0) & (u >= 0) & (u < w) & (v >= 0) & (v < h)
+        gaps = torch.linalg.norm(joints - rig.centres[c], dim=-1)
+        nearest = int(torch.argmin(gaps))
+        if float(gaps[nearest]) < INSIDE_M:
+            said.append(
+                f"{where}: camera {name} stands {float(gaps[nearest]):.2f} m from the first "
+                f"pose's {names[nearest]}: inside or against the person, it sees no whole body"
+            )
+        elif not bool(inside.any()):
+            said.append(
+                f"{where}: camera {name} sees none of the first pose's {len(names)} joints "
+                "(it looks away from the person, or they stand behind it): it adds only noise"
+            )
+    for line in said:
+        log.warning("%s", line)
+    return said
 
 
 def _npz_pose(path: Path, dofs: int) -> torch.Tensor:
