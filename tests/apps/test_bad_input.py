@@ -169,7 +169,36 @@ def ws(tmp_path_factory: pytest.TempPathFactory) -> Path:
     )
     _export_inputs(root)
     _study_inputs(root)
+    _probe_inputs(root)
     return root
+
+
+def _probe_inputs(root: Path) -> None:
+    """The files of the second round's own probe (docs/probe.md)."""
+    (root / "exprun_empty").mkdir()
+    (root / "exprun_empty" / "estimates.npz").write_bytes(b"")
+    (root / "dangling_export").symlink_to(root / "nowhere_export")
+    (root / "nan_pose.yaml").write_text("l_elbow_flex: .nan\n")
+    for name, size in (("size_half", "[640.5, 480]"), ("size_zero", "[0, 480]")):
+        (root / f"{name}.toml").write_text(
+            f"[cam_0]\nname = 'a'\nsize = {size}\n"
+            "matrix = [[500, 0, 320], [0, 500, 240], [0, 0, 1]]\n"
+            "distortions = [0, 0, 0, 0]\nrotation = [0, 0, 0]\ntranslation = [0, 0, 3]\n"
+        )
+    shutil.copytree(root / "seq", root / "h_negative")
+    intri = root / "h_negative" / fmt.CALIBRATION / "intri.yml"
+    intri.write_text(intri.read_text().replace("H_cam0: 480", "H_cam0: -480", 1))
+    from torchhmc.evaluate.records import ResultsStore
+
+    for name, change in (("study_list", None), ("study_text_budget", "x")):
+        shutil.copytree(root / "study_no_key", root / name)
+        path = root / name / "records" / "seq__condensation__b10.json"
+        record = json.loads((root / "study_no_npz" / "records" / path.name).read_text())
+        path.write_text(json.dumps([record] if change is None else record | {"budget": change}))
+        assert ResultsStore(root / name).records_dir.is_dir()
+    (root / "study_empty_npz").mkdir()
+    shutil.copytree(root / "study_cut_npz", root / "study_empty_npz", dirs_exist_ok=True)
+    (root / "study_empty_npz" / "records" / "seq__condensation__b10.npz").write_bytes(b"")
 
 
 def _export_inputs(root: Path) -> None:
@@ -690,6 +719,123 @@ CASES = [
         ("data={ws}/seq", "out={ws}/mine", "runs=2", "progress=false"),
         "mine: out: exists, is not empty and is not a torchhmc study folder",
     ),
+    # -- the second round's own probe (docs/probe.md): 20 cases beside issue #25's
+    Case(
+        "probe-label-dotdot",
+        "evaluate",
+        ("data={ws}/seq", "out={ws}/study", "runs=2", "label=.."),
+        "evaluate.yaml: label: '..' would leave its folder",
+    ),
+    Case(
+        "probe-label-space",
+        "evaluate",
+        ("data={ws}/seq", "out={ws}/study", "runs=2", "label=' x'"),
+        "evaluate.yaml: label: ' x' is empty or starts or ends with a space",
+    ),
+    Case(
+        "probe-export-run-negative",
+        "export",
+        ("{ws}/exprun", "--run", "-1", "--out", "{ws}/exported"),
+        "torchhmc-export: --run: got -1, expected 0..0",
+    ),
+    Case(
+        "probe-export-fps-nan",
+        "export",
+        ("{ws}/exprun", "--fps", "nan", "--out", "{ws}/exported"),
+        "torchhmc-export: --fps: got nan",
+    ),
+    Case(
+        "probe-export-fps-overflow",
+        "export",
+        ("{ws}/exprun", "--fps", "1e400", "--out", "{ws}/exported"),
+        "torchhmc-export: --fps: got inf",
+    ),
+    Case(
+        "probe-export-into-a-sequence",
+        "export",
+        ("{ws}/exprun", "--out", "{ws}/seq"),
+        "seq: --out: holds a torchhmc sequence, so nothing there is replaced",
+    ),
+    Case(
+        "probe-export-dangling-link",
+        "export",
+        ("{ws}/exprun", "--out", "{ws}/dangling_export"),
+        "dangling_export: --out: is a symbolic link (to ",
+    ),
+    Case(
+        "probe-export-empty-estimates",
+        "export",
+        ("{ws}/exprun_empty", "--out", "{ws}/exported"),
+        "exprun_empty/estimates.npz: unreadable (",
+    ),
+    Case(
+        "probe-report-record-a-list",
+        "report",
+        ("{ws}/study_list",),
+        "seq__condensation__b10.json: not a record (a JSON object)",
+    ),
+    Case(
+        "probe-report-budget-text",
+        "report",
+        ("{ws}/study_text_budget",),
+        "seq__condensation__b10.json: key: 'seq__condensation__b10' with budget 'x'",
+    ),
+    Case(
+        "probe-report-npz-empty",
+        "report",
+        ("{ws}/study_empty_npz",),
+        "records/seq__condensation__b10.npz: unreadable (",
+    ),
+    Case(
+        "probe-synth-added-motion",
+        "synth",
+        ("out={ws}/new", "+motion_file=walk.bvh"),
+        "synth: motion_file: unknown option (added by +motion_file=walk.bvh) (did you mean",
+    ),
+    Case(
+        "probe-draw-added-key",
+        "draw",
+        ("out={ws}/pic", "+show_sample=true"),
+        "draw: show_sample: unknown option (added by +show_sample=true) (did you mean "
+        "show_samples?)",
+    ),
+    Case(
+        "probe-synth-out-long",
+        "synth",
+        ("out={ws}/" + "s" * 240, "seconds=0.4"),
+        "out: its last name is 240 bytes long",
+    ),
+    Case("probe-draw-out-a-file", "draw", ("out={ws}/afile",), "afile: out: is a file"),
+    Case(
+        "probe-init-nan",
+        "track",
+        _track("init=file", "init_file={ws}/nan_pose.yaml"),
+        "nan_pose.yaml: l_elbow_flex: got nan, expected a number",
+    ),
+    Case(
+        "probe-toml-size-fraction",
+        "draw",
+        ("rig=calibration", "rig.calibration={ws}/size_half.toml", "out={ws}/pic"),
+        "size_half.toml: cam_0.size: got [640.5, 480.0], expected whole numbers",
+    ),
+    Case(
+        "probe-toml-size-zero",
+        "draw",
+        ("rig=calibration", "rig.calibration={ws}/size_zero.toml", "out={ws}/pic"),
+        "size_zero.toml: cam_0.size: got [0.0, 480.0], expected whole numbers of pixels 1..",
+    ),
+    Case(
+        "probe-height-negative",
+        "track",
+        ("data={ws}/h_negative", "out={ws}/run", "progress=false"),
+        "h_negative/calibration/intri.yml: W_cam0, H_cam0: got [640.0, -480.0]",
+    ),
+    Case(
+        "probe-evaluate-seed-huge",
+        "evaluate",
+        ("data={ws}/seq", "out={ws}/study", "runs=2", "seed=5000000000"),
+        "evaluate.yaml: seed: got 5000000000, expected an integer >= 0 and <= 4294967295",
+    ),
 ]
 
 
@@ -818,6 +964,8 @@ WHOLE = (
     # Hydra makes a multirun's sweep folder before the task
     "evaluate-out-under-a-file",
     "evaluate-out-read-only",
+    "probe-synth-added-motion",
+    "probe-draw-added-key",
 )
 
 
