@@ -436,3 +436,43 @@ def test_frames_a_camera_could_not_decode_are_said_and_counted(
     assert expected >= 1
     assert metrics["missing_images"] == {"cam0": 0, "cam1": expected, "cam2": 0}
     assert f"frames without an image: cam1 {expected} of 6" in done.stdout + done.stderr
+
+
+def test_a_stop_after_the_last_frame_leaves_a_complete_run(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Issue #25: Ctrl-C once the last frame was tracked marked a complete run partial."""
+    from app_runner import run_app
+
+    import torchhmc.apps.track as track_app
+    from torchhmc.sequence.loader import MissingImages
+
+    class StopAtTheLast(MissingImages):
+        def add(self, frame) -> None:  # type: ignore[no-untyped-def]
+            super().add(frame)
+            if frame.index == 2:  # the last of frames=3: the signal lands during it
+                os.kill(os.getpid(), signal.SIGTERM)
+                time.sleep(0.05)
+
+    monkeypatch.setattr(track_app, "MissingImages", StopAtTheLast)
+    seq = tmp_path / "seq"
+    _damaged_video_sequence(seq, frames=4)
+    pose = tmp_path / "pose.yaml"
+    pose.write_text("root_tz: 0.9\n")
+    done = run_app(
+        "torchhmc.apps.track",
+        f"data={seq}",
+        f"out={tmp_path / 'run'}",
+        "init=file",
+        f"init_file={pose}",
+        "budget=30",
+        "frames=3",
+        "overlay=false",
+        "plot=false",
+        "tensorboard=false",
+        "progress=false",
+    )
+    assert done.returncode == 130, done.stderr[-2000:]
+    assert "interrupted (SIGTERM) after the last frame: the run is complete" in done.stderr
+    metrics = json.loads((tmp_path / "run" / "metrics.json").read_text())
+    assert metrics["partial"] is False and metrics["frames"] == 3

@@ -158,7 +158,8 @@ def track_into(
             "sequence": str(seq.path),
             "seed": seed,
             "device": str(device),
-            "partial": bool(stopped),
+            # a stop asked after the last frame leaves a complete run
+            "partial": bool(stopped) and len(frames) < stop - start,
             "missing_images": missing.counts,
         }
         missing.report(seq.path)
@@ -192,6 +193,12 @@ def track_into(
         finally:
             live.close()  # the videos end properly, also when the run was stopped early
         out = staged.commit()
+    if stopped and len(frames) == stop - start:
+        print(
+            f"interrupted ({stopped.name}) after the last frame: the run is complete in {out}",
+            file=sys.stderr,
+        )
+        sys.exit(INTERRUPTED_STATUS)
     if stopped:
         print(
             f"interrupted ({stopped.name}): kept the {len(frames)} of {stop - start} frames done "
