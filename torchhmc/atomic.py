@@ -209,6 +209,9 @@ class StagedFolder:
         self.committed = False
         self._lock = _writer_lock(self.out, self.partial, field, error)
         try:
+            # again under the lock: a writer that committed between the check and the
+            # lock made out non-empty
+            self.check(self.out, overwrite, field, error, kind)
             try:
                 _clear_ours(self.partial, self.out, field)
                 _clear_ours(self.old, self.out, field)
