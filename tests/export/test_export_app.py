@@ -129,6 +129,7 @@ def test_exports_never_replace_a_users_files(tmp_path: Path, capsys: pytest.Capt
     (run / "export" / "joints.trc").write_text("track's own")
     assert main([str(run)]) == 0
     assert (run / "export" / "joints.trc").read_text().startswith("PathFileType")
+    assert main([str(run), "--out", str(run / "export")]) == 0  # named: the same folder
     assert not (run / "export" / ".torchhmc").exists()
 
 

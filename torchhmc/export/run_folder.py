@@ -108,15 +108,16 @@ EXPORT_KIND = "export"
 def export_run(run_dir: str | Path, out: str | Path | None, motion: RunMotion) -> list[Path]:
     """Write ``motion``'s exports for ``torchhmc-export``, never over a user's files.
 
-    ``out`` None: ``RUN_DIR/export``, rewritten in place where RUN_DIR is a marked
-    torchhmc-track run folder (its export/ is torchhmc's). Anywhere else ``out`` must be
+    ``out`` None: ``RUN_DIR/export``. That folder (given or by default) is rewritten in
+    place where RUN_DIR is a marked torchhmc-track run folder (its export/ is
+    torchhmc's). Anywhere else ``out`` must be
     new, empty, or a folder torchhmc-export wrote before (marked ``export``), which is
     replaced whole (torchhmc.atomic.StagedFolder): a folder holding a user's joints.trc
     is refused. Raises :class:`InputError` (field ``--out``) before writing anything.
     """
     run_dir = Path(run_dir)
     folder = run_dir / "export" if out is None else Path(out)
-    if out is None and is_ours(run_dir):
+    if folder.resolve() == (run_dir / "export").resolve() and is_ours(run_dir):
         check_writable_parent(folder, "--out")
         return write_exports(folder, motion)
     if folder.is_dir() and not is_empty_dir(folder):
