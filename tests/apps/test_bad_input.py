@@ -29,13 +29,15 @@ import numpy as np
 import pytest
 from omegaconf import DictConfig, OmegaConf, open_dict
 
-from torchhmc.atomic import mark
+from torchhmc.atomic import StagedFolder, mark
 from torchhmc.body.model import BodyModel
 from torchhmc.camera.calibration import load_rig
 from torchhmc.sequence import format as fmt
 from torchhmc.sequence.writer import SequenceWriter
 
 FRAMES = 4
+#: Staged folders the workspace keeps open (their one-writer locks held) for the module.
+_HELD: list[StagedFolder] = []
 
 
 def _write_sequence(out: Path) -> None:
@@ -101,6 +103,12 @@ def ws(tmp_path_factory: pytest.TempPathFactory) -> Path:
     shutil.copytree(seq, root / "dup_cams")
     intri = root / "dup_cams" / fmt.CALIBRATION / "intri.yml"
     intri.write_text(intri.read_text().replace("   - cam2\n", "   - cam1\n", 1))
+    # image sizes in the calibration: a string, infinite (issue #25: a 309-digit number, a
+    # traceback)
+    for name, value in (("w_string", '"640"'), ("w_inf", ".inf")):
+        shutil.copytree(seq, root / name)
+        intri = root / name / fmt.CALIBRATION / "intri.yml"
+        intri.write_text(intri.read_text().replace("W_cam0: 640", f"W_cam0: {value}", 1))
     # a synth that died: only its marked .partial lies there
     (root / "died.partial").mkdir()
     mark(root / "died.partial", "sequence", state="unfinished")
@@ -109,10 +117,22 @@ def ws(tmp_path_factory: pytest.TempPathFactory) -> Path:
     (root / "mine" / "notes.txt").write_text("my notes")
     (root / "work.partial").mkdir()
     (root / "work.partial" / "thesis.txt").write_text("years of it")
+    # a link to a drawing torchhmc made, and a link to nowhere
+    (root / "drawn").mkdir()
+    mark(root / "drawn", "draw")
+    (root / "drawn" / "model.png").write_bytes(b"png")
+    (root / "drawn_link").symlink_to(root / "drawn")
+    (root / "dangling").symlink_to(root / "nowhere")
+    # a run being written by another process (here: this one, holding its lock)
+    _HELD.append(StagedFolder(root / "busy", "track", overwrite=False))
+    # a user's folder where a label with '..' would lead (issue #25: it was deleted)
+    (root / "victim").mkdir()
+    (root / "victim" / "thesis.txt").write_text("years of it")
     # init files
     (root / "broken.yaml").write_text("root_tx: [1, 2\nneck_flex: 3\n")
     (root / "binary.yaml").write_bytes(bytes(range(256)) * 4)
     (root / "strings.yaml").write_text("root_tx: abc\n")
+    (root / "wing.yaml").write_text("l_elbow_flex: 10\nl_wing: 10\n")
     (root / "corrupt.npz").write_bytes(b"PK\x03\x04" + b"\x00" * 64)
     # calibrations and rigs
     (root / "binary.toml").write_bytes(b"\xff\xfe\x00\x81" * 50)
@@ -120,6 +140,11 @@ def ws(tmp_path_factory: pytest.TempPathFactory) -> Path:
         "[cam_0]\nname = 'a'\nsize = [640, 480]\n"
         "matrix = [[500, 0, 320], [0, 500, 240], [0, 0, 1]]\n"
         "distortions = ['x', 0, 0, 0]\nrotation = [0, 0, 0]\ntranslation = [0, 0, 3]\n"
+    )
+    (root / "size_nan.toml").write_text(
+        "[cam_0]\nname = 'a'\nsize = [nan, 480]\n"
+        "matrix = [[500, 0, 320], [0, 500, 240], [0, 0, 1]]\n"
+        "distortions = [0, 0, 0, 0]\nrotation = [0, 0, 0]\ntranslation = [0, 0, 3]\n"
     )
     (root / "dup.toml").write_text(
         "".join(
@@ -142,7 +167,106 @@ def ws(tmp_path_factory: pytest.TempPathFactory) -> Path:
     (root / "confs" / "body" / "limits.yaml").write_text(
         cones.replace("limits_deg: [-40, 60]", "limits_deg: [-40, sixty]", 1)
     )
+    _export_inputs(root)
+    _study_inputs(root)
+    _probe_inputs(root)
     return root
+
+
+def _probe_inputs(root: Path) -> None:
+    """The files of the second round's own probe (docs/probe.md)."""
+    (root / "exprun_empty").mkdir()
+    (root / "exprun_empty" / "estimates.npz").write_bytes(b"")
+    (root / "dangling_export").symlink_to(root / "nowhere_export")
+    (root / "nan_pose.yaml").write_text("l_elbow_flex: .nan\n")
+    for name, size in (("size_half", "[640.5, 480]"), ("size_zero", "[0, 480]")):
+        (root / f"{name}.toml").write_text(
+            f"[cam_0]\nname = 'a'\nsize = {size}\n"
+            "matrix = [[500, 0, 320], [0, 500, 240], [0, 0, 1]]\n"
+            "distortions = [0, 0, 0, 0]\nrotation = [0, 0, 0]\ntranslation = [0, 0, 3]\n"
+        )
+    shutil.copytree(root / "seq", root / "h_negative")
+    intri = root / "h_negative" / fmt.CALIBRATION / "intri.yml"
+    intri.write_text(intri.read_text().replace("H_cam0: 480", "H_cam0: -480", 1))
+    from torchhmc.evaluate.records import ResultsStore
+
+    for name, change in (("study_list", None), ("study_text_budget", "x")):
+        shutil.copytree(root / "study_no_key", root / name)
+        path = root / name / "records" / "seq__condensation__b10.json"
+        record = json.loads((root / "study_no_npz" / "records" / path.name).read_text())
+        path.write_text(json.dumps([record] if change is None else record | {"budget": change}))
+        assert ResultsStore(root / name).records_dir.is_dir()
+    (root / "study_empty_npz").mkdir()
+    shutil.copytree(root / "study_cut_npz", root / "study_empty_npz", dirs_exist_ok=True)
+    (root / "study_empty_npz" / "records" / "seq__condensation__b10.npz").write_bytes(b"")
+
+
+def _export_inputs(root: Path) -> None:
+    """Run folders for torchhmc-export: a good one, one with a NaN, a truncated one; a
+    user's folder holding a joints.trc; a file where a folder belongs."""
+    import torch
+
+    from torchhmc.export.run_folder import body_arrays
+
+    model = BodyModel.load("cones22")
+    poses = np.zeros((1, 3, len(model.spec.dofs)), np.float32)
+    arrays = {
+        "joints": model.joints(torch.from_numpy(poses)).numpy(),
+        "poses": poses,
+        "names": np.array(model.spec.evaluation_joint_names),
+        "dof_names": np.array(model.spec.dof_names),
+        "frames": np.arange(3),
+        "fps": np.float64(25.0),
+        **body_arrays(model.spec),
+    }
+    for name, change in (("exprun", {}), ("exprun_nan", {"joints": arrays["joints"].copy()})):
+        (root / name).mkdir()
+        if "joints" in change:
+            change["joints"][0, 1, 2] = np.nan
+        np.savez_compressed(root / name / "estimates.npz", **(arrays | change))
+    shutil.copytree(root / "exprun", root / "exprun_hydra")
+    (root / "exprun_hydra" / ".hydra").mkdir()
+    (root / "exprun_hydra" / ".hydra" / "config.yaml").write_text("body:\n  name: [cones22\n")
+    (root / "exprun_cut").mkdir()
+    whole = (root / "exprun" / "estimates.npz").read_bytes()
+    (root / "exprun_cut" / "estimates.npz").write_bytes(whole[: len(whole) // 2])
+    (root / "mocap").mkdir()
+    (root / "mocap" / "joints.trc").write_text("a user's own marker file\n")
+    (root / "afile").write_text("a file\n")
+
+
+def _study_inputs(root: Path) -> None:
+    """Study folders for torchhmc-report, each with one record broken: its .npz deleted or
+    truncated, the record missing a key."""
+    from torchhmc.evaluate.records import METRIC_COLUMNS, ResultsStore
+
+    record = {
+        "key": "seq__condensation__b10",
+        "sequence": "seq",
+        "filter": "condensation",
+        "budget": 10,
+        "runs": 2,
+        "frames": 4,
+        "particles": 10,
+        "metrics": {f"{m}{s}": 1.0 for m in METRIC_COLUMNS for s in ("", "_lo", "_hi")},
+        **{k: 1.0 for k in ("fps", "seconds")},
+        "seed": 0,
+        "label": None,
+        "device": "cpu",
+        "code_version": "test",
+        "fingerprint": "0",
+    }
+    for name in ("study_no_npz", "study_cut_npz", "study_no_key"):
+        store = ResultsStore(root / name)
+        mark(store.root, "study")
+        store.write(record, {"draws_rmse_mm": np.ones(8)})
+        store.aggregate()
+    (root / "study_no_npz" / "records" / "seq__condensation__b10.npz").unlink()
+    cut = root / "study_cut_npz" / "records" / "seq__condensation__b10.npz"
+    cut.write_bytes(cut.read_bytes()[:40])
+    broken = {k: v for k, v in record.items() if k != "filter"}
+    path = root / "study_no_key" / "records" / "seq__condensation__b10.json"
+    path.write_text(json.dumps(broken))
 
 
 @dataclass(frozen=True)
@@ -164,6 +288,12 @@ CASES = [
     Case("budget-text", "track", _track("budget=abc"), "track: budget: got 'abc'"),
     Case("budget-fraction", "track", _track("budget=150.7"), "track: budget: got 150.7"),
     Case("seed-text", "track", _track("seed=abc"), "track: seed: got 'abc'"),
+    Case(
+        "seed-huge",
+        "track",
+        _track("seed=9300000000000"),
+        "track: seed: got 9300000000000, expected an integer >= 0 and <= 4294967295",
+    ),
     Case("frames-zero", "track", _track("frames=0"), "track: frames: got 0"),
     Case("frames-negative", "track", _track("frames=-5"), "track: frames: got -5"),
     Case("frames-too-many", "track", _track("frames=9"), "track: frames: got 9 from start=0"),
@@ -214,6 +344,31 @@ CASES = [
         _track("+auto_init.foo=1"),
         "track: auto_init.foo: unknown option, expected one of ['particles',",
     ),
+    # ... and a whole option added with + (Hydra's own advice for a typo), as a misspelling
+    Case(
+        "added-filter-typo",
+        "track",
+        _track("+filtr=apf"),
+        "track: filtr: unknown option (added by +filtr=apf) (did you mean filter?)",
+    ),
+    Case(
+        "added-budget-typo",
+        "track",
+        _track("+budgte=10"),
+        "track: budgte: unknown option (added by +budgte=10) (did you mean budget?)",
+    ),
+    Case(
+        "evaluate-added-typo",
+        "evaluate",
+        ("data={ws}/seq", "out={ws}/study", "runs=2", "+budgte=10"),
+        "evaluate: budgte: unknown option (added by +budgte=10)",
+    ),
+    Case(
+        "synth-added-typo",
+        "synth",
+        ("out={ws}/new", "++secnds=1"),
+        "synth: secnds: unknown option (added by ++secnds=1) (did you mean seconds?)",
+    ),
     # track: the run folder
     Case(
         "out-not-empty",
@@ -241,6 +396,12 @@ CASES = [
     ),
     # track: the sequence, checked when opened
     Case(
+        "out-being-written",
+        "track",
+        ("data={ws}/seq", "out={ws}/busy", "overwrite=true", "progress=false"),
+        "busy: out: another torchhmc process is writing it (pid",
+    ),
+    Case(
         "truth-shorter",
         "track",
         ("data={ws}/short_truth", "out={ws}/run", "progress=false"),
@@ -257,6 +418,18 @@ CASES = [
         "track",
         ("data={ws}/dup_cams", "out={ws}/run", "progress=false"),
         "camera name 'cam1' repeats",
+    ),
+    Case(
+        "calibration-width-string",
+        "track",
+        ("data={ws}/w_string", "out={ws}/run", "progress=false"),
+        "w_string/calibration/intri.yml: W_cam0: got '640', expected a whole number of pixels",
+    ),
+    Case(
+        "calibration-width-inf",
+        "track",
+        ("data={ws}/w_inf", "out={ws}/run", "progress=false"),
+        "w_inf/calibration/intri.yml: W_cam0, H_cam0: got [inf, 480.0], expected whole",
     ),
     Case(
         "data-interrupted-synth",
@@ -282,6 +455,18 @@ CASES = [
         "track",
         _track("init=file", "init_file={ws}/strings.yaml"),
         "strings.yaml: root_tx: got 'abc', expected a number",
+    ),
+    Case(
+        "init-unknown-dof",
+        "track",
+        _track("init=file", "init_file={ws}/wing.yaml"),
+        "wing.yaml: l_wing: unknown DOF of the body cones22, expected one of",
+    ),
+    Case(
+        "draw-pose-unknown-dof",
+        "draw",
+        ("out={ws}/pic", "+pose.l_wing=10"),
+        "draw: pose.l_wing: unknown DOF of the body cones22",
     ),
     Case(
         "init-corrupt-npz",
@@ -317,6 +502,12 @@ CASES = [
     ),
     Case("synth-seconds-huge", "synth", ("out={ws}/new", "seconds=1e6"), "seconds: got 1e+06"),
     Case("synth-fps-text", "synth", ("out={ws}/new", "fps=abc"), "synth: fps: got 'abc'"),
+    Case(
+        "synth-fps-low",
+        "synth",
+        ("out={ws}/new", "fps=0.5", "seconds=2"),
+        "walking: fps: got 0.5, which gives 1 frame(s) in seconds=2 from start=0 s",
+    ),
     Case("synth-fps-zero", "synth", ("out={ws}/new", "fps=0"), "synth: fps: got 0"),
     Case(
         "synth-users-partial",
@@ -350,6 +541,12 @@ CASES = [
         "strings.toml: cam_0.distortions: got 'x'",
     ),
     Case(
+        "draw-toml-size-nan",
+        "draw",
+        ("rig=calibration", "rig.calibration={ws}/size_nan.toml", "out={ws}/pic"),
+        "size_nan.toml: cam_0.size: got [nan, 480.0], expected whole numbers of pixels",
+    ),
+    Case(
         "draw-toml-same-name",
         "draw",
         ("rig=calibration", "rig.calibration={ws}/dup.toml", "out={ws}/pic"),
@@ -368,6 +565,18 @@ CASES = [
         ("out={ws}/pic", "pose.l_elbow_flex=abc"),
         "draw: pose.l_elbow_flex: got 'abc'",
     ),
+    Case(
+        "draw-overwrite-a-link",
+        "draw",
+        ("out={ws}/drawn_link", "overwrite=true"),
+        "drawn_link: out: is a symbolic link (to ",
+    ),
+    Case(
+        "draw-a-dangling-link",
+        "draw",
+        ("out={ws}/dangling",),
+        "dangling: out: is a symbolic link (to ",
+    ),
     Case("draw-out-not-empty", "draw", ("out={ws}/mine",), "mine: out: exists and is not empty"),
     # evaluate
     Case(
@@ -383,36 +592,288 @@ CASES = [
         "evaluate.yaml: auto_init.heading_deg: got 0.0, expected a number > 0",
     ),
     Case(
+        "evaluate-seed-times-renderings",
+        "evaluate",
+        ("data=walk_builtin", "out={ws}/study", "runs=2", "renderings=2", "seed=4294967295"),
+        "evaluate.yaml: seed: got 4294967295 with renderings=2, expected seed * renderings",
+    ),
+    Case(
+        "synth-seed-huge",
+        "synth",
+        ("out={ws}/new", "seed=1e13"),
+        "synth: seed: got 10000000000000, expected an integer >= 0 and <= 4294967295",
+    ),
+    Case(
+        "evaluate-out-under-a-file",
+        "evaluate",
+        ("data={ws}/seq", "out={ws}/afile/study", "runs=2"),
+        "afile/study/hydra/",  # then ": out: cannot be made (Not a directory)"
+    ),
+    Case(
+        "evaluate-out-read-only",
+        "evaluate",
+        ("data={ws}/seq", "out=/proc/torchhmc-study", "runs=2"),
+        "/proc/torchhmc-study: out: cannot be made (No such file or directory)",
+    ),
+    Case(
+        "evaluate-label-escapes",
+        "evaluate",
+        ("data={ws}/seq", "out={ws}/study", "runs=2", "label=x/../../../victim"),
+        "evaluate.yaml: label: 'x/../../../victim' would leave its folder",
+    ),
+    Case(
+        "evaluate-label-subfolder",
+        "evaluate",
+        ("data={ws}/seq", "out={ws}/study", "runs=2", "label=dyn/2"),
+        "evaluate.yaml: label: 'dyn/2' would leave its folder",
+    ),
+    Case(
+        "evaluate-label-long",
+        "evaluate",
+        ("data={ws}/seq", "out={ws}/study", "runs=2", "label=" + "l" * 240),
+        "evaluate.yaml: label: 'llll",
+    ),
+    Case(
+        "out-name-too-long",
+        "track",
+        ("data={ws}/seq", "out={ws}/" + "r" * 250, "progress=false"),
+        "out: its last name is 250 bytes long, expected at most 231",
+    ),
+    # export (argparse)
+    Case(
+        "export-over-users-trc",
+        "export",
+        ("{ws}/exprun", "--out", "{ws}/mocap"),
+        "mocap: --out: holds files it did not write (no .torchhmc marker)",
+    ),
+    Case(
+        "export-over-a-run",
+        "export",
+        ("{ws}/exprun", "--out", "{ws}/busy.partial"),
+        "busy.partial: --out: holds a torchhmc track",
+    ),
+    Case(
+        "export-fps-inf",
+        "export",
+        ("{ws}/exprun", "--fps", "inf", "--out", "{ws}/exported"),
+        "torchhmc-export: --fps: got inf, expected a number > 0",
+    ),
+    Case(
+        "export-out-a-file",
+        "export",
+        ("{ws}/exprun", "--out", "{ws}/afile"),
+        "afile: --out: is a file, expected a folder",
+    ),
+    Case(
+        "export-out-read-only",
+        "export",
+        ("{ws}/exprun", "--out", "/proc/torchhmc-export"),
+        "/proc/torchhmc-export: --out: /proc cannot be written",
+    ),
+    Case(
+        "export-truncated-estimates",
+        "export",
+        ("{ws}/exprun_cut", "--out", "{ws}/exported"),
+        "exprun_cut/estimates.npz: unreadable (",
+    ),
+    Case(
+        "export-broken-hydra-config",
+        "export",
+        ("{ws}/exprun_hydra", "--out", "{ws}/exported"),
+        "exprun_hydra/.hydra/config.yaml: line 3: not valid YAML",
+    ),
+    Case(
+        "export-nan",
+        "export",
+        ("{ws}/exprun_nan", "--out", "{ws}/exported"),
+        "exprun_nan/estimates.npz: joints: run 0 has NaN or infinite values in 1 frame(s)",
+    ),
+    # report (argparse)
+    Case(
+        "report-record-npz-deleted",
+        "report",
+        ("{ws}/study_no_npz",),
+        "records/seq__condensation__b10.npz: unreadable (",
+    ),
+    Case(
+        "report-record-npz-truncated",
+        "report",
+        ("{ws}/study_cut_npz",),
+        "records/seq__condensation__b10.npz: unreadable (",
+    ),
+    Case(
+        "report-record-missing-key",
+        "report",
+        ("{ws}/study_no_key",),
+        "records/seq__condensation__b10.json: filter: missing, expected a whole record",
+    ),
+    Case(
+        "evaluate-data-nowhere",  # refused with no study marker left in the new out=
+        "evaluate",
+        ("data={ws}/nowhere", "out={ws}/study", "runs=2"),
+        "nowhere' is neither a sequence folder nor a clip of this study",
+    ),
+    Case(
         "evaluate-users-folder",
         "evaluate",
         ("data={ws}/seq", "out={ws}/mine", "runs=2", "progress=false"),
         "mine: out: exists, is not empty and is not a torchhmc study folder",
     ),
+    # -- the second round's own probe (docs/probe.md): 20 cases beside issue #25's
+    Case(
+        "probe-label-dotdot",
+        "evaluate",
+        ("data={ws}/seq", "out={ws}/study", "runs=2", "label=.."),
+        "evaluate.yaml: label: '..' would leave its folder",
+    ),
+    Case(
+        "probe-label-space",
+        "evaluate",
+        ("data={ws}/seq", "out={ws}/study", "runs=2", "label=' x'"),
+        "evaluate.yaml: label: ' x' is empty or starts or ends with a space",
+    ),
+    Case(
+        "probe-export-run-negative",
+        "export",
+        ("{ws}/exprun", "--run", "-1", "--out", "{ws}/exported"),
+        "torchhmc-export: --run: got -1, expected 0..0",
+    ),
+    Case(
+        "probe-export-fps-nan",
+        "export",
+        ("{ws}/exprun", "--fps", "nan", "--out", "{ws}/exported"),
+        "torchhmc-export: --fps: got nan",
+    ),
+    Case(
+        "probe-export-fps-overflow",
+        "export",
+        ("{ws}/exprun", "--fps", "1e400", "--out", "{ws}/exported"),
+        "torchhmc-export: --fps: got inf",
+    ),
+    Case(
+        "probe-export-into-a-sequence",
+        "export",
+        ("{ws}/exprun", "--out", "{ws}/seq"),
+        "seq: --out: holds a torchhmc sequence, so nothing there is replaced",
+    ),
+    Case(
+        "probe-export-dangling-link",
+        "export",
+        ("{ws}/exprun", "--out", "{ws}/dangling_export"),
+        "dangling_export: --out: is a symbolic link (to ",
+    ),
+    Case(
+        "probe-export-empty-estimates",
+        "export",
+        ("{ws}/exprun_empty", "--out", "{ws}/exported"),
+        "exprun_empty/estimates.npz: unreadable (",
+    ),
+    Case(
+        "probe-report-record-a-list",
+        "report",
+        ("{ws}/study_list",),
+        "seq__condensation__b10.json: not a record (a JSON object)",
+    ),
+    Case(
+        "probe-report-budget-text",
+        "report",
+        ("{ws}/study_text_budget",),
+        "seq__condensation__b10.json: key: 'seq__condensation__b10' with budget 'x'",
+    ),
+    Case(
+        "probe-report-npz-empty",
+        "report",
+        ("{ws}/study_empty_npz",),
+        "records/seq__condensation__b10.npz: unreadable (",
+    ),
+    Case(
+        "probe-synth-added-motion",
+        "synth",
+        ("out={ws}/new", "+motion_file=walk.bvh"),
+        "synth: motion_file: unknown option (added by +motion_file=walk.bvh) (did you mean",
+    ),
+    Case(
+        "probe-draw-added-key",
+        "draw",
+        ("out={ws}/pic", "+show_sample=true"),
+        "draw: show_sample: unknown option (added by +show_sample=true) (did you mean "
+        "show_samples?)",
+    ),
+    Case(
+        "probe-synth-out-long",
+        "synth",
+        ("out={ws}/" + "s" * 240, "seconds=0.4"),
+        "out: its last name is 240 bytes long",
+    ),
+    Case("probe-draw-out-a-file", "draw", ("out={ws}/afile",), "afile: out: is a file"),
+    Case(
+        "probe-init-nan",
+        "track",
+        _track("init=file", "init_file={ws}/nan_pose.yaml"),
+        "nan_pose.yaml: l_elbow_flex: got nan, expected a number",
+    ),
+    Case(
+        "probe-toml-size-fraction",
+        "draw",
+        ("rig=calibration", "rig.calibration={ws}/size_half.toml", "out={ws}/pic"),
+        "size_half.toml: cam_0.size: got [640.5, 480.0], expected whole numbers",
+    ),
+    Case(
+        "probe-toml-size-zero",
+        "draw",
+        ("rig=calibration", "rig.calibration={ws}/size_zero.toml", "out={ws}/pic"),
+        "size_zero.toml: cam_0.size: got [0.0, 480.0], expected whole numbers of pixels 1..",
+    ),
+    Case(
+        "probe-height-negative",
+        "track",
+        ("data={ws}/h_negative", "out={ws}/run", "progress=false"),
+        "h_negative/calibration/intri.yml: W_cam0, H_cam0: got [640.0, -480.0]",
+    ),
+    Case(
+        "probe-evaluate-seed-huge",
+        "evaluate",
+        ("data={ws}/seq", "out={ws}/study", "runs=2", "seed=5000000000"),
+        "evaluate.yaml: seed: got 5000000000, expected an integer >= 0 and <= 4294967295",
+    ),
 ]
 
 
 def _snapshot(root: Path) -> dict[str, str]:
-    """Every file under ``root`` by relative path: its content's hash (folders as 'dir')."""
+    """Every file under ``root`` by relative path: its content's hash (folders as 'dir',
+    links as their target)."""
     found = {}
     for path in sorted(root.rglob("*")):
         key = str(path.relative_to(root))
-        found[key] = "dir" if path.is_dir() else hashlib.sha1(path.read_bytes()).hexdigest()
+        if path.is_symlink():
+            found[key] = f"link to {os.readlink(path)}"
+        else:
+            found[key] = "dir" if path.is_dir() else hashlib.sha1(path.read_bytes()).hexdigest()
     return found
 
 
 def _allowed_new(key: str) -> bool:
-    """What a refused run may leave: Hydra's own sweep folder of a multirun (evaluate)."""
-    return key.startswith("mine/hydra") or key.startswith("study/hydra") or key == "study"
+    """What a refused run may leave: Hydra's own sweep folder of a multirun (evaluate) in
+    the new study folder it made for it; never a study marker, nothing in a user's folder."""
+    return key.startswith("study/hydra") or key == "study"
 
 
 def _args(case: Case, ws: Path) -> list[str]:
     return [a.replace("{ws}", str(ws)) for a in case.args]
 
 
+#: The apps on argparse: ``main(argv)`` returns the status their console script exits with.
+ARGPARSE = ("export", "report")
+
+
 def _in_process(app: str, args: list[str]) -> tuple[object, str]:
     """The console script ``torchhmc-APP args`` run in this process (Hydra included)."""
     module = importlib.import_module(f"torchhmc.apps.{app}")
     stderr = io.StringIO()
+    if app in ARGPARSE:
+        with redirect_stderr(stderr):
+            code = module.main(args)
+        return code, stderr.getvalue()
     with (
         mock.patch.object(sys, "argv", [f"torchhmc-{app}", *args]),
         redirect_stderr(stderr),
@@ -490,15 +951,30 @@ def _check(case: Case, ws: Path, code: object, stderr: str, before: dict[str, st
 HYDRA_TIME = ("body-yaml-syntax", "body-binary", "body-string-limit")
 #: Run through the whole console script in-process in the fast suite too (one per app, and
 #: a key only Hydra refuses).
-WHOLE = ("budget-text", "synth-users-partial", "draw-pose-text", "auto-init-unknown")
+WHOLE = (
+    "budget-text",
+    "synth-users-partial",
+    "draw-pose-text",
+    "auto-init-unknown",
+    # the overrides as typed: only Hydra's own record of them shows the +
+    "added-filter-typo",
+    "added-budget-typo",
+    "evaluate-added-typo",
+    "synth-added-typo",
+    # Hydra makes a multirun's sweep folder before the task
+    "evaluate-out-under-a-file",
+    "evaluate-out-read-only",
+    "probe-synth-added-motion",
+    "probe-draw-added-key",
+)
 
 
 @pytest.mark.parametrize("case", CASES, ids=[c.id for c in CASES])
 def test_mistake_in_process(case: Case, ws: Path) -> None:
-    if case.id == "out-read-only" and not Path("/proc/self").exists():
+    if case.id.endswith("out-read-only") and not Path("/proc/self").exists():
         pytest.skip("no /proc here")
     before = _snapshot(ws)
-    whole = case.id in HYDRA_TIME or case.id in WHOLE
+    whole = case.id in HYDRA_TIME or case.id in WHOLE or case.app in ARGPARSE
     code, stderr = (_in_process if whole else _composed)(case.app, _args(case, ws))
     _check(case, ws, code, stderr, before)
 

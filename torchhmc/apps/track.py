@@ -15,6 +15,7 @@ from tqdm import tqdm
 
 from torchhmc.apps.common import (
     INTERRUPTED_STATUS,
+    MAX_SEED,
     apply_threads,
     flag,
     frame_range,
@@ -34,6 +35,7 @@ from torchhmc.atomic import PARTIAL, StagedFolder
 from torchhmc.body.spec import BodySpec, parse_body_spec
 from torchhmc.errors import InputError
 from torchhmc.observe.observation import Observation
+from torchhmc.pipeline.initial_pose import warn_unseen
 from torchhmc.pipeline.outputs import (
     LiveOutputs,
     write_error_plot,
@@ -43,7 +45,7 @@ from torchhmc.pipeline.outputs import (
 from torchhmc.pipeline.tracker import Tracker, build_tracker
 from torchhmc.pipeline.tracking import FrameRecord
 from torchhmc.resources import CONFIG_PACKAGE
-from torchhmc.sequence.loader import Frame, SequenceFolder, open_sequence
+from torchhmc.sequence.loader import Frame, MissingImages, SequenceFolder, open_sequence
 
 BUILTIN_DATA = {"default": "walking"}
 
@@ -82,7 +84,7 @@ def main(cfg: DictConfig) -> None:
     # Every option is checked, and the run folder claimed, before any work.
     budget = integer(cfg, "budget", SOURCE, minimum=1)
     runs = integer(cfg, "runs", SOURCE, minimum=1)
-    seed = integer(cfg, "seed", SOURCE, minimum=0)
+    seed = integer(cfg, "seed", SOURCE, minimum=0, maximum=MAX_SEED)
     start = integer(cfg, "start", SOURCE, minimum=0)
     count = integer(cfg, "frames", SOURCE, minimum=1, optional=True)
     number(cfg, "init_noise", SOURCE, minimum=0.0)
@@ -100,6 +102,7 @@ def main(cfg: DictConfig) -> None:
     tracker = build_tracker(
         settings_from_config(cfg, choices, spec, budget, runs, start, device), seq
     )
+    warn_unseen(tracker.model, seq.rig, tracker.prior_mean, seq.path)
     with StagedFolder(out, "track", overwrite) as staged:
         track_into(staged, cfg, seq, tracker, choices, (start, stop), runs, seed, device)
 
@@ -129,7 +132,10 @@ def track_into(
         total=stop - start, desc=f"track {seq.path.name}", unit="frame", disable=not progress
     )
 
+    missing = MissingImages(seq.rig.names)
+
     def on_frame(frame: Frame, obs: Observation, record: FrameRecord) -> None:
+        missing.add(frame)
         live(frame, obs, record)
         bar.set_postfix(fps=f"{1.0 / max(record.seconds, 1e-9):.1f}", refresh=False)
         bar.update()
@@ -152,8 +158,11 @@ def track_into(
             "sequence": str(seq.path),
             "seed": seed,
             "device": str(device),
-            "partial": bool(stopped),
+            # a stop asked after the last frame leaves a complete run
+            "partial": bool(stopped) and len(frames) < stop - start,
+            "missing_images": missing.counts,
         }
+        missing.report(seq.path)
         if stopped:
             settings |= {"stopped_by": stopped.name, "frames_asked": stop - start}
         try:
@@ -184,6 +193,12 @@ def track_into(
         finally:
             live.close()  # the videos end properly, also when the run was stopped early
         out = staged.commit()
+    if stopped and len(frames) == stop - start:
+        print(
+            f"interrupted ({stopped.name}) after the last frame: the run is complete in {out}",
+            file=sys.stderr,
+        )
+        sys.exit(INTERRUPTED_STATUS)
     if stopped:
         print(
             f"interrupted ({stopped.name}): kept the {len(frames)} of {stop - start} frames done "
