@@ -208,3 +208,65 @@ def test_track_a_recording_folder(tmp_path: Path, source: SequenceFolder) -> Non
     )
     assert done.returncode == 0, done.stderr[-3000:]
     assert (tmp_path / "run" / "estimates.csv").is_file()
+
+
+def test_pose2sim_project_layout(tmp_path: Path, source: SequenceFolder) -> None:
+    """videos/, calibration/Calib_scene.toml (beside Pose2Sim's intrinsics/ image folders)
+    and a Config.toml at the top that is Pose2Sim's settings, not a calibration."""
+    _write_videos(tmp_path / "videos", source, list(source.rig.names), lengths=[2, 2, 2])
+    (tmp_path / "calibration" / "intrinsics" / "int_cam0_img").mkdir(parents=True)
+    save_rig(source.rig, tmp_path / "calibration" / "Calib_scene.toml")
+    (tmp_path / "Config.toml").write_text(
+        "[project]\nmulti_person = false\nframe_range = []\n"
+        '[calibration]\ncalibration_type = "convert"\n'
+    )
+    seq = open_sequence(tmp_path)
+    assert seq.metadata["calibration"] == str(tmp_path / "calibration" / "Calib_scene.toml")
+    assert seq.metadata["sources"] == {n: f"{n}.mp4" for n in source.rig.names}
+    _same_cameras(seq.rig, source.rig)
+    decoded, original = _frames(seq), _frames(source)[:2]
+    assert _close(decoded[:, 1], original[:, 1]) < 3.0
+
+
+def test_a_folder_without_a_known_calibration_names_what_it_saw(
+    tmp_path: Path, source: SequenceFolder
+) -> None:
+    _write_videos(tmp_path, source, list(source.rig.names), lengths=[1, 1, 1])
+    (tmp_path / "Calib.txt").write_text("not a calibration")
+    (tmp_path / "Config.toml").write_text("[project]\nname = 'x'\n")
+    with pytest.raises(SequenceError) as info:
+        open_sequence(tmp_path)
+    message = str(info.value)
+    assert message.startswith(f"{tmp_path}: calibration: 0 calibrations []; ")
+    assert "['Calib.txt', 'Config.toml']" in message and "Qualisys .qca.txt" in message
+    assert "\n" not in message
+
+
+QCA = Path(__file__).resolve().parents[2] / ".." / "shared" / "data" / "calibration"
+QCA = QCA / "qualisys.qca.txt"
+
+
+def _blank_videos(folder: Path, names: list[str], size: tuple[int, int], frames: int = 2) -> None:
+    folder.mkdir(parents=True, exist_ok=True)
+    rng = np.random.default_rng(0)
+    for name in names:
+        writer = cv2.VideoWriter(
+            str(folder / f"{name}.mp4"), cv2.VideoWriter_fourcc(*"mp4v"), 60.0, size
+        )
+        for _ in range(frames):
+            writer.write(rng.integers(0, 255, (size[1], size[0], 3), dtype=np.uint8))
+        writer.release()
+
+
+def test_a_qualisys_calibration_in_a_recording_folder(tmp_path: Path) -> None:
+    """Pose2Sim's layout with the real Qualisys export as calibration/Calib.qca.txt."""
+    if not QCA.is_file():
+        pytest.skip(f"shared calibration data absent: {QCA}")
+    names = ["cam01", "cam02", "cam03", "cam04"]
+    _blank_videos(tmp_path / "videos", names, (1088, 1920))
+    (tmp_path / "calibration").mkdir()
+    shutil.copy(QCA, tmp_path / "calibration" / "Calib.qca.txt")
+    seq = open_sequence(tmp_path)
+    assert seq.rig.names == tuple(names) and seq.rig.image_sizes == ((1088, 1920),) * 4
+    _same_cameras(seq.rig, load_rig(QCA))
+    assert seq.fps == pytest.approx(60.0) and seq.num_frames == 2

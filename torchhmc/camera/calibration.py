@@ -18,6 +18,10 @@ Formats (``format=`` names; ``None`` guesses from the path):
 - ``bouguet``: the Bouguet toolbox ``.cal`` files of PARSEC bodytrack, 25 numbers
   each (fc, cc, alpha_c, kc(5), R row-major, T in millimetres, Rodrigues);
   a folder of ``*.cal`` or one file. Read only.
+- ``qualisys``: Qualisys QTM's calibration export (``*.qca.txt``, XML): per
+  camera the centre in millimetres and the rotation r11..r33 of Qualisys'
+  camera frame, intrinsics in sensor units (1/64 pixel) of the full sensor,
+  the video window ``fov_video``. Read only (:func:`read_qualisys`).
 - ``rig``: torchhmc's own rig YAML (conf/rig/*.yaml): look-at cameras, or a
   pointer to a calibration in one of the formats above. Read only.
 
@@ -30,6 +34,7 @@ from __future__ import annotations
 
 import logging
 import math
+import xml.etree.ElementTree as ElementTree
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -57,7 +62,9 @@ log = logging.getLogger("torchhmc")
 UNITS = {"m": 1.0, "mm": 1e-3, "cm": 1e-2}
 #: translation_unit values a reader takes: a unit, or "auto" (TOML: from the file).
 READ_UNITS = (*UNITS, "auto")
-FORMATS = ("easymocap", "toml", "bouguet", "rig")
+FORMATS = ("easymocap", "toml", "bouguet", "qualisys", "rig")
+#: How a Qualisys calibration export's name ends.
+QUALISYS_SUFFIXES = (".qca.txt", ".qca")
 
 #: Cameras this many file units apart or more are millimetres: 50 m is no capture room.
 MM_SPREAD = 50.0
@@ -129,6 +136,8 @@ def guess_format(path: Path) -> str:
         if (path / "CALIB").is_dir():
             return "bouguet"
         raise CalibrationError(path, None, "folder holds no intri.yml/extri.yml and no *.cal files")
+    if path.name.lower().endswith(QUALISYS_SUFFIXES):
+        return "qualisys"
     if path.suffix == ".toml":
         return "toml"
     if path.suffix == ".cal":
@@ -165,6 +174,7 @@ def load_rig(
         "easymocap": lambda p: read_easymocap(p, dtype),
         "toml": lambda p: read_toml(p, translation_unit, dtype),
         "bouguet": lambda p: read_bouguet(p, dtype),
+        "qualisys": lambda p: read_qualisys(p, dtype),
         "rig": lambda p: read_rig_yaml(p, dtype),
     }
     if format not in readers:
@@ -435,6 +445,127 @@ def read_bouguet(
         R.append(np.array(numbers[10:19], dtype=np.float64).reshape(3, 3))
         t.append(np.array(numbers[19:22], dtype=np.float64) * 1e-3)  # millimetres -> metres
     sizes = [image_size] * len(files)
+    return make_rig(
+        names, np.stack(K), np.stack(dist), np.stack(R), np.stack(t), sizes, str(path), dtype
+    )
+
+
+# --- Qualisys QTM (.qca.txt) --------------------------------------------------------------
+
+#: Qualisys stores focal lengths and the principal point in sensor units: 1/64 pixel.
+QUALISYS_SUBPIXELS = 64.0
+#: Qualisys' camera frame to OpenCV's: a half turn about the camera's x axis
+#: (Qualisys' camera looks down its -z with y up; OpenCV's down +z with y down).
+_QUALISYS_TO_OPENCV = np.diag([1.0, -1.0, -1.0])
+
+
+def _attributes(
+    element: ElementTree.Element, keys: tuple[str, ...], source: Path, where: str
+) -> list[float]:
+    """The named attributes of ``element`` as finite floats (a missing or bad one refused)."""
+    values = []
+    for key in keys:
+        raw = element.get(key)
+        if raw is None:
+            raise CalibrationError(source, f"{where}.{key}", "missing")
+        try:
+            value = float(raw)
+        except ValueError:
+            raise CalibrationError(
+                source, f"{where}.{key}", f"got {raw!r}, expected a number"
+            ) from None
+        if not math.isfinite(value):
+            raise CalibrationError(source, f"{where}.{key}", f"got {raw!r}, expected finite")
+        values.append(value)
+    return values
+
+
+def read_qualisys(path: Path, dtype: torch.dtype = torch.float32) -> Rig:
+    """A Qualisys QTM calibration export (``*.qca.txt``, XML), one camera per ``<camera>``.
+
+    Per camera (named by its ``serial``):
+
+    - ``<transform x y z r11 .. r33>``: the camera centre in the world,
+      millimetres, and the rotation whose rows are Qualisys' camera axes in
+      world coordinates (world-to-camera); that camera looks down its -z
+      with y up, so OpenCV's ``R = diag(1, -1, -1) @ [r_ij]`` and
+      ``t = -R @ centre`` (metres).
+    - ``<intrinsic>``: ``focalLengthU/V``, ``centerPointU/V`` and ``skew`` in
+      sensor units, 1/64 pixel of the full sensor; the principal point is
+      then moved into the video window by subtracting ``fov_video``'s
+      ``left`` / ``top``. ``radialDistortion1..3`` (k1, k2, k3) and
+      ``tangentalDistortion1..2`` (p1, p2) are OpenCV's coefficients on
+      normalised coordinates, dimensionless, taken as they are.
+    - ``<fov_video left top right bottom>``: the video window, inclusive
+      pixel bounds: the image is ``right - left + 1`` x ``bottom - top + 1``.
+
+    A camera with ``viewrotation`` other than 0 (a view turned in QTM) is refused.
+    """
+    try:
+        root = ElementTree.fromstring(path.read_bytes())
+    except ElementTree.ParseError as exc:
+        raise CalibrationError(
+            path, None, f"not valid XML ({exc}), expected a QTM export"
+        ) from None
+    cameras = root.findall("cameras/camera")
+    if root.tag != "calibration" or not cameras:
+        raise CalibrationError(
+            path, "cameras", "no <calibration><cameras><camera>, expected a Qualisys .qca.txt"
+        )
+    names, K, dist, R, t, sizes = [], [], [], [], [], []
+    for i, camera in enumerate(cameras):
+        name = camera.get("serial") or f"cam{i}"
+        where = f"camera[{name}]"
+        if camera.get("viewrotation", "0") not in ("0", "0.0"):
+            raise CalibrationError(
+                path,
+                f"{where}.viewrotation",
+                f"{camera.get('viewrotation')}: a rotated view is not supported, expected 0",
+            )
+        parts = {}
+        for tag in ("fov_video", "intrinsic", "transform"):
+            element = camera.find(tag)
+            if element is None:
+                raise CalibrationError(path, f"{where}.{tag}", "missing")
+            parts[tag] = element
+        left, top, right, bottom = _attributes(
+            parts["fov_video"], ("left", "top", "right", "bottom"), path, f"{where}.fov_video"
+        )
+        fu, fv, cu, cv, skew = (
+            v / QUALISYS_SUBPIXELS
+            for v in _attributes(
+                parts["intrinsic"],
+                ("focalLengthU", "focalLengthV", "centerPointU", "centerPointV", "skew"),
+                path,
+                f"{where}.intrinsic",
+            )
+        )
+        k1, k2, k3, p1, p2 = _attributes(
+            parts["intrinsic"],
+            (
+                "radialDistortion1",
+                "radialDistortion2",
+                "radialDistortion3",
+                "tangentalDistortion1",
+                "tangentalDistortion2",
+            ),
+            path,
+            f"{where}.intrinsic",
+        )
+        rows = _attributes(
+            parts["transform"],
+            (*(f"r{a}{b}" for a in "123" for b in "123"), "x", "y", "z"),
+            path,
+            f"{where}.transform",
+        )
+        rotation = _QUALISYS_TO_OPENCV @ np.asarray(rows[:9]).reshape(3, 3)
+        centre = np.asarray(rows[9:]) * UNITS["mm"]
+        names.append(name)
+        sizes.append((round(right - left + 1), round(bottom - top + 1)))
+        K.append(np.array([[fu, skew, cu - left], [0.0, fv, cv - top], [0.0, 0.0, 1.0]]))
+        dist.append(np.array([k1, k2, p1, p2, k3]))
+        R.append(rotation)
+        t.append(-rotation @ centre)
     return make_rig(
         names, np.stack(K), np.stack(dist), np.stack(R), np.stack(t), sizes, str(path), dtype
     )

@@ -6,9 +6,14 @@ DIR/
   cam01/000001.png ...   one folder of images per camera (.png .jpg .jpeg .bmp .tif)
   Calib.toml             one calibration: Pose2Sim / anipose / FreeMoCap TOML, or
   intri.yml extri.yml    EasyMocap's pair, or
-  *.cal | CALIB/*.cal    Bouguet files, one per camera (their image size: the videos')
+  *.cal | CALIB/*.cal    Bouguet files, one per camera (their image size: the videos'), or
+  Calib.qca.txt          a Qualisys QTM export
   background/CAM.png     optional: the empty scene per camera
 ```
+
+Pose2Sim's project layout is the same with the videos in ``videos/`` and the
+calibration in ``calibration/``; a TOML with no camera table (Pose2Sim's
+``Config.toml``) is not a calibration.
 
 Videos are matched to the calibration's cameras by name (file stem = camera
 name); else, when the counts agree, in sorted order (numbers compared as
@@ -25,8 +30,9 @@ from pathlib import Path
 from typing import Any
 
 import cv2
+import tomllib
 
-from torchhmc.camera.calibration import load_rig, read_bouguet
+from torchhmc.camera.calibration import QUALISYS_SUFFIXES, load_rig, read_bouguet
 from torchhmc.camera.rig import Rig
 from torchhmc.errors import SequenceError
 from torchhmc.sequence import format as fmt
@@ -39,7 +45,9 @@ IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff")
 #: The rate of a recording made only of image folders (they carry none).
 IMAGE_FOLDER_FPS = 25.0
 #: Sub-folders that are not cameras.
-_NOT_CAMERAS = {fmt.BACKGROUND, "CALIB", "calibration"}
+_NOT_CAMERAS = {fmt.BACKGROUND, "CALIB", "calibration", "videos"}
+#: Pose2Sim's project layout: the videos and the calibration in these sub-folders.
+VIDEO_FOLDER, CALIBRATION_FOLDER = "videos", "calibration"
 
 
 def natural_key(name: str) -> list[Any]:
@@ -52,33 +60,78 @@ def _images_in(folder: Path) -> list[Path]:
     return sorted(files, key=lambda p: natural_key(p.name))
 
 
+def _is_qualisys(path: Path) -> bool:
+    return path.name.lower().endswith(QUALISYS_SUFFIXES)
+
+
 def looks_like_recording(path: Path) -> bool:
-    """Whether ``path`` holds a video or a calibration a recording folder would."""
+    """Whether ``path`` holds a video or a calibration a recording folder would
+    (itself, or in Pose2Sim's ``videos/`` and ``calibration/``)."""
+    folders = [path, path / VIDEO_FOLDER, path / CALIBRATION_FOLDER]
     return any(
-        p.suffix.lower() in (*VIDEO_SUFFIXES, ".toml", ".cal") or p.name == "intri.yml"
-        for p in path.iterdir()
+        p.suffix.lower() in (*VIDEO_SUFFIXES, ".toml", ".cal")
+        or p.name == "intri.yml"
+        or _is_qualisys(p)
+        for folder in folders
+        if folder.is_dir()
+        for p in folder.iterdir()
     )
 
 
+def _is_calibration_toml(path: Path) -> bool:
+    """False for a TOML that parses and holds no camera table (a table with a
+    ``matrix``), as Pose2Sim's Config.toml; a TOML that does not parse counts,
+    so that its reader names what is wrong with it."""
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except (UnicodeDecodeError, tomllib.TOMLDecodeError):
+        return True
+    return any(isinstance(v, dict) and "matrix" in v for v in data.values())
+
+
+def calibration_folder(path: Path) -> Path:
+    """Where a recording's calibration lies: Pose2Sim's ``calibration/`` when it holds
+    files, else the folder itself."""
+    sub = path / CALIBRATION_FOLDER
+    if sub.is_dir() and any(p.is_file() for p in sub.iterdir()):
+        return sub
+    return path
+
+
 def _calibration(path: Path) -> tuple[Path, str]:
-    """The folder's one calibration: (path to read, format)."""
+    """The recording's one calibration: (path to read, format)."""
+    folder = calibration_folder(path)
     found: list[tuple[Path, str]] = []
-    found += [(p, "toml") for p in sorted(path.glob("*.toml"))]
-    if (path / "intri.yml").is_file() or (path / "extri.yml").is_file():
-        found.append((path, "easymocap"))
-    if any(path.glob("*.cal")):
-        found.append((path, "bouguet"))
-    elif (path / "CALIB").is_dir() and any((path / "CALIB").glob("*.cal")):
-        found.append((path / "CALIB", "bouguet"))
+    found += [(p, "toml") for p in sorted(folder.glob("*.toml")) if _is_calibration_toml(p)]
+    found += [(p, "qualisys") for p in sorted(folder.iterdir()) if _is_qualisys(p)]
+    if (folder / "intri.yml").is_file() or (folder / "extri.yml").is_file():
+        found.append((folder, "easymocap"))
+    if any(folder.glob("*.cal")):
+        found.append((folder, "bouguet"))
+    elif (folder / "CALIB").is_dir() and any((folder / "CALIB").glob("*.cal")):
+        found.append((folder / "CALIB", "bouguet"))
     if len(found) != 1:
-        what = [f"{p.name if p != path else 'intri.yml + extri.yml'} ({f})" for p, f in found]
+        what = [f"{p.name if p != folder else 'intri.yml + extri.yml'} ({f})" for p, f in found]
+        seen = sorted(
+            p.name
+            for p in folder.iterdir()
+            if p.is_file() and p.suffix.lower() not in VIDEO_SUFFIXES and not p.name.startswith(".")
+        )
+        saw = f"; {folder} holds {seen}" if not found else ""
         raise SequenceError(
-            path,
+            folder,
             "calibration",
-            f"{len(found)} calibrations {what}, expected one: a Pose2Sim/anipose .toml, "
-            "EasyMocap intri.yml + extri.yml, or Bouguet .cal files",
+            f"{len(found)} calibrations {what}{saw}, expected one: a Pose2Sim/anipose .toml "
+            "(with [cam_N] tables), EasyMocap intri.yml + extri.yml, Bouguet .cal files or a "
+            "Qualisys .qca.txt",
         )
     return found[0]
+
+
+def video_folder(path: Path) -> Path:
+    """Where a recording's videos lie: Pose2Sim's ``videos/`` when it exists, else the folder."""
+    sub = path / VIDEO_FOLDER
+    return sub if sub.is_dir() else path
 
 
 def _camera_sources(path: Path) -> dict[str, Path]:
@@ -155,7 +208,7 @@ def open_recording(path: str | Path) -> SequenceFolder:
     """
     path = Path(path)
     calibration, format = _calibration(path)
-    sources = _camera_sources(path)
+    sources = _camera_sources(video_folder(path))
     probes = {key: _probe(source) for key, source in sources.items()}
     first_size = probes[next(iter(probes))][1]
     rig = _read_rig(calibration, format, first_size)
