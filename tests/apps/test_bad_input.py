@@ -25,6 +25,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from unittest import mock
 
+import cv2
 import numpy as np
 import pytest
 from omegaconf import DictConfig, OmegaConf, open_dict
@@ -129,6 +130,23 @@ def ws(tmp_path_factory: pytest.TempPathFactory) -> Path:
             for i in range(2)
         )
     )
+    (root / "focal.qca.txt").write_text(
+        '<calibration><cameras><camera serial="c1" viewrotation="0">'
+        '<fov_video left="0" top="0" right="639" bottom="479"/>'
+        '<intrinsic focalLengthU="abc" focalLengthV="32000" centerPointU="20480" '
+        'centerPointV="15360" skew="0" radialDistortion1="0" radialDistortion2="0" '
+        'radialDistortion3="0" tangentalDistortion1="0" tangentalDistortion2="0"/>'
+        '<transform x="0" y="0" z="0" r11="1" r12="0" r13="0" r21="0" r22="1" r23="0" '
+        'r31="0" r32="0" r33="1"/></camera></cameras></calibration>'
+    )
+    # a recording folder whose calibration is no format torchhmc reads
+    (root / "rec_nocal").mkdir()
+    video = cv2.VideoWriter(
+        str(root / "rec_nocal" / "cam0.mp4"), cv2.VideoWriter_fourcc(*"mp4v"), 25.0, (64, 48)
+    )
+    video.write(np.zeros((48, 64, 3), np.uint8))
+    video.release()
+    (root / "rec_nocal" / "Calib.txt").write_text("fx 500\n")
     (root / "focal.yaml").write_text(
         "cameras:\n  - {name: a, position: [3, 0, 1], look_at: [0, 0, 1], focal_px: abc}\n"
     )
@@ -181,6 +199,18 @@ CASES = [
     ),
     Case("noise-negative", "track", _track("init_noise=-1"), "track: init_noise: got -1"),
     Case("overlay-text", "track", _track("overlay=maybe"), "track: overlay: got 'maybe'"),
+    Case(
+        "observe-max-pixels-negative",
+        "track",
+        _track("observe.max_pixels=-5"),
+        "observe.max_pixels: got -5, expected 0 (full resolution) or an integer in [4096,",
+    ),
+    Case(
+        "observe-max-pixels-text",
+        "track",
+        _track("observe.max_pixels=vga"),
+        "observe.max_pixels: got 'vga', expected 0 (full resolution) or an integer",
+    ),
     # track: init=auto's search (checked whatever init is: before any work)
     Case(
         "auto-init-particles-zero",
@@ -257,6 +287,12 @@ CASES = [
         "track",
         ("data={ws}/dup_cams", "out={ws}/run", "progress=false"),
         "camera name 'cam1' repeats",
+    ),
+    Case(
+        "recording-no-calibration",
+        "track",
+        ("data={ws}/rec_nocal", "out={ws}/run", "progress=false"),
+        "rec_nocal: calibration: 0 calibrations []; ",
     ),
     Case(
         "data-interrupted-synth",
@@ -354,6 +390,12 @@ CASES = [
         "draw",
         ("rig=calibration", "rig.calibration={ws}/dup.toml", "out={ws}/pic"),
         "camera name 'a' repeats",
+    ),
+    Case(
+        "draw-qualisys-focal-text",
+        "draw",
+        ("rig=calibration", "rig.calibration={ws}/focal.qca.txt", "out={ws}/pic"),
+        "focal.qca.txt: camera[c1].intrinsic.focalLengthU: got 'abc', expected a number",
     ),
     Case(
         "draw-rig-focal-text",

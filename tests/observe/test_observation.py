@@ -196,6 +196,11 @@ def test_missing_masks_and_missing_background_name_the_option() -> None:
         ("max_blobs", 0),
         ("num_samples", True),
         ("seed", -1),
+        ("max_pixels", -5),
+        ("max_pixels", 100),
+        ("max_pixels", 3.5e5),
+        ("max_pixels", True),
+        ("max_pixels", "vga"),
     ],
 )
 def test_bad_config_names_the_key(key: str, value: object) -> None:

@@ -155,6 +155,7 @@ class _BlindCamera(Observer):
 
     def __init__(self, inner: Observer) -> None:
         self.inner = inner
+        self.rig = inner.rig  # the cameras its observations are made in
 
     def observe(self, frame):
         obs = self.inner.observe(frame)

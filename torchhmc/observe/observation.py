@@ -11,6 +11,14 @@ background model learns from.
 
 Pixel coordinates everywhere: x right, y down, the centre of the top-left
 pixel at (0, 0) (torchhmc.camera.rig's convention).
+
+Large images are observed at a reduced resolution (``max_pixels``): the
+observer's :attr:`Observer.rig` is then the sequence's rig scaled to match
+(:meth:`torchhmc.camera.rig.Rig.scaled`), and whatever pairs an observation
+with cameras (the likelihood, the automatic initialisation) takes that rig.
+Cameras of different image sizes share one canvas of the largest size, each
+image at its top-left corner (pixel coordinates unchanged); a silhouette is
+False outside its camera's own image.
 """
 
 from __future__ import annotations
@@ -42,6 +50,8 @@ SEGMENTATIONS = ("background", "given")
 #: Which frames a background model without plates learns from (``observe.learn_from``).
 LEARN_FROM = ("clip", "start")
 DEFAULT_SOURCE = "conf/observe/default.yaml"
+#: The fewest pixels ``observe.max_pixels`` may ask for (64 x 64): below, a person is a speck.
+MIN_PIXELS = 4096
 
 
 @dataclass(frozen=True)
@@ -107,12 +117,18 @@ class Observer:
     (skin off); colour sources whose first frame turns out grey (equal
     channels) switch skin off too, with one logged note either way. device:
     where the observations' tensors go. source: how error messages name the
-    configuration.
+    configuration. rig: the cameras the observations are made in (their
+    ``image_sizes`` the silhouettes'), or None; input_sizes: the frames'
+    per-camera (width, height) when they differ from ``rig``'s, which then
+    resizes every frame to ``rig``'s sizes (:func:`fit_images`) before
+    anything else: the reduced resolution of ``max_pixels``.
     """
 
     def __init__(
         self,
         *,
+        rig: Rig | None = None,
+        input_sizes: Sequence[tuple[int, int]] | None = None,
         segmentation: str = "background",
         background: BackgroundModel | None = None,
         skin: SkinKnobs | None = SkinKnobs(),  # noqa: B008 (frozen, so sharing it is safe)
@@ -137,6 +153,11 @@ class Observer:
         if num_samples < 1:
             raise InputError(source, "observe.num_samples", f"got {num_samples}, expected >= 1")
         self.segmentation = segmentation
+        self.rig = rig
+        sizes = None if input_sizes is None else tuple((int(w), int(h)) for w, h in input_sizes)
+        # None: the frames come at the rig's sizes and are observed as they are
+        self.input_sizes = sizes if rig is not None and sizes != rig.image_sizes else None
+        self._outside = _outside_images(rig.image_sizes) if rig is not None else None
         self.background = background
         self.skin = SkinDetector(skin) if skin is not None else None
         self.max_blobs = skin.max_blobs if skin is not None else 1
@@ -153,7 +174,7 @@ class Observer:
 
     def observe(self, frame: Frame) -> Observation:
         """The observation of ``frame`` (images (C, H, W, 3) uint8 BGR, present (C,) bool)."""
-        images = frame.images
+        images = self._fit(frame.images)
         c, h, w = images.shape[:3]
         present = np.asarray(frame.present, bool).copy()
         if self.segmentation == "given":
@@ -164,12 +185,14 @@ class Observer:
                     "'given' needs the sequence's foreground masks and this one has none, "
                     "expected 'background'",
                 )
-            silhouette = np.array(frame.masks, bool)
+            silhouette = np.array(self._fit(frame.masks), bool)
             silhouette[~present] = False
         else:
             assert self.background is not None
             present &= self.background.ready
             silhouette = self.background.segment(images, present)
+        if self._outside is not None:
+            silhouette[self._outside] = False
         skin_on = self._skin_on(images, present)
         if skin_on and self.skin is not None:
             blobs = self.skin.detect(images, present, silhouette)
@@ -193,6 +216,12 @@ class Observer:
             edges=edges,
         )
         return observation if self.device.type == "cpu" else observation.to(self.device)
+
+    def _fit(self, images: np.ndarray) -> np.ndarray:
+        """Frames (C, H, W, ...) at the input sizes -> at the rig's (unchanged without scaling)."""
+        if self.input_sizes is None or self.rig is None:
+            return images
+        return fit_images(images, self.input_sizes, self.rig.image_sizes)
 
     def _skin_on(self, images: np.ndarray, present: np.ndarray) -> bool:
         if self.skin is None:
@@ -243,6 +272,56 @@ class Observer:
         return samples, valid
 
 
+def observation_rig(rig: Rig, max_pixels: int) -> Rig:
+    """The cameras observations are made in: ``rig`` itself when its largest image has
+    at most ``max_pixels`` pixels (or ``max_pixels`` is 0), else ``rig`` scaled by one
+    factor, sqrt(max_pixels / largest), so that its largest image has about that many
+    (:meth:`Rig.scaled`: sizes rounded, intrinsics following the exact ratios)."""
+    largest = max(w * h for w, h in rig.image_sizes)
+    if max_pixels == 0 or largest <= max_pixels:
+        return rig
+    return rig.scaled(math.sqrt(max_pixels / largest))
+
+
+def canvas_size(sizes: Sequence[tuple[int, int]]) -> tuple[int, int]:
+    """(width, height) of the canvas that holds images of ``sizes`` (W, H) at its top-left."""
+    return max(w for w, _ in sizes), max(h for _, h in sizes)
+
+
+def fit_images(
+    images: np.ndarray, sizes: Sequence[tuple[int, int]], new_sizes: Sequence[tuple[int, int]]
+) -> np.ndarray:
+    """Resize each camera's image to its new size, by area averaging (cv2.INTER_AREA).
+
+    images: (C, H, W, 3) uint8 or (C, H, W) bool/uint8, camera ``c``'s image of
+    ``sizes[c]`` (width, height) at the top-left of the canvas. Returns the same
+    kind at the canvas of ``new_sizes``, each image at its top-left, zeros (False)
+    elsewhere. A bool mask is averaged as 0/255 and kept where at least half covered.
+    """
+    boolean = images.dtype == bool
+    width, height = canvas_size(new_sizes)
+    out = np.zeros((len(images), height, width, *images.shape[3:]), images.dtype)
+    for c, ((w, h), (nw, nh)) in enumerate(zip(sizes, new_sizes, strict=True)):
+        source = images[c, :h, :w]
+        if boolean:
+            source = source.view(np.uint8) * np.uint8(255)
+        resized = cv2.resize(source, (nw, nh), interpolation=cv2.INTER_AREA)
+        out[c, :nh, :nw] = resized >= 128 if boolean else resized
+    return out
+
+
+def _outside_images(sizes: Sequence[tuple[int, int]]) -> np.ndarray | None:
+    """(C, H, W) bool: True on the canvas outside each camera's own image; None when
+    every camera has the canvas's size."""
+    width, height = canvas_size(sizes)
+    if all((w, h) == (width, height) for w, h in sizes):
+        return None
+    outside = np.ones((len(sizes), height, width), bool)
+    for c, (w, h) in enumerate(sizes):
+        outside[c, :h, :w] = False
+    return outside
+
+
 # kind, lowest, highest allowed value (inclusive).
 _RULES: dict[str, tuple[str, Any, Any]] = {
     "segmentation": ("choice", ("auto", *SEGMENTATIONS), None),
@@ -275,6 +354,7 @@ _RULES: dict[str, tuple[str, Any, Any]] = {
     "edge_percentile": ("float", 1.0, 100.0),
     "num_samples": ("int", 1, 10_000_000),
     "seed": ("int", 0, 2**31 - 1),
+    "max_pixels": ("pixels", MIN_PIXELS, 10**9),
 }
 KNOBS: tuple[str, ...] = tuple(_RULES)
 
@@ -298,6 +378,14 @@ def _check(key: str, value: Any, source: str) -> Any:
     if kind == "int":
         if not _is_int(value) or not lo <= value <= hi:
             raise InputError(source, field, f"got {value!r}, expected an integer in [{lo}, {hi}]")
+        return int(value)
+    if kind == "pixels":
+        if not _is_int(value) or not (value == 0 or lo <= value <= hi):
+            raise InputError(
+                source,
+                field,
+                f"got {value!r}, expected 0 (full resolution) or an integer in [{lo}, {hi}]",
+            )
         return int(value)
     if kind == "float":
         number = _is_int(value) or isinstance(value, float)
@@ -356,22 +444,38 @@ def observer_from_config(
     rig: the sequence's cameras; with frames and ``learn_refine``, the
     background is learned again with the person masked out by the other
     cameras (:func:`torchhmc.observe.clip_background.learn_clip_background`).
+    With a rig, images larger than ``max_pixels`` are observed reduced
+    (:func:`observation_rig`; the observer's ``rig`` is the scaled one);
+    without one, at the size they come.
     Raises :class:`InputError` naming ``observe.<key>`` for a bad knob, and
     ``observe.segmentation`` when "background" has nothing to learn from.
     """
     k = check_config(cfg, source)
     if k["segmentation"] == "auto":  # no sequence to ask for masks: learn a background
         k["segmentation"] = "background"
+    seen = observation_rig(rig, k["max_pixels"]) if rig is not None else None
+
+    def fit(images: np.ndarray) -> np.ndarray:
+        if rig is None or seen is None or seen is rig:
+            return images
+        return fit_images(images, rig.image_sizes, seen.image_sizes)
+
+    if seen is not None and seen is not rig:
+        logger.info(
+            "observe: images observed at %s pixels (observe.max_pixels=%d; 0: full resolution)",
+            ", ".join(f"{w} x {h}" for w, h in dict.fromkeys(seen.image_sizes)),
+            k["max_pixels"],
+        )
     model = None
     if k["segmentation"] == "background":
         knobs = SegmentKnobs(**{f.name: k[f.name] for f in fields(SegmentKnobs)})
         if isinstance(background, np.ndarray):
-            model = BackgroundModel.from_plates(background, knobs)
+            model = BackgroundModel.from_plates(fit(background), knobs)
         elif background is not None and len(background) > 0:
-            images = np.stack([f.images for f in background])
+            images = np.stack([fit(f.images) for f in background])
             present = np.stack([np.asarray(f.present, bool) for f in background])
-            if k["learn_refine"] and rig is not None:
-                model = learn_clip_background(images, present, rig, knobs)
+            if k["learn_refine"] and seen is not None:
+                model = learn_clip_background(images, present, seen, knobs)
             else:
                 model = BackgroundModel.from_frames(images, present, knobs)
         else:
@@ -396,6 +500,8 @@ def observer_from_config(
     if k["edges"]:
         edges = EdgeKnobs(k["edge_dilate_px"], k["edge_blur_px"], k["edge_percentile"])
     return Observer(
+        rig=seen,
+        input_sizes=None if rig is None else rig.image_sizes,
         segmentation=k["segmentation"],
         background=model,
         skin=skin,

@@ -305,8 +305,9 @@ def auto_initial_pose(
     device = torch.device(device)
     observations = _observe_first(seq, observer, start)
     first = observations[0]
-    _check_views(first, seq.rig, seq)
-    hulls = [locate_person(o.silhouette, o.present, seq.rig) for o in observations]
+    rig = observer.rig or seq.rig  # the cameras the observations are made in
+    _check_views(first, rig, seq)
+    hulls = [locate_person(o.silhouette, o.present, rig) for o in observations]
     hull = hulls[0]
     if hull is None:
         raise InputError(
@@ -331,7 +332,7 @@ def auto_initial_pose(
         )
     subject = spec.scaled(scale)
     model = BodyModel.from_spec(subject, device=device)
-    likelihood = Likelihood(model, seq.rig, cues)
+    likelihood = Likelihood(model, rig, cues)
     prepared = [likelihood.prepare(o) for o in observations]
     generator = torch.Generator().manual_seed(int(seed))
     spread = _pose_spread(subject, knobs)

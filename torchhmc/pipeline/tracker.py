@@ -148,7 +148,8 @@ def build_tracker(settings: TrackerSettings, seq: SequenceFolder) -> Tracker:
     )
     if settings.compile:  # the likelihood's own backend: nothing process-wide changes
         cues = dataclasses.replace(cues, backend="torch-compile")
-    likelihood = Likelihood(model, seq.rig, cues)
+    # The cameras the observations are made in (scaled where observe.max_pixels shrinks them).
+    likelihood = Likelihood(model, observer.rig or seq.rig, cues)
     for key, option in CONVERTED_FILTER_KEYS.items():
         if key in filter_raw:
             options[option] = converted_filter_option(
