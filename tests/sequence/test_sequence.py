@@ -163,7 +163,9 @@ def test_bodytrack_cameras_with_different_frame_counts(tmp_path: Path, bodytrack
         open_sequence(copy)
 
 
-def test_different_image_sizes_are_refused(tmp_path: Path) -> None:
+def test_frames_of_another_size_than_calibrated_are_refused_at_open(tmp_path: Path) -> None:
+    """Cameras may differ in size (each its own), but each camera's frames must be its
+    calibrated size: found when the folder is opened, naming the first image."""
     import dataclasses
 
     rig = load_rig("trinocular")
@@ -172,5 +174,5 @@ def test_different_image_sizes_are_refused(tmp_path: Path) -> None:
     from torchhmc.camera.calibration import save_rig
 
     save_rig(odd, tmp_path / "seq" / "calibration", format="easymocap")
-    with pytest.raises(SequenceError, match="image sizes"):
+    with pytest.raises(SequenceError, match=r"cam2/000000.png: size: 640x480, calibration says"):
         open_sequence(tmp_path / "seq")

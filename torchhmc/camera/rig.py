@@ -45,6 +45,12 @@ class Rig:
         return self.K.device
 
     @property
+    def canvas_size(self) -> tuple[int, int]:
+        """(width, height), pixels, of the one array that holds every camera's image, each
+        at its top-left corner (pixel coordinates unchanged): the largest of each."""
+        return canvas_size(self.image_sizes)
+
+    @property
     def centres(self) -> torch.Tensor:
         """(C, 3) optical centres in the world, metres."""
         return -(self.R.transpose(-1, -2) @ self.t.unsqueeze(-1)).squeeze(-1)
@@ -148,6 +154,11 @@ class Rig:
             pixels.reshape(*lead, self.num_cameras, points.shape[-2], 2),
             depth.reshape(*lead, self.num_cameras, points.shape[-2]),
         )
+
+
+def canvas_size(sizes: Sequence[tuple[int, int]]) -> tuple[int, int]:
+    """(width, height) of the canvas holding images of ``sizes`` (W, H) at its top-left."""
+    return max(w for w, _ in sizes), max(h for _, h in sizes)
 
 
 def distort_to_pixels(

@@ -247,9 +247,12 @@ class BackgroundModel:
         cameras: Sequence[StatisticalCamera | _Mog2Camera | None],
         image_size: tuple[int, int],
         knobs: SegmentKnobs,
+        sizes: Sequence[tuple[int, int]] | None = None,
     ) -> None:
         self._cameras = list(cameras)
         self.image_size = image_size
+        #: each camera's own (width, height) at the top-left of the image_size canvas
+        self.sizes = tuple(sizes) if sizes is not None else (image_size,) * len(self._cameras)
         self.knobs = knobs
         self._clean = MaskCleaner(knobs.open_px, knobs.close_px, knobs.hole_area, knobs.min_area)
 
@@ -274,33 +277,43 @@ class BackgroundModel:
         plates: np.ndarray,
         knobs: SegmentKnobs | None = None,
         present: np.ndarray | None = None,
+        sizes: Sequence[tuple[int, int]] | None = None,
     ) -> BackgroundModel:
         """A model from background plates (C, H, W, 3) uint8 BGR, noise sigma ``knobs.noise_sigma``.
 
         ``present`` (C,) bool marks cameras without a plate (default: all have one).
+        ``sizes``: each camera's (width, height) at the top-left of the plates'
+        canvas when they differ (default: every camera fills it).
         """
         knobs = knobs or SegmentKnobs()
         plates = _check_images(plates)
         c, h, w = plates.shape[:3]
+        sizes = _sizes(sizes, c, (w, h))
         present = np.ones(c, bool) if present is None else np.asarray(present, bool)
-        sigma = np.full((h, w), knobs.noise_sigma, np.float32)
         cameras: list[StatisticalCamera | _Mog2Camera | None] = []
-        for cam in range(c):
+        for cam, (cw, ch) in enumerate(sizes):
+            plate = plates[cam, :ch, :cw]
             if not present[cam]:
                 cameras.append(None)
             elif knobs.model == "statistical":
-                cameras.append(StatisticalCamera(plates[cam].astype(np.float32), sigma, knobs))
+                sigma = np.full((ch, cw), knobs.noise_sigma, np.float32)
+                cameras.append(StatisticalCamera(plate.astype(np.float32), sigma, knobs))
             else:
                 mog = _Mog2Camera(knobs)
-                mog.learn(plates[cam], 1.0)  # rate 1: the plate is the whole model
+                mog.learn(np.ascontiguousarray(plate), 1.0)  # rate 1: the plate is the model
                 cameras.append(mog)
-        return cls(cameras, (w, h), knobs)
+        return cls(cameras, (w, h), knobs, sizes)
 
     @classmethod
     def from_frames(
-        cls, images: np.ndarray, present: np.ndarray, knobs: SegmentKnobs | None = None
+        cls,
+        images: np.ndarray,
+        present: np.ndarray,
+        knobs: SegmentKnobs | None = None,
+        sizes: Sequence[tuple[int, int]] | None = None,
     ) -> BackgroundModel:
-        """A model from N frames: images (N, C, H, W, 3) uint8 BGR, present (N, C) bool.
+        """A model from N frames: images (N, C, H, W, 3) uint8 BGR, present (N, C) bool;
+        ``sizes`` as in :meth:`from_plates`.
 
         Statistical: per pixel the median colour and a sigma from the median
         absolute deviation (floored at ``noise_sigma``). MOG2: every present
@@ -313,10 +326,11 @@ class BackgroundModel:
             raise ValueError(f"images of shape {images.shape}, expected (N, C, H, W, 3)")
         _check_images(images[0])
         present = np.asarray(present, bool)
-        c, h, w = images.shape[1:4]
+        c, canvas_h, canvas_w = images.shape[1:4]
+        sizes = _sizes(sizes, c, (canvas_w, canvas_h))
         cameras: list[StatisticalCamera | _Mog2Camera | None] = []
-        for cam in range(c):
-            stack = images[present[:, cam], cam]
+        for cam, (w, h) in enumerate(sizes):
+            stack = images[present[:, cam], cam, :h, :w]
             if len(stack) == 0:
                 cameras.append(None)
             elif knobs.model == "statistical":
@@ -332,9 +346,9 @@ class BackgroundModel:
             else:
                 mog = _Mog2Camera(knobs)
                 for image in stack:
-                    mog.learn(image, -1.0)
+                    mog.learn(np.ascontiguousarray(image), -1.0)
                 cameras.append(mog)
-        return cls(cameras, (w, h), knobs)
+        return cls(cameras, (canvas_w, canvas_h), knobs, sizes)
 
     def segment(self, images: np.ndarray, present: np.ndarray) -> np.ndarray:
         """Foreground masks (C, H, W) bool of images (C, H, W, 3) uint8 BGR.
@@ -354,9 +368,26 @@ class BackgroundModel:
         for cam, model in enumerate(self._cameras):
             if model is None or not present[cam]:
                 continue
-            mask = self._clean(model.changed(images[cam]))
-            cv2.threshold(mask, 127, 1, cv2.THRESH_BINARY, dst=out[cam])
+            cw, ch = self.sizes[cam]
+            if (cw, ch) == (w, h):
+                mask = self._clean(model.changed(images[cam]))
+                cv2.threshold(mask, 127, 1, cv2.THRESH_BINARY, dst=out[cam])
+            else:  # a smaller camera: its own corner of the canvas, False elsewhere
+                mask = self._clean(model.changed(np.ascontiguousarray(images[cam, :ch, :cw])))
+                masks[cam, :ch, :cw] = mask > 127
         return masks
+
+
+def _sizes(
+    sizes: Sequence[tuple[int, int]] | None, cameras: int, canvas: tuple[int, int]
+) -> tuple[tuple[int, int], ...]:
+    """Each camera's (width, height): ``sizes`` checked against the canvas, or the canvas."""
+    if sizes is None:
+        return (canvas,) * cameras
+    sizes = tuple((int(w), int(h)) for w, h in sizes)
+    if len(sizes) != cameras or any(w > canvas[0] or h > canvas[1] for w, h in sizes):
+        raise ValueError(f"camera sizes {sizes}, expected {cameras} within the canvas {canvas}")
+    return sizes
 
 
 def _check_images(images: np.ndarray) -> np.ndarray:

@@ -54,10 +54,11 @@ def _grid_in_cameras(rig: Rig) -> tuple[np.ndarray, np.ndarray, np.ndarray, tupl
     upper = np.array([centre[0] + reach, centre[1] + reach, TOP_M])
     points, shape = grid_centres(lower, upper, VOXEL_M)
     pixels, depth = rig.to("cpu", torch.float32).project(points.float())  # (C, V, 2), (C, V)
-    w, h = rig.image_sizes[0]
+    w, h = rig.canvas_size  # the flat index is into the canvas; each camera sees its own part
+    own = torch.tensor(rig.image_sizes, dtype=torch.long)  # (C, 2)
     x = torch.round(pixels[..., 0]).long()
     y = torch.round(pixels[..., 1]).long()
-    seen = (depth > 0) & (x >= 0) & (x < w) & (y >= 0) & (y < h)
+    seen = (depth > 0) & (x >= 0) & (x < own[:, :1]) & (y >= 0) & (y < own[:, 1:])
     index = (y.clamp(0, h - 1) * w + x.clamp(0, w - 1)).numpy()
     return index, seen.numpy(), depth.numpy(), shape
 
@@ -114,7 +115,7 @@ def learn_clip_background(
     present (N, C) bool, learned in the two passes of the module docstring (MOG2,
     or fewer than three cameras: the first pass alone)."""
     knobs = knobs or SegmentKnobs()
-    model = BackgroundModel.from_frames(images, present, knobs)
+    model = BackgroundModel.from_frames(images, present, knobs, rig.image_sizes)
     if knobs.model != "statistical" or images.shape[1] < 3:
         return model
     for _ in range(PASSES):
@@ -143,8 +144,9 @@ def _relearn(
         if not frames.any() or statistics is None:
             continue
         mean, sigma = statistics
-        stack = images[frames, cam]
-        keep = _frames_to_keep(covered[frames, cam])
+        w, h = first.sizes[cam]
+        stack = images[frames, cam, :h, :w]
+        keep = _frames_to_keep(np.ascontiguousarray(covered[frames, cam, :h, :w]))
         median, never = _masked_median(stack, keep)
         median[never] = mean[never]
         centre = np.abs(stack.astype(np.float32) - median)
@@ -152,7 +154,7 @@ def _relearn(
         new_sigma = np.maximum(knobs.noise_sigma, 1.4826 * spread.mean(axis=-1))
         new_sigma = np.where(never | (keep.sum(axis=0) < 3), sigma, new_sigma)
         cameras[cam] = StatisticalCamera(median, new_sigma.astype(np.float32), knobs)
-    return BackgroundModel(cameras, first.image_size, knobs)
+    return BackgroundModel(cameras, first.image_size, knobs, first.sizes)
 
 
 def _frames_to_keep(covered: np.ndarray) -> np.ndarray:

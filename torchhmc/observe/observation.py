@@ -35,7 +35,7 @@ import numpy as np
 import torch
 import yaml
 
-from torchhmc.camera.rig import Rig
+from torchhmc.camera.rig import Rig, canvas_size
 from torchhmc.errors import InputError
 from torchhmc.observe.background import MODELS, BackgroundModel, SegmentKnobs
 from torchhmc.observe.clip_background import learn_clip_background
@@ -283,11 +283,6 @@ def observation_rig(rig: Rig, max_pixels: int) -> Rig:
     return rig.scaled(math.sqrt(max_pixels / largest))
 
 
-def canvas_size(sizes: Sequence[tuple[int, int]]) -> tuple[int, int]:
-    """(width, height) of the canvas that holds images of ``sizes`` (W, H) at its top-left."""
-    return max(w for w, _ in sizes), max(h for _, h in sizes)
-
-
 def fit_images(
     images: np.ndarray, sizes: Sequence[tuple[int, int]], new_sizes: Sequence[tuple[int, int]]
 ) -> np.ndarray:
@@ -469,15 +464,16 @@ def observer_from_config(
     model = None
     if k["segmentation"] == "background":
         knobs = SegmentKnobs(**{f.name: k[f.name] for f in fields(SegmentKnobs)})
+        sizes = None if seen is None else seen.image_sizes
         if isinstance(background, np.ndarray):
-            model = BackgroundModel.from_plates(fit(background), knobs)
+            model = BackgroundModel.from_plates(fit(background), knobs, sizes=sizes)
         elif background is not None and len(background) > 0:
             images = np.stack([fit(f.images) for f in background])
             present = np.stack([np.asarray(f.present, bool) for f in background])
             if k["learn_refine"] and seen is not None:
                 model = learn_clip_background(images, present, seen, knobs)
             else:
-                model = BackgroundModel.from_frames(images, present, knobs)
+                model = BackgroundModel.from_frames(images, present, knobs, sizes)
         else:
             raise InputError(
                 source,

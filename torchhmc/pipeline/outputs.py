@@ -114,8 +114,9 @@ class LiveOutputs:
         if truth is not None:
             truth_px, truth_depth = self.rig.project(torch.from_numpy(truth.astype(np.float32)))
         views = []
-        for c, name in enumerate(self.rig.names):
-            view = draw_cones(frame.images[c], cones, c, alpha=0.55)
+        for c, (name, (w, h)) in enumerate(zip(self.rig.names, self.rig.image_sizes, strict=True)):
+            own = np.ascontiguousarray(frame.images[c, :h, :w])  # the camera's own image
+            view = draw_cones(own, cones, c, alpha=0.55)
             lines = [
                 (f"{name}  frame {record.index}", _WHITE),
                 ("estimate (run 0): cones, red joints", ESTIMATE_COLOUR),

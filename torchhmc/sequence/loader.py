@@ -20,7 +20,7 @@ import cv2
 import numpy as np
 
 from torchhmc.camera.calibration import load_rig
-from torchhmc.camera.rig import Rig
+from torchhmc.camera.rig import Rig, canvas_size
 from torchhmc.errors import SequenceError
 from torchhmc.sequence import format as fmt
 
@@ -32,7 +32,9 @@ class Frame:
     """One instant of every camera.
 
     index: frame number from 0. images: (C, H, W, 3) uint8 BGR (grey sources
-    repeat the grey value in the three channels). present: (C,) bool, False
+    repeat the grey value in the three channels); H, W the rig's canvas
+    (:attr:`Rig.canvas_size`): cameras of different sizes each fill their own
+    top-left corner of it, zeros elsewhere. present: (C,) bool, False
     where a camera has no image this instant (its image is then zeros).
     masks: (C, H, W) bool foreground masks shipped with the sequence, or None.
     skin: (C, H, W) bool ground-truth skin masks, or None.
@@ -70,9 +72,6 @@ class SequenceFolder:
     _skin: tuple[list[Path], ...] | None
 
     def __post_init__(self) -> None:
-        if len(set(self.rig.image_sizes)) != 1:
-            sizes = self.rig.image_sizes
-            raise SequenceError(self.path, "cameras", f"image sizes {sizes} differ, expected one")
         truth = self.ground_truth
         if truth is not None:
             source = self.path / fmt.GROUND_TRUTH
@@ -113,16 +112,29 @@ class SequenceFolder:
         return self.has_masks and self.metadata.get("format") == BODYTRACK_FORMAT
 
     def background(self) -> np.ndarray | None:
-        """(C, H, W, 3) uint8 background plates, when the sequence has them."""
+        """(C, H, W, 3) uint8 background plates on the rig's canvas, when the sequence has them."""
         folder = self.path / fmt.BACKGROUND
         if not folder.is_dir():
             return None
-        return np.stack([_read_colour(folder / f"{name}.png") for name in self.rig.names])
+        width, height = self.rig.canvas_size
+        plates = np.zeros((self.rig.num_cameras, height, width, 3), np.uint8)
+        for c, (name, (w, h)) in enumerate(zip(self.rig.names, self.rig.image_sizes, strict=True)):
+            path = folder / f"{name}.png"
+            plate = _read_colour(path)
+            if plate.shape[:2] != (h, w):
+                raise SequenceError(
+                    path,
+                    "size",
+                    f"{plate.shape[1]} x {plate.shape[0]}, expected camera {name!r}'s {w} x {h}",
+                )
+            plates[c, :h, :w] = plate
+        return plates
 
     def frames(self, start: int = 0, stop: int | None = None) -> Iterator[Frame]:
         """Frames ``start`` .. ``stop - 1``, decoded one instant at a time."""
         stop = self.num_frames if stop is None else min(stop, self.num_frames)
         sizes = self.rig.image_sizes
+        width, height = self.rig.canvas_size
         captures = [
             _open_video(source, start) if isinstance(source, Path) else None
             for source in self._images
@@ -130,19 +142,20 @@ class SequenceFolder:
         warned: set[int] = set()
         try:
             for index in range(start, stop):
-                images = np.zeros((len(sizes), sizes[0][1], sizes[0][0], 3), np.uint8)
+                images = np.zeros((len(sizes), height, width, 3), np.uint8)
                 present = np.zeros(len(sizes), bool)
                 for c, source in enumerate(self._images):
                     image = _next_image(captures[c], source, index)
                     if image is not None:
-                        if image.shape != images[c].shape:
+                        if image.shape[:2] != (sizes[c][1], sizes[c][0]):
                             raise SequenceError(
                                 source if isinstance(source, Path) else source[index],
                                 "size",
                                 f"image {image.shape[1]}x{image.shape[0]} at frame {index}, "
                                 f"calibration says {sizes[c][0]}x{sizes[c][1]}",
                             )
-                        images[c], present[c] = image, True
+                        images[c, : image.shape[0], : image.shape[1]] = image
+                        present[c] = True
                         if c not in warned and _blank(image):
                             warned.add(c)
                             log.warning(
@@ -242,6 +255,17 @@ def _open_torchhmc(path: Path) -> SequenceFolder:
                     path / fmt.FRAMES / name,
                     "frames",
                     f"{len(files)} images, metadata says {count}",
+                )
+            first = cv2.imread(str(files[0]), cv2.IMREAD_UNCHANGED)
+            expected = rig.image_sizes[rig.names.index(name)]
+            if first is None:
+                raise SequenceError(files[0], None, "unreadable image")
+            if (first.shape[1], first.shape[0]) != tuple(expected):
+                raise SequenceError(
+                    files[0],
+                    "size",
+                    f"{first.shape[1]}x{first.shape[0]}, calibration says "
+                    f"{expected[0]}x{expected[1]}",
                 )
             images.append(files)
     truth = (
@@ -355,18 +379,19 @@ def _read_masks(
 ) -> np.ndarray | None:
     if lists is None:
         return None
-    masks = np.zeros((len(lists), sizes[0][1], sizes[0][0]), bool)
+    width, height = canvas_size(sizes)
+    masks = np.zeros((len(lists), height, width), bool)
     for c, files in enumerate(lists):
         image = cv2.imread(str(files[index]), cv2.IMREAD_GRAYSCALE)
         if image is None:
             raise SequenceError(files[index], None, "unreadable mask")
-        if image.shape != masks[c].shape:
+        if image.shape != (sizes[c][1], sizes[c][0]):
             raise SequenceError(
                 files[index],
                 "size",
                 f"{image.shape[1]}x{image.shape[0]}, expected {sizes[c][0]}x{sizes[c][1]}",
             )
-        masks[c] = image > 127
+        masks[c, : image.shape[0], : image.shape[1]] = image > 127
     return masks
 
 

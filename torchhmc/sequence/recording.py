@@ -24,7 +24,9 @@ shortest, with a note. A recording has no ground truth and no masks.
 
 from __future__ import annotations
 
+import dataclasses
 import logging
+import math
 import re
 from pathlib import Path
 from typing import Any
@@ -193,6 +195,50 @@ def _probe(source: Path) -> tuple[int, tuple[int, int], float | None]:
     return probe_video(source)
 
 
+#: A video at most this share of its calibrated size narrower and shorter may be the
+#: calibrated image cropped at the right and bottom edges (a Qualisys 1088 x 1920
+#: field of view recorded as 1080 x 1920 video).
+CROP_SHARE = 0.02
+
+
+def _video_size(
+    source: Path,
+    name: str,
+    calibrated: tuple[int, int],
+    found: tuple[int, int],
+    principal: tuple[float, float],
+) -> tuple[int, int]:
+    """The image size of camera ``name`` whose video ``source`` is ``found`` (w, h) pixels.
+
+    The calibrated size, or one a few pixels smaller (at most :data:`CROP_SHARE`
+    of each side) read as the calibrated image cropped at the right and bottom
+    edges, which keeps pixel coordinates and so the intrinsics, when the
+    principal point (cx, cy) lies in the central half of the video's image
+    (logged). Anything else is refused in one line."""
+    if found == calibrated:
+        return calibrated
+    (w, h), (fw, fh), (cx, cy) = calibrated, found, principal
+    most = (math.floor(CROP_SHARE * w), math.floor(CROP_SHARE * h))
+    cropped = 0 <= w - fw <= most[0] and 0 <= h - fh <= most[1]
+    central = fw / 4 <= cx <= 3 * fw / 4 and fh / 4 <= cy <= 3 * fh / 4
+    if not (cropped and central):
+        raise SequenceError(
+            source,
+            "size",
+            f"{fw} x {fh} images, but the calibration's camera {name!r} is {w} x {h}, expected "
+            f"the calibrated size, or one cropped by at most {most[0]} x {most[1]} px at the "
+            f"right and bottom edges with the principal point ({cx:.1f}, {cy:.1f}) in the "
+            "central half of the video's image",
+        )
+    log.info(
+        "%s: %d x %d images for the calibration's %d x %d (camera %r): read as the calibrated "
+        "image cropped by %d px at the right edge and %d px at the bottom (pixel coordinates and "
+        "the principal point (%.1f, %.1f) kept)",
+        source, fw, fh, w, h, name, w - fw, h - fh, cx, cy,
+    )  # fmt: skip
+    return found
+
+
 def _read_rig(calibration: Path, format: str, size: tuple[int, int]) -> Rig:
     if format == "bouguet":  # the .cal files carry no image size: the videos'
         return read_bouguet(calibration, image_size=size)
@@ -214,17 +260,12 @@ def open_recording(path: str | Path) -> SequenceFolder:
     rig = _read_rig(calibration, format, first_size)
     matched = _match(path, rig.names, sources)
     by_source = {source: key for key, source in sources.items()}
-    counts, rates = {}, {}
-    for name, size in zip(rig.names, rig.image_sizes, strict=True):
+    counts, rates, sizes = {}, {}, []
+    for c, (name, size) in enumerate(zip(rig.names, rig.image_sizes, strict=True)):
         source = matched[name]
         count, found, fps = probes[by_source[source]]
-        if found != tuple(size):
-            raise SequenceError(
-                source,
-                "size",
-                f"{found[0]} x {found[1]} images, but the calibration's camera {name!r} is "
-                f"{size[0]} x {size[1]}, expected the calibrated size",
-            )
+        principal = (float(rig.K[c, 0, 2]), float(rig.K[c, 1, 2]))
+        sizes.append(_video_size(source, name, tuple(size), found, principal))
         counts[name] = count
         if fps is not None:
             rates[name] = fps
@@ -232,6 +273,7 @@ def open_recording(path: str | Path) -> SequenceFolder:
         raise SequenceError(
             path, "fps", f"the videos' frame rates differ: {rates}, expected one rate"
         )
+    rig = dataclasses.replace(rig, image_sizes=tuple(sizes))
     fps = max(rates.values()) if rates else IMAGE_FOLDER_FPS
     if not rates:
         log.info("%s: image folders carry no frame rate; %g fps assumed", path, fps)

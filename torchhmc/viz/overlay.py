@@ -89,15 +89,41 @@ def caption(image: np.ndarray, lines: Sequence[tuple[str, tuple[int, int, int]]]
     return canvas
 
 
-def mosaic(views: Sequence[np.ndarray], columns: int | None = None) -> np.ndarray:
-    """Views of one size side by side in a grid (at most 3 columns by default),
-    empty cells black. Returns (rows * H, columns * W, 3)."""
+#: The widest mosaic written (H.264 level 4.2 and most players stop at 1920 x 1080).
+MOSAIC_MAX_WIDTH = 1920
+#: The grid's shape is chosen closest to a screen's aspect.
+MOSAIC_ASPECT = 16 / 9
+
+
+def mosaic(views: Sequence[np.ndarray], max_width: int = MOSAIC_MAX_WIDTH) -> np.ndarray:
+    """Every camera's view in one picture: a full grid, no empty cell, at most
+    ``max_width`` pixels wide.
+
+    views: C images (H_c, W_c, 3) uint8 BGR. The grid is the ``columns x rows`` with
+    ``columns * rows = C`` whose picture's aspect is nearest :data:`MOSAIC_ASPECT`
+    (log ratio; ties to more columns): 3 VGA views side by side (1920 x 480), 4
+    portrait HD views in a row, 4 VGA views 2 x 2. Each cell is the largest view's
+    size, a smaller view at its top-left. A grid wider than ``max_width`` is shrunk
+    by area averaging, both axes by one factor. Returns (H, W, 3) uint8.
+    """
     count = len(views)
-    columns = columns or min(count, 3)
-    rows = -(-count // columns)
-    height, width = views[0].shape[:2]
+    height = max(v.shape[0] for v in views)
+    width = max(v.shape[1] for v in views)
+
+    def misfit(columns: int) -> float:
+        rows = count // columns
+        return abs(np.log(columns * width / (rows * height) / MOSAIC_ASPECT))
+
+    exact = [c for c in range(count, 0, -1) if count % c == 0]
+    columns = min(exact, key=misfit)
+    rows = count // columns
     grid = np.zeros((rows * height, columns * width, 3), np.uint8)
     for k, view in enumerate(views):
         r, c = divmod(k, columns)
-        grid[r * height : (r + 1) * height, c * width : (c + 1) * width] = view[:height, :width]
+        h, w = view.shape[:2]
+        grid[r * height : r * height + h, c * width : c * width + w] = view
+    if grid.shape[1] > max_width:
+        scale = max_width / grid.shape[1]
+        size = (max_width, max(1, round(grid.shape[0] * scale)))
+        grid = cv2.resize(grid, size, interpolation=cv2.INTER_AREA)
     return grid
