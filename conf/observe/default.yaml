@@ -83,8 +83,9 @@ num_samples: 500
 seed: 0
 
 # Observe large images at a reduced resolution: when the largest camera has more
-# pixels than this, every image is shrunk by one factor (cv2.INTER_AREA) before
-# background subtraction so that it has about this many, and the cameras'
-# intrinsics are scaled to match (Rig.scaled). 307200 = 640 x 480: a 1080 x 1920
-# camera is observed at 416 x 739, a 640 x 480 rig as it is. 0: full resolution.
+# pixels than this, every image is shrunk by the smallest integer k that brings it
+# to at most this many (k x k area averages, cv2.INTER_AREA) before background
+# subtraction, and the cameras' intrinsics are scaled to match (Rig.scaled).
+# 307200 = 640 x 480: a 1080 x 1920 camera is observed at 360 x 640 (k 3), a
+# 640 x 480 rig as it is. 0: full resolution.
 max_pixels: 307200

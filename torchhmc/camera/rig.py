@@ -11,6 +11,7 @@ which the tests check against each other and against ``cv2.projectPoints``.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
 
@@ -79,33 +80,29 @@ class Rig:
         )
 
     def scaled(self, factor: float) -> Rig:
-        """The rig of the same cameras seeing images resized by about ``factor``.
+        """The rig of the same cameras seeing their images resized by ``factor``.
 
-        Each camera's image becomes ``(max(1, round(w * factor)), max(1, round(h * factor)))``
-        pixels, and its intrinsics follow the exact per-axis ratios ``sx = w' / w``,
-        ``sy = h' / h`` of that resize (what ``cv2.resize`` to that size does): with
-        pixel centres at integers, a pixel's edges at ``u - 0.5`` and ``u + 0.5`` go to
-        ``sx (u + 0.5) - 0.5``, so ``fx' = sx fx``, ``skew' = sx skew``,
-        ``cx' = sx (cx + 0.5) - 0.5`` (and likewise in y). Distortion acts on
-        normalised coordinates and is unchanged; so are R and t. ``factor`` 1 gives
-        the rig itself.
+        A pixel's edges at ``u - 0.5`` and ``u + 0.5`` (pixel centres at integers) go
+        to ``factor (u + 0.5) - 0.5 ± factor / 2``: ``fx' = factor fx``,
+        ``skew' = factor skew``, ``cx' = factor (cx + 0.5) - 0.5``, and likewise in y.
+        Distortion acts on normalised coordinates and is unchanged; so are R and t.
+        Each image becomes ``floor(w * factor) x floor(h * factor)`` pixels: what
+        resizing the image's first ``floor(w * factor) / factor`` columns and rows
+        gives (the rest, less than ``1 / factor`` pixels at the right and bottom
+        edges, dropped), exactly so for ``factor = 1 / k`` with k an integer
+        (:func:`torchhmc.observe.observation.fit_images`). ``factor`` 1 is the rig itself.
         """
         if not factor > 0:
             raise ValueError(f"scale factor {factor}, expected > 0")
         if factor == 1.0:
             return self
         sizes = tuple(
-            (max(1, round(w * factor)), max(1, round(h * factor))) for w, h in self.image_sizes
+            (max(1, math.floor(w * factor + 1e-9)), max(1, math.floor(h * factor + 1e-9)))
+            for w, h in self.image_sizes
         )
-        ratio = torch.tensor(
-            [[nw / w, nh / h] for (w, h), (nw, nh) in zip(self.image_sizes, sizes, strict=True)],
-            dtype=torch.float64,
-        ).to(device=self.device)
         K = self.K.double().clone()
-        K[:, 0, :] *= ratio[:, 0, None]
-        K[:, 1, :] *= ratio[:, 1, None]
-        K[:, 0, 2] += 0.5 * (ratio[:, 0] - 1.0)
-        K[:, 1, 2] += 0.5 * (ratio[:, 1] - 1.0)
+        K[:, :2, :] *= factor
+        K[:, :2, 2] += 0.5 * (factor - 1.0)
         return replace(self, K=K.to(self.K.dtype), image_sizes=sizes)
 
     def to_camera(self, points: torch.Tensor) -> torch.Tensor:

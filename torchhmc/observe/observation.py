@@ -118,17 +118,16 @@ class Observer:
     channels) switch skin off too, with one logged note either way. device:
     where the observations' tensors go. source: how error messages name the
     configuration. rig: the cameras the observations are made in (their
-    ``image_sizes`` the silhouettes'), or None; input_sizes: the frames'
-    per-camera (width, height) when they differ from ``rig``'s, which then
-    resizes every frame to ``rig``'s sizes (:func:`fit_images`) before
-    anything else: the reduced resolution of ``max_pixels``.
+    ``image_sizes`` the silhouettes'), or None; divisor: k, every frame is
+    shrunk by k to ``rig``'s sizes (:func:`fit_images`) before anything else
+    (the reduced resolution of ``max_pixels``; 1: frames observed as they come).
     """
 
     def __init__(
         self,
         *,
         rig: Rig | None = None,
-        input_sizes: Sequence[tuple[int, int]] | None = None,
+        divisor: int = 1,
         segmentation: str = "background",
         background: BackgroundModel | None = None,
         skin: SkinKnobs | None = SkinKnobs(),  # noqa: B008 (frozen, so sharing it is safe)
@@ -154,9 +153,9 @@ class Observer:
             raise InputError(source, "observe.num_samples", f"got {num_samples}, expected >= 1")
         self.segmentation = segmentation
         self.rig = rig
-        sizes = None if input_sizes is None else tuple((int(w), int(h)) for w, h in input_sizes)
-        # None: the frames come at the rig's sizes and are observed as they are
-        self.input_sizes = sizes if rig is not None and sizes != rig.image_sizes else None
+        if divisor < 1 or (divisor > 1 and rig is None):
+            raise ValueError(f"divisor {divisor}, expected 1, or an integer >= 1 with a rig")
+        self.divisor = int(divisor)
         self._outside = _outside_images(rig.image_sizes) if rig is not None else None
         self.background = background
         self.skin = SkinDetector(skin) if skin is not None else None
@@ -219,9 +218,9 @@ class Observer:
 
     def _fit(self, images: np.ndarray) -> np.ndarray:
         """Frames (C, H, W, ...) at the input sizes -> at the rig's (unchanged without scaling)."""
-        if self.input_sizes is None or self.rig is None:
+        if self.divisor == 1 or self.rig is None:
             return images
-        return fit_images(images, self.input_sizes, self.rig.image_sizes)
+        return fit_images(images, self.rig.image_sizes, self.divisor)
 
     def _skin_on(self, images: np.ndarray, present: np.ndarray) -> bool:
         if self.skin is None:
@@ -272,32 +271,43 @@ class Observer:
         return samples, valid
 
 
-def observation_rig(rig: Rig, max_pixels: int) -> Rig:
-    """The cameras observations are made in: ``rig`` itself when its largest image has
-    at most ``max_pixels`` pixels (or ``max_pixels`` is 0), else ``rig`` scaled by one
-    factor, sqrt(max_pixels / largest), so that its largest image has about that many
-    (:meth:`Rig.scaled`: sizes rounded, intrinsics following the exact ratios)."""
+def reduction(rig: Rig, max_pixels: int) -> int:
+    """k, the integer the images are divided by: the smallest whose shrunk largest image
+    has at most ``max_pixels`` pixels (1: observed as they are, as with ``max_pixels`` 0).
+    An integer: area averaging by 1/k is exact and OpenCV's fast path (0.6 ms against
+    16 ms for a 1080 x 1920 image at 1/2 and at 0.385, one thread)."""
     largest = max(w * h for w, h in rig.image_sizes)
     if max_pixels == 0 or largest <= max_pixels:
-        return rig
-    return rig.scaled(math.sqrt(max_pixels / largest))
+        return 1
+    return math.ceil(math.sqrt(largest / max_pixels) - 1e-9)
 
 
-def fit_images(
-    images: np.ndarray, sizes: Sequence[tuple[int, int]], new_sizes: Sequence[tuple[int, int]]
-) -> np.ndarray:
-    """Resize each camera's image to its new size, by area averaging (cv2.INTER_AREA).
+def observation_rig(rig: Rig, max_pixels: int) -> Rig:
+    """The cameras observations are made in: ``rig`` itself when its largest image has
+    at most ``max_pixels`` pixels (or ``max_pixels`` is 0), else ``rig.scaled(1 / k)``
+    with k from :func:`reduction` (a 1080 x 1920 rig at 640 x 480's 307200: k 3, 360 x 640)."""
+    k = reduction(rig, max_pixels)
+    return rig if k == 1 else rig.scaled(1.0 / k)
 
-    images: (C, H, W, 3) uint8 or (C, H, W) bool/uint8, camera ``c``'s image of
-    ``sizes[c]`` (width, height) at the top-left of the canvas. Returns the same
-    kind at the canvas of ``new_sizes``, each image at its top-left, zeros (False)
-    elsewhere. A bool mask is averaged as 0/255 and kept where at least half covered.
+
+def fit_images(images: np.ndarray, new_sizes: Sequence[tuple[int, int]], k: int) -> np.ndarray:
+    """Shrink each camera's image by the integer ``k``, averaging k x k areas (cv2.INTER_AREA).
+
+    images: (C, H, W, 3) uint8 or (C, H, W) bool/uint8 on a canvas, each camera's
+    image at its top-left. new_sizes: the shrunk (width, height) per camera, as
+    ``Rig.scaled(1 / k)`` gives them: camera ``c``'s first ``k w'`` columns and
+    ``k h'`` rows are averaged (at most k - 1 dropped at the right and bottom).
+    Returns the same kind on the canvas of ``new_sizes``, each image at its
+    top-left, zeros (False) elsewhere. A bool mask is averaged as 0/255 and kept
+    where at least half covered. ``k`` 1 returns ``images`` itself.
     """
+    if k == 1:
+        return images
     boolean = images.dtype == bool
     width, height = canvas_size(new_sizes)
     out = np.zeros((len(images), height, width, *images.shape[3:]), images.dtype)
-    for c, ((w, h), (nw, nh)) in enumerate(zip(sizes, new_sizes, strict=True)):
-        source = images[c, :h, :w]
+    for c, (nw, nh) in enumerate(new_sizes):
+        source = images[c, : k * nh, : k * nw]
         if boolean:
             source = source.view(np.uint8) * np.uint8(255)
         resized = cv2.resize(source, (nw, nh), interpolation=cv2.INTER_AREA)
@@ -448,16 +458,17 @@ def observer_from_config(
     k = check_config(cfg, source)
     if k["segmentation"] == "auto":  # no sequence to ask for masks: learn a background
         k["segmentation"] = "background"
+    divisor = reduction(rig, k["max_pixels"]) if rig is not None else 1
     seen = observation_rig(rig, k["max_pixels"]) if rig is not None else None
 
     def fit(images: np.ndarray) -> np.ndarray:
-        if rig is None or seen is None or seen is rig:
-            return images
-        return fit_images(images, rig.image_sizes, seen.image_sizes)
+        return images if seen is None else fit_images(images, seen.image_sizes, divisor)
 
-    if seen is not None and seen is not rig:
+    if seen is not None and divisor > 1:
         logger.info(
-            "observe: images observed at %s pixels (observe.max_pixels=%d; 0: full resolution)",
+            "observe: images observed at 1/%d, %s pixels (observe.max_pixels=%d; "
+            "0: full resolution)",
+            divisor,
             ", ".join(f"{w} x {h}" for w, h in dict.fromkeys(seen.image_sizes)),
             k["max_pixels"],
         )
@@ -497,7 +508,7 @@ def observer_from_config(
         edges = EdgeKnobs(k["edge_dilate_px"], k["edge_blur_px"], k["edge_percentile"])
     return Observer(
         rig=seen,
-        input_sizes=None if rig is None else rig.image_sizes,
+        divisor=divisor,
         segmentation=k["segmentation"],
         background=model,
         skin=skin,
