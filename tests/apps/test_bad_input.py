@@ -147,6 +147,14 @@ def ws(tmp_path_factory: pytest.TempPathFactory) -> Path:
     video.write(np.zeros((48, 64, 3), np.uint8))
     video.release()
     (root / "rec_nocal" / "Calib.txt").write_text("fx 500\n")
+    # a recording folder whose video is far smaller than its calibration says: no crop
+    (root / "rec_small").mkdir()
+    shutil.copy(root / "rec_nocal" / "cam0.mp4", root / "rec_small" / "cam0.mp4")
+    (root / "rec_small" / "Calib.toml").write_text(
+        "[cam_0]\nname = 'cam0'\nsize = [640, 480]\n"
+        "matrix = [[500, 0, 319.5], [0, 500, 239.5], [0, 0, 1]]\n"
+        "distortions = [0, 0, 0, 0]\nrotation = [0, 0, 0]\ntranslation = [0, 0, 3]\n"
+    )
     (root / "focal.yaml").write_text(
         "cameras:\n  - {name: a, position: [3, 0, 1], look_at: [0, 0, 1], focal_px: abc}\n"
     )
@@ -293,6 +301,13 @@ CASES = [
         "track",
         ("data={ws}/rec_nocal", "out={ws}/run", "progress=false"),
         "rec_nocal: calibration: 0 calibrations []; ",
+    ),
+    Case(
+        "recording-size-no-crop",
+        "track",
+        ("data={ws}/rec_small", "out={ws}/run", "progress=false"),
+        "rec_small/cam0.mp4: size: 64 x 48 images, but the calibration's camera 'cam0' is "
+        "640 x 480, expected the calibrated size, or one cropped by at most 12 x 9 px",
     ),
     Case(
         "data-interrupted-synth",
