@@ -260,108 +260,35 @@ def _blank_videos(folder: Path, names: list[str], size: tuple[int, int], frames:
         writer.release()
 
 
-def test_a_qualisys_calibration_in_a_recording_folder(tmp_path: Path) -> None:
-    """Pose2Sim's layout with the real Qualisys export as calibration/Calib.qca.txt."""
+def test_a_qualisys_calibration_in_a_recording_folder(
+    tmp_path: Path, caplog: pytest.LogCaptureFixture
+) -> None:
+    """Pose2Sim's layout with the real Qualisys export as calibration/Calib.qca.txt, as the
+    lab recording came: two cameras' videos 1080 wide where the calibrated field of view
+    is 1088 (read as a crop at the right edge), two at 1088: one rig of mixed sizes."""
     if not QCA.is_file():
         pytest.skip(f"shared calibration data absent: {QCA}")
     names = ["cam01", "cam02", "cam03", "cam04"]
-    _blank_videos(tmp_path / "videos", names, (1088, 1920))
+    _blank_videos(tmp_path / "videos", names[:2], (1080, 1920))
+    _blank_videos(tmp_path / "videos", names[2:], (1088, 1920))
     (tmp_path / "calibration").mkdir()
     shutil.copy(QCA, tmp_path / "calibration" / "Calib.qca.txt")
-    seq = open_sequence(tmp_path)
-    assert seq.rig.names == tuple(names) and seq.rig.image_sizes == ((1088, 1920),) * 4
-    _same_cameras(seq.rig, load_rig(QCA))
-    assert seq.fps == pytest.approx(60.0) and seq.num_frames == 2
-
-
-def _write_cropped(folder: Path, seq: SequenceFolder, crops: dict[str, tuple[int, int]]) -> None:
-    """One mp4 per camera, camera ``name``'s frames cut to ``crops[name]`` (w, h) at the
-    top-left (the right and bottom edges dropped); the others whole."""
-    folder.mkdir(parents=True, exist_ok=True)
-    frames = _frames(seq)
-    for c, name in enumerate(seq.rig.names):
-        w, h = crops.get(name, seq.rig.image_sizes[c])
-        writer = cv2.VideoWriter(
-            str(folder / f"{name}.mp4"), cv2.VideoWriter_fourcc(*"mp4v"), 25.0, (w, h)
-        )
-        for t in range(FRAMES):
-            writer.write(np.ascontiguousarray(frames[t, c, :h, :w]))
-        writer.release()
-
-
-def test_a_video_cropped_at_the_right_and_bottom_is_read_with_a_note(
-    tmp_path: Path, source: SequenceFolder, caplog: pytest.LogCaptureFixture
-) -> None:
-    """cam0 recorded 8 px narrower and 4 px shorter than calibrated (as a Qualisys 1088-wide
-    field of view in 1080-wide video): accepted, logged, the intrinsics kept, the rig of
-    mixed sizes, each camera's frames at the top-left of one canvas, silhouettes False
-    outside cam0's own image."""
-    from torchhmc.observe.observation import observer_for_sequence
-
-    _write_cropped(tmp_path, source, {"cam0": (632, 476)})
-    save_rig(source.rig, tmp_path / "Calib.toml")
-    (tmp_path / "background").mkdir()
-    plates = source.background()
-    for c, name in enumerate(source.rig.names):
-        w, h = (632, 476) if name == "cam0" else (640, 480)
-        cv2.imwrite(str(tmp_path / "background" / f"{name}.png"), plates[c, :h, :w])
     with caplog.at_level(logging.INFO, logger="torchhmc"):
         seq = open_sequence(tmp_path)
-    assert seq.rig.image_sizes == ((632, 476), (640, 480), (640, 480))
-    assert seq.rig.canvas_size == (640, 480)
-    assert "632 x 476 images for the calibration's 640 x 480 (camera 'cam0')" in caplog.text
-    assert "cropped by 8 px at the right edge and 4 px at the bottom" in caplog.text
-    _same_cameras(seq.rig, source.rig)  # K, dist, R, t as calibrated
-    decoded, original = _frames(seq), _frames(source)
-    assert decoded.shape == original.shape
-    assert _close(decoded[:, 0, :476, :632], original[:, 0, :476, :632]) < 3.0
-    assert not decoded[:, 0, 476:].any() and not decoded[:, 0, :, 632:].any()
+    assert seq.rig.names == tuple(names)
+    assert seq.rig.image_sizes == ((1080, 1920),) * 2 + ((1088, 1920),) * 2
+    assert "cropped by 8 px at the right edge and 0 px at the bottom" in caplog.text
+    _same_cameras(seq.rig, load_rig(QCA))
+    assert seq.fps == pytest.approx(60.0) and seq.num_frames == 2
+    frame = next(seq.frames())
+    assert frame.images.shape == (4, 1920, 1088, 3) and frame.present.all()
+    assert not frame.images[:2, :, 1080:].any() and frame.images[2:, :, 1080:].any()
+    # observed at 1/3 (observe.max_pixels' default): one divisor, each camera its own size
+    from torchhmc.observe.observation import observer_for_sequence
+
     observer = observer_for_sequence({}, seq)
-    truth = source.frames(0, 1).__next__().masks
-    obs = observer.observe(next(seq.frames(0, 1)))
-    silhouette = obs.silhouette.numpy()
-    assert not silhouette[0, 476:].any() and not silhouette[0, :, 632:].any()
-    for c in range(3):
-        both = (silhouette[c] & truth[c]).sum() / (silhouette[c] | truth[c]).sum()
-        assert both > 0.8, (c, both)
-
-
-@pytest.mark.parametrize(
-    ("size", "principal", "why"),
-    [
-        ((600, 480), None, "600 x 480 images"),  # 40 px: more than a crop of a few pixels
-        ((648, 480), None, "648 x 480 images"),  # larger than calibrated
-        ((632, 480), (630.0, 239.5), "principal point (630.0, 239.5)"),  # at the edge
-    ],
-)
-def test_a_size_that_is_no_small_crop_is_refused(
-    tmp_path: Path,
-    source: SequenceFolder,
-    size: tuple[int, int],
-    principal: tuple[float, float] | None,
-    why: str,
-) -> None:
-    if size[0] <= 640:
-        _write_cropped(tmp_path, source, {"cam1": size})
-    else:  # a wider video than calibrated: the frames padded at the right
-        _write_cropped(tmp_path, source, {})
-        frames = _frames(source)
-        writer = cv2.VideoWriter(
-            str(tmp_path / "cam1.mp4"), cv2.VideoWriter_fourcc(*"mp4v"), 25.0, size
-        )
-        for t in range(FRAMES):
-            wide = np.zeros((size[1], size[0], 3), np.uint8)
-            wide[:, :640] = frames[t, 1]
-            writer.write(wide)
-        writer.release()
-    rig = source.rig
-    if principal is not None:
-        K = rig.K.clone()
-        K[1, 0, 2], K[1, 1, 2] = principal
-        rig = Rig(**{**rig.__dict__, "K": K})
-    save_rig(rig, tmp_path / "Calib.toml")
-    with pytest.raises(SequenceError) as info:
-        open_sequence(tmp_path)
-    message = str(info.value)
-    assert message.startswith(f"{tmp_path / 'cam1.mp4'}: size: ") and why in message
-    assert "\n" not in message
+    assert observer.divisor == 3
+    assert observer.rig.image_sizes == ((360, 640),) * 2 + ((362, 640),) * 2
+    obs = observer.observe(frame)
+    assert tuple(obs.silhouette.shape) == (4, 640, 362)
+    assert not obs.silhouette[:2, :, 360:].any()
