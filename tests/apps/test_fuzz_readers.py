@@ -1,7 +1,7 @@
 """Property-based fuzzing of the file readers: any bytes give a parsed result or an InputError.
 
 Each reader (BVH, ASF and AMC, TOML and EasyMocap-free calibrations, rig
-YAML, Bouguet .cal) is fed valid files with random edits (characters
+YAML, Bouguet .cal, Qualisys .qca.txt) is fed valid files with random edits (characters
 deleted, inserted or replaced, lines dropped or repeated, numbers turned into
 words, huge or non-finite) and plain random bytes. The property: the reader
 returns, or raises :class:`torchhmc.errors.InputError` (the one-line user
@@ -24,7 +24,7 @@ from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 from tiny_mocap import AMC, ASF
 
-from torchhmc.camera.calibration import read_bouguet, read_rig_yaml, read_toml
+from torchhmc.camera.calibration import read_bouguet, read_qualisys, read_rig_yaml, read_toml
 from torchhmc.camera.rig import Rig
 from torchhmc.errors import InputError
 from torchhmc.motion.asf_amc import read_amc, read_asf
@@ -94,6 +94,21 @@ CAL = (
     + "\n"
 )
 
+QCA = """<?xml version='1.0' encoding='ASCII'?>
+<calibration type="regular">
+  <cameras>
+    <camera active="1" serial="c1" viewrotation="0">
+      <fov_video bottom="479" left="0" right="639" top="0"/>
+      <transform r11="1" r12="0" r13="0" r21="0" r22="-1" r23="0"
+        r31="0" r32="0" r33="-1" x="0" y="0" z="3000"/>
+      <intrinsic centerPointU="20480" centerPointV="15360" focalLengthU="32000"
+        focalLengthV="32000" skew="0" radialDistortion1="-0.05" radialDistortion2="0.1"
+        radialDistortion3="0" tangentalDistortion1="0.001" tangentalDistortion2="0"/>
+    </camera>
+  </cameras>
+</calibration>
+"""
+
 WORDS = ["nan", "inf", "-inf", "1e308", "-1e400", "abc", "{", "}", "[", "]", "=", ":", "#", "-"]
 
 
@@ -161,6 +176,7 @@ READERS: dict[str, tuple[str, str, Callable[[Path], Any]]] = {
     "toml": ("f.toml", TOML, read_toml),
     "rig_yaml": ("f.yaml", RIG, read_rig_yaml),
     "cal": ("f.cal", CAL, read_bouguet),
+    "qca": ("f.qca.txt", QCA, read_qualisys),
 }
 
 
