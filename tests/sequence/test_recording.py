@@ -292,3 +292,43 @@ def test_a_qualisys_calibration_in_a_recording_folder(
     obs = observer.observe(frame)
     assert tuple(obs.silhouette.shape) == (4, 640, 362)
     assert not obs.silhouette[:2, :, 360:].any()
+
+
+def test_an_hd_recording_tracks_in_the_observers_scaled_cameras(
+    tmp_path: Path, source: SequenceFolder
+) -> None:
+    """The walk's frames upscaled 3x (1920 x 1440) with the calibration scaled to match:
+    observed at 1/3 by default, and the tracker's likelihood scores poses in the
+    observer's cameras (the full-size rig would put every point 3x off)."""
+    from torchhmc.pipeline.settings import TrackerSettings
+    from torchhmc.pipeline.tracker import build_tracker
+
+    big = source.rig.scaled(3.0)
+    assert big.image_sizes == ((1920, 1440),) * 3
+    frames = _frames(source)
+    (tmp_path / "background").mkdir()
+    for c, name in enumerate(big.names):
+        writer = cv2.VideoWriter(
+            str(tmp_path / f"{name}.mp4"), cv2.VideoWriter_fourcc(*"mp4v"), 25.0, (1920, 1440)
+        )
+        for t in range(2):
+            writer.write(cv2.resize(frames[t, c], (1920, 1440), interpolation=cv2.INTER_CUBIC))
+        writer.release()
+        plate = cv2.resize(source.background()[c], (1920, 1440), interpolation=cv2.INTER_CUBIC)
+        cv2.imwrite(str(tmp_path / "background" / f"{name}.png"), plate)
+    save_rig(big, tmp_path / "Calib.toml")
+    seq = open_sequence(tmp_path)
+    pelvis = source.ground_truth.joints[0, 0]
+    init = tmp_path / "pose.yaml"
+    init.write_text(
+        f"root_tx: {pelvis[0]:.4f}\nroot_ty: {pelvis[1]:.4f}\nroot_tz: {pelvis[2]:.4f}\n"
+    )
+    tracker = build_tracker(TrackerSettings(init="file", init_file=init, budget=50), seq)
+    assert tracker.observer.rig.image_sizes == ((640, 480),) * 3
+    assert tracker.likelihood.rig.image_sizes == ((640, 480),) * 3
+    torch.testing.assert_close(tracker.likelihood.rig.K, source.rig.K, atol=1e-4, rtol=0)
+    result = tracker.track(seq, stop=2, diagnose=False)
+    truth = source.ground_truth
+    index = [list(result.names).index(n) for n in truth.names]
+    error = np.linalg.norm(result.joints[0][:, index] - truth.joints[:2], axis=-1).mean()
+    assert error < 0.2, error  # metres: on the person, not beside them
