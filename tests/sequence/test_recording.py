@@ -332,3 +332,17 @@ def test_an_hd_recording_tracks_in_the_observers_scaled_cameras(
     index = [list(result.names).index(n) for n in truth.names]
     error = np.linalg.norm(result.joints[0][:, index] - truth.joints[:2], axis=-1).mean()
     assert error < 0.2, error  # metres: on the person, not beside them
+
+
+def test_cameras_without_a_video_are_left_out_with_a_warning(
+    tmp_path: Path, source: SequenceFolder, caplog: pytest.LogCaptureFixture
+) -> None:
+    _write_videos(tmp_path, source, ["cam0", "cam2"], lengths=[1, 1])
+    save_rig(source.rig, tmp_path / "Calib.toml")
+    with caplog.at_level(logging.WARNING, logger="torchhmc"):
+        seq = open_sequence(tmp_path)
+    assert seq.rig.names == ("cam0", "cam2")
+    _same_cameras(seq.rig, source.rig.subset([0, 2]))
+    assert "cameras ['cam1'] have no video and are left out" in caplog.text
+    decoded, original = _frames(seq), _frames(source)
+    assert _close(decoded[:, 1], original[:1, 1]) < 3.0  # cam2.mp4 holds the second stream

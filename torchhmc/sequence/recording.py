@@ -163,9 +163,18 @@ def _camera_sources(path: Path) -> dict[str, Path]:
 
 
 def _match(path: Path, names: tuple[str, ...], sources: dict[str, Path]) -> dict[str, Path]:
-    """Camera name -> its source: by name, else by sorted order when the counts agree."""
+    """Camera name -> its source: by name (cameras without a video left out, with a
+    warning), else by sorted order when the counts agree."""
     if set(names) == set(sources):
         return {name: sources[name] for name in names}
+    if set(sources) < set(names):  # every video named after a camera, some cameras without
+        log.warning(
+            "%s: the calibration's cameras %s have no video and are left out (a calibration "
+            "of more cameras than were filmed, as Qualisys' marker cameras)",
+            path,
+            [name for name in names if name not in sources],
+        )
+        return {name: sources[name] for name in names if name in sources}
     if len(names) == len(sources):
         cameras = sorted(names, key=natural_key)
         stems = sorted(sources, key=natural_key)
@@ -259,6 +268,8 @@ def open_recording(path: str | Path) -> SequenceFolder:
     first_size = probes[next(iter(probes))][1]
     rig = _read_rig(calibration, format, first_size)
     matched = _match(path, rig.names, sources)
+    if len(matched) < rig.num_cameras:
+        rig = rig.subset([rig.names.index(name) for name in matched])
     by_source = {source: key for key, source in sources.items()}
     counts, rates, sizes = {}, {}, []
     for c, (name, size) in enumerate(zip(rig.names, rig.image_sizes, strict=True)):
