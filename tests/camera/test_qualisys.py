@@ -137,6 +137,26 @@ def test_the_video_window_moves_the_principal_point(qca: Path, tmp_path: Path) -
     np.testing.assert_allclose(shift[..., 1].numpy(), 4.0, atol=1e-9)
 
 
+def test_a_video_resolution_below_1080p_scales_the_camera(qca: Path, tmp_path: Path) -> None:
+    """cam02 recorded at 540p: half the calibrated 1088 x 1920, every point at
+    0.5 (p + 0.5) - 0.5 of the full-size pixel; the other cameras as calibrated."""
+    text = qca.read_text().replace(
+        'serial="cam02" viewrotation="0"', 'serial="cam02" viewrotation="0" video_resolution="540p"'
+    )
+    half = tmp_path / "half.qca.txt"
+    half.write_text(text)
+    full, rig = load_rig(qca, dtype=torch.float64), load_rig(half, dtype=torch.float64)
+    assert rig.image_sizes == ((1088, 1920), (544, 960), (1088, 1920), (1088, 1920))
+    points = torch.from_numpy(_volume())
+    expected = full.project(points)[0]
+    expected[1] = 0.5 * (expected[1] + 0.5) - 0.5
+    torch.testing.assert_close(rig.project(points)[0], expected, atol=1e-9, rtol=0)
+    bad = tmp_path / "bad.qca.txt"
+    bad.write_text(text.replace('"540p"', '"half"'))
+    with pytest.raises(CalibrationError, match=r"camera\[cam02\]\.video_resolution: got 'half'"):
+        load_rig(bad)
+
+
 @pytest.mark.parametrize(
     ("old", "new", "field"),
     [

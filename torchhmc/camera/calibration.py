@@ -498,6 +498,10 @@ def read_qualisys(path: Path, dtype: torch.dtype = torch.float32) -> Rig:
       normalised coordinates, dimensionless, taken as they are.
     - ``<fov_video left top right bottom>``: the video window, inclusive
       pixel bounds: the image is ``right - left + 1`` x ``bottom - top + 1``.
+    - ``video_resolution`` on ``<camera>`` (``"540p"``, ``"720p"``; absent or
+      ``"1080p"``: as calibrated): the video recorded at that many lines of
+      the calibrated 1080, the camera scaled by ``lines / 1080``
+      (:meth:`Rig.scaled`, as Pose2Sim's reader divides by ``1080 / res``).
 
     A camera with ``viewrotation`` other than 0 (a view turned in QTM) is refused.
     """
@@ -512,7 +516,7 @@ def read_qualisys(path: Path, dtype: torch.dtype = torch.float32) -> Rig:
         raise CalibrationError(
             path, "cameras", "no <calibration><cameras><camera>, expected a Qualisys .qca.txt"
         )
-    names, K, dist, R, t, sizes = [], [], [], [], [], []
+    names, K, dist, R, t, sizes, factors = [], [], [], [], [], [], []
     for i, camera in enumerate(cameras):
         name = camera.get("serial") or f"cam{i}"
         where = f"camera[{name}]"
@@ -566,9 +570,47 @@ def read_qualisys(path: Path, dtype: torch.dtype = torch.float32) -> Rig:
         dist.append(np.array([k1, k2, p1, p2, k3]))
         R.append(rotation)
         t.append(-rotation @ centre)
-    return make_rig(
-        names, np.stack(K), np.stack(dist), np.stack(R), np.stack(t), sizes, str(path), dtype
+        factors.append(_video_resolution(camera, path, where))
+    rig = make_rig(
+        names,
+        np.stack(K),
+        np.stack(dist),
+        np.stack(R),
+        np.stack(t),
+        sizes,
+        str(path),
+        torch.float64,
     )
+    # a video recorded below the calibrated 1080p: that camera scaled (factor 1: itself)
+    cameras = [rig.subset([i]).scaled(f) for i, f in enumerate(factors)]
+    return make_rig(
+        rig.names,
+        torch.cat([c.K for c in cameras]),
+        rig.dist,
+        rig.R,
+        rig.t,
+        [c.image_sizes[0] for c in cameras],
+        str(path),
+        dtype,
+    )
+
+
+#: The video resolution QTM's intrinsics are calibrated at (Miqus Video: 1080p).
+QUALISYS_CALIBRATED_P = 1080
+
+
+def _video_resolution(camera: ElementTree.Element, source: Path, where: str) -> float:
+    """The factor a camera's ``video_resolution`` (``"540p"``, ``"720p"``, ``"1080p"``,
+    absent: 1080p) scales its calibrated 1080p image by."""
+    raw = camera.get("video_resolution")
+    if raw is None:
+        return 1.0
+    lines = raw[:-1] if raw.endswith("p") else ""
+    if not lines.isdigit() or not 0 < int(lines) <= 4 * QUALISYS_CALIBRATED_P:
+        raise CalibrationError(
+            source, f"{where}.video_resolution", f"got {raw!r}, expected e.g. '1080p' or '540p'"
+        )
+    return int(lines) / QUALISYS_CALIBRATED_P
 
 
 # --- torchhmc rig YAML (look-at) -----------------------------------------------------------
