@@ -81,3 +81,11 @@ edge_percentile: 90.0
 num_samples: 500
 # Seed of the samples; a frame's samples depend on (seed, frame index) only.
 seed: 0
+
+# Observe large images at a reduced resolution: when the largest camera has more
+# pixels than this, every image is shrunk by the smallest integer k that brings it
+# to at most this many (k x k area averages, cv2.INTER_AREA) before background
+# subtraction, and the cameras' intrinsics are scaled to match (Rig.scaled).
+# 307200 = 640 x 480: a 1080 x 1920 camera is observed at 360 x 640 (k 3), a
+# 640 x 480 rig as it is. 0: full resolution.
+max_pixels: 307200

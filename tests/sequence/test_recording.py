@@ -172,7 +172,9 @@ def test_a_video_of_another_size_is_refused(tmp_path: Path, source: SequenceFold
         open_sequence(tmp_path)
     assert str(info.value) == (
         f"{tmp_path / 'cam0.mp4'}: size: 640 x 480 images, but the calibration's camera "
-        "'cam0' is 800 x 600, expected the calibrated size"
+        "'cam0' is 800 x 600, expected the calibrated size, or one cropped by at most "
+        "16 x 12 px at the right and bottom edges with the principal point (319.5, 239.5) "
+        "in the central half of the video's image"
     )
 
 
@@ -208,3 +210,139 @@ def test_track_a_recording_folder(tmp_path: Path, source: SequenceFolder) -> Non
     )
     assert done.returncode == 0, done.stderr[-3000:]
     assert (tmp_path / "run" / "estimates.csv").is_file()
+
+
+def test_pose2sim_project_layout(tmp_path: Path, source: SequenceFolder) -> None:
+    """videos/, calibration/Calib_scene.toml (beside Pose2Sim's intrinsics/ image folders)
+    and a Config.toml at the top that is Pose2Sim's settings, not a calibration."""
+    _write_videos(tmp_path / "videos", source, list(source.rig.names), lengths=[2, 2, 2])
+    (tmp_path / "calibration" / "intrinsics" / "int_cam0_img").mkdir(parents=True)
+    save_rig(source.rig, tmp_path / "calibration" / "Calib_scene.toml")
+    (tmp_path / "Config.toml").write_text(
+        "[project]\nmulti_person = false\nframe_range = []\n"
+        '[calibration]\ncalibration_type = "convert"\n'
+    )
+    seq = open_sequence(tmp_path)
+    assert seq.metadata["calibration"] == str(tmp_path / "calibration" / "Calib_scene.toml")
+    assert seq.metadata["sources"] == {n: f"{n}.mp4" for n in source.rig.names}
+    _same_cameras(seq.rig, source.rig)
+    decoded, original = _frames(seq), _frames(source)[:2]
+    assert _close(decoded[:, 1], original[:, 1]) < 3.0
+
+
+def test_a_folder_without_a_known_calibration_names_what_it_saw(
+    tmp_path: Path, source: SequenceFolder
+) -> None:
+    _write_videos(tmp_path, source, list(source.rig.names), lengths=[1, 1, 1])
+    (tmp_path / "Calib.txt").write_text("not a calibration")
+    (tmp_path / "Config.toml").write_text("[project]\nname = 'x'\n")
+    with pytest.raises(SequenceError) as info:
+        open_sequence(tmp_path)
+    message = str(info.value)
+    assert message.startswith(f"{tmp_path}: calibration: 0 calibrations []; ")
+    assert "['Calib.txt', 'Config.toml']" in message and "Qualisys .qca.txt" in message
+    assert "\n" not in message
+
+
+QCA = Path(__file__).resolve().parents[2] / ".." / "shared" / "data" / "calibration"
+QCA = QCA / "qualisys.qca.txt"
+
+
+def _blank_videos(folder: Path, names: list[str], size: tuple[int, int], frames: int = 2) -> None:
+    folder.mkdir(parents=True, exist_ok=True)
+    rng = np.random.default_rng(0)
+    for name in names:
+        writer = cv2.VideoWriter(
+            str(folder / f"{name}.mp4"), cv2.VideoWriter_fourcc(*"mp4v"), 60.0, size
+        )
+        for _ in range(frames):
+            writer.write(rng.integers(0, 255, (size[1], size[0], 3), dtype=np.uint8))
+        writer.release()
+
+
+def test_a_qualisys_calibration_in_a_recording_folder(
+    tmp_path: Path, caplog: pytest.LogCaptureFixture
+) -> None:
+    """Pose2Sim's layout with the real Qualisys export as calibration/Calib.qca.txt, as the
+    lab recording came: two cameras' videos 1080 wide where the calibrated field of view
+    is 1088 (read as a crop at the right edge), two at 1088: one rig of mixed sizes."""
+    if not QCA.is_file():
+        pytest.skip(f"shared calibration data absent: {QCA}")
+    names = ["cam01", "cam02", "cam03", "cam04"]
+    _blank_videos(tmp_path / "videos", names[:2], (1080, 1920))
+    _blank_videos(tmp_path / "videos", names[2:], (1088, 1920))
+    (tmp_path / "calibration").mkdir()
+    shutil.copy(QCA, tmp_path / "calibration" / "Calib.qca.txt")
+    with caplog.at_level(logging.INFO, logger="torchhmc"):
+        seq = open_sequence(tmp_path)
+    assert seq.rig.names == tuple(names)
+    assert seq.rig.image_sizes == ((1080, 1920),) * 2 + ((1088, 1920),) * 2
+    assert "cropped by 8 px at the right edge and 0 px at the bottom" in caplog.text
+    _same_cameras(seq.rig, load_rig(QCA))
+    assert seq.fps == pytest.approx(60.0) and seq.num_frames == 2
+    frame = next(seq.frames())
+    assert frame.images.shape == (4, 1920, 1088, 3) and frame.present.all()
+    assert not frame.images[:2, :, 1080:].any() and frame.images[2:, :, 1080:].any()
+    # observed at 1/3 (observe.max_pixels' default): one divisor, each camera its own size
+    from torchhmc.observe.observation import observer_for_sequence
+
+    observer = observer_for_sequence({}, seq)
+    assert observer.divisor == 3
+    assert observer.rig.image_sizes == ((360, 640),) * 2 + ((362, 640),) * 2
+    obs = observer.observe(frame)
+    assert tuple(obs.silhouette.shape) == (4, 640, 362)
+    assert not obs.silhouette[:2, :, 360:].any()
+
+
+def test_an_hd_recording_tracks_in_the_observers_scaled_cameras(
+    tmp_path: Path, source: SequenceFolder
+) -> None:
+    """The walk's frames upscaled 3x (1920 x 1440) with the calibration scaled to match:
+    observed at 1/3 by default, and the tracker's likelihood scores poses in the
+    observer's cameras (the full-size rig would put every point 3x off)."""
+    from torchhmc.pipeline.settings import TrackerSettings
+    from torchhmc.pipeline.tracker import build_tracker
+
+    big = source.rig.scaled(3.0)
+    assert big.image_sizes == ((1920, 1440),) * 3
+    frames = _frames(source)
+    (tmp_path / "background").mkdir()
+    for c, name in enumerate(big.names):
+        writer = cv2.VideoWriter(
+            str(tmp_path / f"{name}.mp4"), cv2.VideoWriter_fourcc(*"mp4v"), 25.0, (1920, 1440)
+        )
+        for t in range(2):
+            writer.write(cv2.resize(frames[t, c], (1920, 1440), interpolation=cv2.INTER_CUBIC))
+        writer.release()
+        plate = cv2.resize(source.background()[c], (1920, 1440), interpolation=cv2.INTER_CUBIC)
+        cv2.imwrite(str(tmp_path / "background" / f"{name}.png"), plate)
+    save_rig(big, tmp_path / "Calib.toml")
+    seq = open_sequence(tmp_path)
+    pelvis = source.ground_truth.joints[0, 0]
+    init = tmp_path / "pose.yaml"
+    init.write_text(
+        f"root_tx: {pelvis[0]:.4f}\nroot_ty: {pelvis[1]:.4f}\nroot_tz: {pelvis[2]:.4f}\n"
+    )
+    tracker = build_tracker(TrackerSettings(init="file", init_file=init, budget=50), seq)
+    assert tracker.observer.rig.image_sizes == ((640, 480),) * 3
+    assert tracker.likelihood.rig.image_sizes == ((640, 480),) * 3
+    torch.testing.assert_close(tracker.likelihood.rig.K, source.rig.K, atol=1e-4, rtol=0)
+    result = tracker.track(seq, stop=2, diagnose=False)
+    truth = source.ground_truth
+    index = [list(result.names).index(n) for n in truth.names]
+    error = np.linalg.norm(result.joints[0][:, index] - truth.joints[:2], axis=-1).mean()
+    assert error < 0.2, error  # metres: on the person, not beside them
+
+
+def test_cameras_without_a_video_are_left_out_with_a_warning(
+    tmp_path: Path, source: SequenceFolder, caplog: pytest.LogCaptureFixture
+) -> None:
+    _write_videos(tmp_path, source, ["cam0", "cam2"], lengths=[1, 1])
+    save_rig(source.rig, tmp_path / "Calib.toml")
+    with caplog.at_level(logging.WARNING, logger="torchhmc"):
+        seq = open_sequence(tmp_path)
+    assert seq.rig.names == ("cam0", "cam2")
+    _same_cameras(seq.rig, source.rig.subset([0, 2]))
+    assert "cameras ['cam1'] have no video and are left out" in caplog.text
+    decoded, original = _frames(seq), _frames(source)
+    assert _close(decoded[:, 1], original[:1, 1]) < 3.0  # cam2.mp4 holds the second stream

@@ -11,6 +11,7 @@ which the tests check against each other and against ``cv2.projectPoints``.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
 
@@ -45,6 +46,12 @@ class Rig:
         return self.K.device
 
     @property
+    def canvas_size(self) -> tuple[int, int]:
+        """(width, height), pixels, of the one array that holds every camera's image, each
+        at its top-left corner (pixel coordinates unchanged): the largest of each."""
+        return canvas_size(self.image_sizes)
+
+    @property
     def centres(self) -> torch.Tensor:
         """(C, 3) optical centres in the world, metres."""
         return -(self.R.transpose(-1, -2) @ self.t.unsqueeze(-1)).squeeze(-1)
@@ -71,6 +78,32 @@ class Rig:
             t=self.t[index],
             image_sizes=tuple(self.image_sizes[i] for i in cameras),
         )
+
+    def scaled(self, factor: float) -> Rig:
+        """The rig of the same cameras seeing their images resized by ``factor``.
+
+        A pixel's edges at ``u - 0.5`` and ``u + 0.5`` (pixel centres at integers) go
+        to ``factor (u + 0.5) - 0.5 ± factor / 2``: ``fx' = factor fx``,
+        ``skew' = factor skew``, ``cx' = factor (cx + 0.5) - 0.5``, and likewise in y.
+        Distortion acts on normalised coordinates and is unchanged; so are R and t.
+        Each image becomes ``floor(w * factor) x floor(h * factor)`` pixels: what
+        resizing the image's first ``floor(w * factor) / factor`` columns and rows
+        gives (the rest, less than ``1 / factor`` pixels at the right and bottom
+        edges, dropped), exactly so for ``factor = 1 / k`` with k an integer
+        (:func:`torchhmc.observe.observation.fit_images`). ``factor`` 1 is the rig itself.
+        """
+        if not factor > 0:
+            raise ValueError(f"scale factor {factor}, expected > 0")
+        if factor == 1.0:
+            return self
+        sizes = tuple(
+            (max(1, math.floor(w * factor + 1e-9)), max(1, math.floor(h * factor + 1e-9)))
+            for w, h in self.image_sizes
+        )
+        K = self.K.double().clone()
+        K[:, :2, :] *= factor
+        K[:, :2, 2] += 0.5 * (factor - 1.0)
+        return replace(self, K=K.to(self.K.dtype), image_sizes=sizes)
 
     def to_camera(self, points: torch.Tensor) -> torch.Tensor:
         """World points (..., P, 3), metres -> camera-frame points (..., C, P, 3), metres."""
@@ -118,6 +151,11 @@ class Rig:
             pixels.reshape(*lead, self.num_cameras, points.shape[-2], 2),
             depth.reshape(*lead, self.num_cameras, points.shape[-2]),
         )
+
+
+def canvas_size(sizes: Sequence[tuple[int, int]]) -> tuple[int, int]:
+    """(width, height) of the canvas holding images of ``sizes`` (W, H) at its top-left."""
+    return max(w for w, _ in sizes), max(h for _, h in sizes)
 
 
 def distort_to_pixels(
