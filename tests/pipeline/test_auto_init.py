@@ -26,9 +26,12 @@ from torchhmc.pipeline.settings import TrackerSettings
 from torchhmc.sequence.loader import open_sequence
 
 #: A small search for the fast suite (the default's 3000 x 12 takes tens of seconds here).
+# Small enough for make test; 10 layers rather than 8: with 8 the search's outcome
+# hangs on float rounding (the lane kernel's counts, equal to the torch backend's
+# within the parity test, gave 0.21 m for 2 of 5 seeds; 10 layers: 0.08-0.16 m).
 SMALL = SearchKnobs(
     particles=800,
-    layers=8,
+    layers=10,
     twin_particles=500,
     twin_layers=5,
     follow_particles=100,

@@ -67,7 +67,9 @@ def _jit(**options: Any) -> Any:
 GROUP = 4  # points per culling group of hidden part removal (a tighter box)
 LANES = 64  # poses per block: the SIMD lanes (a vector loop runs 8 or 16 wide, 4 interleaved)
 
-# Rows of a camera's cone table (CONE_ROWS, S, LANES): geometry.ConeImages' terms,
+# Rows of a camera's cone table (S, CONE_ROWS * LANES), a cone's rows one after the
+# other (constant strides the compiler sees: its lane loops need no overlap checks):
+# geometry.ConeImages' terms,
 # then each cone's box in the image (with its radius and end discs) and nearest
 # surface for the culling, whether it can hide anything
 # (both ends in front of the camera), the end's projected radius and depth as
@@ -144,59 +146,71 @@ def _frames(
     cosines: np.ndarray,
 ) -> None:
     """BodyModel.forward for a block of poses (D, LANES): writes rotations
-    (S, 3, 3, LANES) and origins (S, 3, LANES); local (3, 3, LANES), sines and
-    cosines (LANES,) scratch. Products in model._axis_rotations' order."""
+    (S, 9 LANES) (row-major 3 x 3, each entry's lanes together) and origins
+    (S, 3 LANES); local (9 LANES,), sines and cosines (LANES,) scratch. Products in
+    model._axis_rotations' order. Flat rows: constant strides the compiler sees."""
     zero, one = const[ZERO], const[ONE]
-    lanes = poses.shape[1]
     for s in order:
         for a in range(3):
             for b in range(3):
                 value = one if a == b else zero
-                for lane in range(lanes):
-                    local[a, b, lane] = value
+                for lane in range(LANES):
+                    local[(3 * a + b) * LANES + lane] = value
         for k in range(rot_dofs.shape[1]):
             dof = rot_dofs[s, k]
             if dof < 0:
                 continue  # an empty slot: the identity (multiplying by it changes no bit)
-            for lane in range(lanes):  # libm calls: no SIMD sine here, kept apart
+            for lane in range(LANES):  # libm calls: no SIMD sine here, kept apart
                 sines[lane] = math.sin(poses[dof, lane])
                 cosines[lane] = math.cos(poses[dof, lane])
             x, y, z = rot_axes[s, k, 0], rot_axes[s, k, 1], rot_axes[s, k, 2]
             xx, yy, zz, xy, xz, yz = x * x, y * y, z * z, x * y, x * z, y * z
-            for lane in range(lanes):
+            for lane in range(LANES):
                 # Rodrigues: I + sin [a]x + (1 - cos) [a]x^2, as model._axis_rotations
                 sin, one_c = sines[lane], one - cosines[lane]
                 s00, s01, s02 = one - one_c * (yy + zz), -sin * z + one_c * xy, sin * y + one_c * xz
                 s10, s11, s12 = sin * z + one_c * xy, one - one_c * (xx + zz), -sin * x + one_c * yz
                 s20, s21, s22 = -sin * y + one_c * xz, sin * x + one_c * yz, one - one_c * (xx + yy)
                 for a in range(3):  # local = local @ step, row by row
-                    l0, l1, l2 = local[a, 0, lane], local[a, 1, lane], local[a, 2, lane]
-                    local[a, 0, lane] = l0 * s00 + l1 * s10 + l2 * s20
-                    local[a, 1, lane] = l0 * s01 + l1 * s11 + l2 * s21
-                    local[a, 2, lane] = l0 * s02 + l1 * s12 + l2 * s22
+                    l0, l1, l2 = (
+                        local[(3 * a) * LANES + lane],
+                        local[(3 * a + 1) * LANES + lane],
+                        local[(3 * a + 2) * LANES + lane],
+                    )
+                    local[(3 * a) * LANES + lane] = l0 * s00 + l1 * s10 + l2 * s20
+                    local[(3 * a + 1) * LANES + lane] = l0 * s01 + l1 * s11 + l2 * s21
+                    local[(3 * a + 2) * LANES + lane] = l0 * s02 + l1 * s12 + l2 * s22
         p = parents[s]
         d0, d1, d2 = trans_dofs[s, 0], trans_dofs[s, 1], trans_dofs[s, 2]
-        for lane in range(lanes):
+        for lane in range(LANES):
             o0 = offsets[s, 0] + (poses[d0, lane] if d0 >= 0 else zero)
             o1 = offsets[s, 1] + (poses[d1, lane] if d1 >= 0 else zero)
             o2 = offsets[s, 2] + (poses[d2, lane] if d2 >= 0 else zero)
             if p < 0:
                 for a in range(3):
                     for b in range(3):
-                        rotations[s, a, b, lane] = local[a, b, lane]
-                origins[s, 0, lane], origins[s, 1, lane], origins[s, 2, lane] = o0, o1, o2
+                        rotations[s, (3 * a + b) * LANES + lane] = local[(3 * a + b) * LANES + lane]
+                (
+                    origins[s, 0 * LANES + lane],
+                    origins[s, 1 * LANES + lane],
+                    origins[s, 2 * LANES + lane],
+                ) = o0, o1, o2
                 continue
             for a in range(3):
                 q0, q1, q2 = (
-                    rotations[p, a, 0, lane],
-                    rotations[p, a, 1, lane],
-                    rotations[p, a, 2, lane],
+                    rotations[p, (3 * a) * LANES + lane],
+                    rotations[p, (3 * a + 1) * LANES + lane],
+                    rotations[p, (3 * a + 2) * LANES + lane],
                 )
                 for b in range(3):
-                    rotations[s, a, b, lane] = (
-                        q0 * local[0, b, lane] + q1 * local[1, b, lane] + q2 * local[2, b, lane]
+                    rotations[s, (3 * a + b) * LANES + lane] = (
+                        q0 * local[(3 * 0 + b) * LANES + lane]
+                        + q1 * local[(3 * 1 + b) * LANES + lane]
+                        + q2 * local[(3 * 2 + b) * LANES + lane]
                     )
-                origins[s, a, lane] = origins[p, a, lane] + (q0 * o0 + q1 * o1 + q2 * o2)
+                origins[s, a * LANES + lane] = origins[p, a * LANES + lane] + (
+                    q0 * o0 + q1 * o1 + q2 * o2
+                )
 
 
 @_jit(inline="always")
@@ -216,7 +230,7 @@ def _cone_table(
 ) -> None:
     """geometry.project_axes and cone_images in camera c for cones from starts to
     ends (S, 3, LANES), metres, of radii (2, S) (start, growth to the end), metres:
-    fills cones (CONE_ROWS, S, LANES). ends_pixels (6, LANES) scratch: the ends'
+    fills cones (S, CONE_ROWS * LANES). ends_pixels (6, LANES) scratch: the ends'
     projections stand apart from the table, so the loop that reads them vectorises."""
     zero, half, one, tiny, near = const[ZERO], const[HALF], const[ONE], const[TINY], const[NEAR_Z]
     degenerate = const[DEGENERATE]
@@ -228,7 +242,7 @@ def _cone_table(
         _project(R, t, K, dist, c, ends[j, 0], ends[j, 1], ends[j, 2], const,
                  ends_pixels[3], ends_pixels[4], ends_pixels[5])  # fmt: skip
         r_a, dr = radii[0, j], radii[1, j]
-        for lane in range(starts.shape[2]):
+        for lane in range(LANES):
             u0, v0, z0 = ends_pixels[0, lane], ends_pixels[1, lane], ends_pixels[2, lane]
             u1, v1, z1 = ends_pixels[3, lane], ends_pixels[4, lane], ends_pixels[5, lane]
             rp0 = focal * r_a / max(z0, near)
@@ -242,34 +256,40 @@ def _cone_table(
             ray = math.sqrt(g0 * g0 + g1 * g1 + g2 * g2)
             cos_view = abs((e0 / length) * g0 + (e1 / length) * g1 + (e2 / length) * g2) / ray
             wx, wy = u1 - u0, v1 - v0
-            cones[AX, j, lane], cones[AY, j, lane] = u0, v0
-            cones[WX, j, lane], cones[WY, j, lane] = wx, wy
-            cones[ZA, j, lane], cones[ZB, j, lane] = z0, z1
+            cones[j, AX * LANES + lane], cones[j, AY * LANES + lane] = u0, v0
+            cones[j, WX * LANES + lane], cones[j, WY * LANES + lane] = wx, wy
+            cones[j, ZA * LANES + lane], cones[j, ZB * LANES + lane] = z0, z1
             length_sq = wx * wx + wy * wy
-            cones[INV_LEN_SQ, j, lane] = one / max(length_sq, degenerate)
-            cones[RHO_A, j, lane], cones[DRHO, j, lane] = rp0, rp1 - rp0
+            cones[j, INV_LEN_SQ * LANES + lane] = one / max(length_sq, degenerate)
+            cones[j, RHO_A * LANES + lane], cones[j, DRHO * LANES + lane] = rp0, rp1 - rp0
             cap_a, cap_b = rp0 * cos_view, rp1 * cos_view
-            cones[CAP_A, j, lane], cones[CAP_B, j, lane] = cap_a, cap_b
-            cones[DZ, j, lane] = z1 - z0
+            cones[j, CAP_A * LANES + lane], cones[j, CAP_B * LANES + lane] = cap_a, cap_b
+            cones[j, DZ * LANES + lane] = z1 - z0
             # the culling's terms, as geometry.hidden_by_others_culled
             reach = max(max(rp0, rp1), max(cap_a, cap_b))
             bx, by = u0 + wx, v0 + wy
-            cones[X0, j, lane], cones[X1, j, lane] = min(u0, bx) - reach, max(u0, bx) + reach
-            cones[Y0, j, lane], cones[Y1, j, lane] = min(v0, by) - reach, max(v0, by) + reach
-            cones[NEAR, j, lane] = min(z0, z1) - max(r_a, r_a + dr)
-            cones[OCCLUDES, j, lane] = one if (z0 > zero) & (z1 > zero) else zero
-            cones[RHO_B, j, lane] = rp1
+            cones[j, X0 * LANES + lane], cones[j, X1 * LANES + lane] = (
+                min(u0, bx) - reach,
+                max(u0, bx) + reach,
+            )
+            cones[j, Y0 * LANES + lane], cones[j, Y1 * LANES + lane] = (
+                min(v0, by) - reach,
+                max(v0, by) + reach,
+            )
+            cones[j, NEAR * LANES + lane] = min(z0, z1) - max(r_a, r_a + dr)
+            cones[j, OCCLUDES * LANES + lane] = one if (z0 > zero) & (z1 > zero) else zero
+            cones[j, RHO_B * LANES + lane] = rp1
             # the axis' length and normal in the image: (w_y, -w_x) / |w|, the side that
             # world placement's cross(axis, ray) lands on; (1, 0) for an axis seen end-on
             image_length = math.sqrt(length_sq)
             inv = one / max(image_length, tiny)
             long_enough = image_length > degenerate
-            cones[LENGTH, j, lane] = image_length
-            cones[NX, j, lane] = wy * inv if long_enough else one
-            cones[NY, j, lane] = -wx * inv if long_enough else zero
+            cones[j, LENGTH * LANES + lane] = image_length
+            cones[j, NX * LANES + lane] = wy * inv if long_enough else one
+            cones[j, NY * LANES + lane] = -wx * inv if long_enough else zero
             # outlines: both ends in front of the camera, longer than wide in the image
             outlined = (min(z0, z1) > zero) & (image_length > max(rp0, rp1))
-            cones[OUTLINED, j, lane] = one if outlined else zero
+            cones[j, OUTLINED * LANES + lane] = one if outlined else zero
 
 
 @_jit(inline="always")
@@ -291,19 +311,23 @@ def _place_in_image(
     r_a, dr = radii[0, j], radii[1, j]
     for k in range(along.shape[0]):
         f, s, r = along[k], across[k], root[k]
-        for lane in range(cones.shape[2]):
-            rho = cones[RHO_A, j, lane] + f * cones[DRHO, j, lane]
+        for lane in range(LANES):
+            rho = cones[j, RHO_A * LANES + lane] + f * cones[j, DRHO * LANES + lane]
             offset = s * rho
             points[QX, k, lane] = (
-                cones[AX, j, lane] + f * cones[WX, j, lane] + offset * cones[NX, j, lane]
+                cones[j, AX * LANES + lane]
+                + f * cones[j, WX * LANES + lane]
+                + offset * cones[j, NX * LANES + lane]
             )
             points[QY, k, lane] = (
-                cones[AY, j, lane] + f * cones[WY, j, lane] + offset * cones[NY, j, lane]
+                cones[j, AY * LANES + lane]
+                + f * cones[j, WY * LANES + lane]
+                + offset * cones[j, NY * LANES + lane]
             )
-            z = cones[ZA, j, lane] + f * cones[DZ, j, lane]
+            z = cones[j, ZA * LANES + lane] + f * cones[j, DZ * LANES + lane]
             points[FRONT, k, lane] = z - (r_a + f * dr) * r
             points[DEPTH, k, lane] = z
-            points[AREA, k, lane] = cones[LENGTH, j, lane] * two * rho * inv_points
+            points[AREA, k, lane] = cones[j, LENGTH * LANES + lane] * two * rho * inv_points
 
 
 @_jit(inline="always")
@@ -363,8 +387,8 @@ def _place_in_world(
         for lane in range(lanes):
             r = r_a + f * dr
             points[FRONT, k, lane] = points[DEPTH, k, lane] - r * root[k]
-            rho = cones[RHO_A, j, lane] + f * cones[DRHO, j, lane]
-            points[AREA, k, lane] = cones[LENGTH, j, lane] * two * rho * inv_points
+            rho = cones[j, RHO_A * LANES + lane] + f * cones[j, DRHO * LANES + lane]
+            points[AREA, k, lane] = cones[j, LENGTH * LANES + lane] * two * rho * inv_points
 
 
 @_jit(inline="always")
@@ -391,7 +415,7 @@ def _hide(
     for the block; the rest point by point, lanes as masks. boxes (groups + 1, 5,
     LANES) (x0, x1, y0, y1, farthest front: each group's, the whole segment's last)
     and test (LANES,) scratch."""
-    S, (n_points, lanes) = cones.shape[1], hidden.shape
+    S, (n_points, lanes) = cones.shape[0], hidden.shape
     groups = boxes.shape[0] - 1
     for g in range(groups):  # the groups' boxes, then their union
         k0 = g * GROUP
@@ -442,12 +466,12 @@ def _culled_test(
     needed = 0
     for lane in range(test.shape[0]):
         tested = (
-            (cones[OCCLUDES, o, lane] != zero)
-            & (box[0, lane] <= cones[X1, o, lane])
-            & (box[1, lane] >= cones[X0, o, lane])
-            & (box[2, lane] <= cones[Y1, o, lane])
-            & (box[3, lane] >= cones[Y0, o, lane])
-            & (cones[NEAR, o, lane] < box[4, lane] - margin)
+            (cones[o, OCCLUDES * LANES + lane] != zero)
+            & (box[0, lane] <= cones[o, X1 * LANES + lane])
+            & (box[1, lane] >= cones[o, X0 * LANES + lane])
+            & (box[2, lane] <= cones[o, Y1 * LANES + lane])
+            & (box[3, lane] >= cones[o, Y0 * LANES + lane])
+            & (cones[o, NEAR * LANES + lane] < box[4, lane] - margin)
         )
         test[lane] = one if tested else zero  # a 0/1 float: lanes of one width
         needed += tested
@@ -475,21 +499,33 @@ def _cover(
     r_a, dr = radii[0, o], radii[1, o]
     for k in range(k0, k1):
         for lane in range(lanes):
-            dx = points[QX, k, lane] - cones[AX, o, lane]
-            dy = points[QY, k, lane] - cones[AY, o, lane]
-            wx, wy = cones[WX, o, lane], cones[WY, o, lane]
-            tau_free = (dx * wx + dy * wy) * cones[INV_LEN_SQ, o, lane]
+            dx = points[QX, k, lane] - cones[o, AX * LANES + lane]
+            dy = points[QY, k, lane] - cones[o, AY * LANES + lane]
+            wx, wy = cones[o, WX * LANES + lane], cones[o, WY * LANES + lane]
+            tau_free = (dx * wx + dy * wy) * cones[o, INV_LEN_SQ * LANES + lane]
             tau = min(max(tau_free, zero), one)
             ex, ey = dx - tau * wx, dy - tau * wy
             dist_sq = ex * ex + ey * ey
-            cap = cones[CAP_A, o, lane] if tau_free < half else cones[CAP_B, o, lane]
+            cap = (
+                cones[o, CAP_A * LANES + lane]
+                if tau_free < half
+                else cones[o, CAP_B * LANES + lane]
+            )
             inside = (tau_free >= zero) & (tau_free <= one)
-            rho = cones[RHO_A, o, lane] + tau * cones[DRHO, o, lane] if inside else cap
+            rho = (
+                cones[o, RHO_A * LANES + lane] + tau * cones[o, DRHO * LANES + lane]
+                if inside
+                else cap
+            )
             rho_sq = rho * rho
             # The occluder's front surface z(t) - r(t) sqrt(1 - d^2 / rho^2) nearer
             # than the point by the margin, squared so as to need no root and no
             # division: gap < r sqrt(...) <=> gap < 0 or gap^2 rho^2 < r^2 (rho^2 - d^2)
-            gap = cones[ZA, o, lane] + tau * cones[DZ, o, lane] - (points[FRONT, k, lane] - margin)
+            gap = (
+                cones[o, ZA * LANES + lane]
+                + tau * cones[o, DZ * LANES + lane]
+                - (points[FRONT, k, lane] - margin)
+            )
             radius = r_a + tau * dr
             nearer = (gap < zero) | (gap * gap * rho_sq < radius * radius * (rho_sq - dist_sq))
             covered = (dist_sq < rho_sq) & nearer
@@ -579,15 +615,15 @@ def _edge_sums(
     LANES) int32 and values (S, 2 P, LANES) float scratch."""
     zero, one, eps = const[ZERO], const[ONE], const[EPS]
     base = np.int32(c * (height + 2) * (width + 2))
-    n_fractions, lanes = fractions.shape[0], cones.shape[2]
-    for j in range(cones.shape[1]):
+    n_fractions, lanes = fractions.shape[0], LANES
+    for j in range(cones.shape[0]):
         for k in range(n_fractions):
             f = fractions[k]
             for lane in range(lanes):
-                inv = one / max(cones[LENGTH, j, lane], eps)
-                wx, wy = cones[WX, j, lane], cones[WY, j, lane]
-                cx, cy = cones[AX, j, lane] + f * wx, cones[AY, j, lane] + f * wy
-                r = (one - f) * cones[RHO_A, j, lane] + f * cones[RHO_B, j, lane]
+                inv = one / max(cones[j, LENGTH * LANES + lane], eps)
+                wx, wy = cones[j, WX * LANES + lane], cones[j, WY * LANES + lane]
+                cx, cy = cones[j, AX * LANES + lane] + f * wx, cones[j, AY * LANES + lane] + f * wy
+                r = (one - f) * cones[j, RHO_A * LANES + lane] + f * cones[j, RHO_B * LANES + lane]
                 ox, oy = -wy * inv * r, wx * inv * r
                 # the normal's side, then the other
                 index[j, k, lane] = base + _pixel(cx + ox, cy + oy, height, width, const)
@@ -598,12 +634,14 @@ def _edge_sums(
     points = one * (2 * n_fractions)
     for lane in range(lanes):
         total[lane], count[lane] = zero, zero
-    for j in range(cones.shape[1]):
+    for j in range(cones.shape[0]):
         for k in range(2 * n_fractions):
             for lane in range(lanes):
-                total[lane] += values[j, k, lane] if cones[OUTLINED, j, lane] != zero else zero
+                total[lane] += (
+                    values[j, k, lane] if cones[j, OUTLINED * LANES + lane] != zero else zero
+                )
         for lane in range(lanes):
-            count[lane] += points if cones[OUTLINED, j, lane] != zero else zero
+            count[lane] += points if cones[j, OUTLINED * LANES + lane] != zero else zero
 
 
 @_jit(parallel=True)
@@ -684,12 +722,12 @@ def sample_counts_loop(
         for d in range(poses.shape[0]):
             for lane in range(LANES):  # a short last block repeats its last pose
                 lane_poses[d, lane] = poses[d, first + min(lane, used - 1)]
-        rotations = np.empty((rot_dofs.shape[0], 3, 3, LANES), dtype)
-        origins = np.empty((rot_dofs.shape[0], 3, LANES), dtype)
-        local = np.empty((3, 3, LANES), dtype)
+        rotations = np.empty((rot_dofs.shape[0], 9 * LANES), dtype)
+        origins = np.empty((rot_dofs.shape[0], 3 * LANES), dtype)
+        local = np.empty(9 * LANES, dtype)
         sines, cosines = np.empty(LANES, dtype), np.empty(LANES, dtype)
         starts, ends = np.empty((S, 3, LANES), dtype), np.empty((S, 3, LANES), dtype)
-        cones = np.empty((CONE_ROWS, S, LANES), dtype)
+        cones = np.empty((S, CONE_ROWS * LANES), dtype)
         points = np.empty((POINT_ROWS, n_points, LANES), dtype)  # one segment's
         hidden = np.empty((n_points, LANES), dtype)
         world, boxes, test = (
@@ -717,20 +755,20 @@ def sample_counts_loop(
             for a in range(3):
                 for lane in range(LANES):
                     direction = (
-                        rotations[s, a, 0, lane] * cone_axes[s, 0]
-                        + rotations[s, a, 1, lane] * cone_axes[s, 1]
-                        + rotations[s, a, 2, lane] * cone_axes[s, 2]
+                        rotations[s, (3 * a) * LANES + lane] * cone_axes[s, 0]
+                        + rotations[s, (3 * a + 1) * LANES + lane] * cone_axes[s, 1]
+                        + rotations[s, (3 * a + 2) * LANES + lane] * cone_axes[s, 2]
                     )
-                    starts[j, a, lane] = origins[s, a, lane]
-                    ends[j, a, lane] = origins[s, a, lane] + direction * cone_lengths[s]
+                    starts[j, a, lane] = origins[s, a * LANES + lane]
+                    ends[j, a, lane] = origins[s, a * LANES + lane] + direction * cone_lengths[s]
         for i in range(n_skin):  # the skin points, as BodyModel.forward
             s, lx, ly, lz = skin_segments[i], skin_local[i, 0], skin_local[i, 1], skin_local[i, 2]
             for a in range(3):
                 for lane in range(LANES):
-                    skin_world[a, lane] = origins[s, a, lane] + (
-                        rotations[s, a, 0, lane] * lx
-                        + rotations[s, a, 1, lane] * ly
-                        + rotations[s, a, 2, lane] * lz
+                    skin_world[a, lane] = origins[s, a * LANES + lane] + (
+                        rotations[s, (3 * a) * LANES + lane] * lx
+                        + rotations[s, (3 * a + 1) * LANES + lane] * ly
+                        + rotations[s, (3 * a + 2) * LANES + lane] * lz
                     )
             for c in range(cameras):
                 _project(R, t, K, dist, c, skin_world[0], skin_world[1], skin_world[2], const,
