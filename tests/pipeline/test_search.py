@@ -49,19 +49,24 @@ def test_on_a_rendered_frame_the_truth_wins_against_a_far_pose(scene) -> None:
     assert same.search_gap_nats == 0.0 and same.cue_fault_share == 0.0
 
 
-def test_the_truths_fit_is_made_once_per_clip_and_handed_out_as_a_copy(model) -> None:
+def test_the_truths_fit_covers_every_truth_frame_and_is_handed_out_as_a_copy(
+    model, tmp_path, monkeypatch
+) -> None:
     from types import SimpleNamespace
 
     from torchhmc.pipeline.tracking import truth_poses
+    from torchhmc.pipeline.truth_fit import TruthFits
 
+    monkeypatch.setenv("TORCHHMC_CACHE", str(tmp_path / "user-cache"))
     spec = model.spec
     joints = model.joints(model.neutral.expand(4, -1)).numpy()  # (4, J, 3) a standing truth
-    truth = SimpleNamespace(joints=joints, names=spec.evaluation_joint_names)
-    clip = SimpleNamespace(ground_truth=truth, num_frames=4)
-    first = truth_poses(clip, spec, 0, 3)
-    assert first.shape == (3, len(spec.dofs))
-    np.testing.assert_allclose(model.joints(first).numpy(), joints[:3], atol=0.01)
+    truth = SimpleNamespace(joints=joints, names=spec.evaluation_joint_names, frames=np.arange(4))
+    clip = SimpleNamespace(path=tmp_path / "seq", ground_truth=truth, num_frames=4)
+    fits = TruthFits()
+    first = truth_poses(clip, spec, fits)
+    assert first.shape == (4, len(spec.dofs)) and first.dtype == torch.float32
+    np.testing.assert_allclose(model.joints(first).numpy(), joints, atol=0.01)
     first += 1.0  # the caller's copy
-    again = truth_poses(clip, spec, 0, 3)
-    np.testing.assert_allclose(model.joints(again).numpy(), joints[:3], atol=0.01)
-    assert truth_poses(clip, spec, 0, 4).shape == (4, len(spec.dofs))
+    again = truth_poses(clip, spec, fits)
+    np.testing.assert_allclose(model.joints(again).numpy(), joints, atol=0.01)
+    assert fits.computed == 1

@@ -147,8 +147,12 @@ def retarget(
     # Two rounds: a smooth fit first keeps neighbouring frames out of different
     # local minima, then a light touch lets the poses follow the joints closely.
     # Quasi-Newton: plain gradient steps (Adam) left 10-40 mm on reachable motions.
+    # Imported here, where a fit runs: building an optimiser imports torch._dynamo
+    # (1-12 s), which a run whose truth fit is cached never needs.
+    from torch.optim import LBFGS
+
     for weight in (smoothness, smoothness / 50.0):
-        optimiser = torch.optim.LBFGS(
+        optimiser = LBFGS(
             [poses],
             lr=1.0,
             max_iter=iterations // 2,
@@ -158,9 +162,7 @@ def retarget(
             tolerance_change=1e-10,
         )
 
-        def closure(
-            optimiser: torch.optim.LBFGS = optimiser, weight: float = weight
-        ) -> torch.Tensor:
+        def closure(optimiser: LBFGS = optimiser, weight: float = weight) -> torch.Tensor:
             optimiser.zero_grad()
             loss = objective(weight)
             loss.backward()

@@ -17,10 +17,11 @@ import torch
 from torchhmc.body.spec import BodySpec
 from torchhmc.cues.likelihood import CueSettings
 from torchhmc.errors import InputError
-from torchhmc.motion.retarget import retarget, subject_from_recording
+from torchhmc.motion.retarget import subject_from_recording
 from torchhmc.observe.observation import Observer
 from torchhmc.pipeline.auto_init import SearchKnobs, auto_initial_pose
 from torchhmc.pipeline.config_files import pose_values, read_yaml
+from torchhmc.pipeline.truth_fit import TruthFits
 from torchhmc.sequence.loader import SequenceFolder
 
 log = logging.getLogger("torchhmc")
@@ -55,11 +56,14 @@ def initial_pose(
     cues: CueSettings | None = None,
     device: torch.device | str = "cpu",
     knobs: SearchKnobs | None = None,
+    fits: TruthFits | None = None,
 ) -> tuple[BodySpec, torch.Tensor]:
     """The subject's body and the first pose (D,), radians and metres.
 
     ``ground_truth``: the body sized to the sequence's recorded joints and the
-    pose fitted to frames [start, start + 3) of them; ``file``: ``spec`` itself
+    pose of frame ``start`` in that body's fit to the whole ground truth, the
+    fit the search diagnostic scores too (``fits``, stored beside the sequence:
+    :mod:`torchhmc.pipeline.truth_fit`; None: a new :class:`TruthFits`); ``file``: ``spec`` itself
     and the pose in ``init_file``, a YAML of DOF values (degrees, metres) or an
     .npz holding ``pose`` (D,) in radians and metres; ``auto``: ``spec`` scaled
     to the silhouettes' height and the pose searched in the first frames, seen
@@ -89,8 +93,12 @@ def initial_pose(
         joints = truth.joints.astype(np.float64)
         by_name = {n: joints[:, i] for i, n in enumerate(truth.names)}
         subject = subject_from_recording(spec, by_name)
-        fit = retarget(spec, joints[start : start + 3], truth.names, subject=subject)
-        return subject, torch.from_numpy(fit.poses[0]).float()
+        poses = (fits or TruthFits()).poses(seq, subject)
+        if poses is None or start >= len(poses):
+            raise InputError(
+                seq.path, "start", f"{start} is past the ground truth's {len(truth.joints)} frames"
+            )
+        return subject, torch.from_numpy(poses[start]).float()
     if init == "file":
         if init_file is None:
             raise InputError(

@@ -33,7 +33,8 @@ from torchhmc.pipeline.filter_config import (
 )
 from torchhmc.pipeline.initial_pose import initial_pose
 from torchhmc.pipeline.settings import TrackerSettings
-from torchhmc.pipeline.tracking import FrameRecord, TrackResult, track, truth_poses
+from torchhmc.pipeline.tracking import FrameRecord, TrackResult, track
+from torchhmc.pipeline.truth_fit import TruthFits
 from torchhmc.resources import config_file
 from torchhmc.sequence.loader import Frame, SequenceFolder
 
@@ -44,7 +45,9 @@ class Tracker:
 
     prior_mean: (D,) the first pose, radians and metres; prior_std: (D,) the
     initial particles' spread; runs: the independent runs the filter was built
-    for; start: the frame the prior belongs to.
+    for; start: the frame the prior belongs to; fits: the truth fits of this tracker
+    (the initial pose's and the search diagnostic's are one, computed once per
+    sequence and body and kept beside the sequence: torchhmc.pipeline.truth_fit).
     """
 
     model: BodyModel
@@ -55,6 +58,7 @@ class Tracker:
     prior_std: torch.Tensor
     runs: int = 1
     start: int = 0
+    fits: TruthFits = dataclasses.field(default_factory=TruthFits)
 
     def track(
         self,
@@ -76,7 +80,10 @@ class Tracker:
                 "settings", "runs", f"got {runs}, the tracker was built for {self.runs}"
             )
         start = self.start if start is None else start
-        reference = truth_poses(seq, self.model.spec, start, stop) if diagnose else None
+        reference = None
+        if diagnose:
+            poses = self.fits.poses(seq, self.model.spec)
+            reference = None if poses is None else torch.from_numpy(poses).float()
         return track(
             seq,
             self.model,
@@ -122,6 +129,7 @@ def build_tracker(settings: TrackerSettings, seq: SequenceFolder) -> Tracker:
     spec = body_spec(settings.body, sources.get("body"))
     # The observer comes first: init=auto finds the first pose in what it sees.
     observer = observer_for_sequence(observe_raw, seq, device=device, source=observe_source)
+    fits = TruthFits()  # one fit of the truth for the first pose and the search diagnostic
     subject, pose = initial_pose(
         settings.init,
         settings.init_file,
@@ -133,6 +141,7 @@ def build_tracker(settings: TrackerSettings, seq: SequenceFolder) -> Tracker:
         cues=cues,
         device=device,
         knobs=settings.auto_init,
+        fits=fits,
     )
     # The filter's partition set decides the partition-aware likelihood's stages too.
     subject = subject.with_partition_set(str(filter_raw.get("partition_set", "paper")))
@@ -187,4 +196,5 @@ def build_tracker(settings: TrackerSettings, seq: SequenceFolder) -> Tracker:
         dynamics.std * settings.init_noise,
         settings.runs,
         settings.start,
+        fits,
     )

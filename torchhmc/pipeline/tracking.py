@@ -10,7 +10,6 @@ call :func:`track` without any of it.
 
 from __future__ import annotations
 
-import hashlib
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -24,9 +23,9 @@ from torchhmc.body.spec import BodySpec
 from torchhmc.cues.likelihood import Likelihood
 from torchhmc.filters.base import ParticleFilter
 from torchhmc.filters.rng import seeded_generators
-from torchhmc.motion.retarget import retarget
 from torchhmc.observe.observation import Observation, Observer
 from torchhmc.pipeline.search import SearchDiagnostic, search_diagnostic
+from torchhmc.pipeline.truth_fit import TruthFits
 from torchhmc.sequence.loader import Frame, SequenceFolder
 
 
@@ -117,6 +116,9 @@ def track(
     video frame f (see :func:`truth_poses`): each frame then also scores the
     truth's pose and the estimates (two calls of R + 1 poses, outside the
     budget and the frame's time) for the search diagnostic.
+    The first frame's time leaves out one likelihood call made before its step:
+    the kernel's first call compiles it (numba's JIT on a cold cache, torch.compile),
+    start-up rather than tracking.
     should_stop: asked after every frame (and its ``on_frame``); True ends the
     loop there and the result holds the frames done (an interrupted run's work).
     """
@@ -130,6 +132,10 @@ def track(
         obs = observer.observe(frame)
         with torch.inference_mode():
             prepared = likelihood.prepare(obs)
+            if not records:  # compile the kernel outside the first frame's time
+                warm = time.perf_counter()
+                likelihood(state.particles[:1, :1], prepared)
+                clock += time.perf_counter() - warm
             state = particle_filter.step(state, prepared, generators)
             poses = state.mmse()  # (R, D)
             joints = model.joints(poses)  # (R, J, 3)
@@ -188,34 +194,18 @@ def track(
 
 
 def truth_poses(
-    sequence: SequenceFolder, spec: BodySpec, start: int = 0, stop: int | None = None
+    sequence: SequenceFolder, spec: BodySpec, fits: TruthFits | None = None
 ) -> torch.Tensor | None:
-    """(F, D) the body ``spec``'s fit to the ground-truth joints, row f for video
-    frame f (rows outside [start, stop) are the neutral pose); None without truth.
+    """(F, D) float32 the body ``spec``'s fit to the ground-truth joints, row f for video
+    frame f (F: the truth's frames); None without truth.
 
     The fit is the model's best pose for the truth (torchhmc.motion.retarget),
     the reference the search diagnostic scores the estimates against. It takes
-    seconds, so the last few fits are kept (a study's jobs on one clip share one)."""
-    truth = sequence.ground_truth
-    if truth is None:
-        return None
-    stop = min(truth.joints.shape[0], sequence.num_frames if stop is None else stop)
-    digest = hashlib.sha1(np.ascontiguousarray(truth.joints).tobytes()).hexdigest()
-    key = (digest, truth.names, spec, start, stop)
-    if key not in _TRUTH_FITS:
-        poses = np.tile(np.asarray(spec.neutral_pose, np.float64), (max(stop, 1), 1))
-        if stop > start:
-            joints = truth.joints[start:stop].astype(np.float64)
-            poses[start:stop] = retarget(spec, joints, truth.names, subject=spec).poses
-        while len(_TRUTH_FITS) >= _TRUTH_FITS_KEPT:
-            _TRUTH_FITS.pop(next(iter(_TRUTH_FITS)))
-        _TRUTH_FITS[key] = torch.from_numpy(poses).float()
-    return _TRUTH_FITS[key].clone()
-
-
-# Fits of the truth by (joints digest, names, body, start, stop), oldest first.
-_TRUTH_FITS: dict[tuple[Any, ...], torch.Tensor] = {}
-_TRUTH_FITS_KEPT = 8
+    seconds, so it is made once per sequence and body and kept beside the
+    sequence (``fits``: :class:`torchhmc.pipeline.truth_fit.TruthFits`; None: a
+    new one, which reads that file)."""
+    poses = (fits or TruthFits()).poses(sequence, spec)
+    return None if poses is None else torch.from_numpy(poses).float()
 
 
 def joint_errors_mm(
