@@ -13,6 +13,10 @@
   frames per second, and the run's hparams (torchhmc.viz.tensorboard)
 - overlay/CAM.mp4 and overlay/mosaic.mp4: H.264, run 0's estimate and the truth
   drawn over each camera's images, every camera in the mosaic
+
+The per-frame outputs (TensorBoard scalars, overlays) are drawn and encoded on
+one thread beside the frame loop (:class:`torchhmc.pipeline.writer.BackgroundWriter`):
+in order, a bounded queue, the writer's errors raised as the run's own.
 """
 
 from __future__ import annotations
@@ -32,6 +36,7 @@ from torchhmc.camera.rig import Rig
 from torchhmc.export.run_folder import RunMotion, body_arrays, write_exports
 from torchhmc.observe.observation import Observation
 from torchhmc.pipeline.tracking import FrameRecord, TrackResult, joint_errors_mm
+from torchhmc.pipeline.writer import BackgroundWriter
 from torchhmc.sequence.format import GroundTruth
 from torchhmc.sequence.loader import Frame
 from torchhmc.viz.draw import draw_cones
@@ -49,11 +54,17 @@ from torchhmc.viz.video import H264Writer
 _WHITE = (255, 255, 255)
 
 
+#: Frames queued for the overlay writer at most: a few seconds of slack for the
+#: writer (a slow frame, a slow disk) without holding many images in memory.
+WRITER_DEPTH = 8
+
+
 class LiveOutputs:
-    """Per-frame outputs: TensorBoard scalars and the overlay videos (H.264).
+    """Per-frame outputs: TensorBoard scalars and the overlay videos (H.264), written
+    on a thread beside the frame loop (the module docstring).
 
     truth: the sequence's ground truth or None; its joints are drawn and
-    scored where it has the frame.
+    scored where it has the frame. depth: frames queued for the writer at most.
     """
 
     def __init__(
@@ -65,7 +76,8 @@ class LiveOutputs:
         truth: GroundTruth | None,
         overlay: bool,
         tensorboard: bool,
-    ):
+        depth: int = WRITER_DEPTH,
+    ) -> None:
         self.out, self.model, self.rig, self.truth = out, model, rig.to("cpu"), truth
         self.cpu_model = BodyModel.from_spec(model.spec)
         self.names = model.spec.evaluation_joint_names
@@ -75,6 +87,9 @@ class LiveOutputs:
         if overlay:
             self.videos = [H264Writer(out / "overlay" / f"{name}.mp4", fps) for name in rig.names]
             self.videos.append(H264Writer(out / "overlay" / "mosaic.mp4", fps))
+        self._writer: BackgroundWriter[tuple[Frame, FrameRecord]] | None = None
+        if self.videos or self.log is not None:
+            self._writer = BackgroundWriter(self._write, depth, name="outputs")
 
     def _truth_joints(self, index: int) -> np.ndarray | None:
         """(J, 3) the truth's evaluation joints at video frame ``index``, or None."""
@@ -84,6 +99,14 @@ class LiveOutputs:
         return truth.joints[index][[truth.names.index(n) for n in self.names]]
 
     def __call__(self, frame: Frame, obs: Observation, record: FrameRecord) -> None:
+        """Hand ``frame``'s outputs to the writer (waits only while its queue is full;
+        raises the writer's error if it had one)."""
+        if self._writer is not None:
+            self._writer.put((frame, record))  # not obs: the writer does not read it
+
+    def _write(self, item: tuple[Frame, FrameRecord]) -> None:
+        """The writer's work for one frame: TensorBoard scalars, then the overlays."""
+        frame, record = item
         truth = self._truth_joints(record.index)
         errors = None
         if truth is not None:
@@ -135,19 +158,36 @@ class LiveOutputs:
         self.videos[-1].write(mosaic(views))
 
     def finish(self, hparams: dict[str, Any], fps: float, error_mm: float | None) -> None:
-        """Log the run's settings and results as TensorBoard hparams."""
+        """Wait for the writer to finish the frames handed over (raising its error, if
+        any), then log the run's settings and results as TensorBoard hparams."""
+        if self._writer is not None:
+            self._writer.close()
         if self.log is not None:
             self.log.hparams(hparams, fps, error_mm)
 
     def close(self, completed: bool = True) -> None:
-        """Put the videos in place, or drop them when the run did not complete."""
-        for video in self.videos:
-            if completed:
-                video.close()
-            else:
-                video.abort()
-        if self.log is not None:
-            self.log.close()
+        """Put the videos in place once the writer has written every frame handed over,
+        or drop them when the run did not complete (the writer's queue is dropped too).
+        The writer's error, if it had one, is raised here and no video is kept."""
+        try:
+            if self._writer is not None:
+                if completed:
+                    self._writer.close()
+                else:
+                    self._writer.abort()
+        except BaseException:
+            completed = False
+            if self._writer is not None:
+                self._writer.abort()  # a second Ctrl-C while waiting: drop the rest
+            raise
+        finally:
+            for video in self.videos:
+                if completed:
+                    video.close()
+                else:
+                    video.abort()
+            if self.log is not None:
+                self.log.close()
 
 
 def write_results(
