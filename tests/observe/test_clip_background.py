@@ -1,5 +1,6 @@
 """The background learned from the clip with the person masked out: the masked median
-against numpy's, the frames kept, the other cameras' mask of the person."""
+against numpy's, the frames kept, the other cameras' mask of the person, and the
+progress it shows."""
 
 from __future__ import annotations
 
@@ -8,8 +9,10 @@ import pytest
 
 from torchhmc.observe.clip_background import (
     KEEP_SHARE,
+    PASSES,
     _frames_to_keep,
     _masked_median,
+    learn_clip_background,
     person_masks,
 )
 
@@ -58,3 +61,37 @@ def test_other_cameras_place_the_person(scene) -> None:
     blind[0] = False
     masks = person_masks(blind, scene.likelihood.rig)
     assert masks[0].any() and not masks[1].any() and not masks[2].any()
+
+
+def test_learning_says_what_it_does_and_its_bar_reaches_its_total(
+    rig, monkeypatch: pytest.MonkeyPatch, caplog: pytest.LogCaptureFixture
+) -> None:
+    from torchhmc.observe import clip_background
+
+    bars: list[dict[str, int]] = []
+
+    class Bar:
+        """tqdm's part the learning uses, counting."""
+
+        def __init__(self, total: int, **_: object) -> None:
+            bars.append({"total": total, "done": 0})
+
+        def __enter__(self) -> Bar:
+            return self
+
+        def __exit__(self, *_: object) -> None:
+            return None
+
+        def update(self, n: int = 1) -> None:
+            bars[-1]["done"] += n
+
+    monkeypatch.setattr(clip_background, "tqdm", Bar)
+    w, h = rig.image_sizes[0]
+    images = np.full((3, len(rig.names), h, w, 3), 90, np.uint8)
+    present = np.ones(images.shape[:2], bool)
+    with caplog.at_level("INFO", logger="torchhmc"):
+        learn_clip_background(images, present, rig)
+    assert "learning the empty scene from 3 frames of 3 cameras" in caplog.text
+    assert "background: learned in" in caplog.text
+    # the median, then per pass every frame masked and every camera learned again
+    assert bars == [{"total": 1 + PASSES * (3 + 3), "done": 1 + PASSES * (3 + 3)}]

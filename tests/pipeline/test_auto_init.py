@@ -117,10 +117,28 @@ def walk(tmp_path_factory: pytest.TempPathFactory):
     return rendered_scene(tmp_path_factory.mktemp("auto"), "walking", 2.0, 0.2)
 
 
-def test_auto_init_finds_a_rendered_walker(walk) -> None:
+def test_auto_init_finds_a_rendered_walker(walk, monkeypatch: pytest.MonkeyPatch) -> None:
+    from contextlib import contextmanager
+
+    from torchhmc.pipeline import auto_init
+
+    shown: dict[str, int] = {}
+
+    @contextmanager
+    def counted(what: str, total: int, unit: str = "step", show: bool = True):
+        shown.update(total=total, done=0)
+
+        def count(n: int) -> None:
+            shown["done"] += n
+
+        yield count
+
+    monkeypatch.setattr(auto_init, "counted", counted)
     seq = open_sequence(walk.path)
     spec = BodyModel.load("cones22").spec
     found = auto_initial_pose(spec, seq, observer_for_sequence({}, seq), CueSettings(), knobs=SMALL)
+    # the progress bar's total is the search's cost, the documented 12 600, and is reached
+    assert shown["done"] == shown["total"] == 12_600
     truth = walk.model.forward(walk.poses[0][None]).points[0]
     model = BodyModel.from_spec(found.subject)
     points = model.forward(found.pose[None]).points[0]

@@ -24,9 +24,14 @@ background there, and only plates help. Images: (N, C, H, W, 3) uint8 BGR; world
 
 from __future__ import annotations
 
+import logging
+import time
+from collections.abc import Callable
+
 import cv2
 import numpy as np
 import torch
+from tqdm import tqdm
 
 from torchhmc.camera.rig import Rig
 from torchhmc.observe.background import BackgroundModel, SegmentKnobs, StatisticalCamera
@@ -43,6 +48,8 @@ OWN_WIDEN_PX = 7
 KEEP_SHARE = 0.3
 #: Masked passes after the plain median (each sees the silhouettes the last one gave).
 PASSES = 2
+
+log = logging.getLogger("torchhmc")
 
 
 def _grid_in_cameras(rig: Rig) -> tuple[np.ndarray, np.ndarray, np.ndarray, tuple[int, ...]]:
@@ -114,18 +121,38 @@ def learn_clip_background(
     present (N, C) bool, learned in the two passes of the module docstring (MOG2,
     or fewer than three cameras: the first pass alone)."""
     knobs = knobs or SegmentKnobs()
-    model = BackgroundModel.from_frames(images, present, knobs)
-    if knobs.model != "statistical" or images.shape[1] < 3:
-        return model
-    for _ in range(PASSES):
-        model = _relearn(model, images, present, rig, knobs)
+    n, c = images.shape[:2]
+    passes = PASSES if knobs.model == "statistical" and c >= 3 else 0
+    # Minutes on HD video: say what is going on, and show it on a terminal.
+    log.info(
+        "background: learning the empty scene from %d frames of %d cameras (no plates): "
+        "a median, then %d passes with the person masked out",
+        n,
+        c,
+        passes,
+    )
+    begun = time.perf_counter()
+    with tqdm(
+        total=1 + passes * (n + c), desc="background", unit="step", leave=False, disable=None
+    ) as bar:
+        model = BackgroundModel.from_frames(images, present, knobs)
+        bar.update()
+        for _ in range(passes):
+            model = _relearn(model, images, present, rig, knobs, bar.update)
+    log.info("background: learned in %.1f s", time.perf_counter() - begun)
     return model
 
 
 def _relearn(
-    first: BackgroundModel, images: np.ndarray, present: np.ndarray, rig: Rig, knobs: SegmentKnobs
+    first: BackgroundModel,
+    images: np.ndarray,
+    present: np.ndarray,
+    rig: Rig,
+    knobs: SegmentKnobs,
+    step: Callable[[], object] = lambda: None,
 ) -> BackgroundModel:
-    """One more pass: the frames segmented with ``first``, the person masked out."""
+    """One more pass: the frames segmented with ``first``, the person masked out;
+    ``step`` is called after each frame masked and each camera learned (progress)."""
     n, c = images.shape[:2]
     silhouettes = np.stack([first.segment(images[i], present[i]) for i in range(n)])
     grid = _grid_in_cameras(rig)
@@ -137,9 +164,11 @@ def _relearn(
         for cam in range(c):
             widened = cv2.dilate(silhouettes[i, cam].view(np.uint8), own) > 0
             covered[i, cam] = others[cam] | widened
+        step()
     for cam in range(c):
         frames = present[:, cam]
         statistics = first.statistics(cam)
+        step()
         if not frames.any() or statistics is None:
             continue
         mean, sigma = statistics

@@ -47,6 +47,7 @@ from torchhmc.filters.annealed import find_exponent
 from torchhmc.filters.resampling import multinomial
 from torchhmc.observe.hull import HullEstimate, locate_person
 from torchhmc.observe.observation import Observation, Observer
+from torchhmc.pipeline.progress import counted
 from torchhmc.sequence.loader import SequenceFolder
 
 log = logging.getLogger("torchhmc")
@@ -214,11 +215,13 @@ def anneal(
     layers: int,
     shrink: float,
     generator: torch.Generator,
+    progress: Callable[[int], None] | None = None,
 ) -> tuple[torch.Tensor, float]:
     """The best pose (D,) and its log-likelihood of an annealed search from
     ``particles`` (N, D): each layer scores all N at once, tempers the scores so
     that half survive, resamples and moves them by N(0, spread^2) (spread (D,),
-    times ``shrink`` per layer), within the body's limits."""
+    times ``shrink`` per layer), within the body's limits. ``progress`` is told the
+    N evaluations of every layer (a progress bar)."""
     model = likelihood.model
     lower, upper = model.lower, model.upper
     x = apply_limits(particles.to(lower), lower, upper)
@@ -227,6 +230,8 @@ def anneal(
     for layer in range(layers + 1):
         with torch.inference_mode():
             log_l = likelihood(x, observation)  # (N,)
+        if progress is not None:
+            progress(len(x))
         top = int(torch.argmax(log_l))
         if float(log_l[top]) > best_log_l:
             best, best_log_l = x[top].clone(), float(log_l[top])
@@ -336,6 +341,53 @@ def auto_initial_pose(
     generator = torch.Generator().manual_seed(int(seed))
     spread = _pose_spread(subject, knobs)
     h = subject.root_heading_dof
+    cost = search_cost(knobs, len(prepared), h is not None)
+    what = f"init=auto: searching the first pose at frame {start} ({cost} likelihood evaluations)"
+    with counted(what, cost, unit="eval") as progress:
+        pose, log_l = _search(
+            subject, hull, hulls, likelihood, prepared, first, knobs, spread, generator, progress
+        )
+    log.info(
+        "init=auto: root at (%.2f, %.2f, %.2f) m from the silhouettes' hull, stature "
+        "%.2f m (body x %.2f), heading %.0f deg, log-likelihood %.1f",
+        float(pose[subject.root_segment.translation[0]]),
+        float(pose[subject.root_segment.translation[1]]),
+        float(pose[subject.root_segment.translation[2]]),
+        stature,
+        scale,
+        math.degrees(float(pose[h])) if h is not None else 0.0,
+        log_l,
+    )
+    return AutoInit(subject, pose.cpu(), hull, stature, scale, log_l)
+
+
+def search_cost(knobs: SearchKnobs, frames: int, heading: bool = True) -> int:
+    """Likelihood evaluations of the search for the first pose: the first search, and
+    with a heading DOF the twin search and both headings followed over ``frames - 1``
+    more frames (docs/tracking.md's formula)."""
+    cost = knobs.particles * (knobs.layers + 1)
+    if heading:
+        cost += knobs.twin_particles * (knobs.twin_layers + 1)
+        cost += 2 * (frames - 1) * knobs.follow_particles * (knobs.follow_layers + 1)
+    return cost
+
+
+def _search(
+    subject: BodySpec,
+    hull: HullEstimate,
+    hulls: list[HullEstimate | None],
+    likelihood: Likelihood,
+    prepared: list[PreparedObservation],
+    first: Observation,
+    knobs: SearchKnobs,
+    spread: torch.Tensor,
+    generator: torch.Generator,
+    progress: Callable[[int], None],
+) -> tuple[torch.Tensor, float]:
+    """The searches of :func:`auto_initial_pose` (module docstring, step 3): the pose
+    chosen (D,) and its log-likelihood; ``progress`` counts the evaluations."""
+    device = likelihood.model.device
+    h = subject.root_heading_dof
 
     def search(
         start_particles: torch.Tensor, frame: int, layers: int, widen: float = 1.0
@@ -349,6 +401,7 @@ def auto_initial_pose(
             layers,
             knobs.shrink,
             generator,
+            progress,
         )
 
     pose, log_l = search(
@@ -370,18 +423,7 @@ def auto_initial_pose(
     pose, log_l = candidates[choice]
     if h is not None:
         pose[h] = _wrap(float(pose[h]))
-    log.info(
-        "init=auto: root at (%.2f, %.2f, %.2f) m from the silhouettes' hull, stature "
-        "%.2f m (body x %.2f), heading %.0f deg, log-likelihood %.1f",
-        float(pose[subject.root_segment.translation[0]]),
-        float(pose[subject.root_segment.translation[1]]),
-        float(pose[subject.root_segment.translation[2]]),
-        stature,
-        scale,
-        math.degrees(float(pose[h])) if h is not None else 0.0,
-        log_l,
-    )
-    return AutoInit(subject, pose.cpu(), hull, stature, scale, log_l)
+    return pose, log_l
 
 
 def face_votes(model: BodyModel, pose: torch.Tensor, obs: Observation, rig: Rig) -> float:

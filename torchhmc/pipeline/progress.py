@@ -13,7 +13,7 @@ from __future__ import annotations
 import logging
 import threading
 import time
-from collections.abc import Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from contextlib import contextmanager
 from typing import TypeVar
 
@@ -68,3 +68,18 @@ def steps(
         leave=False,
         disable=None if show else True,
     )
+
+
+@contextmanager
+def counted(
+    what: str, total: int, unit: str = "step", show: bool = True
+) -> Iterator[Callable[[int], None]]:
+    """Log ``what``; the block gets a function that counts ``n`` more of ``total`` done,
+    shown as a tqdm bar on a terminal; how long it took is logged at the end."""
+    log.info("%s", what)
+    begun = time.perf_counter()
+    with tqdm(
+        total=total, desc=_label(what), unit=unit, leave=False, disable=None if show else True
+    ) as bar:
+        yield bar.update
+    log.info("%s: done in %.1f s", _label(what), time.perf_counter() - begun)
