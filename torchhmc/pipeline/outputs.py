@@ -246,6 +246,8 @@ def write_results(
         "frames": len(frames),
         "runs": int(result.joints.shape[0]),
         "likelihood_calls_per_frame": int(np.median(result.calls)),
+        "loop_seconds": round(result.loop_seconds, 3),
+        "warmup_seconds": round(result.warmup_seconds, 3),
         **settings,
     }
     if result.error_mm is not None:

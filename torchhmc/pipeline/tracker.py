@@ -70,10 +70,12 @@ class Tracker:
         on_frame: Callable[[Frame, Observation, FrameRecord], None] | None = None,
         diagnose: bool = True,
         should_stop: Callable[[], bool] | None = None,
+        on_start: Callable[[], None] | None = None,
     ) -> TrackResult:
         """:func:`torchhmc.pipeline.tracking.track` of ``seq`` frames [start, stop) with
         this tracker (``runs`` and ``start`` default to the built ones); with ground truth and
-        ``diagnose``, the search diagnostic's scores too; ``should_stop`` ends it early."""
+        ``diagnose``, the search diagnostic's scores too; ``should_stop`` ends it early;
+        ``on_start`` is called when start-up is over (a progress bar's clock starts there)."""
         runs = self.runs if runs is None else runs
         if runs != self.runs:
             raise InputError(
@@ -99,6 +101,7 @@ class Tracker:
             on_frame,
             reference,
             should_stop,
+            on_start,
         )
 
 

@@ -56,7 +56,10 @@ class TrackResult:
     (R, T) mean joint error per run and frame when ground truth exists;
     estimate_log_l: (R, T) and truth_log_l: (T,) the full log-likelihood of the
     estimate and of the truth's pose under each frame's observation, when the
-    truth's poses were given (the search diagnostic, torchhmc.pipeline.search).
+    truth's poses were given (the search diagnostic, torchhmc.pipeline.search);
+    loop_seconds: wall time of the frame loop, everything in it (the frames, the
+    diagnostic's scoring, ``on_frame``), less warmup_seconds: the kernel's first
+    call, made before the first frame's step (start-up, not tracking).
     """
 
     poses: np.ndarray
@@ -70,6 +73,8 @@ class TrackResult:
     estimate_log_l: np.ndarray | None = None
     truth_log_l: np.ndarray | None = None
     extra: dict[str, Any] = field(default_factory=dict)
+    loop_seconds: float = 0.0
+    warmup_seconds: float = 0.0
 
     @property
     def fps(self) -> float:
@@ -106,6 +111,7 @@ def track(
     on_frame: Callable[[Frame, Observation, FrameRecord], None] | None = None,
     truth_poses: torch.Tensor | None = None,
     should_stop: Callable[[], bool] | None = None,
+    on_start: Callable[[], None] | None = None,
 ) -> TrackResult:
     """Track ``sequence`` frames [start, stop) with ``runs`` independent runs.
 
@@ -121,13 +127,17 @@ def track(
     start-up rather than tracking.
     should_stop: asked after every frame (and its ``on_frame``); True ends the
     loop there and the result holds the frames done (an interrupted run's work).
+    on_start: called once all start-up is done, just before the first frame's
+    step is timed (a progress bar restarts its clock there, so that its rate is
+    the loop's).
     """
     device = model.device
     generators = seeded_generators(seed, runs, device)
     state = particle_filter.init(prior_mean.to(device), prior_std.to(device), generators)
     truth = sequence.ground_truth
     records: list[FrameRecord] = []
-    clock = time.perf_counter()
+    warmup = 0.0
+    began = clock = time.perf_counter()
     for frame in sequence.frames(start, stop):
         obs = observer.observe(frame)
         with torch.inference_mode():
@@ -135,7 +145,10 @@ def track(
             if not records:  # compile the kernel outside the first frame's time
                 warm = time.perf_counter()
                 likelihood(state.particles[:1, :1], prepared)
-                clock += time.perf_counter() - warm
+                if on_start is not None:
+                    on_start()
+                warmup = time.perf_counter() - warm
+                clock += warmup
             state = particle_filter.step(state, prepared, generators)
             poses = state.mmse()  # (R, D)
             joints = model.joints(poses)  # (R, J, 3)
@@ -166,6 +179,7 @@ def track(
             clock = time.perf_counter()  # outputs are not the tracker's time
         if should_stop is not None and should_stop():
             break
+    loop_seconds = time.perf_counter() - began - warmup
     if not records:
         raise ValueError(f"no frames between {start} and {stop} in {sequence.path}")
     joints = np.stack([r.joints.numpy() for r in records], axis=1)
@@ -190,6 +204,8 @@ def track(
             np.stack([r.estimate_log_l.numpy() for r in records], axis=1) if scored else None
         ),
         truth_log_l=np.array([r.truth_log_l for r in records]) if scored else None,
+        loop_seconds=loop_seconds,
+        warmup_seconds=warmup,
     )
 
 
