@@ -68,18 +68,21 @@ def test_an_error_in_the_worker_is_raised_in_the_caller_as_itself() -> None:
 
 def test_abort_drops_what_is_queued() -> None:
     seen: list[int] = []
-    gate = threading.Event()
+    gate, holding = threading.Event(), threading.Event()
 
     def work(item: int) -> None:
+        holding.set()
         gate.wait(5.0)
         seen.append(item)
 
     writer: BackgroundWriter[int] = BackgroundWriter(work, depth=8)
     for i in range(5):
         writer.put(i)
+    assert holding.wait(5.0)  # the worker holds item 0 until the gate opens
     stopper = threading.Thread(target=writer.abort)
-    stopper.start()  # the worker holds item 0 until the gate opens
+    stopper.start()
     stopper.join(0.3)
+    assert stopper.is_alive()  # abort waits for the item in hand
     gate.set()
     stopper.join(5.0)
     assert seen == [0] and not writer.alive

@@ -21,9 +21,10 @@ def _frames(count: int, height: int, width: int) -> list[np.ndarray]:
     return frames
 
 
-def test_h264_that_another_decoder_reads(tmp_path: Path) -> None:
+@pytest.mark.parametrize("preset", ["veryfast", "ultrafast"])
+def test_h264_that_another_decoder_reads(tmp_path: Path, preset: str) -> None:
     frames = _frames(6, 121, 161)  # odd sizes: padded to even for yuv420p
-    with H264Writer(tmp_path / "v.mp4", 12.5) as video:
+    with H264Writer(tmp_path / "v.mp4", 12.5, preset=preset) as video:
         for image in frames:
             video.write(image)
     assert video_codec(tmp_path / "v.mp4") == ("h264", 6, (162, 122))

@@ -9,9 +9,12 @@ Hydra, and the search diagnostic that judges it.
 settings.py (TrackerSettings), tracker.py (Tracker, build_tracker),
 filter_config.py (conf/filter's options, random walk, refine stage),
 initial_pose.py, config_files.py (plain YAML and shipped groups by name),
-tracking.py (the frame loop), outputs.py (the run folder), search.py (the
-search diagnostic). The names below load on first use, so that
-torchhmc.pipeline.tracking can import torchhmc.pipeline.search without a cycle.
+tracking.py (the frame loop), outputs.py (the run folder), writer.py (the
+thread that writes the per-frame outputs beside the loop), truth_fit.py (the
+fit of the ground truth, once per sequence, stored beside it), progress.py
+(what the long start-up steps say), search.py (the search diagnostic). The
+names below load on first use, so that torchhmc.pipeline.tracking can import
+torchhmc.pipeline.search without a cycle.
 """
 
 from __future__ import annotations
@@ -24,6 +27,7 @@ _EXPORTS = {
     "SearchKnobs": "torchhmc.pipeline.auto_init",
     "Tracker": "torchhmc.pipeline.tracker",
     "build_tracker": "torchhmc.pipeline.tracker",
+    "TruthFits": "torchhmc.pipeline.truth_fit",
 }
 
 __all__ = list(_EXPORTS)

@@ -57,6 +57,11 @@ _WHITE = (255, 255, 255)
 #: Frames queued for the overlay writer at most: a few seconds of slack for the
 #: writer (a slow frame, a slow disk) without holding many images in memory.
 WRITER_DEPTH = 8
+#: x264's preset for the overlays: beside the tracker their CPU time is the tracker's
+#: loss. On the default walk's mosaic ``ultrafast`` took 4 ms a frame against
+#: ``veryfast``'s 15 ms at the same PSNR (43 dB at crf 20), for files 2.7 times as large
+#: (17 kB a frame; 2026-12-18, busy 2-core machine).
+OVERLAY_PRESET = "ultrafast"
 
 
 class LiveOutputs:
@@ -85,8 +90,11 @@ class LiveOutputs:
         self.log = TrackingLog(out / "tensorboard") if tensorboard else None
         self.videos: list[H264Writer] = []
         if overlay:
-            self.videos = [H264Writer(out / "overlay" / f"{name}.mp4", fps) for name in rig.names]
-            self.videos.append(H264Writer(out / "overlay" / "mosaic.mp4", fps))
+            names = [*rig.names, "mosaic"]
+            self.videos = [
+                H264Writer(out / "overlay" / f"{name}.mp4", fps, preset=OVERLAY_PRESET)
+                for name in names
+            ]
         self._writer: BackgroundWriter[tuple[Frame, FrameRecord]] | None = None
         if self.videos or self.log is not None:
             self._writer = BackgroundWriter(self._write, depth, name="outputs")

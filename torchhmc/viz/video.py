@@ -13,20 +13,25 @@ from fractions import Fraction
 from pathlib import Path
 from types import TracebackType
 
+import cv2
 import numpy as np
 
 #: The codec every video of torchhmc's is written with.
 CODEC = "libx264"
+#: x264's speed preset by default (its quality per bit against its CPU time).
+PRESET = "veryfast"
 
 
 class H264Writer:
     """Write frames to ``path`` (.mp4) at ``fps``; the file appears complete
     at :meth:`close` (written beside it, then renamed), never half-written.
 
-    crf: x264's constant quality (lower is better, 18 looks lossless).
+    crf: x264's constant quality (lower is better, 18 looks lossless); preset:
+    x264's speed preset (``ultrafast`` takes about half ``veryfast``'s CPU time
+    for files two to three times as large).
     """
 
-    def __init__(self, path: str | Path, fps: float, crf: int = 20) -> None:
+    def __init__(self, path: str | Path, fps: float, crf: int = 20, preset: str = PRESET) -> None:
         import av  # FFmpeg's libraries: loaded only where a video is written
 
         if not fps > 0:
@@ -39,7 +44,7 @@ class H264Writer:
         self._rate = Fraction(fps).limit_denominator(1001)
         self._stream = self._container.add_stream(CODEC, rate=self._rate)
         self._stream.pix_fmt = "yuv420p"
-        self._stream.options = {"crf": str(crf), "preset": "veryfast"}
+        self._stream.options = {"crf": str(crf), "preset": preset}
         self._size: tuple[int, int] | None = None
         self.frames = 0
 
@@ -57,7 +62,11 @@ class H264Writer:
             padded = np.zeros((*self._size, 3), np.uint8)
             padded[:height, :width] = image
             image = padded
-        frame = av.VideoFrame.from_ndarray(np.ascontiguousarray(image), format="bgr24")
+        # OpenCV's BGR -> I420 (BT.601, limited range: what FFmpeg's scaler gives for
+        # bgr24 -> yuv420p) takes a third of the scaler's time; it runs once per frame
+        # and stream beside the tracker, so it counts.
+        planes = cv2.cvtColor(np.ascontiguousarray(image), cv2.COLOR_BGR2YUV_I420)
+        frame = av.VideoFrame.from_ndarray(planes, format="yuv420p")
         for packet in self._stream.encode(frame):
             self._container.mux(packet)
         self.frames += 1
