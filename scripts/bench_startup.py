@@ -23,7 +23,9 @@ the kernel's first call). Prints one JSON object:
 - ``outside_share`` (and ``outside_share_cold``): 1 - loop / wall of ``off``
   (``cold``): the share spent on imports, reading, initialisation, the truth
   fit and writing the results. Target: <= 0.20.
-- ``overlay_extra``: wall(on) / wall(off) - 1. Target: <= 0.15.
+- ``overlay_extra``: wall(on) / wall(off) - 1. Target: <= 0.15. ``overlay_extra_cpu``:
+  the same of the processes' CPU time (user + system), which another load on the
+  machine moves less.
 - ``import_s``: ``import torchhmc.apps.track`` alone (``python -X importtime``).
 - each run's wall, loop and warm-up seconds and fps, the load average before
   and after, the cores: the figures are a ratio of one sitting; a loaded
@@ -39,6 +41,7 @@ import json
 import os
 import platform
 import re
+import resource
 import shutil
 import statistics
 import subprocess
@@ -79,21 +82,28 @@ def track(data: str, budget: int, frames: int | None, out: Path, kind: str) -> d
     ]
     if frames is not None:
         command.append(f"frames={frames}")
-    begun = time.perf_counter()
+    begun, used = time.perf_counter(), _children_cpu()
     done = subprocess.run(command, capture_output=True, text=True)
-    wall = time.perf_counter() - begun
+    wall, cpu = time.perf_counter() - begun, _children_cpu() - used
     if done.returncode != 0:
         sys.exit(f"error: {' '.join(command)} failed ({done.returncode}):\n{done.stderr[-2000:]}")
     metrics = json.loads((out / "metrics.json").read_text())
     loop = float(metrics["loop_seconds"])
     return {
         "wall_s": round(wall, 2),
+        "cpu_s": round(cpu, 2),
         "loop_s": round(loop, 2),
         "warmup_s": metrics.get("warmup_seconds"),
         "fps": metrics["fps"],
         "frames": metrics["frames"],
         "outside_share": round(1.0 - loop / wall, 3),
     }
+
+
+def _children_cpu() -> float:
+    """CPU seconds (user + system) of the finished child processes so far."""
+    used = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return used.ru_utime + used.ru_stime
 
 
 def import_seconds() -> float:
@@ -154,6 +164,7 @@ def main() -> None:
         "outside_share": off["outside_share"],
         "outside_share_cold": figures.get("cold", {}).get("outside_share"),
         "overlay_extra": round(on["wall_s"] / off["wall_s"] - 1.0, 3),
+        "overlay_extra_cpu": round(on["cpu_s"] / off["cpu_s"] - 1.0, 3),
         "targets": TARGETS,
         **figures,
         "cores": os.cpu_count(),
