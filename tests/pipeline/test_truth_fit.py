@@ -43,13 +43,21 @@ def _refuse_to_fit(*_: object) -> None:
 
 
 def test_the_second_lookup_reads_the_stored_fit_bit_for_bit(
-    tmp_path: Path, model: BodyModel, user_cache: Path, monkeypatch: pytest.MonkeyPatch
+    tmp_path: Path,
+    model: BodyModel,
+    user_cache: Path,
+    monkeypatch: pytest.MonkeyPatch,
+    caplog: pytest.LogCaptureFixture,
 ) -> None:
     clip = _clip(tmp_path / "seq", model)
     fresh = fit_truth(clip, model.spec)
     first = TruthFits()
-    poses = first.poses(clip, model.spec)
+    with caplog.at_level("INFO", logger="torchhmc"):
+        poses = first.poses(clip, model.spec)
     assert first.computed == 1
+    # a step of seconds says what it does, and when it is done
+    assert "truth fit: fitting the body to the 4 ground-truth frames of seq" in caplog.text
+    assert "truth fit: done in" in caplog.text
     np.testing.assert_array_equal(poses, fresh)  # the stored fit is the fit itself
     stored = list((tmp_path / "seq" / CACHE_FOLDER).glob("truth_fit-*.npz"))
     assert [p.name for p in stored] == [f"truth_fit-{fit_fingerprint(clip, model.spec)}.npz"]

@@ -2,9 +2,9 @@
 
 The tracker's steps before the first frame (the background learned from the
 clip, ``init=auto``'s search, the truth fit) take seconds to minutes; each
-logs what it does and, where it has steps, shows them as a tqdm bar
-(:func:`steps`); where it has none it can report (an L-BFGS fit), a line with
-the seconds elapsed (:func:`busy`). tqdm's own rule decides where a bar
+logs what it does and, where it counts its work, shows it as a tqdm bar
+(:func:`counted`); where it has nothing it can report (an L-BFGS fit), a line
+with the seconds elapsed (:func:`busy`). tqdm's own rule decides where a bar
 shows: on a terminal, not in a log file or a test's captured output.
 """
 
@@ -13,15 +13,12 @@ from __future__ import annotations
 import logging
 import threading
 import time
-from collections.abc import Callable, Iterable, Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
-from typing import TypeVar
 
 from tqdm import tqdm
 
 log = logging.getLogger("torchhmc")
-
-T = TypeVar("T")
 
 
 def _label(what: str) -> str:
@@ -53,21 +50,6 @@ def busy(what: str, show: bool = True) -> Iterator[None]:
         ticker.join()
         bar.close()
     log.info("%s: done in %.1f s", _label(what), time.perf_counter() - begun)
-
-
-def steps(
-    items: Iterable[T], what: str, total: int | None = None, unit: str = "step", show: bool = True
-) -> Iterator[T]:
-    """``items`` one by one, with ``what`` logged first and a tqdm bar of them on a terminal."""
-    log.info("%s", what)
-    yield from tqdm(
-        items,
-        desc=_label(what),
-        total=total,
-        unit=unit,
-        leave=False,
-        disable=None if show else True,
-    )
 
 
 @contextmanager
