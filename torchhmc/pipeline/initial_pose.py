@@ -63,9 +63,10 @@ def initial_pose(
     ``ground_truth``: the body sized to the sequence's recorded joints and the
     pose of frame ``start`` in that body's fit to the whole ground truth, the
     fit the search diagnostic scores too (``fits``, stored beside the sequence:
-    :mod:`torchhmc.pipeline.truth_fit`; None: a new :class:`TruthFits`); ``file``: ``spec`` itself
-    and the pose in ``init_file``, a YAML of DOF values (degrees, metres) or an
-    .npz holding ``pose`` (D,) in radians and metres; ``auto``: ``spec`` scaled
+    :mod:`torchhmc.pipeline.truth_fit`; None: a new :class:`TruthFits`);
+    ``file``: ``spec`` itself and the pose in ``init_file``, a YAML of DOF values
+    (degrees, metres) or an .npz holding ``pose`` (D,) in radians and metres;
+    ``auto``: ``spec`` scaled
     to the silhouettes' height and the pose searched in the first frames, seen
     through ``observer``, scored with ``cues`` and searched with ``knobs`` (None:
     the defaults, :class:`torchhmc.pipeline.auto_init.SearchKnobs`)
