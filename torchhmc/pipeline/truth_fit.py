@@ -66,7 +66,10 @@ def _code_digest() -> str:
 
     digest = hashlib.sha256()
     for module in (retarget, model, limits):
-        digest.update(Path(str(module.__file__)).read_bytes())
+        try:
+            digest.update(Path(str(module.__file__)).read_bytes())
+        except OSError:  # no source beside the module (a frozen install): its name alone
+            digest.update(module.__name__.encode())
     return digest.hexdigest()[:16]
 
 
