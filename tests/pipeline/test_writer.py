@@ -141,3 +141,23 @@ def test_a_failing_overlay_writer_fails_the_run_and_leaves_no_video(
         live.close()  # the last frames' failure is raised here
     live.close(completed=False)  # what the app does on the way out: nothing raised again
     assert not list((tmp_path / "overlay").glob("*.mp4"))
+
+
+def test_a_writer_failing_after_the_last_frame_fails_finish_and_keeps_no_video(
+    tmp_path: Path, model: BodyModel, rig: Rig, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    real = outputs.H264Writer.write
+
+    def write(self: outputs.H264Writer, image: np.ndarray) -> None:
+        if self.frames == 4:
+            raise Broken("disk full")
+        real(self, image)
+
+    monkeypatch.setattr(outputs.H264Writer, "write", write)
+    live = LiveOutputs(tmp_path, model, rig, 25.0, None, overlay=True, tensorboard=False, depth=8)
+    for frame in _frames(rig, 5):  # the queue takes them all: the failure comes later
+        live(frame, None, _record(model, frame.index))  # type: ignore[arg-type]
+    with pytest.raises(Broken, match="disk full"):
+        live.finish({}, 1.0, None)
+    live.close()  # the app's finally: the failed run keeps no video
+    assert not list((tmp_path / "overlay").glob("*.mp4"))

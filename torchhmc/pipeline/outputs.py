@@ -95,6 +95,7 @@ class LiveOutputs:
                 H264Writer(out / "overlay" / f"{name}.mp4", fps, preset=OVERLAY_PRESET)
                 for name in names
             ]
+        self._failed = False  # the writer raised its error in finish()
         self._writer: BackgroundWriter[tuple[Frame, FrameRecord]] | None = None
         if self.videos or self.log is not None:
             self._writer = BackgroundWriter(self._write, depth, name="outputs")
@@ -169,7 +170,11 @@ class LiveOutputs:
         """Wait for the writer to finish the frames handed over (raising its error, if
         any), then log the run's settings and results as TensorBoard hparams."""
         if self._writer is not None:
-            self._writer.close()
+            try:
+                self._writer.close()
+            except BaseException:
+                self._failed = True  # close() then drops the videos
+                raise
         if self.log is not None:
             self.log.hparams(hparams, fps, error_mm)
 
@@ -177,6 +182,7 @@ class LiveOutputs:
         """Put the videos in place once the writer has written every frame handed over,
         or drop them when the run did not complete (the writer's queue is dropped too).
         The writer's error, if it had one, is raised here and no video is kept."""
+        completed = completed and not self._failed
         try:
             if self._writer is not None:
                 if completed:
