@@ -182,8 +182,11 @@ def test_the_initial_pose_and_the_diagnostic_share_one_fit(
     monkeypatch.setattr(truth_fit, "fit_truth", counted)
     settings = TrackerSettings(filter="partitioned_qrs", budget=40, start=1, init="ground_truth")
     tracker = build_tracker(settings, seq)
+    stored = seq.path / CACHE_FOLDER
+    assert len(calls) == 1 and not stored.exists()  # a run refused now leaves nothing
     result = tracker.track(seq, seed=0, stop=3)
     assert len(calls) == 1 and result.truth_log_l is not None
+    assert len(list(stored.glob("truth_fit-*.npz"))) == 1  # tracking keeps it
     fit = tracker.fits.poses(seq, tracker.model.spec)
     assert torch.equal(tracker.prior_mean, torch.from_numpy(fit[1]).float())
     build_tracker(settings, seq).track(seq, seed=0, stop=3)  # a second run: from the file

@@ -86,6 +86,7 @@ class Tracker:
         if diagnose:
             poses = self.fits.poses(seq, self.model.spec)
             reference = None if poses is None else torch.from_numpy(poses).float()
+        self.fits.store()  # the run goes ahead: what was fitted is kept for the next
         return track(
             seq,
             self.model,
@@ -132,7 +133,9 @@ def build_tracker(settings: TrackerSettings, seq: SequenceFolder) -> Tracker:
     spec = body_spec(settings.body, sources.get("body"))
     # The observer comes first: init=auto finds the first pose in what it sees.
     observer = observer_for_sequence(observe_raw, seq, device=device, source=observe_source)
-    fits = TruthFits()  # one fit of the truth for the first pose and the search diagnostic
+    # One fit of the truth for the first pose and the search diagnostic; stored when the
+    # tracker tracks, so that a run refused below leaves the sequence folder as it was.
+    fits = TruthFits(deferred=True)
     subject, pose = initial_pose(
         settings.init,
         settings.init_file,

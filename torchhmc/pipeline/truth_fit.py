@@ -120,13 +120,20 @@ class TruthFits:
 
     ``places``: where fits are read and written, in order (default: the
     sequence's ``.torchhmc-cache/``, then :func:`user_cache_dir`). ``progress``:
-    show an elapsed-time line while a fit runs (on a terminal).
+    show an elapsed-time line while a fit runs (on a terminal). ``deferred``: a
+    fit made is written only by :meth:`store` (a tracker being built stores
+    nothing until it tracks, so that a run refused while it is built leaves the
+    sequence folder as it was).
     """
 
-    def __init__(self, places: Sequence[Path] | None = None, progress: bool = True) -> None:
+    def __init__(
+        self, places: Sequence[Path] | None = None, progress: bool = True, deferred: bool = False
+    ) -> None:
         self.places = None if places is None else tuple(Path(p) for p in places)
         self.progress = progress
+        self.deferred = deferred
         self._held: dict[str, np.ndarray] = {}
+        self._unstored: dict[str, tuple[tuple[Path, ...], np.ndarray]] = {}
         #: How many fits this object computed (not read): what the tests look at.
         self.computed = 0
 
@@ -145,10 +152,9 @@ class TruthFits:
         if key in self._held:
             return self._held[key].copy()
         frames, dofs = len(seq.ground_truth.joints), len(spec.dofs)  # type: ignore[union-attr]
-        name = f"truth_fit-{key}.npz"
         places = self._places(seq)
         for place in places:
-            poses = _read(place / name, key, (frames, dofs))
+            poses = _read(place / _file_name(key), key, (frames, dofs))
             if poses is not None:
                 self._held[key] = poses
                 return poses.copy()
@@ -160,12 +166,25 @@ class TruthFits:
             poses = fit_truth(seq, spec)
         self.computed += 1
         self._held[key] = poses
-        for place in places:
-            if _write(place / name, key, poses):
-                break
-        else:
-            log.info("truth fit: no writable cache (%s), kept for this run only", places)
+        self._unstored[key] = (places, poses)
+        if not self.deferred:
+            self.store()
         return poses.copy()
+
+    def store(self) -> None:
+        """Write the fits made and not yet written, each to the first of its places
+        that takes it (nothing to do for fits read from disk)."""
+        for key, (places, poses) in list(self._unstored.items()):
+            for place in places:
+                if _write(place / _file_name(key), key, poses):
+                    break
+            else:
+                log.info("truth fit: no writable cache (%s), kept for this run only", places)
+            del self._unstored[key]
+
+
+def _file_name(key: str) -> str:
+    return f"truth_fit-{key}.npz"
 
 
 def _read(path: Path, key: str, shape: tuple[int, int]) -> np.ndarray | None:
