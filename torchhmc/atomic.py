@@ -12,6 +12,11 @@ Folders (a sequence, a track run, a drawing, a study): one policy for every app.
   ``OUT`` is either the old output or the whole new one, never a mix.
 - An existing non-empty ``OUT`` is refused unless ``overwrite``; with it, a
   marked ``OUT`` is replaced whole, an unmarked one is still refused.
+- One writer per ``OUT``: a :class:`StagedFolder` holds a lock (``.OUT.partial.lock``
+  beside it, the ``filelock`` library) from before it touches ``OUT.partial``
+  until it is committed or given up; a second process asking for the same
+  ``OUT`` is refused, naming the holder (its pid, host and start time, from
+  the ``.partial``'s marker).
 """
 
 from __future__ import annotations
@@ -19,10 +24,14 @@ from __future__ import annotations
 import json
 import os
 import shutil
+import socket
 import tempfile
+import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
+
+from filelock import FileLock, Timeout
 
 from torchhmc.errors import InputError
 
@@ -70,9 +79,18 @@ def is_ours(folder: Path) -> bool:
     return folder.is_dir() and marker_of(folder) is not None
 
 
-def mark(folder: Path, kind: str, state: str = "complete") -> None:
-    """Mark ``folder`` as torchhmc's own output of ``kind`` (sequence, track, draw, study)."""
-    record = {"kind": kind, "state": state, "note": "made by torchhmc; it may replace this folder"}
+def mark(
+    folder: Path, kind: str, state: str = "complete", holder: dict[str, Any] | None = None
+) -> None:
+    """Mark ``folder`` as torchhmc's own output of ``kind`` (sequence, track, draw, study);
+    ``holder``: who is writing it (an unfinished folder: pid, host, since)."""
+    record: dict[str, Any] = {
+        "kind": kind,
+        "state": state,
+        "note": "made by torchhmc; it may replace this folder",
+    }
+    if holder is not None:
+        record["holder"] = holder
     atomic_write(folder / MARKER, lambda tmp: tmp.write_text(json.dumps(record) + "\n"))
 
 
@@ -80,10 +98,61 @@ def is_empty_dir(folder: Path) -> bool:
     return folder.is_dir() and not any(folder.iterdir())
 
 
+#: The longest file name most file systems take (bytes), where the folder does not say.
+NAME_MAX = 255
+#: What a staged folder or an atomic write adds to a name: ``.partial``, or the
+#: ``.NAME.XXXXXXXX.ext`` of a temporary file beside it.
+NAME_SLACK = 24
+
+
+def check_name(name: str, source: str | Path, field: str, what: str = "a name") -> str:
+    """Refuse ``name`` (a user's string that becomes one file or folder name inside a
+    folder torchhmc writes) unless it stays there: no ``/`` or ``\\``, not ``.`` or
+    ``..``, no NUL, and short enough for torchhmc's own suffixes."""
+    problem = None
+    if not name or name.strip() != name:
+        problem = "is empty or starts or ends with a space"
+    elif any(c in name for c in "/\\\0") or name in (".", ".."):
+        problem = "would leave its folder (a path separator, '.' or '..')"
+    elif len(os.fsencode(name)) > NAME_MAX - NAME_SLACK:
+        problem = f"is {len(os.fsencode(name))} bytes long"
+    if problem is not None:
+        raise InputError(
+            source,
+            field,
+            f"{name!r} {problem}, expected {what}: one file name of at most "
+            f"{NAME_MAX - NAME_SLACK} bytes, without path separators or '..'",
+        )
+    return name
+
+
+def remove_inside(folder: Path, root: Path) -> None:
+    """Remove ``folder`` (what a killed attempt left) only where it lies inside ``root``,
+    a folder torchhmc marked: nothing outside a marked folder is ever deleted."""
+    if not is_ours(root):
+        raise InputError(root, None, f"has no {MARKER} marker, so nothing in it is removed")
+    inside = folder.resolve(), root.resolve()
+    if inside[0] == inside[1] or not inside[0].is_relative_to(inside[1]):
+        raise InputError(folder, None, f"lies outside {root}, so it is not removed")
+    if folder.is_dir() and not folder.is_symlink():
+        shutil.rmtree(folder)
+    elif folder.exists() or folder.is_symlink():
+        folder.unlink()
+
+
 def check_writable_parent(folder: Path, field: str = "out") -> None:
-    """Refuse ``folder`` when it, or the nearest existing folder above it, cannot be written."""
+    """Refuse ``folder`` when it, or the nearest existing folder above it, cannot be written,
+    or when its name is too long for the ``.partial`` sibling it is staged in."""
     if folder.exists() and not folder.is_dir():
         raise InputError(folder, field, "is a file, expected a folder (new or empty)")
+    size = len(os.fsencode(folder.name))
+    if size + NAME_SLACK > NAME_MAX:
+        raise InputError(
+            str(folder)[:60] + "...",
+            field,
+            f"its last name is {size} bytes long, expected at most {NAME_MAX - NAME_SLACK} "
+            "(the file system takes 255, and torchhmc adds .partial)",
+        )
     parent = folder.parent
     while not parent.exists():
         parent = parent.parent
@@ -137,15 +206,28 @@ class StagedFolder:
         self.check(self.out, overwrite, field, error, kind)
         self.partial = self.out.with_name(self.out.name + PARTIAL)
         self.old = self.out.with_name(self.out.name + OLD)
-        try:
-            _clear_ours(self.partial, self.out, field)
-            _clear_ours(self.old, self.out, field)
-        except InputError as exc:
-            raise error(exc.source, exc.field, exc.problem) from None
-        self.partial.mkdir(parents=True)
-        mark(self.partial, kind, state="unfinished")
-        self.path = self.partial
         self.committed = False
+        self._lock = _writer_lock(self.out, self.partial, field, error)
+        try:
+            # again under the lock: a writer that committed between the check and the
+            # lock made out non-empty
+            self.check(self.out, overwrite, field, error, kind)
+            try:
+                _clear_ours(self.partial, self.out, field)
+                _clear_ours(self.old, self.out, field)
+            except InputError as exc:
+                raise error(exc.source, exc.field, exc.problem) from None
+            self.partial.mkdir(parents=True)
+            holder = {
+                "pid": os.getpid(),
+                "host": socket.gethostname(),
+                "since": time.strftime("%Y-%m-%d %H:%M:%S %Z"),
+            }
+            mark(self.partial, kind, state="unfinished", holder=holder)
+        except BaseException:
+            self._lock.release()
+            raise
+        self.path = self.partial
 
     @staticmethod
     def check(
@@ -159,6 +241,13 @@ class StagedFolder:
         where the policy would (for apps that check before long work). ``kind``: what
         may be replaced (a track run never replaces a sequence)."""
         try:
+            if out.is_symlink():  # replaced whole, it would be the link, not its folder
+                raise InputError(
+                    out,
+                    field,
+                    f"is a symbolic link (to {os.readlink(out)}), expected a folder: give the "
+                    "folder itself, or a new name",
+                )
             check_writable_parent(out, field)
             if out.exists() and not is_empty_dir(out):
                 if not overwrite:
@@ -196,15 +285,22 @@ class StagedFolder:
         after staging leaves nothing behind."""
         if not self.committed and is_ours(self.partial):
             shutil.rmtree(self.partial)
+        self.release()
+
+    def release(self) -> None:
+        """Let another process write ``out`` (after :meth:`commit` or :meth:`discard`)."""
+        self._lock.release()
 
     def __enter__(self) -> StagedFolder:
         return self
 
     def __exit__(self, kind: type[BaseException] | None, *rest: object) -> None:
-        # a user's mistake: nothing to inspect; anything else (a crash, a kill) keeps
-        # the unfinished folder, marked, for a look and for the next run to clear
-        if kind is not None and issubclass(kind, InputError):
+        # a user's mistake or an interruption (Ctrl-C, SIGTERM): nothing to inspect;
+        # anything else (a crash) keeps the unfinished folder, marked, for a look and for
+        # the next run to clear
+        if kind is not None and issubclass(kind, InputError | KeyboardInterrupt):
             self.discard()
+        self.release()
 
     def commit(self) -> Path:
         """Mark the staged folder complete and swap it in for ``out`` (the old one is removed)."""
@@ -218,15 +314,46 @@ class StagedFolder:
             self.partial.rename(self.out)
         self.committed = True
         self.path = self.out
+        self.release()
         return self.out
 
 
+def _writer_lock(out: Path, partial: Path, field: str, error: type[InputError]) -> FileLock:
+    """The lock of ``out``'s one writer (``.OUT.partial.lock`` beside it), taken now; refused in one
+    line naming the holder (from ``partial``'s marker) when another process holds it."""
+    lock = FileLock(out.with_name(f".{out.name}{PARTIAL}.lock"), timeout=0)
+    try:
+        lock.acquire()
+    except Timeout:
+        holder = (marker_of(partial) or {}).get("holder") or {}
+        who = (
+            f"pid {holder.get('pid')} on {holder.get('host')} since {holder.get('since')}"
+            if holder
+            else "starting up"
+        )
+        raise error(
+            out,
+            field,
+            f"another torchhmc process is writing it ({who}, into {partial.name}); "
+            "wait for it to end, or choose another out=",
+        ) from None
+    except OSError as exc:
+        raise error(out, field, f"cannot take its lock ({exc.strerror})") from None
+    return lock
+
+
 def claim_folder(
-    out: str | Path, kind: str, allowed: tuple[str, ...] = (), field: str = "out"
+    out: str | Path,
+    kind: str,
+    allowed: tuple[str, ...] = (),
+    field: str = "out",
+    check_only: bool = False,
 ) -> Path:
     """Use ``out`` in place as a resumable output of ``kind`` (the study): new, empty, or
     already marked as this kind; anything else is refused. ``allowed``: entries that
-    may be there unmarked (what the launcher made for this very run, e.g. Hydra's ``hydra/``)."""
+    may be there unmarked (what the launcher made for this very run, e.g. Hydra's ``hydra/``).
+    ``check_only``: refuse as claiming would, but make and mark nothing (an app that has
+    more to check before it may claim the folder)."""
     out = Path(out)
     check_writable_parent(out, field)
     record = marker_of(out) if out.is_dir() else None
@@ -253,6 +380,7 @@ def claim_folder(
             f"exists, is not empty and is not a torchhmc {kind} folder (no {MARKER} marker); "
             "choose a new or empty folder",
         )
-    out.mkdir(parents=True, exist_ok=True)
-    mark(out, kind)
+    if not check_only:
+        out.mkdir(parents=True, exist_ok=True)
+        mark(out, kind)
     return out

@@ -46,7 +46,8 @@ def test_overwrite_replaces_the_whole_folder_never_a_mix(tmp_path: Path) -> None
     _stage(out, {"estimates.npz": "second"}, overwrite=True)  # a rerun with overlay=false
     assert (out / "estimates.npz").read_text() == "second"
     assert not (out / "overlay").exists()  # the old run's overlays went with it
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["run"]  # no .partial, no .old
+    # no .partial, no .old: only the one-writer lock, hidden, stays beside it
+    assert sorted(p.name for p in tmp_path.iterdir()) == [".run.partial.lock", "run"]
 
 
 def test_a_staged_folder_not_committed_leaves_out_as_it_was(tmp_path: Path) -> None:
@@ -56,6 +57,7 @@ def test_a_staged_folder_not_committed_leaves_out_as_it_was(tmp_path: Path) -> N
     (staged.path / "a.txt").write_text("half")
     assert (out / "a.txt").read_text() == "kept"  # a crash here changes nothing in out
     assert marker_of(staged.path)["state"] == "unfinished"
+    staged.release()  # the process that crashed: its lock went with it
     # a user's mistake found after staging leaves nothing behind
     with pytest.raises(InputError), StagedFolder(out, "track", overwrite=True):
         raise InputError("x", "y", "z")
@@ -258,3 +260,219 @@ def test_the_clip_is_resampled_alone_with_the_numbers_of_the_whole() -> None:
     for first, count in ((0, 51), (7, 10), (40, 100), (51, 3)):
         part = resample(motion, 25.0, first, count)
         np.testing.assert_array_equal(part.positions, whole.positions[first : first + count])
+
+
+def test_nothing_outside_a_marked_folder_is_removed(tmp_path: Path) -> None:
+    """A job's leftovers are removed only inside the marked study folder (issue #25: a
+    label with '..' led the removal of a killed job's TensorBoard folder to a user's)."""
+    from torchhmc.atomic import mark, remove_inside
+
+    study, victim = tmp_path / "study", tmp_path / "victim"
+    (study / "tensorboard" / "job").mkdir(parents=True)
+    victim.mkdir()
+    (victim / "thesis.txt").write_text("years")
+    with pytest.raises(InputError, match=r"has no \.torchhmc marker"):
+        remove_inside(study / "tensorboard" / "job", study)
+    mark(study, "study")
+    with pytest.raises(InputError, match="lies outside"):
+        remove_inside(study / "tensorboard" / "x" / ".." / ".." / ".." / "victim", study)
+    with pytest.raises(InputError, match="lies outside"):
+        remove_inside(study, study)
+    (study / "link").symlink_to(victim)
+    with pytest.raises(InputError, match="lies outside"):
+        remove_inside(study / "link", study)
+    assert (victim / "thesis.txt").read_text() == "years"
+    remove_inside(study / "tensorboard" / "job", study)
+    assert not (study / "tensorboard" / "job").exists() and (study / "tensorboard").is_dir()
+
+
+def test_one_writer_per_out(tmp_path: Path) -> None:
+    """A second writer of one out= is refused, naming the first, and leaves its files alone
+    (issue #25: two torchhmc-track on one out= mixed their files)."""
+    out = tmp_path / "run"
+    first = StagedFolder(out, "track", overwrite=False)
+    (first.path / "estimates.npz").write_text("first")
+    with pytest.raises(
+        InputError, match=rf"another torchhmc process is writing it \(pid {os.getpid()} on "
+    ):
+        StagedFolder(out, "track", overwrite=True)
+    assert (first.path / "estimates.npz").read_text() == "first"
+    assert marker_of(first.path)["holder"]["pid"] == os.getpid()
+    first.commit()
+    second = StagedFolder(out, "track", overwrite=True)  # the lock went with the commit
+    second.discard()
+    with StagedFolder(out, "track", overwrite=True) as third:  # and with a given-up one
+        pass
+    assert third.path.exists() and (out / "estimates.npz").read_text() == "first"
+    StagedFolder(out, "track", overwrite=True).discard()
+
+
+def test_an_interrupted_staged_folder_leaves_nothing(tmp_path: Path) -> None:
+    """Ctrl-C or SIGTERM while a synth or draw writes: OUT as it was, no marked .partial."""
+    out = tmp_path / "seq"
+    with pytest.raises(KeyboardInterrupt), StagedFolder(out, "sequence", overwrite=False) as s:
+        (s.path / "half.png").write_text("x")
+        raise KeyboardInterrupt
+    assert sorted(p.name for p in tmp_path.iterdir() if not p.name.endswith(".lock")) == []
+
+
+def test_sigterm_stops_an_app_as_ctrl_c_does(capsys: pytest.CaptureFixture) -> None:
+    """Every app: SIGTERM is one line and status 130, as SIGINT (issue #25: 143, no line)."""
+    from torchhmc.apps.common import user_errors_exit
+
+    before = signal.getsignal(signal.SIGTERM)
+
+    @user_errors_exit
+    def task() -> None:
+        os.kill(os.getpid(), signal.SIGTERM)
+        time.sleep(5)
+        raise AssertionError("not stopped")
+
+    with pytest.raises(SystemExit) as stopped:
+        task()
+    assert stopped.value.code == 130
+    lines = capsys.readouterr().err.splitlines()
+    assert lines == ["interrupted (SIGTERM): nothing was completed or replaced"], lines
+    assert signal.getsignal(signal.SIGTERM) is before
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_an_interrupted_synth_leaves_nothing(tmp_path: Path, sig: signal.Signals) -> None:
+    """Ctrl-C or SIGTERM while synth renders: status 130, one line, no marked .partial."""
+    env = {**os.environ, "OMP_NUM_THREADS": "1", "NUMBA_NUM_THREADS": "1"}
+    out = tmp_path / "seq"
+    run = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "torchhmc.apps.synth",
+            f"out={out}",
+            "seconds=8",
+            "fit_fps=0",
+            "progress=false",
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=env,
+    )
+    partial = tmp_path / "seq.partial"
+    deadline = time.time() + 300
+    while not (partial / "calibration").exists() and time.time() < deadline:
+        time.sleep(0.2)
+    time.sleep(1.0)
+    run.send_signal(sig)
+    _, stderr = run.communicate(timeout=300)
+    lines = [line for line in stderr.splitlines() if line.strip()]
+    assert run.returncode == 130 and len(lines) == 1, stderr
+    assert lines[0].startswith(f"interrupted ({sig.name})"), stderr
+    assert not out.exists() and not partial.exists()
+
+
+def _damaged_video_sequence(out: Path, frames: int = 10) -> None:
+    """An mp4 sequence without truth whose cam1 video has damaged bytes (header intact):
+    OpenCV decodes some of its frames, not others."""
+    from torchhmc.camera.calibration import load_rig
+    from torchhmc.sequence import format as fmt
+    from torchhmc.sequence.writer import SequenceWriter
+
+    rig = load_rig("trinocular")
+    w, h = rig.image_sizes[0]
+    with SequenceWriter(out, rig, 25.0, video="mp4") as writer:
+        for t in range(frames):
+            images = np.zeros((3, h, w, 3), np.uint8)
+            images[..., 1] = np.arange(w, dtype=np.uint8)
+            images[:, 100:300, 250 + 5 * t : 350 + 5 * t] = 250
+            writer.write_frame(images)
+        writer.finish(None, {})
+    video = out / fmt.VIDEO / "cam1.mp4"
+    data = bytearray(video.read_bytes())
+    first, size = int(len(data) * 0.3), int(len(data) * 0.4)
+    data[first : first + size] = np.random.default_rng(0).bytes(size)
+    video.write_bytes(bytes(data))
+
+
+def test_frames_a_camera_could_not_decode_are_said_and_counted(
+    tmp_path: Path, caplog: pytest.LogCaptureFixture
+) -> None:
+    """Issue #25: a damaged video dropped a camera for 7 of 10 frames with no word in the
+    log or metrics.json; now one warning per camera at the first, and the count per
+    camera in metrics.json (missing_images) and in the log at the end."""
+    from app_runner import run_app
+
+    from torchhmc.sequence.loader import MissingImages, open_sequence
+
+    seq = tmp_path / "seq"
+    _damaged_video_sequence(seq)
+    with caplog.at_level("WARNING", logger="torchhmc"):
+        frames = list(open_sequence(seq).frames())
+    lost = sum(not f.present[1] for f in frames)
+    assert 1 <= lost < 10 and all(f.present[0] and f.present[2] for f in frames)
+    warned = [r.getMessage() for r in caplog.records if "no image could be read" in r.getMessage()]
+    assert len(warned) == 1 and "camera cam1" in warned[0], warned
+    counted = MissingImages(("cam0", "cam1", "cam2"))
+    for frame in frames:
+        counted.add(frame)
+    assert counted.counts == {"cam0": 0, "cam1": lost, "cam2": 0}
+    pose = tmp_path / "pose.yaml"
+    pose.write_text("root_tz: 0.9\n")
+    done = run_app(
+        "torchhmc.apps.track",
+        f"data={seq}",
+        f"out={tmp_path / 'run'}",
+        "init=file",
+        f"init_file={pose}",
+        "budget=30",
+        "frames=6",
+        "overlay=false",
+        "plot=false",
+        "tensorboard=false",
+        "progress=false",
+    )
+    assert done.returncode == 0, done.stderr[-2000:]
+    metrics = json.loads((tmp_path / "run" / "metrics.json").read_text())
+    expected = sum(not f.present[1] for f in frames[:6])
+    assert expected >= 1
+    assert metrics["missing_images"] == {"cam0": 0, "cam1": expected, "cam2": 0}
+    assert f"frames without an image: cam1 {expected} of 6" in done.stdout + done.stderr
+
+
+def test_a_stop_after_the_last_frame_leaves_a_complete_run(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Issue #25: Ctrl-C once the last frame was tracked marked a complete run partial."""
+    from app_runner import run_app
+
+    import torchhmc.apps.track as track_app
+    from torchhmc.sequence.loader import MissingImages
+
+    class StopAtTheLast(MissingImages):
+        def add(self, frame) -> None:  # type: ignore[no-untyped-def]
+            super().add(frame)
+            if frame.index == 2:  # the last of frames=3: the signal lands during it
+                os.kill(os.getpid(), signal.SIGTERM)
+                time.sleep(0.05)
+
+    monkeypatch.setattr(track_app, "MissingImages", StopAtTheLast)
+    seq = tmp_path / "seq"
+    _damaged_video_sequence(seq, frames=4)
+    pose = tmp_path / "pose.yaml"
+    pose.write_text("root_tz: 0.9\n")
+    done = run_app(
+        "torchhmc.apps.track",
+        f"data={seq}",
+        f"out={tmp_path / 'run'}",
+        "init=file",
+        f"init_file={pose}",
+        "budget=30",
+        "frames=3",
+        "overlay=false",
+        "plot=false",
+        "tensorboard=false",
+        "progress=false",
+    )
+    assert done.returncode == 130, done.stderr[-2000:]
+    assert "interrupted (SIGTERM) after the last frame: the run is complete" in done.stderr
+    metrics = json.loads((tmp_path / "run" / "metrics.json").read_text())
+    assert metrics["partial"] is False and metrics["frames"] == 3

@@ -13,8 +13,9 @@ import math
 import os
 import signal
 import sys
+import threading
 from collections.abc import Callable, Iterator, Mapping
-from contextlib import contextmanager
+from contextlib import contextmanager, suppress
 from functools import wraps
 from pathlib import Path
 from typing import Any
@@ -59,7 +60,13 @@ def group_source(group: str, choices: Mapping[str, Any]) -> str:
     of ``GROUP/NAME.yaml`` on Hydra's search path when it can be found there (a user's
     ``--config-dir`` or ``hydra.searchpath`` first), else ``conf/GROUP/NAME.yaml``."""
     choice = choices.get(group)
-    fallback = f"conf/{group}/{choice}.yaml"
+    found = _config_file(f"{group}/{choice}.yaml")
+    return f"conf/{group}/{choice}.yaml" if found is None else str(found)
+
+
+def _config_file(relative: str) -> Path | None:
+    """The config file ``relative`` (``GROUP/NAME.yaml``, ``track.yaml``) as Hydra's search
+    path finds it (a user's ``--config-dir`` first), or None outside a Hydra run."""
     try:
         from hydra.core.hydra_config import HydraConfig
 
@@ -74,10 +81,70 @@ def group_source(group: str, choices: Mapping[str, Any]) -> str:
             folder = config_dir()
         else:
             continue
-        candidate = folder / group / f"{choice}.yaml"
+        candidate = folder / relative
         if candidate.is_file():
-            return str(candidate)
-    return fallback
+            return candidate
+    return None
+
+
+def _yaml_mapping(path: Path | None) -> dict[str, Any]:
+    """The YAML mapping in ``path`` (empty when there is none or it is no mapping)."""
+    import yaml
+
+    if path is None:
+        return {}
+    try:
+        loaded = yaml.safe_load(path.read_text())
+    except (OSError, UnicodeDecodeError, yaml.YAMLError):
+        return {}
+    return loaded if isinstance(loaded, dict) else {}
+
+
+def refuse_added_keys() -> None:
+    """Refuse a Hydra override that adds a key the app does not know (``+filtr=apf``,
+    ``+budgte=10``, ``++filter.sigmaa=1``): Hydra takes them silently, and a misspelt
+    option left at its default is a silently wrong run. Known: the app's config file's
+    keys, the groups of its defaults list and the keys a choice in the global package
+    sets (a study preset). A key added under a known one
+    (``+filter.bogus=1``, ``+auto_init.foo=1``) is checked by that block's reader."""
+    import difflib
+
+    try:
+        from hydra.core.hydra_config import HydraConfig
+
+        hydra_cfg = HydraConfig.get()
+        overrides = list(hydra_cfg.overrides.task)
+        app = str(hydra_cfg.job.config_name)
+        choices = hydra_cfg.runtime.choices
+    except (ImportError, ValueError, OmegaConfBaseException):
+        return
+    primary = _yaml_mapping(_config_file(f"{app}.yaml"))
+    groups = {
+        next(iter(entry))
+        for entry in primary.get("defaults") or []
+        if isinstance(entry, dict) and not str(next(iter(entry))).startswith("override")
+    }
+    known_keys = {str(k) for k in primary if k != "defaults"} | groups
+    for group in groups:  # a choice in the global package adds its keys (conf/study/*.yaml)
+        path = _config_file(f"{group}/{choices.get(group)}.yaml")
+        if path is not None and "@package _global_" in path.read_text(errors="replace")[:500]:
+            known_keys |= {str(k) for k in _yaml_mapping(path) if k != "defaults"}
+    known = sorted(known_keys)
+    for override in overrides:
+        if not override.startswith("+"):
+            continue
+        key = override.lstrip("+").partition("=")[0].strip()
+        top = key.partition(".")[0]
+        if top == "hydra" or top.startswith("hydra/") or not primary:
+            continue
+        if top not in known:
+            close = difflib.get_close_matches(top, known, n=1)
+            hint = f" (did you mean {close[0]}?)" if close else ""
+            raise InputError(
+                app,
+                key,
+                f"unknown option (added by {override}){hint}, expected one of {known}",
+            )
 
 
 # -- options -------------------------------------------------------------------------------
@@ -90,25 +157,32 @@ def _value(cfg: DictConfig, key: str) -> Any:
         raise InputError("config", key, "must be set on the command line") from None
 
 
+#: The largest ``seed`` an app takes: the run generators are seeded from it times a
+#: million and more (torchhmc.filters.rng), which must stay inside 64 bits.
+MAX_SEED = 2**32 - 1
+
+
 def integer(
     cfg: DictConfig,
     key: str,
     source: str,
     minimum: int | None = None,
     optional: bool = False,
+    maximum: int | None = None,
 ) -> Any:
     """Option ``key`` as an int (``150.7``, ``abc`` and ``true`` are refused), at least
-    ``minimum``; None when ``optional`` and unset."""
+    ``minimum`` and at most ``maximum``; None when ``optional`` and unset."""
     value = _value(cfg, key)
     if value is None and optional:
         return None
-    expected = "an integer" + ("" if minimum is None else f" >= {minimum}")
+    bounds = [f"{op} {b}" for op, b in ((">=", minimum), ("<=", maximum)) if b is not None]
+    expected = "an integer" + (" " + " and ".join(bounds) if bounds else "")
     if isinstance(value, bool) or not isinstance(value, int):
         if isinstance(value, float) and value.is_integer():
             value = int(value)
         else:
             raise InputError(source, key, f"got {value!r}, expected {expected}")
-    if minimum is not None and value < minimum:
+    if (minimum is not None and value < minimum) or (maximum is not None and value > maximum):
         raise InputError(source, key, f"got {value}, expected {expected}")
     return value
 
@@ -237,6 +311,37 @@ def save_config(cfg: DictConfig, folder: Path) -> None:
     )
 
 
+#: What Hydra writes for a multirun launch: ``multirun.yaml`` in its sweep folder, and per
+#: job ``N/.hydra/{config,hydra,overrides}.yaml``.
+_LAUNCH_FILES = ("config.yaml", "hydra.yaml", "overrides.yaml")
+
+
+def discard_launch_record(out: Path) -> None:
+    """Remove what Hydra wrote for this launch inside ``out`` (``out/hydra/DATE/``: its
+    multirun.yaml, the jobs' ``.hydra/`` records) when ``out`` is refused: a user's folder
+    gets nothing new. Only those files by name and folders left empty are removed."""
+    try:
+        from hydra.core.hydra_config import HydraConfig
+
+        sweep = Path(str(HydraConfig.get().sweep.dir))
+    except (ImportError, ValueError, OmegaConfBaseException):
+        return
+    if (
+        not sweep.is_dir()
+        or sweep.parent.name != "hydra"
+        or sweep.parent.parent.resolve() != out.resolve()
+    ):
+        return
+    jobs = [p for p in sweep.iterdir() if p.is_dir() and p.name.isdigit()]
+    for job in jobs:
+        for name in _LAUNCH_FILES:
+            (job / ".hydra" / name).unlink(missing_ok=True)
+    (sweep / "multirun.yaml").unlink(missing_ok=True)
+    for folder in [*(j / ".hydra" for j in jobs), *jobs, sweep, sweep.parent]:
+        with suppress(OSError):
+            folder.rmdir()  # only when empty
+
+
 # -- exits ----------------------------------------------------------------------------------
 
 
@@ -262,7 +367,7 @@ def stop_requests() -> Iterator[StopRequest]:
 
     def handle(signum: int, _frame: Any) -> None:
         if request:
-            raise KeyboardInterrupt  # asked twice: the user means now
+            raise KeyboardInterrupt(signal.Signals(signum).name)  # asked twice: now
         request.signal = signum
 
     previous = {s: signal.signal(s, handle) for s in (signal.SIGINT, signal.SIGTERM)}
@@ -295,6 +400,16 @@ def _undecodable_config() -> str:
     return "a config file"
 
 
+class _TaskState:
+    """Whether the app's task has started in this console-script call (an OSError before
+    it is Hydra's set-up failing on out=, one after it is the app's own)."""
+
+    started = False
+
+
+_TASK = _TaskState()
+
+
 def hydra_entry(hydra_main: Callable[..., Any]) -> Callable[..., Any]:
     """The console script around a ``@hydra.main`` function: what goes wrong while Hydra
     reads the configs (a YAML syntax error or a binary file in a body or rig file, an
@@ -307,6 +422,7 @@ def hydra_entry(hydra_main: Callable[..., Any]) -> Callable[..., Any]:
     def entry(*args: Any, **kwargs: Any) -> Any:
         previous = os.environ.get("HYDRA_FULL_ERROR")
         os.environ["HYDRA_FULL_ERROR"] = "1"  # Hydra re-raises instead of printing
+        _TASK.started = False
         try:
             return hydra_main(*args, **kwargs)
         except yaml.YAMLError as exc:
@@ -321,6 +437,15 @@ def hydra_entry(hydra_main: Callable[..., Any]) -> Callable[..., Any]:
         except (HydraException, OmegaConfBaseException) as exc:
             message = " ".join(str(exc).split())
             print(f"error: config: {message}", file=sys.stderr)
+        except OSError as exc:  # after HydraException: a missing config is an IOError too
+            if _TASK.started or exc.filename is None:
+                raise  # the app's own failure, not Hydra's set-up
+            # Hydra makes a multirun's sweep folder (under out=) before any job starts
+            print(
+                f"error: {exc.filename}: out: cannot be made ({exc.strerror}), expected out= "
+                "a folder that can be made and written",
+                file=sys.stderr,
+            )
         except KeyboardInterrupt:  # while Hydra reads the configs: nothing started yet
             print("interrupted: nothing was started", file=sys.stderr)
             sys.exit(INTERRUPTED_STATUS)
@@ -334,14 +459,37 @@ def hydra_entry(hydra_main: Callable[..., Any]) -> Callable[..., Any]:
     return entry
 
 
+@contextmanager
+def terminate_as_interrupt() -> Iterator[None]:
+    """SIGTERM raises KeyboardInterrupt (as Ctrl-C does) in the body of the ``with``, so
+    that every app stops the one way: its staged output given up, one line, status 130.
+    (:func:`stop_requests` inside it takes both signals over for a graceful stop.)"""
+    if threading.current_thread() is not threading.main_thread():
+        yield  # signals reach the main thread only (a launcher's worker thread)
+        return
+
+    def handle(signum: int, _frame: Any) -> None:
+        raise KeyboardInterrupt(signal.Signals(signum).name)
+
+    previous = signal.signal(signal.SIGTERM, handle)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
 def user_errors_exit(task: Callable[..., Any]) -> Callable[..., Any]:
     """Turn an :class:`InputError` (or a config the user broke, e.g. ``~cues``) raised by
-    ``task`` into one clear line and exit status 2; Ctrl-C into one line and 130."""
+    ``task`` into one clear line and exit status 2; Ctrl-C or SIGTERM into one line
+    and 130."""
 
     @wraps(task)
     def wrapper(*args: Any, **kwargs: Any) -> Any:
+        _TASK.started = True
         try:
-            return task(*args, **kwargs)
+            with terminate_as_interrupt():
+                refuse_added_keys()
+                return task(*args, **kwargs)
         except InputError as exc:
             print(f"error: {exc}", file=sys.stderr)
             sys.exit(2)
@@ -350,8 +498,9 @@ def user_errors_exit(task: Callable[..., Any]) -> Callable[..., Any]:
             message = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
             print(f"error: config: {key}: {message}", file=sys.stderr)
             sys.exit(2)
-        except KeyboardInterrupt:
-            print("interrupted: nothing was completed or replaced", file=sys.stderr)
+        except KeyboardInterrupt as exc:
+            name = exc.args[0] if exc.args else "SIGINT"
+            print(f"interrupted ({name}): nothing was completed or replaced", file=sys.stderr)
             sys.exit(INTERRUPTED_STATUS)
 
     return wrapper

@@ -13,7 +13,6 @@ has its criteria recomputed from its stored estimates, without tracking again.
 
 from __future__ import annotations
 
-import shutil
 import time
 from dataclasses import asdict
 from datetime import datetime, timezone
@@ -28,7 +27,9 @@ from omegaconf import DictConfig
 from tqdm import tqdm
 
 from torchhmc.apps.common import (
+    MAX_SEED,
     apply_threads,
+    discard_launch_record,
     flag,
     frame_range,
     group_node,
@@ -41,7 +42,7 @@ from torchhmc.apps.common import (
     user_errors_exit,
 )
 from torchhmc.apps.pipeline import device_from_config, search_knobs, settings_from_config
-from torchhmc.atomic import claim_folder
+from torchhmc.atomic import check_name, claim_folder, remove_inside
 from torchhmc.body.spec import parse_body_spec
 from torchhmc.errors import InputError
 from torchhmc.evaluate.blocks import block_seed, block_sizes, join_results, join_search
@@ -57,13 +58,13 @@ from torchhmc.evaluate.records import (
     code_version,
     job_key,
 )
-from torchhmc.evaluate.sequences import study_sequence
-from torchhmc.fingerprint import fingerprint
+from torchhmc.evaluate.sequences import job_inputs, study_sequence
+from torchhmc.fingerprint import fingerprint, input_identities
 from torchhmc.observe.observation import Observation
 from torchhmc.pipeline.tracker import build_tracker
 from torchhmc.pipeline.tracking import FrameRecord, TrackResult, joint_errors_mm
 from torchhmc.resources import CONFIG_PACKAGE
-from torchhmc.sequence.loader import Frame
+from torchhmc.sequence.loader import Frame, MissingImages
 from torchhmc.viz.tensorboard import TrackingLog
 
 SOURCE = "conf/evaluate.yaml"
@@ -120,8 +121,7 @@ def log_tensorboard(
     """Per frame the tags ``torchhmc-track`` logs too (torchhmc.viz.tensorboard: joint
     error mean and per joint, ESS, likelihood calls, fps) and the study's RMSE,
     dispersion and bias; the final metrics as hparams. errors_mm: (R, T, J)."""
-    if folder.exists():
-        shutil.rmtree(folder)  # what a killed attempt of this job left
+    remove_inside(folder, folder.parents[1])  # what a killed attempt of this job left
     log = TrackingLog(folder)
     try:
         per_joint = errors_mm.mean(axis=0)  # (T, J) over runs
@@ -155,10 +155,17 @@ def main(cfg: DictConfig) -> None:
     data = text(cfg, "data", SOURCE, "a clip's name or a sequence folder")
     budget = integer(cfg, "budget", SOURCE, minimum=1)
     runs = integer(cfg, "runs", SOURCE, minimum=1)
-    seed = integer(cfg, "seed", SOURCE, minimum=0)
+    seed = integer(cfg, "seed", SOURCE, minimum=0, maximum=MAX_SEED)
     renderings = integer(cfg, "renderings", SOURCE, minimum=1)
     if renderings > runs:
         raise InputError(SOURCE, "renderings", f"got {renderings}, expected at most runs={runs}")
+    if block_seed(seed, renderings, renderings - 1) > MAX_SEED:
+        raise InputError(
+            SOURCE,
+            "seed",
+            f"got {seed} with renderings={renderings}, expected seed * renderings "
+            f"<= {MAX_SEED - renderings + 1} (each rendering's runs take seed * renderings + k)",
+        )
     start = integer(cfg, "start", SOURCE, minimum=0)
     count = integer(cfg, "frames", SOURCE, minimum=1, optional=True)
     number(cfg, "init_noise", SOURCE, minimum=0.0)
@@ -167,14 +174,35 @@ def main(cfg: DictConfig) -> None:
     tensorboard, progress, diagnose = (
         flag(cfg, k, SOURCE) for k in ("tensorboard", "progress", "search_diagnostic")
     )
+    label = None
     if cfg.get("label") is not None:
-        text(cfg, "label", SOURCE, "a name suffix")
+        label = check_name(text(cfg, "label", SOURCE, "a name suffix"), SOURCE, "label")
     device = device_from_config(cfg, SOURCE)
+    clips = plain(cfg.sequences, "sequences")
+    filter_cfg = group_node(cfg, "filter")
+    filter_name = str(filter_cfg.get("name", choices.get("filter")))
+    # the record's file name (a clip or filter name from a user's preset, the label) must
+    # stay inside records/: checked before the study folder is claimed
+    name = data if data in clips else Path(data).name
+    key = job_key(name, filter_name, budget) + ("" if label is None else f"__{label}")
+    check_name(key, group_source("study", choices), "job", "a job name")
     # The study folder is used in place and resumed (its jobs add records to it): a new,
     # empty or marked study folder; Hydra's own hydra/ folder for this launch may be there.
-    store = ResultsStore(claim_folder(Path(out), "study", allowed=("hydra",)))
+    # Checked now; claimed (made and marked) once the job's inputs are checked, or before
+    # a clip is rendered into it: a refused job leaves no study marker.
+    try:
+        claim_folder(Path(out), "study", allowed=("hydra",), check_only=True)
+    except InputError:
+        discard_launch_record(Path(out))  # what Hydra wrote into a folder not ours
+        raise
     spec = parse_body_spec(group_node(cfg, "body"), group_source("body", choices))
-    clips = plain(cfg.sequences, "sequences")
+    measure = metric_settings(plain(cfg.metrics, "metrics"), seed)
+    mocap = None if cfg.get("mocap") is None else Path(str(cfg.mocap))
+    # a clip's entry and recording files are checked here
+    reads = job_inputs(data, clips, mocap, group_source("study", choices))
+
+    def claim() -> ResultsStore:
+        return ResultsStore(claim_folder(Path(out), "study", allowed=("hydra",)))
 
     def rendering(k: int) -> tuple[str, Any, dict[str, Any]]:
         return study_sequence(
@@ -183,18 +211,17 @@ def main(cfg: DictConfig) -> None:
             Path(str(cfg.sequences_dir)),
             spec,
             group_source("study", choices),
-            mocap=None if cfg.get("mocap") is None else Path(str(cfg.mocap)),
+            mocap=mocap,
             rendering=k,
         )
 
-    name, seq, identity = rendering(0)
+    store = claim() if data in clips else None  # the clip is rendered inside the study
+    _, seq, identity = rendering(0)
     if seq.ground_truth is None:
         raise InputError(seq.path, "ground_truth", "the study needs sequences with ground truth")
     start, stop = frame_range(start, count, seq.num_frames, SOURCE, seq.path)
     seq.check_truth_covers(start, stop)
-    filter_cfg = group_node(cfg, "filter")
-    filter_name = str(filter_cfg.get("name", choices.get("filter")))
-    key = job_key(name, filter_name, budget) + ("" if cfg.label is None else f"__{cfg.label}")
+    store = store or claim()
     settings = {
         "sequence": identity,
         "filter": filter_cfg,
@@ -214,9 +241,12 @@ def main(cfg: DictConfig) -> None:
         **({"auto_init": asdict(knobs)} if cfg.init == "auto" else {}),
     }
     stamp = fingerprint(settings)
-    measure = metric_settings(settings["metrics"], seed)
+    # what the job reads, by contents (its settings hold paths): a changed file is refused
+    inputs = input_identities(
+        {**reads, "init_file": None if cfg.init_file is None else Path(str(cfg.init_file))}
+    )
     truth = seq.ground_truth
-    if store.is_done(key, stamp, settings):
+    if store.is_done(key, stamp, settings, inputs):
         if (store.read(key) or {}).get("statistics") != STATISTICS_VERSION:
             upgrade_statistics(store, key, truth.joints, list(truth.names), measure)
             print(f"{key}: done before, its statistics recomputed (v{STATISTICS_VERSION})")
@@ -237,7 +267,10 @@ def main(cfg: DictConfig) -> None:
         )
     bar = tqdm(total=(stop - start) * renderings, desc=key, unit="frame", disable=not progress)
 
+    missing = MissingImages(seq.rig.names)
+
     def on_frame(frame: Frame, obs: Observation, record: FrameRecord) -> None:
+        missing.add(frame)
         bar.update()
 
     blocks, searches = [], []
@@ -263,6 +296,7 @@ def main(cfg: DictConfig) -> None:
             searches.append({} if found is None else found.as_dict())
     finally:
         bar.close()
+    missing.report(seq.path)
     result = join_results(blocks)
     frames = np.arange(start, start + result.joints.shape[1])
     index = [truth.names.index(n) for n in result.names]
@@ -304,12 +338,14 @@ def main(cfg: DictConfig) -> None:
         "code_version": code_version(),
         "fingerprint": stamp,
         "settings": settings,
+        "inputs": inputs,
         "metrics": metrics.flat(),
         "search": search_values,
         "fps": result.fps,
         "track_seconds": float(result.seconds.sum()),
         "seconds": time.time() - started,
         "likelihood_calls_per_frame": float(result.calls.mean()),
+        "missing_images": missing.counts,
         "finished": datetime.now(timezone.utc).isoformat(timespec="seconds"),
         "joint_names": list(result.names),
     }

@@ -18,6 +18,10 @@ Formats (``format=`` names; ``None`` guesses from the path):
 - ``bouguet``: the Bouguet toolbox ``.cal`` files of PARSEC bodytrack, 25 numbers
   each (fc, cc, alpha_c, kc(5), R row-major, T in millimetres, Rodrigues);
   a folder of ``*.cal`` or one file. Read only.
+- ``qualisys``: Qualisys QTM's calibration export (``*.qca.txt``, XML): per
+  camera the centre in millimetres and the rotation r11..r33 of Qualisys'
+  camera frame, intrinsics in sensor units (1/64 pixel) of the full sensor,
+  the video window ``fov_video``. Read only (:func:`read_qualisys`).
 - ``rig``: torchhmc's own rig YAML (conf/rig/*.yaml): look-at cameras, or a
   pointer to a calibration in one of the formats above. Read only.
 
@@ -30,6 +34,7 @@ from __future__ import annotations
 
 import logging
 import math
+import xml.etree.ElementTree as ElementTree
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -57,7 +62,9 @@ log = logging.getLogger("torchhmc")
 UNITS = {"m": 1.0, "mm": 1e-3, "cm": 1e-2}
 #: translation_unit values a reader takes: a unit, or "auto" (TOML: from the file).
 READ_UNITS = (*UNITS, "auto")
-FORMATS = ("easymocap", "toml", "bouguet", "rig")
+FORMATS = ("easymocap", "toml", "bouguet", "qualisys", "rig")
+#: How a Qualisys calibration export's name ends.
+QUALISYS_SUFFIXES = (".qca.txt", ".qca")
 
 #: Cameras this many file units apart or more are millimetres: 50 m is no capture room.
 MM_SPREAD = 50.0
@@ -100,6 +107,26 @@ def _numbers(value: Any, source: Path | str, field: str) -> np.ndarray:
     return array
 
 
+#: The largest image side a calibration may give, pixels (a sanity bound, not a camera's).
+MAX_IMAGE_SIDE = 100_000
+
+
+def _image_size(values: Any, source: Path | str, field: str) -> tuple[int, int]:
+    """An image size (width, height) as whole pixels, each 1..:data:`MAX_IMAGE_SIDE`
+    (``nan``, ``.inf``, ``"640"`` and ``640.5`` are refused, naming the field)."""
+    if isinstance(values, str | bytes) or any(isinstance(v, str | bytes | bool) for v in values):
+        raise CalibrationError(source, field, f"got {values!r}, expected whole numbers of pixels")
+    size = np.asarray(values, dtype=np.float64)
+    if not (np.isfinite(size).all() and (size == np.round(size)).all()) or not (
+        (size >= 1).all() and (size <= MAX_IMAGE_SIDE).all()
+    ):
+        shown = [float(v) for v in size]
+        raise CalibrationError(
+            source, field, f"got {shown}, expected whole numbers of pixels 1..{MAX_IMAGE_SIDE}"
+        )
+    return int(size[0]), int(size[1])
+
+
 def _matrix(value: Any, shape: tuple[int, ...], source: Path | str, field: str) -> np.ndarray:
     if isinstance(value, str | bytes):
         raise CalibrationError(source, field, f"got {value!r}, expected numbers of shape {shape}")
@@ -129,6 +156,8 @@ def guess_format(path: Path) -> str:
         if (path / "CALIB").is_dir():
             return "bouguet"
         raise CalibrationError(path, None, "folder holds no intri.yml/extri.yml and no *.cal files")
+    if path.name.lower().endswith(QUALISYS_SUFFIXES):
+        return "qualisys"
     if path.suffix == ".toml":
         return "toml"
     if path.suffix == ".cal":
@@ -165,6 +194,7 @@ def load_rig(
         "easymocap": lambda p: read_easymocap(p, dtype),
         "toml": lambda p: read_toml(p, translation_unit, dtype),
         "bouguet": lambda p: read_bouguet(p, dtype),
+        "qualisys": lambda p: read_qualisys(p, dtype),
         "rig": lambda p: read_rig_yaml(p, dtype),
     }
     if format not in readers:
@@ -251,7 +281,13 @@ def _read_easymocap(path: Path, dtype: torch.dtype) -> Rig:
             # EasyMocap itself does not store the image size: assume a centred principal point.
             sizes.append((round(2 * K[-1][0, 2] + 1), round(2 * K[-1][1, 2] + 1)))
         else:
-            sizes.append((int(w.real()), int(h.real())))
+            for node, key in ((w, f"W_{name}"), (h, f"H_{name}")):
+                if not (node.isInt() or node.isReal()):
+                    shown = node.string() if node.isString() else "not a number"
+                    raise CalibrationError(
+                        intri_path, key, f"got {shown!r}, expected a whole number of pixels"
+                    )
+            sizes.append(_image_size([w.real(), h.real()], intri_path, f"W_{name}, H_{name}"))
         rot = extri.getNode(f"Rot_{name}")
         if not rot.empty():
             R.append(_matrix(rot.mat(), (3, 3), extri_path, f"Rot_{name}"))
@@ -325,7 +361,9 @@ def read_toml(
                 "the videos with cv2.fisheye and calibrate them as pinhole cameras)",
             )
         names.append(str(cam.get("name", key)))
-        sizes.append(tuple(int(v) for v in _matrix(cam["size"], (2,), path, f"{key}.size")))
+        sizes.append(
+            _image_size(_matrix(cam["size"], (2,), path, f"{key}.size"), path, f"{key}.size")
+        )
         K.append(_matrix(cam["matrix"], (3, 3), path, f"{key}.matrix"))
         coeffs = _numbers(cam["distortions"], path, f"{key}.distortions")
         if coeffs.size not in (4, 5):
@@ -438,6 +476,169 @@ def read_bouguet(
     return make_rig(
         names, np.stack(K), np.stack(dist), np.stack(R), np.stack(t), sizes, str(path), dtype
     )
+
+
+# --- Qualisys QTM (.qca.txt) --------------------------------------------------------------
+
+#: Qualisys stores focal lengths and the principal point in sensor units: 1/64 pixel.
+QUALISYS_SUBPIXELS = 64.0
+#: Qualisys' camera frame to OpenCV's: a half turn about the camera's x axis
+#: (Qualisys' camera looks down its -z with y up; OpenCV's down +z with y down).
+_QUALISYS_TO_OPENCV = np.diag([1.0, -1.0, -1.0])
+
+
+def _attributes(
+    element: ElementTree.Element, keys: tuple[str, ...], source: Path, where: str
+) -> list[float]:
+    """The named attributes of ``element`` as finite floats (a missing or bad one refused)."""
+    values = []
+    for key in keys:
+        raw = element.get(key)
+        if raw is None:
+            raise CalibrationError(source, f"{where}.{key}", "missing")
+        try:
+            value = float(raw)
+        except ValueError:
+            raise CalibrationError(
+                source, f"{where}.{key}", f"got {raw!r}, expected a number"
+            ) from None
+        if not math.isfinite(value):
+            raise CalibrationError(source, f"{where}.{key}", f"got {raw!r}, expected finite")
+        values.append(value)
+    return values
+
+
+def read_qualisys(path: Path, dtype: torch.dtype = torch.float32) -> Rig:
+    """A Qualisys QTM calibration export (``*.qca.txt``, XML), one camera per ``<camera>``.
+
+    Per camera (named by its ``serial``):
+
+    - ``<transform x y z r11 .. r33>``: the camera centre in the world,
+      millimetres, and the rotation whose rows are Qualisys' camera axes in
+      world coordinates (world-to-camera); that camera looks down its -z
+      with y up, so OpenCV's ``R = diag(1, -1, -1) @ [r_ij]`` and
+      ``t = -R @ centre`` (metres).
+    - ``<intrinsic>``: ``focalLengthU/V``, ``centerPointU/V`` and ``skew`` in
+      sensor units, 1/64 pixel of the full sensor; the principal point is
+      then moved into the video window by subtracting ``fov_video``'s
+      ``left`` / ``top``. ``radialDistortion1..3`` (k1, k2, k3) and
+      ``tangentalDistortion1..2`` (p1, p2) are OpenCV's coefficients on
+      normalised coordinates, dimensionless, taken as they are.
+    - ``<fov_video left top right bottom>``: the video window, inclusive
+      pixel bounds: the image is ``right - left + 1`` x ``bottom - top + 1``.
+    - ``video_resolution`` on ``<camera>`` (``"540p"``, ``"720p"``; absent or
+      ``"1080p"``: as calibrated): the video recorded at that many lines of
+      the calibrated 1080, the camera scaled by ``lines / 1080``
+      (:meth:`Rig.scaled`, as Pose2Sim's reader divides by ``1080 / res``).
+
+    A camera with ``viewrotation`` other than 0 (a view turned in QTM) is refused.
+    """
+    try:
+        root = ElementTree.fromstring(path.read_bytes())
+    except ElementTree.ParseError as exc:
+        raise CalibrationError(
+            path, None, f"not valid XML ({exc}), expected a QTM export"
+        ) from None
+    cameras = root.findall("cameras/camera")
+    if root.tag != "calibration" or not cameras:
+        raise CalibrationError(
+            path, "cameras", "no <calibration><cameras><camera>, expected a Qualisys .qca.txt"
+        )
+    names, K, dist, R, t, sizes, factors = [], [], [], [], [], [], []
+    for i, camera in enumerate(cameras):
+        name = camera.get("serial") or f"cam{i}"
+        where = f"camera[{name}]"
+        if camera.get("viewrotation", "0") not in ("0", "0.0"):
+            raise CalibrationError(
+                path,
+                f"{where}.viewrotation",
+                f"{camera.get('viewrotation')}: a rotated view is not supported, expected 0",
+            )
+        parts = {}
+        for tag in ("fov_video", "intrinsic", "transform"):
+            element = camera.find(tag)
+            if element is None:
+                raise CalibrationError(path, f"{where}.{tag}", "missing")
+            parts[tag] = element
+        left, top, right, bottom = _attributes(
+            parts["fov_video"], ("left", "top", "right", "bottom"), path, f"{where}.fov_video"
+        )
+        fu, fv, cu, cv, skew = (
+            v / QUALISYS_SUBPIXELS
+            for v in _attributes(
+                parts["intrinsic"],
+                ("focalLengthU", "focalLengthV", "centerPointU", "centerPointV", "skew"),
+                path,
+                f"{where}.intrinsic",
+            )
+        )
+        k1, k2, k3, p1, p2 = _attributes(
+            parts["intrinsic"],
+            (
+                "radialDistortion1",
+                "radialDistortion2",
+                "radialDistortion3",
+                "tangentalDistortion1",
+                "tangentalDistortion2",
+            ),
+            path,
+            f"{where}.intrinsic",
+        )
+        rows = _attributes(
+            parts["transform"],
+            (*(f"r{a}{b}" for a in "123" for b in "123"), "x", "y", "z"),
+            path,
+            f"{where}.transform",
+        )
+        rotation = _QUALISYS_TO_OPENCV @ np.asarray(rows[:9]).reshape(3, 3)
+        centre = np.asarray(rows[9:]) * UNITS["mm"]
+        names.append(name)
+        sizes.append((round(right - left + 1), round(bottom - top + 1)))
+        K.append(np.array([[fu, skew, cu - left], [0.0, fv, cv - top], [0.0, 0.0, 1.0]]))
+        dist.append(np.array([k1, k2, p1, p2, k3]))
+        R.append(rotation)
+        t.append(-rotation @ centre)
+        factors.append(_video_resolution(camera, path, where))
+    rig = make_rig(
+        names,
+        np.stack(K),
+        np.stack(dist),
+        np.stack(R),
+        np.stack(t),
+        sizes,
+        str(path),
+        torch.float64,
+    )
+    # a video recorded below the calibrated 1080p: that camera scaled (factor 1: itself)
+    cameras = [rig.subset([i]).scaled(f) for i, f in enumerate(factors)]
+    return make_rig(
+        rig.names,
+        torch.cat([c.K for c in cameras]),
+        rig.dist,
+        rig.R,
+        rig.t,
+        [c.image_sizes[0] for c in cameras],
+        str(path),
+        dtype,
+    )
+
+
+#: The video resolution QTM's intrinsics are calibrated at (Miqus Video: 1080p).
+QUALISYS_CALIBRATED_P = 1080
+
+
+def _video_resolution(camera: ElementTree.Element, source: Path, where: str) -> float:
+    """The factor a camera's ``video_resolution`` (``"540p"``, ``"720p"``, ``"1080p"``,
+    absent: 1080p) scales its calibrated 1080p image by."""
+    raw = camera.get("video_resolution")
+    if raw is None:
+        return 1.0
+    lines = raw[:-1] if raw.endswith("p") else ""
+    if not lines.isdigit() or not 0 < int(lines) <= 4 * QUALISYS_CALIBRATED_P:
+        raise CalibrationError(
+            source, f"{where}.video_resolution", f"got {raw!r}, expected e.g. '1080p' or '540p'"
+        )
+    return int(lines) / QUALISYS_CALIBRATED_P
 
 
 # --- torchhmc rig YAML (look-at) -----------------------------------------------------------

@@ -61,10 +61,11 @@ def _grid_in_cameras(rig: Rig) -> tuple[np.ndarray, np.ndarray, np.ndarray, tupl
     upper = np.array([centre[0] + reach, centre[1] + reach, TOP_M])
     points, shape = grid_centres(lower, upper, VOXEL_M)
     pixels, depth = rig.to("cpu", torch.float32).project(points.float())  # (C, V, 2), (C, V)
-    w, h = rig.image_sizes[0]
+    w, h = rig.canvas_size  # the flat index is into the canvas; each camera sees its own part
+    own = torch.tensor(rig.image_sizes, dtype=torch.long)  # (C, 2)
     x = torch.round(pixels[..., 0]).long()
     y = torch.round(pixels[..., 1]).long()
-    seen = (depth > 0) & (x >= 0) & (x < w) & (y >= 0) & (y < h)
+    seen = (depth > 0) & (x >= 0) & (x < own[:, :1]) & (y >= 0) & (y < own[:, 1:])
     index = (y.clamp(0, h - 1) * w + x.clamp(0, w - 1)).numpy()
     return index, seen.numpy(), depth.numpy(), shape
 
@@ -135,7 +136,7 @@ def learn_clip_background(
     with tqdm(
         total=1 + passes * (n + c), desc="background", unit="step", leave=False, disable=None
     ) as bar:
-        model = BackgroundModel.from_frames(images, present, knobs)
+        model = BackgroundModel.from_frames(images, present, knobs, rig.image_sizes)
         bar.update()
         for _ in range(passes):
             model = _relearn(model, images, present, rig, knobs, bar.update)
@@ -172,8 +173,9 @@ def _relearn(
         if not frames.any() or statistics is None:
             continue
         mean, sigma = statistics
-        stack = images[frames, cam]
-        keep = _frames_to_keep(covered[frames, cam])
+        w, h = first.sizes[cam]
+        stack = images[frames, cam, :h, :w]
+        keep = _frames_to_keep(np.ascontiguousarray(covered[frames, cam, :h, :w]))
         median, never = _masked_median(stack, keep)
         median[never] = mean[never]
         centre = np.abs(stack.astype(np.float32) - median)
@@ -181,7 +183,7 @@ def _relearn(
         new_sigma = np.maximum(knobs.noise_sigma, 1.4826 * spread.mean(axis=-1))
         new_sigma = np.where(never | (keep.sum(axis=0) < 3), sigma, new_sigma)
         cameras[cam] = StatisticalCamera(median, new_sigma.astype(np.float32), knobs)
-    return BackgroundModel(cameras, first.image_size, knobs)
+    return BackgroundModel(cameras, first.image_size, knobs, first.sizes)
 
 
 def _frames_to_keep(covered: np.ndarray) -> np.ndarray:

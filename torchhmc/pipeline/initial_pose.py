@@ -14,7 +14,9 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from torchhmc.body.model import BodyModel
 from torchhmc.body.spec import BodySpec
+from torchhmc.camera.rig import Rig
 from torchhmc.cues.likelihood import CueSettings
 from torchhmc.errors import InputError
 from torchhmc.motion.retarget import subject_from_recording
@@ -109,11 +111,73 @@ def initial_pose(
         if not path.is_file():
             raise InputError(path, "init_file", "no such file")
         if path.suffix == ".npz":
-            return spec, _npz_pose(path, len(spec.dofs))
-        return spec, torch.tensor(
-            spec.pose_from_dict(pose_values(read_yaml(path), path)), dtype=torch.float32
-        )
+            return spec, within_limits(spec, _npz_pose(path, len(spec.dofs)), path)
+        values = spec.pose_from_dict(pose_values(read_yaml(path), path), source=path, prefix="")
+        return spec, within_limits(spec, torch.tensor(values, dtype=torch.float32), path)
     raise InputError(source, "init", f"got {init!r}, expected one of {list(INIT_MODES)} or null")
+
+
+def within_limits(spec: BodySpec, pose: torch.Tensor, source: str | Path) -> torch.Tensor:
+    """``pose`` (D,) radians and metres moved into the body's limits, each DOF moved
+    logged by name, from what to what (degrees for rotations), as one warning naming
+    ``source``: the tracker starts from the nearest pose the body can take."""
+    lower = torch.tensor([d.lower for d in spec.dofs], dtype=pose.dtype)
+    upper = torch.tensor([d.upper for d in spec.dofs], dtype=pose.dtype)
+    inside = torch.minimum(torch.maximum(pose, lower), upper)
+    moved = [i for i in range(len(spec.dofs)) if float(inside[i]) != float(pose[i])]
+    if moved:
+
+        def shown(dof_index: int, value: float) -> str:
+            dof = spec.dofs[dof_index]
+            return f"{np.degrees(value):g} deg" if dof.kind == "rotation" else f"{value:g} m"
+
+        log.warning(
+            "init: %s: %d DOF(s) outside the body %s's limits, clamped: %s",
+            source,
+            len(moved),
+            spec.name,
+            ", ".join(
+                f"{spec.dofs[i].name} {shown(i, float(pose[i]))} -> {shown(i, float(inside[i]))}"
+                for i in moved
+            ),
+        )
+    return inside
+
+
+#: A camera nearer than this to a joint of the first pose stands inside or against the person.
+INSIDE_M = 0.25
+
+
+def warn_unseen(model: BodyModel, rig: Rig, pose: torch.Tensor, where: str | Path) -> list[str]:
+    """Warn (one line per camera) about the cameras that cannot see the person at the
+    first pose (D,): none of its joints in front of the camera and inside its image (it
+    looks away), or the camera within :data:`INSIDE_M` of a joint (inside the person).
+    Such a camera adds only noise to the likelihood while the run looks normal.
+    Returns the warnings."""
+    joints = model.joints(pose.to(model.lower.device, model.lower.dtype))  # (J, 3)
+    rig = rig.to(joints.device, joints.dtype)
+    pixels, depth = rig.project(joints)  # (C, J, 2), (C, J)
+    said = []
+    names = model.spec.evaluation_joint_names
+    for c, name in enumerate(rig.names):
+        w, h = rig.image_sizes[c]
+        u, v = pixels[c, :, 0], pixels[c, :, 1]
+        inside = (depth[c] > 0) & (u >= 0) & (u < w) & (v >= 0) & (v < h)
+        gaps = torch.linalg.norm(joints - rig.centres[c], dim=-1)
+        nearest = int(torch.argmin(gaps))
+        if float(gaps[nearest]) < INSIDE_M:
+            said.append(
+                f"{where}: camera {name} stands {float(gaps[nearest]):.2f} m from the first "
+                f"pose's {names[nearest]}: inside or against the person, it sees no whole body"
+            )
+        elif not bool(inside.any()):
+            said.append(
+                f"{where}: camera {name} sees none of the first pose's {len(names)} joints "
+                "(it looks away from the person, or they stand behind it): it adds only noise"
+            )
+    for line in said:
+        log.warning("%s", line)
+    return said
 
 
 def _npz_pose(path: Path, dofs: int) -> torch.Tensor:

@@ -20,7 +20,7 @@ import cv2
 import numpy as np
 
 from torchhmc.camera.calibration import load_rig
-from torchhmc.camera.rig import Rig
+from torchhmc.camera.rig import Rig, canvas_size
 from torchhmc.errors import SequenceError
 from torchhmc.sequence import format as fmt
 
@@ -32,7 +32,9 @@ class Frame:
     """One instant of every camera.
 
     index: frame number from 0. images: (C, H, W, 3) uint8 BGR (grey sources
-    repeat the grey value in the three channels). present: (C,) bool, False
+    repeat the grey value in the three channels); H, W the rig's canvas
+    (:attr:`Rig.canvas_size`): cameras of different sizes each fill their own
+    top-left corner of it, zeros elsewhere. present: (C,) bool, False
     where a camera has no image this instant (its image is then zeros).
     masks: (C, H, W) bool foreground masks shipped with the sequence, or None.
     skin: (C, H, W) bool ground-truth skin masks, or None.
@@ -70,9 +72,6 @@ class SequenceFolder:
     _skin: tuple[list[Path], ...] | None
 
     def __post_init__(self) -> None:
-        if len(set(self.rig.image_sizes)) != 1:
-            sizes = self.rig.image_sizes
-            raise SequenceError(self.path, "cameras", f"image sizes {sizes} differ, expected one")
         truth = self.ground_truth
         if truth is not None:
             source = self.path / fmt.GROUND_TRUTH
@@ -113,36 +112,61 @@ class SequenceFolder:
         return self.has_masks and self.metadata.get("format") == BODYTRACK_FORMAT
 
     def background(self) -> np.ndarray | None:
-        """(C, H, W, 3) uint8 background plates, when the sequence has them."""
+        """(C, H, W, 3) uint8 background plates on the rig's canvas, when the sequence has them."""
         folder = self.path / fmt.BACKGROUND
         if not folder.is_dir():
             return None
-        return np.stack([_read_colour(folder / f"{name}.png") for name in self.rig.names])
+        width, height = self.rig.canvas_size
+        plates = np.zeros((self.rig.num_cameras, height, width, 3), np.uint8)
+        for c, (name, (w, h)) in enumerate(zip(self.rig.names, self.rig.image_sizes, strict=True)):
+            path = folder / f"{name}.png"
+            plate = _read_colour(path)
+            if plate.shape[:2] != (h, w):
+                raise SequenceError(
+                    path,
+                    "size",
+                    f"{plate.shape[1]} x {plate.shape[0]}, expected camera {name!r}'s {w} x {h}",
+                )
+            plates[c, :h, :w] = plate
+        return plates
 
     def frames(self, start: int = 0, stop: int | None = None) -> Iterator[Frame]:
         """Frames ``start`` .. ``stop - 1``, decoded one instant at a time."""
         stop = self.num_frames if stop is None else min(stop, self.num_frames)
         sizes = self.rig.image_sizes
+        width, height = self.rig.canvas_size
         captures = [
             _open_video(source, start) if isinstance(source, Path) else None
             for source in self._images
         ]
         warned: set[int] = set()
+        missing: set[int] = set()
         try:
             for index in range(start, stop):
-                images = np.zeros((len(sizes), sizes[0][1], sizes[0][0], 3), np.uint8)
+                images = np.zeros((len(sizes), height, width, 3), np.uint8)
                 present = np.zeros(len(sizes), bool)
                 for c, source in enumerate(self._images):
                     image = _next_image(captures[c], source, index)
+                    if image is None and c not in missing:
+                        missing.add(c)
+                        log.warning(
+                            "%s: camera %s, frame %d: no image could be read (a damaged or "
+                            "short video); that camera is left out where it has none "
+                            "(warned once per camera; counted in metrics.json: missing_images)",
+                            self.path,
+                            self.rig.names[c],
+                            index,
+                        )
                     if image is not None:
-                        if image.shape != images[c].shape:
+                        if image.shape[:2] != (sizes[c][1], sizes[c][0]):
                             raise SequenceError(
                                 source if isinstance(source, Path) else source[index],
                                 "size",
                                 f"image {image.shape[1]}x{image.shape[0]} at frame {index}, "
                                 f"calibration says {sizes[c][0]}x{sizes[c][1]}",
                             )
-                        images[c], present[c] = image, True
+                        images[c, : image.shape[0], : image.shape[1]] = image
+                        present[c] = True
                         if c not in warned and _blank(image):
                             warned.add(c)
                             log.warning(
@@ -179,6 +203,38 @@ class SequenceFolder:
             if k == len(wanted) or wanted[k] != wanted[k - 1] + 1:
                 yield from self.frames(wanted[first], wanted[k - 1] + 1)
                 first = k
+
+
+class MissingImages:
+    """Per camera, how many frames had no image (``Frame.present`` False: a frame the
+    video could not decode, a missing file): the count a run reports, in its log and
+    its metrics, so that a camera dropped silently is never a normal-looking run."""
+
+    def __init__(self, names: Sequence[str]) -> None:
+        self.names = tuple(names)
+        self.frames = 0
+        self._counts = np.zeros(len(self.names), np.int64)
+
+    def add(self, frame: Frame) -> None:
+        """Count the cameras without an image in ``frame``."""
+        self.frames += 1
+        self._counts += ~np.asarray(frame.present, bool)
+
+    @property
+    def counts(self) -> dict[str, int]:
+        """camera name -> frames without an image (every camera, zeros included)."""
+        return {n: int(c) for n, c in zip(self.names, self._counts, strict=True)}
+
+    def report(self, where: str | Path) -> None:
+        """One warning naming each camera that missed images, if any did."""
+        missed = {n: c for n, c in self.counts.items() if c}
+        if missed:
+            log.warning(
+                "%s: frames without an image: %s of %d (tracked without those cameras there)",
+                where,
+                ", ".join(f"{n} {c}" for n, c in missed.items()),
+                self.frames,
+            )
 
 
 def open_sequence(path: str | Path) -> SequenceFolder:
@@ -242,6 +298,17 @@ def _open_torchhmc(path: Path) -> SequenceFolder:
                     path / fmt.FRAMES / name,
                     "frames",
                     f"{len(files)} images, metadata says {count}",
+                )
+            first = cv2.imread(str(files[0]), cv2.IMREAD_UNCHANGED)
+            expected = rig.image_sizes[rig.names.index(name)]
+            if first is None:
+                raise SequenceError(files[0], None, "unreadable image")
+            if (first.shape[1], first.shape[0]) != tuple(expected):
+                raise SequenceError(
+                    files[0],
+                    "size",
+                    f"{first.shape[1]}x{first.shape[0]}, calibration says "
+                    f"{expected[0]}x{expected[1]}",
                 )
             images.append(files)
     truth = (
@@ -355,18 +422,19 @@ def _read_masks(
 ) -> np.ndarray | None:
     if lists is None:
         return None
-    masks = np.zeros((len(lists), sizes[0][1], sizes[0][0]), bool)
+    width, height = canvas_size(sizes)
+    masks = np.zeros((len(lists), height, width), bool)
     for c, files in enumerate(lists):
         image = cv2.imread(str(files[index]), cv2.IMREAD_GRAYSCALE)
         if image is None:
             raise SequenceError(files[index], None, "unreadable mask")
-        if image.shape != masks[c].shape:
+        if image.shape != (sizes[c][1], sizes[c][0]):
             raise SequenceError(
                 files[index],
                 "size",
                 f"{image.shape[1]}x{image.shape[0]}, expected {sizes[c][0]}x{sizes[c][1]}",
             )
-        masks[c] = image > 127
+        masks[c, : image.shape[0], : image.shape[1]] = image > 127
     return masks
 
 
