@@ -27,7 +27,8 @@ the kernel's first call). Prints one JSON object:
   the same of the processes' CPU time (user + system), which another load on the
   machine moves less.
 - ``import_s``: ``import torchhmc.apps.track`` alone (``python -X importtime``).
-- each run's wall, loop and warm-up seconds and fps, the load average before
+- each run's wall, CPU, loop and warm-up seconds, fps and mean joint error (a
+  sanity check: the outputs do not change the estimates), the load average before
   and after, the cores: the figures are a ratio of one sitting; a loaded
   machine moves them.
 
@@ -95,6 +96,7 @@ def track(data: str, budget: int, frames: int | None, out: Path, kind: str) -> d
         "loop_s": round(loop, 2),
         "warmup_s": metrics.get("warmup_seconds"),
         "fps": metrics["fps"],
+        "error_mm": metrics.get("mean_joint_error_mm"),
         "frames": metrics["frames"],
         "outside_share": round(1.0 - loop / wall, 3),
     }
@@ -124,8 +126,9 @@ def import_seconds() -> float:
 
 def median_run(runs: list[dict[str, Any]]) -> dict[str, Any]:
     """The median of each figure over ``runs`` (one run: itself)."""
-    return {k: statistics.median(r[k] for r in runs) for k in runs[0] if k != "frames"} | {
-        "frames": runs[0]["frames"]
+    kept = ("frames", "error_mm")  # the same in every run of one kind (the same seed)
+    return {k: statistics.median(r[k] for r in runs) for k in runs[0] if k not in kept} | {
+        k: runs[0][k] for k in kept
     }
 
 
