@@ -143,7 +143,15 @@ def track_into(
     with stop_requests() as stopped:
         try:
             result = tracker.track(
-                seq, runs, seed, start, stop, on_frame, diagnose, should_stop=lambda: bool(stopped)
+                seq,
+                runs,
+                seed,
+                start,
+                stop,
+                on_frame,
+                diagnose,
+                should_stop=lambda: bool(stopped),
+                on_start=bar.reset,  # the bar's clock and rate start with the first frame
             )
         except BaseException:
             live.close(completed=False)  # no overlay of a run that failed
