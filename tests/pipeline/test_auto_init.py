@@ -140,8 +140,8 @@ def test_auto_init_finds_a_rendered_walker(walk, monkeypatch: pytest.MonkeyPatch
     seq = open_sequence(walk.path)
     spec = BodyModel.load("cones22").spec
     found = auto_initial_pose(spec, seq, observer_for_sequence({}, seq), CueSettings(), knobs=SMALL)
-    # the progress bar's total is the search's cost, the documented 12 600, and is reached
-    assert shown["done"] == shown["total"] == 12_600
+    # the progress bar's total is the search's cost, the documented 14 200, and is reached
+    assert shown["done"] == shown["total"] == 14_200
     truth = walk.model.forward(walk.poses[0][None]).points[0]
     model = BodyModel.from_spec(found.subject)
     points = model.forward(found.pose[None]).points[0]
