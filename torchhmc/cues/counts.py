@@ -3,8 +3,10 @@
 A kernel scores a batch of poses against one frame: forward kinematics, each
 scored cone projected into every camera (with distortion), the stratified
 sample pattern placed on it, hidden part removal, the silhouette mask looked
-up under every visible point, the edge map read under every cone's outline
-points, and the head's and hands' projections. It returns only sums per
+up under every visible point (the scene's interior layer), the edge map read
+under every cone's outline points (its outline layer), and the head's and
+hands' projections. The layers are named, so a cue that reads another image
+layer under the same points needs no change here nor in any backend. It returns only sums per
 (pose, camera) and the few skin points, from which the cues compute their
 costs (silhouette.py, dual.py, edges.py, skin.py). Every backend
 (torchhmc/cues/backends.py: torch, torch-compile, numba) keeps this contract
@@ -13,6 +15,7 @@ and gives the same counts; tests/cues/test_counts_parity.py checks it.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Protocol
 
@@ -33,16 +36,18 @@ class SampleScene:
     centres (body.geometry.stratified_pattern). segments: (S',) long, the scored
     segments (only they hide each other; their outlines are read). skin_points:
     (P',) long, indices of the model's named points to project for the skin
-    cue. masks: the
-    silhouettes (C, H, W) as a MaskLookup. hidden_parts: hidden part removal on;
-    margin: metres an occluder must be nearer to hide a point. placement:
-    "image" (the pattern placed from the projected axis) or "world" (every
-    point projected), as body.geometry.project_cones. samples: False places
-    no sample points (seen, hits and covered are 0: neither silhouette cue
-    reads them) while the segments' outlines are still read. edges: the edge
-    maps (C, H, W) uint8 as a MaskLookup, read under the segments' outline
-    points (cues.edges.outline_points, ``edge_points`` per side of each cone);
-    None reads none (the edge sums are 0).
+    cue. layers: the frame's image layers by name (torchhmc.cues.registry's
+    LAYERS: "silhouette", "edges", ...), each (C, H, W) uint8 as a MaskLookup.
+    interior_layer: the layer read under the cones' interior sample points
+    (a point whose read is non-zero is a hit: seen, hits and covered), or None
+    to place no sample points (seen, hits and covered are 0: no cue reads
+    them, while the outlines are still read). outline_layer: the layer read
+    under the segments' outline points (cues.edges.outline_points,
+    ``edge_points`` per side of each cone; summed into edge_strength and
+    edge_count), or None to read none (the sums are 0). hidden_parts: hidden
+    part removal on; margin: metres an occluder must be nearer to hide a
+    point. placement: "image" (the pattern placed from the projected axis) or
+    "world" (every point projected), as body.geometry.project_cones.
     """
 
     model: BodyModel
@@ -50,12 +55,12 @@ class SampleScene:
     pattern: torch.Tensor
     segments: torch.Tensor
     skin_points: torch.Tensor
-    masks: MaskLookup
+    layers: Mapping[str, MaskLookup]
+    interior_layer: str | None = None
+    outline_layer: str | None = None
     hidden_parts: bool = True
     placement: str = "image"
     margin: float = 0.02
-    samples: bool = True
-    edges: MaskLookup | None = None
     edge_points: int = 6
 
     def __post_init__(self) -> None:
@@ -63,6 +68,19 @@ class SampleScene:
             raise ValueError(f"placement: got {self.placement!r}, expected 'world' or 'image'")
         if self.edge_points < 1:
             raise ValueError(f"edge_points: got {self.edge_points}, expected an integer >= 1")
+        for name in (self.interior_layer, self.outline_layer):
+            if name is not None and name not in self.layers:
+                raise ValueError(f"layer {name!r}: not among the scene's {sorted(self.layers)}")
+
+    @property
+    def interior(self) -> MaskLookup | None:
+        """The layer under the interior sample points, or None (no sample points)."""
+        return None if self.interior_layer is None else self.layers[self.interior_layer]
+
+    @property
+    def outline(self) -> MaskLookup | None:
+        """The layer under the outline points, or None (no outline reads)."""
+        return None if self.outline_layer is None else self.layers[self.outline_layer]
 
 
 @dataclass(frozen=True)

@@ -39,6 +39,7 @@ import torch
 
 from torchhmc.cues.counts import SampleCounts, SampleScene
 from torchhmc.cues.edges import outline_fractions
+from torchhmc.cues.masks import MaskLookup
 
 try:
     import numba
@@ -772,6 +773,14 @@ def _array(x: torch.Tensor, dtype: torch.dtype | None = None) -> np.ndarray:
     return x.detach().to(dtype or x.dtype).contiguous().numpy()
 
 
+def _buffer(layer: MaskLookup | None) -> tuple[np.ndarray, int, int]:
+    """A layer's flat buffer, height and width for the loop; None: a one-byte stand-in
+    (the loop reads it only where the flag that goes with it is on)."""
+    if layer is None:
+        return np.zeros(1, np.uint8), 0, 0
+    return _array(layer.flat), layer.height, layer.width
+
+
 class _Tables:
     """The loop's numpy tables of a BodyModel or Rig per float type, made on first use
     and kept while the object lives (a model's tables are its own: it is frozen), so
@@ -846,11 +855,12 @@ class NumbaBackend:
         skin_depth = np.empty((n, C, P), columns.dtype)
         edge_strength = np.empty((n, C), np.float64)
         edge_count = np.empty((n, C), np.int32)
-        edges = scene.edges
-        if edges is None:  # nothing read: a one-byte stand-in keeps the loop's types
-            edge_buffer, edge_height, edge_width = np.zeros(1, np.uint8), 0, 0
-        else:
-            edge_buffer, edge_height, edge_width = _array(edges.flat), edges.height, edges.width
+        # the scene's named layers: the interior one under the sample points, the outline
+        # one under the outline points; a layer not read is a one-byte stand-in that
+        # keeps the loop's types
+        interior, outline = scene.interior, scene.outline
+        mask_buffer, mask_height, mask_width = _buffer(interior)
+        edge_buffer, edge_height, edge_width = _buffer(outline)
         fractions = _array(outline_fractions(scene.edge_points, dtype, "cpu"))
         if n:
             # as many threads as torch (joblib jobs with threads=1 stay on one core);
@@ -868,14 +878,14 @@ class NumbaBackend:
                 point_local[skin],
                 *self._tables.get(rig, dtype, _rig_tables),
                 _array(scene.pattern, dtype),
-                _array(scene.masks.flat),
-                scene.masks.height,
-                scene.masks.width,
+                mask_buffer,
+                mask_height,
+                mask_width,
                 columns.dtype.type(scene.margin),
                 bool(scene.hidden_parts),
                 scene.placement == "world",
-                bool(scene.samples),
-                edges is not None,
+                interior is not None,
+                outline is not None,
                 edge_buffer,
                 edge_height,
                 edge_width,

@@ -29,7 +29,8 @@ def tensor_counts(poses: torch.Tensor, scene: SampleScene, dense: bool = False) 
     kin = scene.model.forward(poses)
     lead, C = poses.shape[:-1], scene.rig.num_cameras
     axes: ProjectedCones | ProjectedAxes | None = None
-    if scene.samples:
+    interior, outline = scene.interior, scene.outline
+    if interior is not None:
         axes = project_cones(
             scene.model,
             kin,
@@ -41,7 +42,7 @@ def tensor_counts(poses: torch.Tensor, scene: SampleScene, dense: bool = False) 
             placement=scene.placement,
             dense=dense,
         )
-        inside = scene.masks.lookup(axes.sample_pixels.flatten(-3, -2)).reshape(axes.visible.shape)
+        inside = interior.lookup(axes.sample_pixels.flatten(-3, -2)).reshape(axes.visible.shape)
         on = inside & axes.visible
         areas = sample_areas(axes.axis_pixels, axes.radius_pixels, scene.pattern)
         # where, not a product: points far behind a camera can have overflowing areas
@@ -51,11 +52,11 @@ def tensor_counts(poses: torch.Tensor, scene: SampleScene, dense: bool = False) 
     else:
         seen = hits = torch.zeros(*lead, C, dtype=torch.int32, device=poses.device)
         covered = torch.zeros(*lead, C, dtype=torch.float64, device=poses.device)
-    if scene.edges is not None:
+    if outline is not None:
         if axes is None:
             axes = project_axes(scene.model, kin, scene.rig, scene.segments)
         pixels, valid = outline_points(axes, scene.edge_points)
-        strength = scene.edges.read(pixels.flatten(-3, -2)).reshape(pixels.shape[:-1])
+        strength = outline.read(pixels.flatten(-3, -2)).reshape(pixels.shape[:-1])
         edge_strength, edge_count = edge_sums(strength, valid)
     else:
         edge_strength = torch.zeros(*lead, C, dtype=torch.float64, device=poses.device)

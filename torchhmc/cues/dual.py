@@ -15,9 +15,16 @@ measure the same share:
 
 from __future__ import annotations
 
+from dataclasses import dataclass, field
+from typing import ClassVar
+
 import torch
 
-from torchhmc.body.geometry import ConeImages, cover
+from torchhmc.body.geometry import ConeImages, cone_images, cover
+from torchhmc.cues.registry import Block, Cue, Reads, register
+
+#: How the dual cue measures coverage (conf/cues ``dual_method``).
+DUAL_METHODS = ("area", "samples")
 
 
 def dual_cost(
@@ -88,3 +95,33 @@ def dual_area_cost_from_covered(
     share = (covered / silhouette_area.clamp(min=1.0)).clamp(max=1.0)
     weight = (present & (silhouette_area > 0)).to(covered.dtype)
     return ((1.0 - share) * weight).sum(-1) / weight.sum().clamp(min=1.0)
+
+
+@register
+@dataclass(frozen=True)
+class DualCue(Cue):
+    """The dual silhouette cue (conf/cues ``dual: weight``, ``dual_method``): by
+    ``area``, the interior sample points read under the silhouette layer; by
+    ``samples``, the observation's foreground samples tested against the cones'
+    images (torch, from the block's projected axes)."""
+
+    name: ClassVar[str] = "dual"
+    flat: ClassVar[dict[str, str]] = {"dual_method": "method"}
+    weight: float = 1.0
+    method: str = field(default="area", metadata={"choices": DUAL_METHODS})
+
+    def layers(self) -> frozenset[str]:
+        return frozenset({"silhouette" if self.method == "area" else "foreground_samples"})
+
+    def reads(self) -> Reads:
+        return Reads(interior="silhouette") if self.method == "area" else Reads()
+
+    def cost(self, block: Block) -> torch.Tensor:
+        obs = block.obs
+        if self.method == "area":
+            covered = block.interior("silhouette").covered
+            return dual_area_cost_from_covered(covered, obs.silhouette_area, obs.present)
+        axes = block.axes
+        images = cone_images(axes.axis_pixels, axes.axis_depth, axes.radius_pixels, axes.cap_pixels)
+        assert obs.samples is not None and obs.samples_valid is not None  # its layer is checked
+        return dual_cost(images, obs.samples, obs.samples_valid, obs.present)

@@ -19,9 +19,13 @@ camera's summed strength and point count, from which
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+from typing import ClassVar
+
 import torch
 
 from torchhmc.body.geometry import ProjectedAxes, ProjectedCones
+from torchhmc.cues.registry import Block, Cue, Reads, register
 
 #: Where along the axis the outline points lie: from 10 % to 90 % (the ends are the caps).
 OUTLINE_SPAN = (0.1, 0.9)
@@ -106,3 +110,25 @@ def edge_cost(strength: torch.Tensor, valid: torch.Tensor, present: torch.Tensor
     """
     total, count = edge_sums(strength, valid)
     return edge_cost_from_sums(total, count, present)
+
+
+@register
+@dataclass(frozen=True)
+class EdgeCue(Cue):
+    """The edge cue (conf/cues ``edge: weight``, ``edge_points``; off by default):
+    the outline points read under the edge layer (torchhmc.observe.edges)."""
+
+    name: ClassVar[str] = "edge"
+    flat: ClassVar[dict[str, str]] = {"edge_points": "points"}
+    weight: float = 0.0
+    points: int = 6  # outline points per side of each cone
+
+    def layers(self) -> frozenset[str]:
+        return frozenset({"edges"})
+
+    def reads(self) -> Reads:
+        return Reads(outline="edges", outline_points=self.points)
+
+    def cost(self, block: Block) -> torch.Tensor:
+        counts = block.outline("edges", self.points)
+        return edge_cost_from_sums(counts.edge_strength, counts.edge_count, block.obs.present)

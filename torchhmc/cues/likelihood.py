@@ -1,10 +1,13 @@
-"""The likelihood p(z | x): the weighted sum of the cues' log terms, batched.
+"""The likelihood p(z | x): the weighted sum of the registered cues' costs, batched.
 
-``log p = -sharpness * (w_sil * c_sil + w_dual * c_dual + w_skin * c_skin + w_edge * c_edge)``
-(the paper's three cues, and torchhmc's edge cue, off unless its weight is > 0),
-each cost ``c`` in [0, 1] (0: the cue is fully explained). One call scores a
-whole (R, N, D) particle tensor against every camera; the only Python loops
-are over blocks of poses (bounding memory), segments and rotation slots.
+``log p = -sharpness * sum_cue(weight_cue * cost_cue)`` over the active cues
+(weight > 0) of torchhmc.cues.registry: the paper's three (silhouette, dual,
+skin) and torchhmc's edge cue (off unless its weight is > 0), each cost in
+[0, 1] (0: the cue is fully explained). One call scores a whole (R, N, D)
+particle tensor against every camera; the only Python loops are over blocks
+of poses (bounding memory), the cues, and the kernel calls their reads need
+(one for the shipped cues). Nothing here names a cue: each one declares its
+layers, its kernel reads and its cost (registry.py).
 
 Partition-aware: ``partition=m`` scores only the segments that partitions
 0..m place (the torso after the first, everything after the last), as the
@@ -13,8 +16,9 @@ partitioned filters' intermediate likelihoods need.
 
 from __future__ import annotations
 
-import math
-from dataclasses import dataclass, fields
+from collections.abc import Mapping
+from dataclasses import dataclass, field, fields
+from itertools import zip_longest
 from typing import Any
 
 import torch
@@ -29,121 +33,130 @@ from torchhmc.body.geometry import (
 from torchhmc.body.model import BodyModel, Kinematics
 from torchhmc.camera.rig import Rig
 from torchhmc.cues.backends import BACKEND_NAMES, select_backend
-from torchhmc.cues.counts import PLACEMENTS, SampleScene
-from torchhmc.cues.dual import dual_area_cost_from_covered, dual_cost
-from torchhmc.cues.edges import edge_cost_from_sums
+from torchhmc.cues.counts import PLACEMENTS, SampleCounts, SampleScene
 from torchhmc.cues.masks import MaskLookup
-from torchhmc.cues.silhouette import silhouette_cost_from_counts
-from torchhmc.cues.skin import skin_cost
+from torchhmc.cues.registry import (
+    LAYERS,
+    Block,
+    Cue,
+    check_value,
+    cue_types,
+    default_cues,
+    parse_cue,
+)
 from torchhmc.errors import InputError
 from torchhmc.observe.observation import Observation
-
-CUES = ("silhouette", "dual", "skin", "edge")
-DUAL_METHODS = ("area", "samples")
-#: What the skin cue does with a head or hand that another part hides in a camera:
-#: "score" it as if seen (the form the study ran), or "skip" it (docs/cues.md).
-SKIN_HIDDEN = ("score", "skip")
 
 
 @dataclass(frozen=True)
 class CueSettings:
-    """Weights of the cues (0 turns one off; the edge cue is off by default), the
-    outline points per cone side of the edge cue, the sharpness that scales their
-    sum into a log-likelihood, the skin distance (pixels) beyond which a point
-    costs 1, the sample pattern per segment (along × across), hidden part
-    removal on or off, where the pattern is placed ("image": from the
-    projected axis, or "world": every point projected; see
-    torchhmc.body.geometry.project_cones), how the dual cue measures coverage
-    ("area" or "samples", see torchhmc.cues.dual), what the skin cue does with a
-    skin point another part hides ("score" or "skip", :data:`SKIN_HIDDEN`), how
-    many poses one block holds, and which backend of the sample-counts kernel runs
-    ("auto", "numba", "torch" or "torch-compile": torchhmc/cues/backends.py)."""
+    """The cues (every registered one, with its own settings: weight 0 turns one off;
+    the edge cue is off by default) and what they share: the sharpness that scales
+    their weighted sum into a log-likelihood, the sample pattern per segment (along
+    × across), hidden part removal on or off, where the pattern is placed
+    ("image": from the projected axis, or "world": every point projected; see
+    torchhmc.body.geometry.project_cones), how many poses one block holds, and which
+    backend of the sample-counts kernel runs ("auto", "numba", "torch" or
+    "torch-compile": torchhmc/cues/backends.py). Made from conf/cues by
+    :func:`cue_settings`, which checks every value."""
 
-    silhouette: float = 1.0
-    dual: float = 1.0
-    skin: float = 0.5
-    edge: float = 0.0
-    edge_points: int = 6
-    sharpness: float = 30.0
-    skin_max_distance_px: float = 40.0
+    cues: tuple[Cue, ...] = field(default_factory=default_cues)
+    sharpness: float = field(default=30.0, metadata={"positive": True})
     pattern_along: int = 5
     pattern_across: int = 4
     hidden_parts: bool = True
-    placement: str = "image"
-    dual_method: str = "area"
-    skin_hidden: str = "score"
+    placement: str = field(default="image", metadata={"choices": PLACEMENTS})
     block: int = 1024
-    backend: str = "auto"
+    backend: str = field(default="auto", metadata={"choices": BACKEND_NAMES})
+
+    def __getitem__(self, name: str) -> Cue:
+        """The cue called ``name`` (a KeyError if these settings have none)."""
+        for cue in self.cues:
+            if cue.name == name:
+                return cue
+        raise KeyError(name)
+
+    @property
+    def active(self) -> tuple[Cue, ...]:
+        """The cues that score (weight > 0), in the registry's order."""
+        return tuple(cue for cue in self.cues if cue.active)
+
+    @property
+    def layers(self) -> frozenset[str]:
+        """The observation layers the active cues need (what the observer must build)."""
+        return frozenset().union(*(cue.layers() for cue in self.active))
 
 
-def cue_settings(raw: dict[str, Any], source: str = "conf/cues") -> CueSettings:
-    """Checked settings from a plain mapping (a conf/cues/*.yaml group)."""
-    known = {f.name: f for f in fields(CueSettings)}
+#: The settings every cue shares (the keys of conf/cues that are no cue's).
+SHARED = tuple(f.name for f in fields(CueSettings) if f.name != "cues")
+
+
+def cue_settings(raw: Mapping[str, Any], source: str = "conf/cues") -> CueSettings:
+    """Checked settings from a plain mapping (a conf/cues/*.yaml group).
+
+    A key is a shared setting (:data:`SHARED`), a registered cue's name (a number:
+    its weight; a mapping: its knobs, ``{weight: 1.0, method: area}``), or one of a
+    cue's flat keys (``dual_method``, ``skin_hidden``, ...: ``Cue.flat``). Anything
+    else, or a bad value, is a one-line InputError naming the key as written.
+    """
+    types = cue_types()
+    flat = {key: (cls, knob) for cls in types.values() for key, knob in cls.flat.items()}
+    shared = {f.name: f for f in fields(CueSettings) if f.name != "cues"}
+    given: dict[str, dict[str, tuple[Any, str]]] = {name: {} for name in types}
     values: dict[str, Any] = {}
     for key, value in raw.items():
-        if key not in known:
-            raise InputError(source, f"cues.{key}", f"unknown key, expected one of {list(known)}")
-        kind = type(known[key].default)
-        if key == "placement":
-            if value not in PLACEMENTS:
-                raise InputError(
-                    source, f"cues.{key}", f"got {value!r}, expected one of {list(PLACEMENTS)}"
-                )
-        elif key in ("dual_method", "skin_hidden"):
-            choices = DUAL_METHODS if key == "dual_method" else SKIN_HIDDEN
-            if value not in choices:
-                raise InputError(
-                    source, f"cues.{key}", f"got {value!r}, expected one of {list(choices)}"
-                )
-        elif key == "backend":
-            if value not in BACKEND_NAMES:
-                raise InputError(
-                    source, f"cues.{key}", f"got {value!r}, expected one of {list(BACKEND_NAMES)}"
-                )
-        elif kind is bool:
-            if not isinstance(value, bool):
-                raise InputError(source, f"cues.{key}", f"got {value!r}, expected true or false")
-        elif kind is int:
-            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-                raise InputError(source, f"cues.{key}", f"got {value!r}, expected an integer >= 1")
-        elif (
-            isinstance(value, bool)
-            or not isinstance(value, int | float)
-            or not math.isfinite(value)
-            or value < 0
-        ):
-            raise InputError(source, f"cues.{key}", f"got {value!r}, expected a number >= 0")
-        values[key] = kind(value)
-    settings = CueSettings(**values)
-    if settings.skin_max_distance_px <= 0:
-        raise InputError(source, "cues.skin_max_distance_px", "expected a number > 0")
-    # Either would make every particle score the same: a tracker that only diffuses.
-    if settings.sharpness <= 0:
+        if key in shared:
+            values[key] = check_value(shared[key], value, source, f"cues.{key}")
+        elif key in types:
+            if isinstance(value, Mapping):
+                for knob, v in value.items():
+                    given[key][str(knob)] = (v, f"cues.{key}.{knob}")
+            else:
+                given[key]["weight"] = (value, f"cues.{key}")
+        elif key in flat:
+            cls, knob = flat[key]
+            given[cls.name][knob] = (value, f"cues.{key}")
+        else:
+            expected = [*shared, *types, *flat]
+            raise InputError(
+                source,
+                f"cues.{key}",
+                f"unknown key (no such setting or registered cue), expected one of {expected}",
+            )
+    cues = tuple(parse_cue(cls, given[name], source) for name, cls in types.items())
+    settings = CueSettings(cues=cues, **values)
+    # Every particle would score the same: a tracker that only diffuses.
+    if not settings.active:
+        names = list(types)
+        listed = ", ".join(names[:-1]) + f" and {names[-1]}" if len(names) > 1 else names[0]
         raise InputError(
-            source, "cues.sharpness", f"got {settings.sharpness}, expected a number > 0"
-        )
-    if settings.silhouette == settings.dual == settings.skin == settings.edge == 0:
-        raise InputError(
-            source,
-            "cues",
-            "the weights silhouette, dual, skin and edge are all 0, expected at least one > 0",
+            source, "cues", f"the weights {listed} are all 0, expected at least one > 0"
         )
     return settings
 
 
 @dataclass(frozen=True)
 class PreparedObservation:
-    """An observation in the form the cues read: a mask lookup and plain tensors."""
+    """An observation in the form the cues read.
 
-    masks: MaskLookup
-    silhouette_area: torch.Tensor  # (C,) pixel counts
-    samples: torch.Tensor  # (C, M, 2)
-    samples_valid: torch.Tensor  # (C, M)
-    blob_centres: torch.Tensor  # (C, B, 2)
-    blob_valid: torch.Tensor  # (C, B)
-    present: torch.Tensor  # (C,)
+    layers: the image layers by name (MaskLookup, (C, H, W) uint8: "silhouette"
+    the mask, "edges" the edge strength, torchhmc.observe.edges) that the kernel
+    reads; provides: every layer this observation has (image or not, names of
+    torchhmc.cues.registry.LAYERS); silhouette_area: (C,) pixel counts;
+    samples: (C, M, 2) foreground pixels and samples_valid (C, M), or None where
+    not made; blob_centres: (C, B, 2) pixels, blob_valid (C, B); present: (C,)
+    cameras with an image; skin_enabled: whether skin blobs were looked for.
+    """
+
+    layers: Mapping[str, MaskLookup]
+    provides: frozenset[str]
+    silhouette_area: torch.Tensor
+    samples: torch.Tensor | None
+    samples_valid: torch.Tensor | None
+    blob_centres: torch.Tensor
+    blob_valid: torch.Tensor
+    present: torch.Tensor
     skin_enabled: bool
-    edges: MaskLookup | None = None  # edge strength, uint8 (torchhmc.observe.edges)
 
     @classmethod
     def from_observation(
@@ -152,16 +165,23 @@ class PreparedObservation:
         obs = obs.to(device)
         present = obs.present
         silhouette = obs.silhouette & present[:, None, None]
+        layers = {"silhouette": MaskLookup.from_masks(silhouette)}
+        if obs.edges is not None:
+            layers["edges"] = MaskLookup.from_masks(obs.edges)
+        has_samples = obs.foreground_samples is not None and obs.foreground_valid is not None
+        provides = {*layers, "skin_blobs"}  # blobs: none found is an answer too
+        if has_samples:
+            provides.add("foreground_samples")
         return cls(
-            masks=MaskLookup.from_masks(silhouette),
+            layers=layers,
+            provides=frozenset(provides),
             silhouette_area=silhouette.flatten(1).sum(-1).to(dtype),
-            samples=obs.foreground_samples.to(dtype),
-            samples_valid=obs.foreground_valid & present[:, None],
+            samples=obs.foreground_samples.to(dtype) if has_samples else None,
+            samples_valid=obs.foreground_valid & present[:, None] if has_samples else None,
             blob_centres=obs.blob_centres.to(dtype),
             blob_valid=obs.blob_valid & present[:, None] & obs.skin_enabled,
             present=present,
             skin_enabled=obs.skin_enabled,
-            edges=None if obs.edges is None else MaskLookup.from_masks(obs.edges),
         )
 
 
@@ -246,25 +266,47 @@ class Likelihood:
     def num_partitions(self) -> int:
         return len(self._segments)
 
+    @property
+    def layers(self) -> frozenset[str]:
+        """The observation layers its active cues need (the tracker asks the observer
+        for these)."""
+        return self.settings.layers
+
+    def segments(self, m: int) -> torch.Tensor:
+        """(S',) long, the segments partitions 0..m place (the ones scored)."""
+        return self._segments[m]
+
     def prepare(self, obs: Observation) -> PreparedObservation:
         return PreparedObservation.from_observation(obs, self.model.device, self.model.lower.dtype)
 
     def costs(
         self, poses: torch.Tensor, obs: PreparedObservation, partition: int | None = None
     ) -> dict[str, torch.Tensor]:
-        """Each cue's cost (...,) in [0, 1] for poses (..., D), radians and metres."""
+        """Each cue's cost (...,) in [0, 1] for poses (..., D), radians and metres (0
+        for the cues that are off)."""
         m = self.num_partitions - 1 if partition is None else partition
         if not 0 <= m < self.num_partitions:
             raise ValueError(
                 f"partition {partition}: expected 0..{self.num_partitions - 1} or None"
             )
+        for cue in self.settings.active:
+            for layer in sorted(cue.layers() - obs.provides):
+                hint = LAYERS.get(layer, "no observer makes it")
+                raise InputError(
+                    "cues",
+                    f"cues.{cue.name}",
+                    f"needs the observation layer {layer!r}, which this observation lacks ({hint})",
+                )
         lead = poses.shape[:-1]
         flat = poses.reshape(-1, poses.shape[-1])
         blocks = [
             self._block_costs(flat[i : i + self.settings.block], obs, m)
             for i in range(0, flat.shape[0], self.settings.block)
         ]
-        return {name: torch.cat([b[name] for b in blocks]).reshape(lead) for name in CUES}
+        return {
+            cue.name: torch.cat([b[cue.name] for b in blocks]).reshape(lead)
+            for cue in self.settings.cues
+        }
 
     def __call__(
         self, poses: torch.Tensor, obs: PreparedObservation, partition: int | None = None
@@ -272,70 +314,55 @@ class Likelihood:
         """log p(z | x) (...,) of poses (..., D); ``partition`` as in the module docstring."""
         s = self.settings
         cost = self.costs(poses, obs, partition)
-        total = s.silhouette * cost["silhouette"] + s.dual * cost["dual"] + s.skin * cost["skin"]
-        if s.edge > 0:
-            total = total + s.edge * cost["edge"]
+        total: torch.Tensor | None = None
+        for cue in s.active:  # in the registry's order: the same sum, term by term
+            term = cue.weight * cost[cue.name]
+            total = term if total is None else total + term
+        assert total is not None  # cue_settings keeps at least one cue active
         return -s.sharpness * total
+
+    def _calls(self) -> list[tuple[str | None, tuple[str, int] | None, bool]]:
+        """The kernel calls the active cues' reads need: each an interior layer, an
+        outline (layer, points per side) and whether it projects the skin points.
+        Distinct interior layers need a call each (and so do outlines); a call reads
+        one of each, so the shipped cues share one, and none is made where no cue
+        reads the kernel."""
+        reads = [cue.reads() for cue in self.settings.active]
+        interiors = list(dict.fromkeys(r.interior for r in reads if r.interior is not None))
+        outlines = list(
+            dict.fromkeys((r.outline, r.outline_points) for r in reads if r.outline is not None)
+        )
+        skin = any(r.skin for r in reads)
+        pairs = list(zip_longest(interiors, outlines)) or ([(None, None)] if skin else [])
+        return [(inner, outer, skin and i == 0) for i, (inner, outer) in enumerate(pairs)]
 
     def _block_costs(
         self, poses: torch.Tensor, obs: PreparedObservation, m: int
     ) -> dict[str, torch.Tensor]:
         s = self.settings
+        backend = select_backend(s.backend, poses)
+        calls: dict[tuple[str, Any], SampleCounts] = {}
+        for interior, outline, skin in self._calls():
+            scene = SampleScene(
+                self.model,
+                self.rig,
+                self.pattern,
+                self._segments[m],
+                self._skin_points[m] if skin else self._skin_points[m][:0],
+                obs.layers,
+                interior_layer=interior,
+                outline_layer=None if outline is None else outline[0],
+                hidden_parts=s.hidden_parts,
+                placement=s.placement,
+                **({} if outline is None else {"edge_points": outline[1]}),
+            )
+            counts = backend.counts(poses, scene)
+            if interior is not None:
+                calls[("interior", interior)] = counts
+            if outline is not None:
+                calls[("outline", outline)] = counts
+            if skin:
+                calls[("skin", None)] = counts
+        block = Block(self, poses, obs, m, calls)
         zero = poses.new_zeros(poses.shape[0])
-        out = {name: zero for name in CUES}
-        by_area = s.dual > 0 and s.dual_method == "area"
-        skin = s.skin > 0 and obs.skin_enabled and len(self._skin_points[m]) > 0
-        if s.edge > 0 and obs.edges is None:
-            raise InputError("cues", "cues.edge", "needs edge maps, expected observe.edges: true")
-        scene = SampleScene(
-            self.model,
-            self.rig,
-            self.pattern,
-            self._segments[m],
-            self._skin_points[m] if skin else self._skin_points[m][:0],
-            obs.masks,
-            hidden_parts=s.hidden_parts,
-            placement=s.placement,
-            samples=s.silhouette > 0 or by_area,  # no sample points where no cue reads them
-            edges=obs.edges if s.edge > 0 else None,
-            edge_points=s.edge_points,
-        )
-        counts = select_backend(s.backend, poses).counts(poses, scene)
-        if s.silhouette > 0:
-            out["silhouette"] = silhouette_cost_from_counts(counts.seen, counts.hits, obs.present)
-        if by_area:
-            out["dual"] = dual_area_cost_from_covered(
-                counts.covered, obs.silhouette_area, obs.present
-            )
-        if s.edge > 0:
-            out["edge"] = edge_cost_from_sums(counts.edge_strength, counts.edge_count, obs.present)
-        # The torch-side parts (the dual cue by samples, hidden skin points) share one
-        # forward pass and one projection of the axes.
-        kin: Kinematics | None = None
-        axes: ProjectedAxes | None = None
-        if (s.dual > 0 and not by_area) or (skin and s.skin_hidden == "skip"):
-            kin = self.model.forward(poses)
-            axes = project_axes(self.model, kin, self.rig, self._segments[m])
-        if s.dual > 0 and not by_area:  # by silhouette samples: the cones' images, torch
-            assert axes is not None
-            images = cone_images(
-                axes.axis_pixels, axes.axis_depth, axes.radius_pixels, axes.cap_pixels
-            )
-            out["dual"] = dual_cost(images, obs.samples, obs.samples_valid, obs.present)
-        if skin:
-            visible = None
-            if s.skin_hidden == "skip":
-                assert kin is not None
-                visible = self.skin_points_visible(
-                    kin, counts.skin_pixels, counts.skin_depth, m, axes
-                )
-            out["skin"] = skin_cost(
-                counts.skin_pixels,
-                counts.skin_depth,
-                obs.blob_centres,
-                obs.blob_valid,
-                obs.present,
-                s.skin_max_distance_px,
-                visible,
-            )
-        return out
+        return {cue.name: cue.cost(block) if cue.active else zero for cue in s.cues}

@@ -2,7 +2,12 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+from typing import ClassVar
+
 import torch
+
+from torchhmc.cues.registry import Block, Cue, Reads, register
 
 
 def silhouette_cost(
@@ -31,3 +36,23 @@ def silhouette_cost_from_counts(
     per_camera = torch.where(seen > 0, 1.0 - hits / seen.clamp(min=1.0), torch.ones_like(seen))
     weight = present.to(dtype)
     return (per_camera * weight).sum(-1) / weight.sum().clamp(min=1.0)
+
+
+@register
+@dataclass(frozen=True)
+class SilhouetteCue(Cue):
+    """The silhouette cue (conf/cues ``silhouette: weight``): the interior sample
+    points read under the silhouette layer."""
+
+    name: ClassVar[str] = "silhouette"
+    weight: float = 1.0
+
+    def layers(self) -> frozenset[str]:
+        return frozenset({"silhouette"})
+
+    def reads(self) -> Reads:
+        return Reads(interior="silhouette")
+
+    def cost(self, block: Block) -> torch.Tensor:
+        counts = block.interior("silhouette")
+        return silhouette_cost_from_counts(counts.seen, counts.hits, block.obs.present)

@@ -2,7 +2,16 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass, field
+from typing import ClassVar
+
 import torch
+
+from torchhmc.cues.registry import Block, Cue, Reads, register
+
+#: What the skin cue does with a head or hand that another part hides in a camera:
+#: "score" it as if seen (the form the study ran), or "skip" it (docs/cues.md).
+SKIN_HIDDEN = ("score", "skip")
 
 
 def skin_cost(
@@ -39,3 +48,48 @@ def skin_cost(
     per_camera = (nearest * counted).sum(-1) / seen.clamp(min=1.0)
     weight = weight * (seen > 0).to(weight.dtype)  # (..., C)
     return (per_camera * weight).sum(-1) / weight.sum(-1).clamp(min=1.0)
+
+
+@register
+@dataclass(frozen=True)
+class SkinCue(Cue):
+    """The skin blob cue (conf/cues ``skin: weight``, ``skin_max_distance_px``,
+    ``skin_hidden``): the model's skin points projected, against the skin blobs."""
+
+    name: ClassVar[str] = "skin"
+    flat: ClassVar[dict[str, str]] = {
+        "skin_max_distance_px": "max_distance_px",
+        "skin_hidden": "hidden",
+    }
+    weight: float = 0.5
+    # a head or hand this far (pixels) from every blob costs 1
+    max_distance_px: float = field(default=40.0, metadata={"positive": True})
+    hidden: str = field(default="score", metadata={"choices": SKIN_HIDDEN})
+
+    def layers(self) -> frozenset[str]:
+        return frozenset({"skin_blobs"})
+
+    def reads(self) -> Reads:
+        return Reads(skin=True)
+
+    def cost(self, block: Block) -> torch.Tensor:
+        obs, m = block.obs, block.partition
+        counts = block.skin()
+        # no blobs looked for (grey images, observe.skin off) or no skin point placed
+        # by this partition: the cue says nothing
+        if not obs.skin_enabled or counts.skin_pixels.shape[-2] == 0:
+            return block.poses.new_zeros(block.poses.shape[0])
+        visible = None
+        if self.hidden == "skip":
+            visible = block.likelihood.skin_points_visible(
+                block.kin, counts.skin_pixels, counts.skin_depth, m, block.axes
+            )
+        return skin_cost(
+            counts.skin_pixels,
+            counts.skin_depth,
+            obs.blob_centres,
+            obs.blob_valid,
+            obs.present,
+            self.max_distance_px,
+            visible,
+        )
