@@ -33,6 +33,7 @@ from torchhmc.cues.counts import SampleCounts, SampleScene
 from torchhmc.cues.edges import outline_points
 from torchhmc.cues.likelihood import CueSettings, Likelihood, cue_settings
 from torchhmc.cues.masks import MaskLookup
+from torchhmc.cues.registry import cue_types
 from torchhmc.errors import InputError
 
 BACKEND_PARAMS = [
@@ -66,14 +67,16 @@ class Case:
 
 
 def _scene(likelihood: Likelihood, obs, partition: int = -1, **options) -> SampleScene:
+    """The silhouette under the interior points, the edge maps under the outlines."""
     return SampleScene(
         likelihood.model,
         likelihood.rig,
         likelihood.pattern,
         likelihood._segments[partition],
         likelihood._skin_points[partition],
-        obs.masks,
-        edges=obs.edges,
+        obs.layers,
+        interior_layer="silhouette",
+        outline_layer="edges",
         edge_points=EDGE_POINTS,
         **options,
     )
@@ -118,12 +121,13 @@ def cases(scene) -> dict[str, Case]:
     )
     pixels, valid = outline_points(project_axes(model, model.forward(moved), likelihood.rig), 6)
     x, y = pixels[..., 0], pixels[..., 1]
-    outside = (x < 0) | (x >= obs.edges.width) | (y < 0) | (y >= obs.edges.height)
+    edges = obs.layers["edges"]
+    outside = (x < 0) | (x >= edges.width) | (y < 0) | (y >= edges.height)
     outside = (outside & valid[..., None]).flatten(-2).sum(-1)  # (N, C)
     straddles = ((outside > 10) & (valid.sum(-1) * 2 * EDGE_POINTS > outside + 10)).sum(-1)
     border = moved[straddles.argsort(descending=True, stable=True)[:30]]
     assert (straddles.sort(descending=True).values[:30] >= 1).all()
-    C, H, W = likelihood.rig.num_cameras, obs.edges.height, obs.edges.width
+    C, H, W = likelihood.rig.num_cameras, edges.height, edges.width
     ramp = torch.arange(C)[:, None, None] * 29 + torch.arange(H)[:, None] * 13 + torch.arange(W) * 7
     busy = MaskLookup.from_masks((ramp % 251 + 1).to(torch.uint8))  # 1..251, no 0 inside
     scenes = {
@@ -132,10 +136,10 @@ def cases(scene) -> dict[str, Case]:
         "occluded": (occluded, base),
         "torso": (perturbed, _scene(likelihood, obs, partition=0)),
         "world": (perturbed, dataclasses.replace(base, placement="world")),
-        "no_hidden": (occluded, dataclasses.replace(base, hidden_parts=False, edges=None)),
+        "no_hidden": (occluded, dataclasses.replace(base, hidden_parts=False, outline_layer=None)),
         "behind_camera": (behind, base),
-        "border": (border, dataclasses.replace(base, edges=busy)),
-        "edges_only": (perturbed, dataclasses.replace(base, samples=False)),
+        "border": (border, dataclasses.replace(base, layers={**base.layers, "edges": busy})),
+        "edges_only": (perturbed, dataclasses.replace(base, interior_layer=None)),
     }
     return {
         name: Case(
@@ -152,7 +156,6 @@ def cases(scene) -> dict[str, Case]:
 
 def _moved(scene: SampleScene, device: torch.device, dtype: torch.dtype) -> SampleScene:
     """The scene on ``device`` in ``dtype`` (the model rebuilt from its spec)."""
-    masks, edges = scene.masks, scene.edges
     return dataclasses.replace(
         scene,
         model=BodyModel.from_spec(scene.model.spec, device, dtype),
@@ -160,10 +163,10 @@ def _moved(scene: SampleScene, device: torch.device, dtype: torch.dtype) -> Samp
         pattern=scene.pattern.to(device, dtype),
         segments=scene.segments.to(device),
         skin_points=scene.skin_points.to(device),
-        masks=MaskLookup(masks.flat.to(device), masks.height, masks.width),
-        edges=None
-        if edges is None
-        else MaskLookup(edges.flat.to(device), edges.height, edges.width),
+        layers={
+            name: MaskLookup(layer.flat.to(device), layer.height, layer.width)
+            for name, layer in scene.layers.items()
+        },
     )
 
 
@@ -297,11 +300,55 @@ def test_a_likelihood_follows_its_backend(scene) -> None:
     poses = scene.pose + 0.1 * torch.randn(2, 30, 22, generator=torch.Generator().manual_seed(2))
     rig = scene.likelihood.rig
     by = {
-        name: Likelihood(scene.model, rig, CueSettings(edge=2.0, backend=name)).costs(
+        name: Likelihood(scene.model, rig, cue_settings({"edge": 2.0, "backend": name})).costs(
             poses, scene.obs
         )
-        for name in ("numba", "torch", "auto")
+        for name in ("numba", "auto")
     }
     for cue in ("silhouette", "dual", "skin", "edge"):
         torch.testing.assert_close(by["numba"][cue], by["auto"][cue], atol=0, rtol=0)
-        torch.testing.assert_close(by["numba"][cue], by["torch"][cue], atol=4e-3, rtol=0)
+
+
+def _alone(name: str, **knobs) -> dict:
+    """conf/cues settings with the cue ``name`` the only one on (weight 1)."""
+    raw: dict = {other: 0.0 for other in cue_types()}
+    raw[name] = {"weight": 1.0, **knobs}
+    return raw
+
+
+CUE_VARIANTS = [
+    pytest.param(name, knobs, id=name + "".join(f"-{v}" for v in knobs.values()))
+    for name in cue_types()
+    for knobs in ([{}, {"method": "samples"}] if name == "dual" else [{}])
+    + ([{"hidden": "skip"}] if name == "skin" else [])
+]
+
+
+@pytest.mark.parametrize(("cue", "knobs"), CUE_VARIANTS)
+@pytest.mark.parametrize("backend", BACKEND_PARAMS)
+def test_every_registered_cue_costs_the_same_on_every_backend(
+    scene, backend: str, cue: str, knobs: dict, device: torch.device
+) -> None:
+    """Each registered cue alone, its cost from each backend's reads against the torch
+    backend's in float64 on the CPU (the reference of the counts above), over the full
+    body and the torso partition; the poses differ, so the costs do too."""
+    model64 = BodyModel.from_spec(scene.model.spec, "cpu", torch.float64)
+    reference = Likelihood(
+        model64, scene.likelihood.rig, cue_settings({**_alone(cue, **knobs), "backend": "torch"})
+    )
+    obs_raw = scene.observations[scene.frame]
+    gen = torch.Generator().manual_seed(8)
+    poses = scene.pose.double() + 0.12 * torch.randn(60, 22, generator=gen, dtype=torch.float64)
+    model = BodyModel.from_spec(scene.model.spec, device, torch.float32)
+    if BACKENDS[backend].serves(model.device, torch.float32, False) is not None:
+        pytest.skip(f"{backend} cannot score float32 poses on {device}")
+    settings = cue_settings({**_alone(cue, **knobs), "backend": backend})
+    mine = Likelihood(model, scene.likelihood.rig, settings)
+    obs, obs64 = mine.prepare(obs_raw), reference.prepare(obs_raw)
+    for partition in range(mine.num_partitions):
+        want = reference.costs(poses, obs64, partition)[cue]
+        got = mine.costs(poses.to(device, torch.float32), obs, partition)[cue].cpu()
+        if cue != "skin" or partition > 0:  # the torso partition places no skin point
+            assert want.unique().numel() > 20, (cue, partition)
+        # a stray point either side of a pixel border or an outline moves a cost a little
+        torch.testing.assert_close(got.double(), want.double(), atol=4e-3, rtol=0)

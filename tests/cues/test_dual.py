@@ -15,7 +15,7 @@ import math
 import pytest
 import torch
 
-from torchhmc.cues.likelihood import CueSettings, Likelihood, PreparedObservation
+from torchhmc.cues.likelihood import Likelihood, PreparedObservation, cue_settings
 
 #: conf/cues/all.yaml's sharpness x dual weight: log p moves by this per unit of cost.
 NATS_PER_COST = 30.0 * 1.0
@@ -72,8 +72,8 @@ def dual_costs(scene) -> dict[str, dict[str, torch.Tensor]]:
     """Per pose set: the dual cost by area, by 400 samples and exact (every pixel)."""
     rig = scene.likelihood.rig
     only_dual = {"silhouette": 0.0, "skin": 0.0}
-    area = Likelihood(scene.model, rig, CueSettings(dual_method="area", **only_dual))
-    samples = Likelihood(scene.model, rig, CueSettings(dual_method="samples", **only_dual))
+    area = Likelihood(scene.model, rig, cue_settings({"dual_method": "area", **only_dual}))
+    samples = Likelihood(scene.model, rig, cue_settings({"dual_method": "samples", **only_dual}))
     observation = scene.observations[scene.frame]
     exact_obs = dense(scene.obs, observation.silhouette & observation.present[:, None, None])
     return {

@@ -17,7 +17,13 @@ import yaml
 from torchhmc.body.geometry import ProjectedAxes, project_axes
 from torchhmc.body.model import BodyModel
 from torchhmc.camera.rig import matrix_to_rodrigues
-from torchhmc.cues.edges import edge_cost, edge_cost_from_sums, edge_sums, outline_points
+from torchhmc.cues.edges import (
+    EdgeCue,
+    edge_cost,
+    edge_cost_from_sums,
+    edge_sums,
+    outline_points,
+)
 from torchhmc.cues.likelihood import Likelihood, PreparedObservation, cue_settings
 from torchhmc.errors import InputError
 from torchhmc.observe.edges import EdgeKnobs, edge_maps
@@ -149,11 +155,9 @@ def test_edge_cost_range_and_absent_cameras() -> None:
 def test_the_edge_cue_prefers_the_true_limbs(scene) -> None:
     """On a rendered frame, the truth's edge cost is below that of the same pose with
     one limb moved by 25 degrees, for every limb tried."""
-    settings = dataclasses.replace(
-        scene.likelihood.settings, silhouette=0.0, dual=0.0, skin=0.0, edge=1.0
-    )
+    settings = cue_settings({"silhouette": 0.0, "dual": 0.0, "skin": 0.0, "edge": 1.0})
     edges_only = Likelihood(scene.model, scene.likelihood.rig, settings)
-    assert scene.obs.edges is not None
+    assert "edges" in scene.obs.layers
     dofs = ["l_shoulder_abd", "r_shoulder_flex", "l_elbow_flex", "r_hip_flex", "l_knee_flex"]
     poses = scene.pose.expand(2 * len(dofs) + 1, -1).clone()
     for i, dof in enumerate(dofs):
@@ -168,17 +172,20 @@ def test_the_edge_cue_prefers_the_true_limbs(scene) -> None:
 
 
 def test_edge_settings_are_checked_and_the_paper_cues_are_unchanged(scene) -> None:
-    assert cue_settings({"edge": 2.0, "edge_points": 4}).edge == 2.0
+    assert cue_settings({"edge": 2.0, "edge_points": 4})["edge"] == EdgeCue(2.0, 4)
     with pytest.raises(InputError, match=r"cues\.edge_points"):
         cue_settings({"edge_points": 0})
     with pytest.raises(InputError, match=r"cues\.edge: got -1"):
         cue_settings({"edge": -1.0})
     # the paper's likelihood (edge weight 0) reads no edge maps
-    without = dataclasses.replace(scene.obs, edges=None)
+    layers = {k: v for k, v in scene.obs.layers.items() if k != "edges"}
+    provides = scene.obs.provides - {"edges"}
+    without = dataclasses.replace(scene.obs, layers=layers, provides=provides)
     poses = scene.pose.expand(3, -1)
     torch.testing.assert_close(scene.likelihood(poses, without), scene.likelihood(poses, scene.obs))
-    settings = dataclasses.replace(scene.likelihood.settings, edge=1.0)
-    with pytest.raises(InputError, match=r"cues\.edge: needs edge maps"):
+    settings = scene.likelihood.settings.with_cue("edge", weight=1.0)
+    missing = r"cues\.edge: needs the observation layer 'edges'.*observe\.edges: true"
+    with pytest.raises(InputError, match=missing):
         Likelihood(scene.model, scene.likelihood.rig, settings)(poses, without)
 
 
@@ -189,9 +196,8 @@ def _reference_edge_cost(
     torch kinematics, project_axes, outline_points, MaskLookup.read, edge_cost."""
     model = likelihood.model
     axes = project_axes(model, model.forward(poses), likelihood.rig, likelihood._segments[m])
-    pixels, valid = outline_points(axes, likelihood.settings.edge_points)
-    assert obs.edges is not None
-    strength = obs.edges.read(pixels.flatten(-3, -2)).reshape(pixels.shape[:-1])
+    pixels, valid = outline_points(axes, likelihood.settings["edge"].points)
+    strength = obs.layers["edges"].read(pixels.flatten(-3, -2)).reshape(pixels.shape[:-1])
     return edge_cost(strength, valid, obs.present)
 
 
@@ -206,13 +212,13 @@ def test_the_default_likelihood_equals_the_torch_edge_reference(scene, backend: 
     held to 1e-6 and all to 3e-3."""
     raw = yaml.safe_load(config_file("cues", "all_edges").read_text())
     settings = cue_settings({**raw, "backend": backend}, "all_edges")
-    assert settings.edge > 0
+    assert settings["edge"].weight > 0
     rig = scene.likelihood.rig
     default = Likelihood(scene.model, rig, settings)
-    paper = Likelihood(scene.model, rig, dataclasses.replace(settings, edge=0.0))
+    paper = Likelihood(scene.model, rig, settings.with_cue("edge", weight=0.0))
     gen = torch.Generator().manual_seed(5)
     poses = scene.pose + 0.1 * torch.randn(2, 40, scene.model.num_dofs, generator=gen)
-    weight = settings.sharpness * settings.edge
+    weight = settings.sharpness * settings["edge"].weight
     for m in range(default.num_partitions):
         reference = _reference_edge_cost(default, poses, scene.obs, m)
         assert float(reference.std()) > 0.005  # the poses differ in the cue

@@ -79,14 +79,14 @@ def test_a_thinner_model_loses_with_the_dual_cue(scene, method: str) -> None:
     thin = BodyModel.from_spec(dataclasses.replace(thin_spec, segments=thin_segments))
     rig = scene.likelihood.rig
     for dual, thinner_wins in ((0.0, True), (1.0, False)):
-        settings = CueSettings(dual=dual, skin=0.0, dual_method=method)
+        settings = cue_settings({"dual": dual, "skin": 0.0, "dual_method": method})
         normal = Likelihood(scene.model, rig, settings)(scene.pose, scene.obs)
         slim = Likelihood(thin, rig, settings)(scene.pose, scene.obs)
         assert bool(slim >= normal) == thinner_wins, (dual, float(slim), float(normal))
 
 
 def test_skin_cue_pulls_a_misplaced_hand_back(scene) -> None:
-    settings = CueSettings(silhouette=0.0, dual=0.0, skin=1.0)
+    settings = cue_settings({"silhouette": 0.0, "dual": 0.0, "skin": 1.0})
     skin_only = Likelihood(scene.model, scene.likelihood.rig, settings)
     index = scene.model.spec.dof_index("r_elbow_flex")
     poses = scene.pose.expand(6, -1).clone()
@@ -160,7 +160,7 @@ def test_batched_call_equals_one_by_one_and_blocks(scene) -> None:
 
 
 def test_settings_are_checked() -> None:
-    assert cue_settings({"dual": 0, "block": 256}).dual == 0.0
+    assert cue_settings({"dual": 0, "block": 256})["dual"].weight == 0.0
     with pytest.raises(InputError, match=r"cues\.sharpnes: unknown key"):
         cue_settings({"sharpnes": 3})
     with pytest.raises(InputError, match=r"cues\.skin: got -1, expected a number >= 0"):
@@ -174,10 +174,9 @@ def test_dual_area_agrees_with_dual_samples(scene) -> None:
     index = scene.model.spec.dof_index("root_tx")
     poses = scene.pose.expand(6, -1).clone()
     poses[:, index] += torch.linspace(0.0, 0.25, 6)
-    area = Likelihood(scene.model, rig, CueSettings(dual_method="area")).costs(poses, scene.obs)[
-        "dual"
-    ]
-    samples = Likelihood(scene.model, rig, CueSettings(dual_method="samples")).costs(
+    by_area = Likelihood(scene.model, rig, cue_settings({"dual_method": "area"}))
+    area = by_area.costs(poses, scene.obs)["dual"]
+    samples = Likelihood(scene.model, rig, cue_settings({"dual_method": "samples"})).costs(
         poses, scene.obs
     )["dual"]
     assert (area[1:] >= area[:-1] - 0.02).all() and (samples[1:] >= samples[:-1] - 0.02).all()
@@ -192,6 +191,6 @@ def test_shipped_cue_groups_load(name: str) -> None:
     from torchhmc.resources import config_file
 
     settings = cue_settings(yaml.safe_load(config_file("cues", name).read_text()), name)
-    weights = {cue: getattr(settings, cue) for cue in ("silhouette", "dual", "skin")}
+    weights = {cue: settings[cue].weight for cue in ("silhouette", "dual", "skin")}
     on = {cue for cue, w in weights.items() if w > 0}
     assert on == ({"silhouette", "dual", "skin"} if name == "all" else {name})

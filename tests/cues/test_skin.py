@@ -4,7 +4,6 @@
 
 from __future__ import annotations
 
-import dataclasses
 import math
 
 import numpy as np
@@ -93,7 +92,7 @@ def test_skip_leaves_hidden_points_out_of_the_cost(scene) -> None:
     assert skin_cost(pixels, depth, blobs, valid, present, 40.0, seen).item() == pytest.approx(0.25)
     poses = hands_behind_the_back(scene)
     rig = scene.likelihood.rig
-    skip = Likelihood(scene.model, rig, CueSettings(skin_hidden="skip"))
+    skip = Likelihood(scene.model, rig, cue_settings({"skin_hidden": "skip"}))
     score = Likelihood(scene.model, rig, CueSettings())
     obs = scene.obs
     kin = scene.model.forward(poses)
@@ -110,7 +109,7 @@ def test_skip_leaves_hidden_points_out_of_the_cost(scene) -> None:
 
 
 def test_skin_hidden_is_checked() -> None:
-    assert cue_settings({"skin_hidden": "skip"}).skin_hidden == "skip"
-    assert dataclasses.replace(CueSettings()).skin_hidden == "score"  # the form the study ran
+    assert cue_settings({"skin_hidden": "skip"})["skin"].hidden == "skip"
+    assert CueSettings()["skin"].hidden == "score"  # the form the study ran
     with pytest.raises(InputError, match=r"cues\.skin_hidden: got 'drop'"):
         cue_settings({"skin_hidden": "drop"})

@@ -16,6 +16,7 @@ partitioned filters' intermediate likelihoods need.
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Mapping
 from dataclasses import dataclass, field, fields
 from itertools import zip_longest
@@ -75,6 +76,15 @@ class CueSettings:
             if cue.name == name:
                 return cue
         raise KeyError(name)
+
+    def with_cue(self, name: str, **knobs: Any) -> CueSettings:
+        """These settings with the cue ``name``'s knobs changed (in code; conf/cues goes
+        through :func:`cue_settings`, which checks them)."""
+        self[name]  # a KeyError for a cue these settings lack
+        cues = tuple(
+            dataclasses.replace(cue, **knobs) if cue.name == name else cue for cue in self.cues
+        )
+        return dataclasses.replace(self, cues=cues)
 
     @property
     def active(self) -> tuple[Cue, ...]:
