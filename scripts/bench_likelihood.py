@@ -79,13 +79,15 @@ def run_one(args: argparse.Namespace, particles: int) -> dict:
 
     with tempfile.TemporaryDirectory() as tmp:
         model, rig, obs, pose = _scene(args.cameras, Path(tmp))
-    settings = lk.CueSettings(
-        hidden_parts=not args.no_hidden,
-        dual_method=args.dual,
-        pattern_along=args.along,
-        pattern_across=args.across,
-        backend=args.backend,
-        edge=args.edge,
+    settings = lk.cue_settings(
+        {
+            "hidden_parts": not args.no_hidden,
+            "dual_method": args.dual,
+            "pattern_along": args.along,
+            "pattern_across": args.across,
+            "backend": args.backend,
+            "edge": args.edge,
+        }
     )
     likelihood = lk.Likelihood(model, rig, settings)
     prepared = likelihood.prepare(obs)
@@ -110,7 +112,7 @@ def run_one(args: argparse.Namespace, particles: int) -> dict:
         "evals_per_s": round(particles / best),
         "peak_mb": round(max(peak - before, 0) / 1024, 1),
         "hidden_parts": settings.hidden_parts,
-        "dual_method": settings.dual_method,
+        "dual_method": settings["dual"].method,
         "backend": args.backend,
         "edge": args.edge,
         "clock": "cpu" if args.cpu_time else "wall",

@@ -16,3 +16,4 @@ placement: image             # sample points placed in the image from the projec
 dual_method: area            # area (fast, from the model's points) or samples (silhouette pixels)
 skin_hidden: score           # a head or hand another part hides: score (as seen) or skip (docs/cues.md)
 block: 1024                  # poses per block (bounds memory; 30 000 particles stay under 1 GB)
+backend: auto                # the sample-counts kernel: auto (numba on CPU, else torch), numba, torch, torch-compile

@@ -335,6 +335,38 @@ CASES = [
         _track("cues.silhouette=0", "cues.dual=0", "cues.skin=0", "cues.edge=0"),
         "the weights silhouette, dual, skin and edge are all 0",
     ),
+    # cues: an unknown cue, a bad cue setting, a cue needing a layer the observer cannot make
+    Case(
+        "cue-unknown",
+        "track",
+        _track("+cues.toy=1"),
+        "cues.toy: unknown key (no such setting or registered cue), expected one of",
+    ),
+    Case(
+        "cue-dual-method",
+        "track",
+        _track("cues.dual_method=pixels"),
+        "cues.dual_method: got 'pixels', expected one of ['area', 'samples']",
+    ),
+    Case(
+        "cue-skin-hidden",
+        "track",
+        _track("cues=all", "cues.skin_hidden=drop"),
+        "cues.skin_hidden: got 'drop', expected one of ['score', 'skip']",
+    ),
+    Case(
+        "cue-edge-points",
+        "track",
+        _track("cues.edge_points=0"),
+        "cues.edge_points: got 0, expected an integer >= 1",
+    ),
+    Case("cue-backend", "track", _track("cues.backend=gpu"), "cues.backend: got 'gpu'"),
+    Case(
+        "cue-layer-missing",
+        "track",
+        _track("observe.edges=false"),
+        "cues.edge: needs the observation layer 'edges', which the observer",
+    ),
     Case("noise-negative", "track", _track("init_noise=-1"), "track: init_noise: got -1"),
     Case("overlay-text", "track", _track("overlay=maybe"), "track: overlay: got 'maybe'"),
     Case(

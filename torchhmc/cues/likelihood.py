@@ -37,7 +37,6 @@ from torchhmc.cues.backends import BACKEND_NAMES, select_backend
 from torchhmc.cues.counts import PLACEMENTS, SampleCounts, SampleScene
 from torchhmc.cues.masks import MaskLookup
 from torchhmc.cues.registry import (
-    LAYERS,
     Block,
     Cue,
     check_value,
@@ -46,7 +45,7 @@ from torchhmc.cues.registry import (
     parse_cue,
 )
 from torchhmc.errors import InputError
-from torchhmc.observe.observation import Observation
+from torchhmc.observe.observation import LAYERS, Observation
 
 
 @dataclass(frozen=True)
@@ -145,6 +144,22 @@ def cue_settings(raw: Mapping[str, Any], source: str = "conf/cues") -> CueSettin
     return settings
 
 
+def check_layers(
+    settings: CueSettings, provides: frozenset[str], by: str, source: str = "cues"
+) -> None:
+    """An InputError naming the first active cue that needs a layer missing from
+    ``provides`` (what an observer makes, or an observation holds; ``by`` says which
+    in the message), and how to get that layer (torchhmc.observe.observation.LAYERS)."""
+    for cue in settings.active:
+        for layer in sorted(cue.layers() - provides):
+            hint = LAYERS.get(layer, f"no observer makes it, expected one of {list(LAYERS)}")
+            raise InputError(
+                source,
+                f"cues.{cue.name}",
+                f"needs the observation layer {layer!r}, which {by} lacks ({hint})",
+            )
+
+
 @dataclass(frozen=True)
 class PreparedObservation:
     """An observation in the form the cues read.
@@ -152,7 +167,7 @@ class PreparedObservation:
     layers: the image layers by name (MaskLookup, (C, H, W) uint8: "silhouette"
     the mask, "edges" the edge strength, torchhmc.observe.edges) that the kernel
     reads; provides: every layer this observation has (image or not, names of
-    torchhmc.cues.registry.LAYERS); silhouette_area: (C,) pixel counts;
+    torchhmc.observe.observation.LAYERS); silhouette_area: (C,) pixel counts;
     samples: (C, M, 2) foreground pixels and samples_valid (C, M), or None where
     not made; blob_centres: (C, B, 2) pixels, blob_valid (C, B); present: (C,)
     cameras with an image; skin_enabled: whether skin blobs were looked for.
@@ -299,14 +314,7 @@ class Likelihood:
             raise ValueError(
                 f"partition {partition}: expected 0..{self.num_partitions - 1} or None"
             )
-        for cue in self.settings.active:
-            for layer in sorted(cue.layers() - obs.provides):
-                hint = LAYERS.get(layer, "no observer makes it")
-                raise InputError(
-                    "cues",
-                    f"cues.{cue.name}",
-                    f"needs the observation layer {layer!r}, which this observation lacks ({hint})",
-                )
+        check_layers(self.settings, obs.provides, "this observation")
         lead = poses.shape[:-1]
         flat = poses.reshape(-1, poses.shape[-1])
         blocks = [

@@ -9,7 +9,8 @@ A cue is a frozen dataclass deriving from :class:`Cue`, registered with
 - its settings, as its dataclass fields (``weight`` first; 0 turns it off),
   checked once where they enter (:func:`parse_cue`: type, range, ``choices``
   and ``positive`` in a field's metadata);
-- the observation layers it needs (:meth:`Cue.layers`, names in :data:`LAYERS`),
+- the observation layers it needs (:meth:`Cue.layers`, names in
+  torchhmc.observe.observation.LAYERS),
   which the tracker asks the observer for;
 - the kernel reads it needs (:meth:`Cue.reads`, a :class:`Reads`: the interior
   sample points read under a named image layer -> seen, hits, covered; the
@@ -43,16 +44,6 @@ if TYPE_CHECKING:
     from torchhmc.cues.counts import SampleCounts
     from torchhmc.cues.likelihood import Likelihood, PreparedObservation
 
-#: The observation layers an observer can build (torchhmc.observe.observation.Observer),
-#: and how a user gets each one where it is missing. Image layers (read by the kernel
-#: under sample or outline points) are those of :data:`IMAGE_LAYERS`.
-LAYERS: dict[str, str] = {
-    "silhouette": "always made",
-    "edges": "expected observe.edges: true",
-    "skin_blobs": "made where observe.skin is true (else the skin cue scores 0)",
-    "foreground_samples": "always made when asked for",
-}
-IMAGE_LAYERS = ("silhouette", "edges")
 
 #: The modules of the built-in cues, imported (so registered) on the registry's first use.
 BUILTIN_MODULES = (
@@ -93,8 +84,8 @@ class Cue:
         return self.weight > 0
 
     def layers(self) -> frozenset[str]:
-        """The observation layers it needs (names of :data:`LAYERS`, or a custom
-        observer's)."""
+        """The observation layers it needs (names of
+        torchhmc.observe.observation.LAYERS, or a custom observer's)."""
         return frozenset()
 
     def reads(self) -> Reads:

@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import logging
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Collection, Mapping, Sequence
 from dataclasses import dataclass, fields, replace
 from pathlib import Path
 from typing import Any
@@ -54,6 +54,23 @@ DEFAULT_SOURCE = "conf/observe/default.yaml"
 MIN_PIXELS = 4096
 
 
+#: The layers an Observer can make, by name, and how a user gets each one: what the
+#: cues ask for (torchhmc.cues.registry: a cue names the layers it needs, the tracker
+#: passes their union to the observer, which makes nothing else).
+LAYERS: dict[str, str] = {
+    "silhouette": "always made",
+    "skin_blobs": "made where observe.skin is true (else the skin cue scores 0)",
+    "foreground_samples": "made when a cue asks for them",
+    "edges": "expected observe.edges: true",
+}
+
+
+def makeable_layers(edges: bool) -> frozenset[str]:
+    """The layers an observer can make: every one of :data:`LAYERS`, edges only with
+    edge knobs (``edges``: conf/observe ``edges: true``)."""
+    return frozenset(name for name in LAYERS if name != "edges" or edges)
+
+
 @dataclass(frozen=True)
 class Observation:
     """What C cameras saw at one instant.
@@ -62,7 +79,8 @@ class Observation:
     foreground_samples: (C, M, 2) float32 pixel coordinates (x, y) of M
     silhouette pixels per camera, stratified over the silhouette in raster
     order, no pixel twice; foreground_valid: (C, M) bool, False for the
-    padding rows (zeros) of a silhouette with fewer than M pixels.
+    padding rows (zeros) of a silhouette with fewer than M pixels; both None
+    where the observer was not asked for "foreground_samples".
     blob_centres: (C, B, 2) float32 skin blob centroids (x, y), pixels;
     blob_areas: (C, B) float32 pixel counts; blob_valid: (C, B) bool
     (largest first, padding False). present: (C,) bool, False where the
@@ -75,8 +93,8 @@ class Observation:
 
     index: int
     silhouette: torch.Tensor
-    foreground_samples: torch.Tensor
-    foreground_valid: torch.Tensor
+    foreground_samples: torch.Tensor | None
+    foreground_valid: torch.Tensor | None
     blob_centres: torch.Tensor
     blob_areas: torch.Tensor
     blob_valid: torch.Tensor
@@ -121,6 +139,11 @@ class Observer:
     ``image_sizes`` the silhouettes'), or None; divisor: k, every frame is
     shrunk by k to ``rig``'s sizes (:func:`fit_images`) before anything else
     (the reduced resolution of ``max_pixels``; 1: frames observed as they come).
+    layers: the layers to make (names of :data:`LAYERS`: what the active cues
+    need, torchhmc.cues.likelihood.CueSettings.layers), or None for every one
+    the knobs allow; the silhouette is always made (the rest stands on it).
+    A layer it cannot make (edges without edge knobs, or a name it does not
+    know) is an InputError naming ``observe`` (:attr:`provides` says what it can).
     """
 
     def __init__(
@@ -137,6 +160,7 @@ class Observer:
         colour: bool = True,
         device: str | torch.device = "cpu",
         source: str = DEFAULT_SOURCE,
+        layers: Collection[str] | None = None,
     ) -> None:
         if segmentation not in SEGMENTATIONS:
             raise InputError(
@@ -170,6 +194,15 @@ class Observer:
         self._noted = False
         self._generator = torch.Generator()
         self._strata = np.arange(self.num_samples + 1, dtype=np.int64)
+        self.layers = self.provides if layers is None else frozenset({"silhouette", *layers})
+        for name in sorted(self.layers - self.provides):
+            how = LAYERS.get(name, f"expected one of {list(LAYERS)}")
+            raise InputError(source, "observe", f"cannot make the layer {name!r} ({how})")
+
+    @property
+    def provides(self) -> frozenset[str]:
+        """The layers this observer can make (:func:`makeable_layers`)."""
+        return makeable_layers(self.edges is not None)
 
     def observe(self, frame: Frame) -> Observation:
         """The observation of ``frame`` (images (C, H, W, 3) uint8 BGR, present (C,) bool)."""
@@ -192,20 +225,23 @@ class Observer:
             silhouette = self.background.segment(images, present)
         if self._outside is not None:
             silhouette[self._outside] = False
-        skin_on = self._skin_on(images, present)
+        skin_on = "skin_blobs" in self.layers and self._skin_on(images, present)
         if skin_on and self.skin is not None:
             blobs = self.skin.detect(images, present, silhouette)
         else:
             blobs = SkinBlobs.empty(c, self.max_blobs)
-        samples, valid = self._sample(silhouette, frame.index)
+        samples = valid = None
+        if "foreground_samples" in self.layers:  # only the dual cue by samples reads them
+            drawn, inside = self._sample(silhouette, frame.index)
+            samples, valid = torch.from_numpy(drawn), torch.from_numpy(inside)
         edges = None
-        if self.edges is not None:
+        if self.edges is not None and "edges" in self.layers:  # a few ms per frame
             edges = torch.from_numpy(edge_maps(images, silhouette, present, self.edges))
         observation = Observation(
             index=int(frame.index),
             silhouette=torch.from_numpy(silhouette),
-            foreground_samples=torch.from_numpy(samples),
-            foreground_valid=torch.from_numpy(valid),
+            foreground_samples=samples,
+            foreground_valid=valid,
             blob_centres=blobs.centres,
             blob_areas=blobs.areas,
             blob_valid=blobs.valid,
@@ -440,6 +476,7 @@ def observer_from_config(
     device: str | torch.device = "cpu",
     source: str = DEFAULT_SOURCE,
     rig: Rig | None = None,
+    layers: Collection[str] | None = None,
 ) -> Observer:
     """An :class:`Observer` from conf/observe knobs (a plain dict; missing keys take the defaults).
 
@@ -451,7 +488,7 @@ def observer_from_config(
     cameras (:func:`torchhmc.observe.clip_background.learn_clip_background`).
     With a rig, images larger than ``max_pixels`` are observed reduced
     (:func:`observation_rig`; the observer's ``rig`` is the scaled one);
-    without one, at the size they come.
+    without one, at the size they come. layers: what to make (:class:`Observer`).
     Raises :class:`InputError` naming ``observe.<key>`` for a bad knob, and
     ``observe.segmentation`` when "background" has nothing to learn from.
     """
@@ -518,6 +555,7 @@ def observer_from_config(
         colour=colour,
         device=device,
         source=source,
+        layers=layers,
     )
 
 
@@ -526,6 +564,7 @@ def observer_for_sequence(
     sequence: SequenceFolder,
     device: str | torch.device = "cpu",
     source: str = DEFAULT_SOURCE,
+    layers: Collection[str] | None = None,
 ) -> Observer:
     """:func:`observer_from_config` for a sequence: its plates, else ``learn_frames`` of its
     frames (spread over the clip, or its first: ``learn_from``, :func:`learning_frames`).
@@ -548,7 +587,9 @@ def observer_for_sequence(
         if background is None:
             indices = learning_frames(sequence.num_frames, k["learn_frames"], k["learn_from"])
             background = list(sequence.frames_at(indices))
-    return observer_from_config(cfg, background, sequence.colour, device, source, sequence.rig)
+    return observer_from_config(
+        cfg, background, sequence.colour, device, source, sequence.rig, layers
+    )
 
 
 def learning_frames(num_frames: int, count: int, learn_from: str = "clip") -> list[int]:

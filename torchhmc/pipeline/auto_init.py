@@ -98,6 +98,9 @@ SIZE_SECONDS = 1.0
 SIZE_FRAMES = 5
 #: The knobs' name in conf/ (``auto_init.particles=...``) and in TrackerSettings, for errors.
 KNOBS_NAME = "auto_init"
+#: The observation layers the search reads beyond its cues' (torchhmc.observe.observation
+#: LAYERS): the silhouettes (the hull, the body's size) and the skin blobs (the face).
+AUTO_INIT_LAYERS = frozenset({"silhouette", "skin_blobs"})
 
 
 @dataclass(frozen=True)

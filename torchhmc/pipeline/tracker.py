@@ -18,11 +18,18 @@ import torch
 
 from torchhmc.body.model import BodyModel
 from torchhmc.body.spec import BodySpec, load_body_spec, parse_body_spec
-from torchhmc.cues.likelihood import CueSettings, Likelihood, cue_settings
+from torchhmc.cues.likelihood import CueSettings, Likelihood, check_layers, cue_settings
 from torchhmc.errors import InputError
 from torchhmc.filters.base import ParticleFilter
 from torchhmc.filters.registry import make_filter
-from torchhmc.observe.observation import Observation, Observer, observer_for_sequence
+from torchhmc.observe.observation import (
+    Observation,
+    Observer,
+    check_config,
+    makeable_layers,
+    observer_for_sequence,
+)
+from torchhmc.pipeline.auto_init import AUTO_INIT_LAYERS
 from torchhmc.pipeline.config_files import group_values
 from torchhmc.pipeline.filter_config import (
     CONVERTED_FILTER_KEYS,
@@ -31,7 +38,7 @@ from torchhmc.pipeline.filter_config import (
     filter_options,
     time_power,
 )
-from torchhmc.pipeline.initial_pose import initial_pose
+from torchhmc.pipeline.initial_pose import initial_pose, resolve_init
 from torchhmc.pipeline.settings import TrackerSettings
 from torchhmc.pipeline.tracking import FrameRecord, TrackResult, track, truth_poses
 from torchhmc.resources import config_file
@@ -117,13 +124,20 @@ def build_tracker(settings: TrackerSettings, seq: SequenceFolder) -> Tracker:
     else:
         cues = cue_settings(*group_values("cues", settings.cues, sources.get("cues")))
     observe_raw, observe_source = group_values("observe", settings.observe, sources.get("observe"))
-    if cues.edge == 0:  # no edge cue, no edge maps: they cost a few ms per frame
-        observe_raw = {**observe_raw, "edges": False}
     spec = body_spec(settings.body, sources.get("body"))
+    # The observer makes only the layers the active cues need (no edge maps without the
+    # edge cue, no foreground samples without the dual cue by samples: each costs ms
+    # per frame), and what init=auto reads; a cue needing one it cannot make is named.
+    init = resolve_init(settings.init, seq)
+    layers = cues.layers | (AUTO_INIT_LAYERS if init == "auto" else frozenset())
+    can_make = makeable_layers(check_config(observe_raw, observe_source)["edges"])
+    check_layers(cues, can_make, f"the observer ({observe_source})", sources.get("cues", "cues"))
     # The observer comes first: init=auto finds the first pose in what it sees.
-    observer = observer_for_sequence(observe_raw, seq, device=device, source=observe_source)
+    observer = observer_for_sequence(
+        observe_raw, seq, device=device, source=observe_source, layers=layers
+    )
     subject, pose = initial_pose(
-        settings.init,
+        init,
         settings.init_file,
         spec,
         seq,
