@@ -103,6 +103,33 @@ def test_small_silhouettes_are_padded() -> None:
     assert not obs.skin_enabled and not obs.blob_valid.any()
 
 
+def test_the_observer_makes_only_the_layers_asked_for() -> None:
+    """What the cues need and nothing else: no foreground samples, edge maps or skin
+    blobs unless asked for (each costs time per frame), and what is made is the same
+    as when every layer is; a layer it cannot make is one InputError."""
+    plates, _, _ = three_cameras()
+    everything = observer_from_config({"edges": True}, plates, colour=True).observe(frame(2))
+    assert everything.foreground_samples is not None and everything.edges is not None
+    bare = observer_from_config({"edges": True}, plates, colour=True, layers=())
+    assert bare.layers == {"silhouette"}
+    obs = bare.observe(frame(2))
+    assert obs.foreground_samples is None and obs.foreground_valid is None
+    assert obs.edges is None and not obs.skin_enabled and not obs.blob_valid.any()
+    assert torch.equal(obs.silhouette, everything.silhouette)
+    asked = observer_from_config(
+        {"edges": True}, plates, colour=True, layers={"edges", "foreground_samples"}
+    ).observe(frame(2))
+    assert torch.equal(asked.edges, everything.edges)
+    assert torch.equal(asked.foreground_samples, everything.foreground_samples)
+    assert not asked.blob_valid.any()
+    with_skin = observer_from_config({}, plates, colour=True, layers={"skin_blobs"})
+    assert torch.equal(with_skin.observe(frame(2)).blob_centres, everything.blob_centres)
+    with pytest.raises(InputError, match=r"observe: cannot make the layer 'edges' \(expected"):
+        observer_from_config({"edges": False}, plates, colour=True, layers={"edges"})
+    with pytest.raises(InputError, match=r"observe: cannot make the layer 'depth'"):
+        observer_from_config({}, plates, colour=True, layers={"depth"})
+
+
 def test_deterministic_for_a_fixed_seed() -> None:
     plates, _, _ = three_cameras()
     a = observer_from_config({"seed": 3}, plates, colour=True)
