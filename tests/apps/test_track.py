@@ -263,14 +263,28 @@ def test_a_filter_constructors_refusal_names_the_filter_file(
 
 
 def test_edge_maps_are_made_only_for_the_edge_cue(sequence: Path) -> None:
-    """The observer makes edge maps where the likelihood reads them (cues=all_edges, the
-    default), not for the paper's cues alone (cues=all): they cost time every frame."""
+    """The observer makes the layers the likelihood reads and no more: edge maps for
+    the edge cue (cues=all_edges, the default), not for the paper's cues alone
+    (cues=all); foreground samples only for the dual cue by samples. Each costs time
+    every frame."""
+    import yaml
+
     from torchhmc.pipeline import TrackerSettings, build_tracker
+    from torchhmc.resources import config_file
     from torchhmc.sequence.loader import open_sequence
 
     seq = open_sequence(sequence)
     frame = next(seq.frames())
     with_edges = build_tracker(TrackerSettings(budget=60), seq)
     without = build_tracker(TrackerSettings(budget=60, cues="all"), seq)
+    assert with_edges.likelihood.layers == {"silhouette", "skin_blobs", "edges"}
     assert with_edges.observer.observe(frame).edges is not None
     assert without.observer.observe(frame).edges is None
+    assert with_edges.observer.observe(frame).foreground_samples is None
+    paper = yaml.safe_load(config_file("cues", "all").read_text())
+    by_samples = build_tracker(
+        TrackerSettings(budget=60, cues={**paper, "dual_method": "samples", "backend": "torch"}),
+        seq,
+    )
+    seen = by_samples.observer.observe(frame)
+    assert seen.foreground_samples is not None and seen.edges is None

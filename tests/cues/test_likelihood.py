@@ -184,13 +184,18 @@ def test_dual_area_agrees_with_dual_samples(scene) -> None:
     assert (area - samples).abs().max() < 0.12, (area.tolist(), samples.tolist())
 
 
-@pytest.mark.parametrize("name", ["all", "silhouette", "dual", "skin"])
+@pytest.mark.parametrize("name", ["all", "all_edges", "silhouette", "dual", "skin"])
 def test_shipped_cue_groups_load(name: str) -> None:
     import yaml
 
     from torchhmc.resources import config_file
 
-    settings = cue_settings(yaml.safe_load(config_file("cues", name).read_text()), name)
+    raw = yaml.safe_load(config_file("cues", name).read_text())
+    settings = cue_settings(raw, name)
+    # every group names its backend, so that cues.backend=torch overrides it in Hydra
+    assert raw["backend"] == "auto" and cue_settings({**raw, "backend": "torch"}).backend == "torch"
     weights = {cue: settings[cue].weight for cue in ("silhouette", "dual", "skin")}
     on = {cue for cue, w in weights.items() if w > 0}
-    assert on == ({"silhouette", "dual", "skin"} if name == "all" else {name})
+    paper = {"silhouette", "dual", "skin"}
+    assert on == (paper if name.startswith("all") else {name})
+    assert (settings["edge"].weight > 0) == (name == "all_edges")
