@@ -22,7 +22,8 @@ A cue is a frozen dataclass deriving from :class:`Cue`, registered with
   :class:`Block`.
 
 An image cue is then one module and one conf entry; nothing in likelihood.py
-or in a backend names it (docs/cues.md, "Adding a cue").
+or in a backend names it (docs/architecture.md, "Cues: registered objects over the
+kernel's reads").
 """
 
 from __future__ import annotations
@@ -36,10 +37,10 @@ from typing import TYPE_CHECKING, Any, ClassVar
 
 import torch
 
+from torchhmc.body.geometry import ProjectedAxes, project_axes
 from torchhmc.errors import InputError
 
 if TYPE_CHECKING:
-    from torchhmc.body.geometry import ProjectedAxes
     from torchhmc.body.model import Kinematics
     from torchhmc.cues.counts import SampleCounts
     from torchhmc.cues.likelihood import Likelihood, PreparedObservation
@@ -239,8 +240,6 @@ class Block:
     def axes(self) -> ProjectedAxes:
         """The scored segments' projected axes, computed once per block."""
         if self._axes is None:
-            from torchhmc.body.geometry import project_axes
-
             lik = self.likelihood
             self._axes = project_axes(lik.model, self.kin, lik.rig, lik.segments(self.partition))
         return self._axes

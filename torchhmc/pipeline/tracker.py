@@ -120,9 +120,10 @@ def build_tracker(settings: TrackerSettings, seq: SequenceFolder) -> Tracker:
     filter_raw, filter_source = group_values("filter", settings.filter, sources.get("filter"))
     options = filter_options(filter_raw, filter_source)
     if isinstance(settings.cues, CueSettings):
-        cues = settings.cues
+        cues, cues_source = settings.cues, sources.get("cues", "settings")
     else:
-        cues = cue_settings(*group_values("cues", settings.cues, sources.get("cues")))
+        cues_raw, cues_source = group_values("cues", settings.cues, sources.get("cues"))
+        cues = cue_settings(cues_raw, cues_source)
     observe_raw, observe_source = group_values("observe", settings.observe, sources.get("observe"))
     spec = body_spec(settings.body, sources.get("body"))
     # The observer makes only the layers the active cues need (no edge maps without the
@@ -131,7 +132,7 @@ def build_tracker(settings: TrackerSettings, seq: SequenceFolder) -> Tracker:
     init = resolve_init(settings.init, seq)
     layers = cues.layers | (AUTO_INIT_LAYERS if init == "auto" else frozenset())
     can_make = makeable_layers(check_config(observe_raw, observe_source)["edges"])
-    check_layers(cues, can_make, f"the observer ({observe_source})", sources.get("cues", "cues"))
+    check_layers(cues, can_make, f"the observer ({observe_source})", cues_source)
     # The observer comes first: init=auto finds the first pose in what it sees.
     observer = observer_for_sequence(
         observe_raw, seq, device=device, source=observe_source, layers=layers
