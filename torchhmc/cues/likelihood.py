@@ -336,7 +336,8 @@ class Likelihood:
         for cue in s.active:  # in the registry's order: the same sum, term by term
             term = cue.weight * cost[cue.name]
             total = term if total is None else total + term
-        assert total is not None  # cue_settings keeps at least one cue active
+        if total is None:  # no cue on (cue_settings refuses that; settings made in code may)
+            total = poses.new_zeros(poses.shape[:-1])
         return -s.sharpness * total
 
     def _calls(self) -> list[tuple[str | None, tuple[str, int] | None, bool]]:
