@@ -23,9 +23,10 @@ import torch
 import yaml
 
 from torchhmc.cues.backends import BACKENDS
-from torchhmc.cues.likelihood import CueSettings, Likelihood, cue_settings
+from torchhmc.cues.likelihood import CueSettings, Likelihood, check_layers, cue_settings
 from torchhmc.cues.registry import Block, Cue, Reads, cue_types, registered
 from torchhmc.errors import InputError
+from torchhmc.observe.observation import makeable_layers
 from torchhmc.resources import config_file
 
 EXPECTED = Path(__file__).parent / "data" / "likelihood_main.pt"
@@ -164,3 +165,30 @@ def test_a_new_image_cue_is_one_class_and_one_entry(scene, backend: str) -> None
         torch.testing.assert_close(toy, reference, atol=0.01, rtol=0)
     with pytest.raises(InputError, match=r"cues\.edge_interior: unknown key"):
         cue_settings({"edge_interior": 1.0})  # gone with its registration
+
+
+@dataclasses.dataclass(frozen=True)
+class DepthCue(EdgeInteriorCue):
+    """A cue of this test only that needs a layer no observer makes."""
+
+    name: ClassVar[str] = "depthy"
+
+    def layers(self) -> frozenset[str]:
+        return frozenset({"depth"})
+
+
+def test_a_layer_no_observer_makes_is_refused_naming_the_cue() -> None:
+    """What build_tracker checks before it builds the observer: every active cue's
+    layers among those the observer can make (edges only with observe.edges: true)."""
+    with registered(DepthCue):
+        settings = cue_settings({"depthy": 1.0}, "mine.yaml")
+        with pytest.raises(InputError, match=r"mine.yaml: cues\.depthy: needs the observation "):
+            check_layers(settings, makeable_layers(True), "the observer", "mine.yaml")
+        off = cue_settings({"depthy": 0.0}, "mine.yaml")  # a cue that is off needs nothing
+        check_layers(off, makeable_layers(False), "the observer", "mine.yaml")
+    with pytest.raises(InputError, match=r"no observer makes it, expected one of \['silhouette'"):
+        check_layers(
+            dataclasses.replace(settings, cues=(DepthCue(1.0),)), frozenset(), "it", "mine.yaml"
+        )
+    with pytest.raises(InputError, match=r"cues\.edge: .*'edges'.*expected observe\.edges: true"):
+        check_layers(cue_settings({"edge": 1.0}), makeable_layers(False), "the observer")
