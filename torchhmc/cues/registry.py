@@ -10,8 +10,7 @@ A cue is a frozen dataclass deriving from :class:`Cue`, registered with
   checked once where they enter (:func:`parse_cue`: type, range, ``choices``
   and ``positive`` in a field's metadata);
 - the observation layers it needs (:meth:`Cue.layers`, names in
-  torchhmc.observe.observation.LAYERS),
-  which the tracker asks the observer for;
+  torchhmc.observe.observation.LAYERS), which the tracker asks the observer for;
 - the kernel reads it needs (:meth:`Cue.reads`, a :class:`Reads`: the interior
   sample points read under a named image layer -> seen, hits, covered; the
   outline points read under a named image layer -> edge_strength, edge_count;
@@ -58,10 +57,10 @@ BUILTIN_MODULES = (
 @dataclass(frozen=True)
 class Reads:
     """The kernel reads a cue needs: ``interior``, the image layer read under the
-        cones' interior sample points (None: none); ``outline``, the image layer read
-        under the cones' outline points (None: none), ``outline_points`` of them per
-    side of each cone; ``skin``, the model's named skin
-        points projected into every camera."""
+    cones' interior sample points (None: none); ``outline``, the image layer read
+    under the cones' outline points (None: none), ``outline_points`` of them per
+    side of each cone; ``skin``, the model's named skin points projected into
+    every camera."""
 
     interior: str | None = None
     outline: str | None = None
