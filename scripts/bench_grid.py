@@ -40,9 +40,10 @@ def _run(
         "study=paper",
         f"out={out}",
         f"sequences_dir={clips}",
-        f"hydra.sweeper.params.data={','.join(args.data)}",
-        f"hydra.sweeper.params.filter={','.join(filters)}",
-        f"hydra.sweeper.params.budget={','.join(str(b) for b in budgets)}",
+        # quoted: a bare comma list on a hydra.* key reads as a sweep of Hydra's own config
+        f'hydra.sweeper.params.data="{",".join(args.data)}"',
+        f'hydra.sweeper.params.filter="{",".join(filters)}"',
+        f'hydra.sweeper.params.budget="{",".join(str(b) for b in budgets)}"',
         "--multirun",
     ]
     env = dict(os.environ, PYTHONPATH=str(tree))
