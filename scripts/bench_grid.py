@@ -40,6 +40,7 @@ def _run(
         "study=paper",
         f"out={out}",
         f"sequences_dir={clips}",
+        f"mocap={args.mocap}",  # the same recordings for every tree, wherever it lies
         # quoted: a bare comma list on a hydra.* key reads as a sweep of Hydra's own config
         f'hydra.sweeper.params.data="{",".join(args.data)}"',
         f'hydra.sweeper.params.filter="{",".join(filters)}"',
@@ -66,6 +67,12 @@ def main() -> None:
     parser.add_argument("--budgets", nargs="+", type=int, default=[1000])
     parser.add_argument("--tree", action="append", type=Path, default=None)
     parser.add_argument("--repeats", type=int, default=1)
+    parser.add_argument(
+        "--mocap",
+        type=Path,
+        default=Path(__file__).resolve().parents[1].parent / "shared" / "data" / "mocap",
+        help="the recordings (default: ../shared/data/mocap beside this repository)",
+    )
     args = parser.parse_args()
     trees = [t.resolve() for t in (args.tree or [Path(".")])]
     totals: dict[str, float] = {str(t): 0.0 for t in trees}

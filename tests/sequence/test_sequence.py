@@ -72,6 +72,11 @@ def test_round_trip(tmp_path: Path, rig: Rig, video: str) -> None:
     np.testing.assert_array_equal(seq.background(), images[0])
     # streaming from the middle
     assert [f.index for f in seq.frames(start=4)] == [4, 5]
+    # without the shipped masks: the same images, no mask read
+    bare = list(seq.frames(masks=False))
+    assert all(f.masks is None and f.skin is None for f in bare)
+    for frame, full in zip(bare, frames, strict=True):
+        np.testing.assert_array_equal(frame.images, full.images)
 
 
 def test_refuses_to_overwrite_and_leaves_nothing_half_done(tmp_path: Path, rig: Rig) -> None:

@@ -138,7 +138,8 @@ def track(
     records: list[FrameRecord] = []
     warmup = 0.0
     began = clock = time.perf_counter()
-    for frame in sequence.frames(start, stop):
+    # the shipped masks only where the observer reads them (segmentation: given)
+    for frame in sequence.frames(start, stop, masks=observer.segmentation == "given"):
         obs = observer.observe(frame)
         with torch.inference_mode():
             prepared = likelihood.prepare(obs)

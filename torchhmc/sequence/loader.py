@@ -130,8 +130,12 @@ class SequenceFolder:
             plates[c, :h, :w] = plate
         return plates
 
-    def frames(self, start: int = 0, stop: int | None = None) -> Iterator[Frame]:
-        """Frames ``start`` .. ``stop - 1``, decoded one instant at a time."""
+    def frames(
+        self, start: int = 0, stop: int | None = None, masks: bool = True
+    ) -> Iterator[Frame]:
+        """Frames ``start`` .. ``stop - 1``, decoded one instant at a time. ``masks``:
+        read the shipped foreground and skin masks (False: Frame.masks and .skin are
+        None, two image reads per camera and frame saved where nothing looks at them)."""
         stop = self.num_frames if stop is None else min(stop, self.num_frames)
         sizes = self.rig.image_sizes
         width, height = self.rig.canvas_size
@@ -181,8 +185,8 @@ class SequenceFolder:
                     index,
                     images,
                     present,
-                    _read_masks(self._masks, index, sizes),
-                    _read_masks(self._skin, index, sizes),
+                    _read_masks(self._masks, index, sizes) if masks else None,
+                    _read_masks(self._skin, index, sizes) if masks else None,
                 )
         finally:
             for capture in captures:
