@@ -116,3 +116,35 @@ def test_every_app_has_the_threads_option(
     assert apply_threads(one, app) == 1 and torch.get_num_threads() == 1
     with pytest.raises(InputError, match=f"^{app}: threads: got 0, expected"):
         apply_threads(bad, app)
+
+
+def test_torch_may_take_fewer_threads_than_the_other_pools(pools: None) -> None:
+    set_threads(2, torch_count=1)
+    assert torch.get_num_threads() == 1 and cv2.getNumThreads() == 2
+    assert numba.get_num_threads() == min(2, numba.config.NUMBA_NUM_THREADS)
+    with pytest.raises(ValueError, match="threads must be a whole number"):
+        set_threads(2, torch_count=0)
+
+
+@pytest.mark.parametrize(
+    ("app", "overrides", "torch_one"),
+    [
+        ("track", [], True),  # the numba kernel on the CPU: torch's small tensors, 1 thread
+        ("evaluate", [], True),
+        ("track", ["cues.backend=numba"], True),
+        ("track", ["cues.backend=torch"], False),  # the torch backend: every thread
+        ("track", ["compile=true"], False),
+        ("track", ["device=cuda"], False),
+        ("synth", [], False),
+        ("draw", [], False),
+    ],
+)
+def test_torch_gets_one_thread_only_beside_the_numba_kernel(
+    app: str, overrides: list[str], torch_one: bool, pools: None, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.delenv("OMP_NUM_THREADS", raising=False)
+    with initialize_config_module("torchhmc.conf", version_base="1.3"):
+        cfg = compose(app, overrides=["threads=2", *overrides])
+    assert apply_threads(cfg, app) == 2
+    assert torch.get_num_threads() == (1 if torch_one else 2)
+    assert cv2.getNumThreads() == 2

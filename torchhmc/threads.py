@@ -67,17 +67,24 @@ def quiet_waiting() -> None:
         os.environ.setdefault(name, value)
 
 
-def set_threads(count: int) -> None:
-    """Size every thread pool of the process to ``count`` threads.
+def set_threads(count: int, torch_count: int | None = None) -> None:
+    """Size every thread pool of the process: ``count`` threads, torch's ``torch_count``.
 
-    torch's intra-op pool (and MKL's under it) and OpenCV's take ``count``;
-    numba's takes ``count`` capped at the pool it launched
-    (``NUMBA_NUM_THREADS``, by default the available cores). torch's
-    inter-op pool takes it only before its first task (torch refuses a change
-    later; torchhmc launches no inter-op work, so the pool stays idle).
+    numba's pool (the likelihood's kernel) takes ``count`` capped at the pool it
+    launched (``NUMBA_NUM_THREADS``, by default the available cores); OpenCV's
+    takes ``count``; torch's intra-op pool (and MKL's under it) takes
+    ``torch_count``, by default ``count``. torch's inter-op pool takes it only
+    before its first task (torch refuses a change later; torchhmc launches no
+    inter-op work, so the pool stays idle). Why torch may get fewer: where the
+    kernel runs in numba, torch computes only small tensors (the filters, the
+    cues' costs), and a sleeping pool (:func:`quiet_waiting`) wakes for every one
+    of them for longer than the work takes (tracking 20-30 % faster with one
+    torch thread, docs/benchmarks.md).
     """
-    if isinstance(count, bool) or not isinstance(count, int) or count < 1:
-        raise ValueError(f"threads must be a whole number >= 1, got {count!r}")
+    torch_count = count if torch_count is None else torch_count
+    for value in (count, torch_count):
+        if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+            raise ValueError(f"threads must be a whole number >= 1, got {value!r}")
     import cv2
     import torch
 
@@ -86,11 +93,11 @@ def set_threads(count: int) -> None:
     except ImportError:  # the likelihood's torch backend serves
         numba = None
 
-    torch.set_num_threads(count)
-    if torch.get_num_interop_threads() != count:
+    torch.set_num_threads(torch_count)
+    if torch.get_num_interop_threads() != torch_count:
         # refused once inter-op work started or the count was set before
         with contextlib.suppress(RuntimeError):
-            torch.set_num_interop_threads(count)
+            torch.set_num_interop_threads(torch_count)
     cv2.setNumThreads(count)
     if numba is not None:
         numba.set_num_threads(min(count, numba.config.NUMBA_NUM_THREADS))

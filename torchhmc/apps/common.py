@@ -512,5 +512,17 @@ def apply_threads(cfg: DictConfig, app: str) -> int:
     see :mod:`torchhmc.threads`."""
     asked = integer(cfg, "threads", app, minimum=1, optional=True)
     count = default_threads() if asked is None else asked
-    set_threads(count)
+    set_threads(count, torch_threads(cfg, count))
     return count
+
+
+def torch_threads(cfg: DictConfig, count: int) -> int:
+    """torch's share of ``count``: 1 where the likelihood's kernel runs in numba on the
+    CPU (a track or a study with ``cues.backend`` auto or numba, no ``compile``: torch
+    then computes only small tensors, for which a woken pool costs more than it
+    gives), else ``count`` (the torch backends, a GPU run's CPU side, the other apps)."""
+    cues = cfg.get("cues")
+    backend = cues.get("backend", "auto") if isinstance(cues, DictConfig) else None
+    on_cpu = str(cfg.get("device", "cpu")) == "cpu"
+    numba_kernel = backend in ("auto", "numba") and not cfg.get("compile", False)
+    return 1 if on_cpu and numba_kernel else count

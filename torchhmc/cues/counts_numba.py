@@ -25,7 +25,8 @@ as the torch backend computes them). fastmath is on without ``nnan``/``ninf``:
 reassociation and fused multiply-adds move the last bits (the parity test's
 tolerance), while NaN pixels stay well-defined and clamp inside the buffers.
 float32 and float64 each get a machine-code version (compiled on first use,
-then cached on disk). Blocks are shared among numba's threads.
+then cached on disk). Blocks are shared among numba's threads, as many as its pool
+is sized for the calling thread (torchhmc.threads.set_threads sizes it once).
 """
 
 from __future__ import annotations
@@ -901,11 +902,6 @@ class NumbaBackend:
         edge_buffer, edge_height, edge_width = _buffer(outline)
         fractions = _array(outline_fractions(scene.edge_points, dtype, "cpu"))
         if n:
-            # as many threads as torch (joblib jobs with threads=1 stay on one core);
-            # numba's count is per calling thread, so it is set where it differs
-            threads = max(1, min(torch.get_num_threads(), numba.config.NUMBA_NUM_THREADS))
-            if numba.get_num_threads() != threads:
-                numba.set_num_threads(threads)
             *body, point_segments, point_local = self._tables.get(model, dtype, _model_tables)
             skin = scene.skin_points.cpu().numpy()
             sample_counts_loop(

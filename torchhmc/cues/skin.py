@@ -34,10 +34,12 @@ def skin_cost(
     given, a hidden point (False) is left out of its camera's mean, and a camera
     whose points are all hidden says nothing. Returns (...,) in [0, 1].
     """
-    diff = point_pixels.unsqueeze(-2) - blob_centres[:, None, :, :]  # (..., C, P, B, 2)
-    dist = diff.pow(2).sum(-1).sqrt()
-    dist = torch.where(blob_valid[:, None, :], dist, torch.full_like(dist, float("inf")))
-    nearest = dist.min(dim=-1).values.clamp(max=max_distance) / max_distance  # (..., C, P)
+    # squared distances, the root of the nearest only (the root is monotone: the same
+    # value as the nearest root), x and y apart (no (..., C, P, B, 2) temporary)
+    dx = point_pixels[..., 0:1] - blob_centres[:, None, :, 0]  # (..., C, P, B)
+    dy = point_pixels[..., 1:2] - blob_centres[:, None, :, 1]
+    dist_sq = torch.where(blob_valid[:, None, :], dx * dx + dy * dy, float("inf"))
+    nearest = dist_sq.amin(dim=-1).sqrt().clamp(max=max_distance) / max_distance  # (..., C, P)
     nearest = torch.where(point_depth > 0, nearest, torch.ones_like(nearest))
     weight = (present & blob_valid.any(-1)).to(point_pixels.dtype)  # (C,)
     if visible is None:

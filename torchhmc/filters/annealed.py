@@ -84,9 +84,15 @@ def find_exponent(
     ll = torch.where(finite, ll - top.clamp_min(-1e300), torch.full_like(ll, -torch.inf))
     lo = torch.full(ll.shape[:-1], log_beta_range[0], dtype=torch.float64, device=ll.device)
     hi = torch.full_like(lo, log_beta_range[1])
+    n = ll.shape[-1]
     for _ in range(iterations):
         mid = 0.5 * (lo + hi)
-        above = survival_rate(torch.exp(mid).unsqueeze(-1) * ll) > target
+        # survival_rate of beta * ll without its log-sum-exps: ll <= 0 with a 0 in every
+        # run that has a finite value, so the weights lie in [0, 1] with a 1 among them
+        # (no overflow, no sum below 1); a third of the operations per halving
+        weights = torch.exp(torch.exp(mid).unsqueeze(-1) * ll)
+        rate = weights.sum(-1).square() / (n * (weights * weights).sum(-1))
+        above = rate > target
         lo = torch.where(above, mid, lo)
         hi = torch.where(above, hi, mid)
     return torch.exp(0.5 * (lo + hi))
