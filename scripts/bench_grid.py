@@ -58,6 +58,12 @@ def _run(
     return rows
 
 
+def _rmse(record: dict) -> float | None:
+    """The job's RMSE (mm) from its record (``metrics.rmse_mm``: a value or an interval)."""
+    value = record.get("metrics", {}).get("rmse_mm")
+    return value.get("value") if isinstance(value, dict) else value
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
@@ -93,7 +99,7 @@ def main() -> None:
                         "budget": row["budget"],
                         "seconds": row["seconds"],
                         "track_seconds": row.get("track_seconds"),
-                        "rmse_mm": row.get("rmse_mm"),
+                        "rmse_mm": _rmse(row),
                     }
                     print(json.dumps(line), flush=True)
     first = totals[str(trees[0])]
