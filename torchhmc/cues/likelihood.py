@@ -17,7 +17,7 @@ partitioned filters' intermediate likelihoods need.
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field, fields
 from itertools import zip_longest
 from typing import Any
@@ -171,6 +171,9 @@ class PreparedObservation:
     samples: (C, M, 2) foreground pixels and samples_valid (C, M), or None where
     not made; blob_centres: (C, B, 2) pixels, blob_valid (C, B); present: (C,)
     cameras with an image; skin_enabled: whether skin blobs were looked for.
+    interrupt: asked before each block of poses after the first (None: never);
+    True raises :class:`ScoringInterrupted` (a caller's way to end a long frame,
+    e.g. 100 000 runs, on Ctrl-C without waiting for all of it).
     """
 
     layers: Mapping[str, MaskLookup]
@@ -182,6 +185,7 @@ class PreparedObservation:
     blob_valid: torch.Tensor
     present: torch.Tensor
     skin_enabled: bool
+    interrupt: Callable[[], bool] | None = None
 
     @classmethod
     def from_observation(
@@ -208,6 +212,11 @@ class PreparedObservation:
             present=present,
             skin_enabled=obs.skin_enabled,
         )
+
+
+class ScoringInterrupted(Exception):
+    """Scoring stopped between two blocks of poses: the observation's ``interrupt``
+    said so (the scores of that call are not made)."""
 
 
 class Likelihood:
@@ -317,10 +326,11 @@ class Likelihood:
         check_layers(self.settings, obs.provides, "this observation")
         lead = poses.shape[:-1]
         flat = poses.reshape(-1, poses.shape[-1])
-        blocks = [
-            self._block_costs(flat[i : i + self.settings.block], obs, m)
-            for i in range(0, flat.shape[0], self.settings.block)
-        ]
+        blocks = []
+        for i in range(0, flat.shape[0], self.settings.block):
+            if i and obs.interrupt is not None and obs.interrupt():
+                raise ScoringInterrupted(f"after {i} of {flat.shape[0]} poses")
+            blocks.append(self._block_costs(flat[i : i + self.settings.block], obs, m))
         return {
             cue.name: torch.cat([b[cue.name] for b in blocks]).reshape(lead)
             for cue in self.settings.cues

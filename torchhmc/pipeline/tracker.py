@@ -40,7 +40,7 @@ from torchhmc.pipeline.filter_config import (
 )
 from torchhmc.pipeline.initial_pose import initial_pose, resolve_init
 from torchhmc.pipeline.settings import TrackerSettings
-from torchhmc.pipeline.tracking import FrameRecord, TrackResult, track
+from torchhmc.pipeline.tracking import LONG_FRAME_S, FrameRecord, TrackResult, track
 from torchhmc.pipeline.truth_fit import TruthFits
 from torchhmc.resources import config_file
 from torchhmc.sequence.loader import Frame, SequenceFolder
@@ -78,11 +78,13 @@ class Tracker:
         diagnose: bool = True,
         should_stop: Callable[[], bool] | None = None,
         on_start: Callable[[], None] | None = None,
+        long_frame_s: float = LONG_FRAME_S,
     ) -> TrackResult:
         """:func:`torchhmc.pipeline.tracking.track` of ``seq`` frames [start, stop) with
         this tracker (``runs`` and ``start`` default to the built ones); with ground truth and
         ``diagnose``, the search diagnostic's scores too; ``should_stop`` ends it early;
-        ``on_start`` is called when start-up is over (a progress bar's clock starts there)."""
+        ``on_start`` is called when start-up is over (a progress bar's clock starts there);
+        a stop drops a frame still running after ``long_frame_s`` seconds."""
         runs = self.runs if runs is None else runs
         if runs != self.runs:
             raise InputError(
@@ -110,6 +112,7 @@ class Tracker:
             reference,
             should_stop,
             on_start,
+            long_frame_s,
         )
 
 

@@ -10,6 +10,7 @@ call :func:`track` without any of it.
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -20,13 +21,16 @@ import torch
 
 from torchhmc.body.model import BodyModel
 from torchhmc.body.spec import BodySpec
-from torchhmc.cues.likelihood import Likelihood
+from torchhmc.cues.likelihood import Likelihood, ScoringInterrupted
 from torchhmc.filters.base import ParticleFilter
 from torchhmc.filters.rng import seeded_generators
 from torchhmc.observe.observation import Observation, Observer
 from torchhmc.pipeline.search import SearchDiagnostic, search_diagnostic
 from torchhmc.pipeline.truth_fit import TruthFits
 from torchhmc.sequence.loader import Frame, SequenceFolder
+
+#: Seconds a frame runs before a stop request drops it (a normal frame is finished).
+LONG_FRAME_S = 2.0
 
 
 @dataclass
@@ -112,6 +116,7 @@ def track(
     truth_poses: torch.Tensor | None = None,
     should_stop: Callable[[], bool] | None = None,
     on_start: Callable[[], None] | None = None,
+    long_frame_s: float = LONG_FRAME_S,
 ) -> TrackResult:
     """Track ``sequence`` frames [start, stop) with ``runs`` independent runs.
 
@@ -127,6 +132,9 @@ def track(
     start-up rather than tracking.
     should_stop: asked after every frame (and its ``on_frame``); True ends the
     loop there and the result holds the frames done (an interrupted run's work).
+    It is also asked between blocks of likelihood evaluations once a frame has
+    run for ``long_frame_s`` seconds: a frame that long (100 000 runs, say) is
+    then dropped and the loop ends at once, rather than after all of it.
     on_start: called once all start-up is done, just before the first frame's
     step is timed (a progress bar restarts its clock there, so that its rate is
     the loop's).
@@ -138,11 +146,17 @@ def track(
     records: list[FrameRecord] = []
     warmup = 0.0
     began = clock = time.perf_counter()
+
+    def interrupt() -> bool:  # a long frame gives way to a stop request
+        return time.perf_counter() - clock > long_frame_s and bool(should_stop())
+
     # the shipped masks only where the observer reads them (segmentation: given)
     for frame in sequence.frames(start, stop, masks=observer.segmentation == "given"):
         obs = observer.observe(frame)
         with torch.inference_mode():
             prepared = likelihood.prepare(obs)
+            if should_stop is not None:
+                prepared = dataclasses.replace(prepared, interrupt=interrupt)
             if not records:  # compile the kernel outside the first frame's time
                 warm = time.perf_counter()
                 likelihood(state.particles[:1, :1], prepared)
@@ -150,7 +164,12 @@ def track(
                     on_start()
                 warmup = time.perf_counter() - warm
                 clock += warmup
-            state = particle_filter.step(state, prepared, generators)
+            try:
+                state = particle_filter.step(state, prepared, generators)
+            except ScoringInterrupted:
+                if not records:  # stopped inside the first frame: nothing was done
+                    raise KeyboardInterrupt("stopped during the first frame") from None
+                break  # this frame is dropped; the frames done are the result
             poses = state.mmse()  # (R, D)
             joints = model.joints(poses)  # (R, J, 3)
         now = time.perf_counter()
