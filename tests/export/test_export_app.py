@@ -153,6 +153,36 @@ def test_a_missing_value_is_the_formats_own(tmp_path: Path) -> None:
     )
     record = json.loads((tmp_path / "j.json").read_text(), parse_constant=_no_constant)
     assert record["joints"][1][0] == [1.0, 1.0, None] and record["poses"][2] == [0.0, None]
+    # C3D's own gap, read back by another library: a negative residual for that point
+    import c3d
+
+    from torchhmc.export.c3d import write_c3d
+
+    write_c3d(tmp_path / "j.c3d", joints, ["a", "b"], np.arange(3), 25.0)
+    with open(tmp_path / "j.c3d", "rb") as handle:
+        residuals = [points[:, 3].tolist() for _, points, _ in c3d.Reader(handle).read_frames()]
+    assert residuals[1][0] < 0 and residuals[1][1] >= 0 and min(residuals[0]) >= 0
+
+
+def test_a_run_with_a_nan_pose_writes_no_bvh(tmp_path: Path, caplog) -> None:
+    """BVH has no missing-value convention: the run's export/ leaves motion.bvh out,
+    saying why, and writes the other three."""
+    import logging
+
+    from torchhmc.export.run_folder import RunMotion, write_exports
+
+    spec = BodyModel.load("cones22").spec
+    model = BodyModel.from_spec(spec, dtype=torch.float64)
+    poses = model.neutral.expand(3, -1).clone()
+    joints = model.joints(poses).numpy()
+    poses[1, 5] = float("nan")
+    names = spec.evaluation_joint_names
+    motion = RunMotion(spec, poses.numpy(), joints, names, np.arange(3), 25.0, 0)
+    with caplog.at_level(logging.WARNING):
+        written = write_exports(tmp_path, motion)
+    assert not (tmp_path / "motion.bvh").exists() and tmp_path / "motion.bvh" not in written
+    assert {p.name for p in written} == {"joints.trc", "joints.c3d", "joints.json"}
+    assert "motion.bvh not written" in caplog.text and "frame 1" in caplog.text
 
 
 def _no_constant(name: str) -> None:

@@ -18,6 +18,7 @@ estimated joints back.
 from __future__ import annotations
 
 import json
+import logging
 import math
 import zipfile
 import zlib
@@ -40,13 +41,14 @@ from torchhmc.atomic import (
 from torchhmc.body.model import BodyModel
 from torchhmc.body.spec import BodySpec, load_body_spec, parse_body_spec
 from torchhmc.errors import InputError
-from torchhmc.export.bvh import write_bvh
+from torchhmc.export.bvh import bvh_layout, write_bvh
 from torchhmc.export.c3d import write_c3d
 from torchhmc.export.joints_json import write_joints_json
 from torchhmc.export.trc import write_trc
 from torchhmc.resources import config_file
 
 #: The files of export/, in the order they are written.
+log = logging.getLogger(__name__)
 EXPORT_FILES = ("joints.trc", "joints.c3d", "motion.bvh", "joints.json")
 #: Largest gap, metres, between the estimated joints and the body's kinematics of the poses.
 BODY_TOLERANCE_M = 1e-3
@@ -79,13 +81,30 @@ def body_arrays(spec: BodySpec) -> dict[str, np.ndarray]:
 
 def write_exports(folder: str | Path, motion: RunMotion) -> list[Path]:
     """Write joints.trc, joints.c3d, motion.bvh and joints.json into ``folder``;
-    returns their paths. Each file is written atomically."""
+    returns the paths written. Each file is written atomically. A missing value (NaN
+    or infinite, a diverged run) is each format's own gap: blank in the TRC, a negative
+    residual in the C3D (ezc3d writes a NaN point so), null in the JSON; BVH has no
+    gap of its own, so a run with such a pose gets no motion.bvh (a warning says why)."""
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     names = list(motion.names)
     write_trc(folder / "joints.trc", motion.joints, names, motion.frames, motion.fps)
     write_c3d(folder / "joints.c3d", motion.joints, names, motion.frames, motion.fps)
-    layout = write_bvh(folder / "motion.bvh", motion.spec, motion.poses, motion.fps, names)
+    written = [folder / "joints.trc", folder / "joints.c3d"]
+    bad = np.flatnonzero(~np.isfinite(motion.poses).all(axis=-1))
+    if bad.size:
+        layout = bvh_layout(motion.spec, names)[0]
+        (folder / "motion.bvh").unlink(missing_ok=True)  # not an older run's motion
+        log.warning(
+            "%s: motion.bvh not written: the estimate has NaN or infinite values in %d "
+            "frame(s) (frame %d first) and BVH has no missing-value convention",
+            folder,
+            bad.size,
+            int(bad[0]),
+        )
+    else:
+        layout = write_bvh(folder / "motion.bvh", motion.spec, motion.poses, motion.fps, names)
+        written.append(folder / "motion.bvh")
     write_joints_json(
         folder / "joints.json",
         motion.joints,
@@ -98,7 +117,7 @@ def write_exports(folder: str | Path, motion: RunMotion) -> list[Path]:
         motion.run,
         layout.points,
     )
-    return [folder / name for name in EXPORT_FILES]
+    return [*written, folder / "joints.json"]
 
 
 #: The marker kind of a folder torchhmc-export wrote (``--out DIR``).
