@@ -155,8 +155,10 @@ def track(
         obs = observer.observe(frame)
         with torch.inference_mode():
             prepared = likelihood.prepare(obs)
+            # the filter's step may give way to a stop; the diagnostic's scores never do
+            stepped = prepared
             if should_stop is not None:
-                prepared = dataclasses.replace(prepared, interrupt=interrupt)
+                stepped = dataclasses.replace(prepared, interrupt=interrupt)
             if not records:  # compile the kernel outside the first frame's time
                 warm = time.perf_counter()
                 likelihood(state.particles[:1, :1], prepared)
@@ -165,7 +167,7 @@ def track(
                 warmup = time.perf_counter() - warm
                 clock += warmup
             try:
-                state = particle_filter.step(state, prepared, generators)
+                state = particle_filter.step(state, stepped, generators)
             except ScoringInterrupted:
                 if not records:  # stopped inside the first frame: nothing was done
                     raise KeyboardInterrupt("stopped during the first frame") from None
