@@ -133,7 +133,9 @@ def test_the_first_signal_asks_to_stop_the_second_stops_at_once() -> None:
 
 
 SYNTH = ("seconds=4", "fit_fps=0", "progress=false")
-TRACK = ("budget=60", "progress=false")
+# A budget that keeps the 100 frames tracking for several seconds on one thread (at 60
+# the whole run was over, interpreter shutdown and all, before the signal came).
+TRACK = ("budget=2000", "progress=false")
 
 
 @pytest.mark.slow
