@@ -26,15 +26,22 @@ def test_the_readme_has_its_python_blocks() -> None:
     assert len(_blocks()) == 2
 
 
-@pytest.mark.parametrize("number", [0, 1])
-def test_a_readme_block_runs_as_written(
-    number: int, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
-) -> None:
-    scene = rendered_scene(tmp_path / "render", "walking", 2.0, 0.2)
-    default = tmp_path / "outputs" / "sequences" / "default"
+@pytest.fixture(scope="module")
+def demo_folder(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A folder laid out as after ``make demo`` (one short rendered walk for both blocks)."""
+    root = tmp_path_factory.mktemp("readme")
+    scene = rendered_scene(root / "render", "walking", 2.0, 0.2)
+    default = root / "outputs" / "sequences" / "default"
     default.parent.mkdir(parents=True)
     default.symlink_to(scene.path, target_is_directory=True)
-    monkeypatch.chdir(tmp_path)
+    return root
+
+
+@pytest.mark.parametrize("number", [0, 1])
+def test_a_readme_block_runs_as_written(
+    number: int, demo_folder: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.chdir(demo_folder)
     namespace: dict = {}
     exec(compile(_blocks()[number], f"README block {number + 1}", "exec"), namespace)
     if number == 0:
