@@ -24,10 +24,10 @@ import dataclasses
 import json
 import os
 import statistics
-import subprocess
-import sys
 import tempfile
 from pathlib import Path
+
+from track_runs import track_loop
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -81,29 +81,6 @@ def write_hd_copy(source: Path, out: Path, frames: int, scale: int) -> None:
         writer.finish(kept, {"hd_copy_of": str(source), "scale": scale})
 
 
-def track(data: Path, frames: int, budget: int, out: Path) -> dict:
-    command = [
-        sys.executable,
-        "-m",
-        "torchhmc.apps.track",
-        f"data={data}",
-        f"budget={budget}",
-        f"frames={frames}",
-        f"out={out}",
-        "overlay=false",
-        "plot=false",
-        "tensorboard=false",
-        "search_diagnostic=false",
-        "progress=false",
-    ]
-    subprocess.run(command, check=True, cwd=ROOT, capture_output=True, text=True)
-    metrics = json.loads((out / "metrics.json").read_text())
-    return {
-        "fps_loop": frames / float(metrics["loop_seconds"]),
-        "error_mm": metrics.get("mean_joint_error_mm"),
-    }
-
-
 def main() -> None:
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
@@ -123,7 +100,8 @@ def main() -> None:
         fps: dict[str, list[float]] = {"vga": [], "hd": []}
         for repeat in range(args.repeats):
             for kind, data in (("vga", args.data.resolve()), ("hd", hd)):
-                row = track(data, args.frames, args.budget, Path(tmp) / f"{kind}{repeat}")
+                out = Path(tmp) / f"{kind}{repeat}"
+                row = track_loop(data, out, args.frames, f"budget={args.budget}")
                 fps[kind].append(row["fps_loop"])
                 print(json.dumps({"kind": kind, "repeat": repeat, **row}), flush=True)
         vga, big = statistics.median(fps["vga"]), statistics.median(fps["hd"])

@@ -33,36 +33,24 @@ import sys
 import tempfile
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
+from track_runs import ROOT, track_loop
 
 
 def _track(args: argparse.Namespace, out: Path) -> dict:
-    command = [
-        sys.executable,
-        "-m",
-        "torchhmc.apps.track",
-        f"data={args.data}",
+    loop = track_loop(
+        args.data,
+        out,
+        args.frames,
         f"filter={args.filter}",
         f"cues={args.cues}",
         f"budget={args.budget}",
-        f"frames={args.frames}",
-        f"out={out}",
-        "overlay=false",
-        "plot=false",
-        "tensorboard=false",
-        "search_diagnostic=false",
-        "progress=false",
-    ]
-    subprocess.run(command, check=True, cwd=ROOT, capture_output=True, text=True)
-    metrics = json.loads((out / "metrics.json").read_text())
-    frames = len(metrics.get("seconds_per_frame", [])) or args.frames
-    loop = float(metrics["loop_seconds"])
+    )
     return {
-        "particles": int(metrics["particles"]),
-        "frames": frames,
-        "loop_seconds": loop,
-        "loop_evals_per_s": frames * args.budget / loop,
-        "fps_loop": frames / loop,
+        "particles": loop["particles"],
+        "frames": args.frames,
+        "loop_seconds": loop["loop_seconds"],
+        "loop_evals_per_s": args.frames * args.budget / loop["loop_seconds"],
+        "fps_loop": loop["fps_loop"],
     }
 
 
