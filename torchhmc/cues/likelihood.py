@@ -225,6 +225,8 @@ class Likelihood:
     def __init__(self, model: BodyModel, rig: Rig, settings: CueSettings | None = None) -> None:
         self.model, self.settings = model, settings or CueSettings()
         self.rig = rig.to(model.device, model.lower.dtype)
+        # the kernel calls the settings ask for, derived once (the settings are frozen)
+        self._kernel_calls = self._calls()
         s = self.settings
         self.pattern = stratified_pattern(
             s.pattern_along, s.pattern_across, model.lower.dtype, model.device
@@ -371,7 +373,7 @@ class Likelihood:
         s = self.settings
         backend = select_backend(s.backend, poses)
         calls: dict[tuple[str, Any], SampleCounts] = {}
-        for interior, outline, skin in self._calls():
+        for interior, outline, skin in self._kernel_calls:
             scene = SampleScene(
                 self.model,
                 self.rig,
