@@ -111,16 +111,26 @@ class SequenceFolder:
         which a tracker may observe; a rendered sequence's masks/ are ground truth."""
         return self.has_masks and self.metadata.get("format") == BODYTRACK_FORMAT
 
+    @property
+    def has_background(self) -> bool:
+        """Whether the sequence has background plates (``background/``)."""
+        return (self.path / fmt.BACKGROUND).is_dir()
+
     def background(self) -> np.ndarray | None:
-        """(C, H, W, 3) uint8 background plates on the rig's canvas, when the sequence has them."""
+        """(C, H, W, 3) uint8 background plates on the rig's canvas, when the sequence has
+        them: per camera ``background/CAM.png`` (or another image suffix), or a short clip
+        of the empty scene ``background/CAM.mp4`` (or another video suffix), whose
+        per-pixel median over :data:`PLATE_CLIP_FRAMES` frames spread over it is the plate.
+        Every camera needs one; a missing, doubled, unreadable or mis-sized plate is a
+        SequenceError naming the file."""
         folder = self.path / fmt.BACKGROUND
         if not folder.is_dir():
             return None
         width, height = self.rig.canvas_size
         plates = np.zeros((self.rig.num_cameras, height, width, 3), np.uint8)
         for c, (name, (w, h)) in enumerate(zip(self.rig.names, self.rig.image_sizes, strict=True)):
-            path = folder / f"{name}.png"
-            plate = _read_colour(path)
+            path = _plate_file(folder, name)
+            plate = _read_colour(path) if path.suffix.lower() in PLATE_IMAGES else _clip_plate(path)
             if plate.shape[:2] != (h, w):
                 raise SequenceError(
                     path,
@@ -400,6 +410,56 @@ def _open_video(path: Path, start: int) -> cv2.VideoCapture:
     if start:
         capture.set(cv2.CAP_PROP_POS_FRAMES, start)
     return capture
+
+
+#: What a background plate may be: an image of the empty scene, or a short clip of it.
+PLATE_IMAGES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff")
+PLATE_CLIPS = (".mp4", ".avi", ".mkv", ".mov")
+#: Frames of a plate clip, spread evenly over it, whose per-pixel median is the plate.
+PLATE_CLIP_FRAMES = 25
+
+
+def _plate_file(folder: Path, name: str) -> Path:
+    """Camera ``name``'s one plate in ``folder``: NAME.png (an image) or NAME.mp4 (a clip)."""
+    found = sorted(
+        p
+        for p in folder.iterdir()
+        if p.stem == name and p.suffix.lower() in PLATE_IMAGES + PLATE_CLIPS and p.is_file()
+    )
+    if len(found) != 1:
+        what = [p.name for p in found] if found else "none"
+        raise SequenceError(
+            folder,
+            "plate",
+            f"{what} for camera {name!r} for camera {name!r}, expected one: {name}.png (the empty scene) "
+            f"or {name}.mp4 (a short clip of it), for every camera (or no {fmt.BACKGROUND}/ "
+            "folder: the background is then learned from the recording)",
+        )
+    return found[0]
+
+
+def _clip_plate(path: Path, count: int = PLATE_CLIP_FRAMES) -> np.ndarray:
+    """(H, W, 3) uint8 the per-pixel median of ``count`` frames spread evenly over the
+    clip ``path`` (all of a shorter one): a passer-by or flicker in a few frames of the
+    empty scene's clip is left out of the plate."""
+    capture = _open_video(path, 0)
+    try:
+        total = int(capture.get(cv2.CAP_PROP_FRAME_COUNT))
+        wanted = set(np.rint(np.linspace(0, max(total - 1, 0), count)).astype(int).tolist())
+        frames: list[np.ndarray] = []
+        index = 0
+        while index <= max(wanted):
+            ok, image = capture.read()
+            if not ok:
+                break
+            if index in wanted:
+                frames.append(image)
+            index += 1
+    finally:
+        capture.release()
+    if not frames:
+        raise SequenceError(path, None, "no frame could be read from this plate clip")
+    return np.median(np.stack(frames), axis=0).round().astype(np.uint8)
 
 
 def _read_colour(path: Path) -> np.ndarray:
