@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import logging
 import sys
 from pathlib import Path
 from typing import Any
@@ -35,6 +36,7 @@ from torchhmc.atomic import PARTIAL, StagedFolder
 from torchhmc.body.spec import BodySpec, parse_body_spec
 from torchhmc.errors import InputError
 from torchhmc.observe.observation import Observation
+from torchhmc.pipeline.fit_check import fit_check, poor_fit_message
 from torchhmc.pipeline.initial_pose import warn_unseen
 from torchhmc.pipeline.outputs import (
     LiveOutputs,
@@ -48,6 +50,7 @@ from torchhmc.resources import CONFIG_PACKAGE
 from torchhmc.sequence.loader import Frame, MissingImages, SequenceFolder, open_sequence
 
 BUILTIN_DATA = {"default": "walking"}
+log = logging.getLogger("torchhmc")
 
 
 def resolve_data(data: str, spec: BodySpec) -> SequenceFolder:
@@ -159,6 +162,18 @@ def track_into(
         finally:
             bar.close()
         frames = np.arange(start, start + result.joints.shape[1])
+        fit = None if result.fit_shares is None else fit_check(result.fit_shares, seq.rig.names)
+        poor = None
+        if fit is not None and fit.poor:
+            poor = poor_fit_message(fit, tracker.background_source)
+            log.warning("%s: %s", seq.path, poor)
+        elif fit is not None:
+            log.info(
+                "fit check: ok (%.0f%% of the foreground unexplained, %.0f%% of the model "
+                "outside it)",
+                100 * fit.unexplained_share,
+                100 * fit.outside_share,
+            )
         settings = {
             "filter": choices.get("filter"),
             "budget": budget,
@@ -182,6 +197,7 @@ def track_into(
                 settings,
                 tracker.likelihood.settings.sharpness,
                 seq.fps,
+                fit,
             )
             if plot:
                 title = f"{seq.path.name}, {choices.get('filter')}"
@@ -215,6 +231,12 @@ def track_into(
         )
         sys.exit(INTERRUPTED_STATUS)
     error = metrics.get("mean_joint_error_mm")
+    if poor is not None:
+        # not a silent wrong result: the run is kept, marked, and the exit is 2
+        raise InputError(
+            seq.path, "fit", f"{poor.removeprefix('fit: ')}; the run is kept in {out} "
+            "(metrics.json: fit_check.verdict poor)",
+        )  # fmt: skip
     summary = f", mean joint error {error:.1f} mm" if error is not None else ""
     if "cue_fault_share" in metrics:
         summary += (

@@ -4,9 +4,10 @@
   fps, and the subject's body (segment_names, segment_lengths, segment_origins)
 - estimates.csv: run, frame, joint, x, y, z (metres), the MMSE joints
 - diagnostics.npz: ess (T, R, stages), calls (T,), seconds (T,), exponents (APF),
-  truth_log_l (T,) and estimate_log_l (R, T) (with ground truth)
+  truth_log_l (T,) and estimate_log_l (R, T) (with ground truth), fit_shares (T, C, 3)
 - metrics.json: fps, likelihood_calls_per_frame, mean_joint_error_mm (with ground truth),
-  the search diagnostic (cue_fault_share, search_gap_nats; torchhmc.pipeline.search), ...
+  the search diagnostic (cue_fault_share, search_gap_nats; torchhmc.pipeline.search),
+  the fit check (fit_check: verdict ok or poor; torchhmc.pipeline.fit_check), ...
 - errors.png: joint error per frame and per joint (with ground truth)
 - export/: joints.trc, joints.c3d, motion.bvh, joints.json (torchhmc.export)
 - tensorboard/: per-frame joint error (mean and per joint), ESS, likelihood calls,
@@ -35,6 +36,7 @@ from torchhmc.body.model import BodyModel
 from torchhmc.camera.rig import Rig
 from torchhmc.export.run_folder import RunMotion, body_arrays, write_exports
 from torchhmc.observe.observation import Observation
+from torchhmc.pipeline.fit_check import FitCheck
 from torchhmc.pipeline.tracking import FrameRecord, TrackResult, joint_errors_mm
 from torchhmc.pipeline.writer import BackgroundWriter
 from torchhmc.sequence.format import GroundTruth
@@ -213,11 +215,13 @@ def write_results(
     settings: dict[str, Any],
     sharpness: float,
     fps: float,
+    fit: FitCheck | None = None,
 ) -> dict[str, Any]:
     """estimates.npz and .csv, diagnostics.npz and metrics.json; returns the metrics.
 
     sharpness: the likelihood's, reported beside the search gap; fps: the
-    recording's frame rate (kept in estimates.npz for the exports)."""
+    recording's frame rate (kept in estimates.npz for the exports); fit: the fit
+    check (metrics.json's ``fit_check``; its per-frame shares in diagnostics.npz)."""
     out.mkdir(parents=True, exist_ok=True)
 
     def npz(path: Path, **arrays: Any) -> None:
@@ -243,6 +247,8 @@ def write_results(
     if result.truth_log_l is not None and result.estimate_log_l is not None:
         diagnostics["truth_log_l"] = result.truth_log_l
         diagnostics["estimate_log_l"] = result.estimate_log_l
+    if result.fit_shares is not None:
+        diagnostics["fit_shares"] = result.fit_shares
     npz(out / "diagnostics.npz", **diagnostics)
 
     def write_csv(tmp: Path) -> None:
@@ -268,6 +274,8 @@ def write_results(
     if result.error_mm is not None:
         metrics["mean_joint_error_mm"] = round(float(result.error_mm.mean()), 2)
         metrics["mean_joint_error_mm_per_run"] = np.round(result.error_mm.mean(axis=1), 2).tolist()
+    if fit is not None:
+        metrics["fit_check"] = fit.as_dict()
     search = result.search_diagnostic(sharpness)
     if search is not None:
         metrics.update(search.as_dict())

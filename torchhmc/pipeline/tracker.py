@@ -31,6 +31,7 @@ from torchhmc.observe.observation import (
 )
 from torchhmc.pipeline.auto_init import AUTO_INIT_LAYERS
 from torchhmc.pipeline.config_files import group_values
+from torchhmc.pipeline.fit_check import FitMeter
 from torchhmc.pipeline.filter_config import (
     CONVERTED_FILTER_KEYS,
     converted_filter_option,
@@ -54,7 +55,9 @@ class Tracker:
     initial particles' spread; runs: the independent runs the filter was built
     for; start: the frame the prior belongs to; fits: the truth fits of this tracker
     (the initial pose's and the search diagnostic's are one, computed once per
-    sequence and body and kept beside the sequence: torchhmc.pipeline.truth_fit).
+    sequence and body and kept beside the sequence: torchhmc.pipeline.truth_fit);
+    background_source: where the silhouettes' background came from: "plates", or the
+    frames it was learned from ("clip", "start"); None for the sequence's own masks.
     """
 
     model: BodyModel
@@ -66,6 +69,7 @@ class Tracker:
     runs: int = 1
     start: int = 0
     fits: TruthFits = dataclasses.field(default_factory=TruthFits)
+    background_source: str | None = None
 
     def track(
         self,
@@ -79,12 +83,14 @@ class Tracker:
         should_stop: Callable[[], bool] | None = None,
         on_start: Callable[[], None] | None = None,
         long_frame_s: float = LONG_FRAME_S,
+        fit_check: bool = True,
     ) -> TrackResult:
         """:func:`torchhmc.pipeline.tracking.track` of ``seq`` frames [start, stop) with
         this tracker (``runs`` and ``start`` default to the built ones); with ground truth and
         ``diagnose``, the search diagnostic's scores too; ``should_stop`` ends it early;
         ``on_start`` is called when start-up is over (a progress bar's clock starts there);
-        a stop drops a frame still running after ``long_frame_s`` seconds."""
+        a stop drops a frame still running after ``long_frame_s`` seconds; ``fit_check``
+        measures run 0's estimate against the silhouettes (torchhmc.pipeline.fit_check)."""
         runs = self.runs if runs is None else runs
         if runs != self.runs:
             raise InputError(
@@ -113,6 +119,7 @@ class Tracker:
             should_stop,
             on_start,
             long_frame_s,
+            FitMeter(self.model, self.likelihood.rig) if fit_check else None,
         )
 
 
@@ -151,6 +158,10 @@ def build_tracker(settings: TrackerSettings, seq: SequenceFolder) -> Tracker:
     observer = observer_for_sequence(
         observe_raw, seq, device=device, source=observe_source, layers=layers
     )
+    background_source = None
+    if observer.segmentation == "background":
+        learn_from = check_config(observe_raw, observe_source)["learn_from"]
+        background_source = "plates" if seq.has_background else str(learn_from)
     # One fit of the truth for the first pose and the search diagnostic; stored when the
     # tracker tracks, so that a run refused below leaves the sequence folder as it was.
     fits = TruthFits(deferred=True)
@@ -222,4 +233,5 @@ def build_tracker(settings: TrackerSettings, seq: SequenceFolder) -> Tracker:
         settings.runs,
         settings.start,
         fits,
+        background_source,
     )

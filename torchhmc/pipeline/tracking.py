@@ -25,6 +25,7 @@ from torchhmc.cues.likelihood import Likelihood, ScoringInterrupted
 from torchhmc.filters.base import ParticleFilter
 from torchhmc.filters.rng import seeded_generators
 from torchhmc.observe.observation import Observation, Observer
+from torchhmc.pipeline.fit_check import FitMeter
 from torchhmc.pipeline.search import SearchDiagnostic, search_diagnostic
 from torchhmc.pipeline.truth_fit import TruthFits
 from torchhmc.sequence.loader import Frame, SequenceFolder
@@ -63,7 +64,10 @@ class TrackResult:
     truth's poses were given (the search diagnostic, torchhmc.pipeline.search);
     loop_seconds: wall time of the frame loop, everything in it (the frames, the
     diagnostic's scoring, ``on_frame``), less warmup_seconds: the kernel's first
-    call, made before the first frame's step (start-up, not tracking).
+    call, made before the first frame's step (start-up, not tracking);
+    fit_shares: (T, C, 3) run 0's estimate against each frame's silhouettes (the
+    foreground's share of the image, the share of it unexplained, the share of the
+    model outside it: torchhmc.pipeline.fit_check), when a fit meter was given.
     """
 
     poses: np.ndarray
@@ -79,6 +83,7 @@ class TrackResult:
     extra: dict[str, Any] = field(default_factory=dict)
     loop_seconds: float = 0.0
     warmup_seconds: float = 0.0
+    fit_shares: np.ndarray | None = None
 
     @property
     def fps(self) -> float:
@@ -117,6 +122,7 @@ def track(
     should_stop: Callable[[], bool] | None = None,
     on_start: Callable[[], None] | None = None,
     long_frame_s: float = LONG_FRAME_S,
+    fit_meter: FitMeter | None = None,
 ) -> TrackResult:
     """Track ``sequence`` frames [start, stop) with ``runs`` independent runs.
 
@@ -137,13 +143,15 @@ def track(
     then dropped and the loop ends at once, rather than after all of it.
     on_start: called once all start-up is done, just before the first frame's
     step is timed (a progress bar restarts its clock there, so that its rate is
-    the loop's).
+    the loop's). fit_meter: measures run 0's estimate against each frame's
+    silhouettes (outside the frame's time; TrackResult.fit_shares).
     """
     device = model.device
     generators = seeded_generators(seed, runs, device)
     state = particle_filter.init(prior_mean.to(device), prior_std.to(device), generators)
     truth = sequence.ground_truth
     records: list[FrameRecord] = []
+    shares: list[np.ndarray] = []
     warmup = 0.0
     began = clock = time.perf_counter()
 
@@ -194,6 +202,8 @@ def track(
             estimate_log_l,
             truth_log_l,
         )
+        if fit_meter is not None:
+            shares.append(fit_meter(record.poses[0], obs))
         clock = time.perf_counter()
         records.append(record)
         if on_frame is not None:
@@ -228,6 +238,7 @@ def track(
         truth_log_l=np.array([r.truth_log_l for r in records]) if scored else None,
         loop_seconds=loop_seconds,
         warmup_seconds=warmup,
+        fit_shares=np.stack(shares) if fit_meter is not None else None,
     )
 
 

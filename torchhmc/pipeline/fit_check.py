@@ -1,0 +1,254 @@
+"""Does the estimate explain the silhouettes? A check of every run that needs no truth.
+
+Each frame, run 0's estimate (its MMSE pose) is laid over the silhouettes it was
+tracked in, per camera:
+
+- **unexplained**: the share of the silhouette's pixels (on a grid of about
+  :data:`GRID_PX` pixels across the image) that no cone of the model covers
+  (:func:`torchhmc.body.geometry.cover`: the cone's image, end discs included);
+- **outside**: the share of the model's sample points (a stratified pattern on
+  every cone, those inside the image and in front of the camera) that fall off
+  the silhouette.
+
+A person absorbed into a background learned from the clip leaves little
+foreground and a model off it (outside high); a model lost beside the person
+leaves both high; a model that covers a part of a larger silhouette (a body too
+small, another person) leaves the foreground unexplained. Over the run, each
+camera's median over frames; the run's figures are the mean of those over the
+cameras. A run is **poor** when either exceeds its threshold (:data:`THRESHOLDS`,
+set on tuning runs by the rule in docs/tracking.md, "Fit check"); the tracker
+then says so in one line naming the likely cause and the fix
+(:func:`poor_fit_message`), and torchhmc-track marks metrics.json and exits 2.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import torch
+
+from torchhmc.body.geometry import cone_images, cover, project_axes, project_cones
+from torchhmc.body.model import BodyModel
+from torchhmc.camera.rig import Rig
+from torchhmc.observe.observation import Observation
+
+#: The silhouette is read on a grid about this many pixels across (the longer side).
+GRID_PX = 160
+#: The sample pattern on every cone: points along and across.
+PATTERN = (4, 3)
+#: Frames at the start whose foreground share is reported (foreground_share_first).
+FIRST_FRAMES = 5
+
+
+@dataclass(frozen=True)
+class FitThresholds:
+    """A run is poor when the mean over cameras of the per-camera median share of the
+    foreground left unexplained exceeds ``unexplained``, or that of the model's points
+    outside the foreground exceeds ``outside`` (shares in [0, 1])."""
+
+    unexplained: float
+    outside: float
+
+
+#: Set by the rule written before the tuning runs (docs/tracking.md, "Fit check").
+THRESHOLDS = FitThresholds(unexplained=0.5, outside=0.5)
+
+
+class FitMeter:
+    """The per-frame shares of one pose against one observation (module docstring).
+
+    model: the tracker's body (its spec is used, on the CPU, float32); rig: the cameras
+    the observations are made in (the observer's, scaled where it reduces images).
+    """
+
+    def __init__(self, model: BodyModel, rig: Rig) -> None:
+        self.model = BodyModel.from_spec(model.spec)
+        self.rig = rig.to("cpu")
+        width, height = self.rig.canvas_size
+        self.stride = max(1, round(max(width, height) / GRID_PX))
+        self.sizes = torch.tensor(self.rig.image_sizes, dtype=torch.float32)  # (C, 2) w, h
+        self.pattern = _pattern()
+
+    def __call__(self, pose: torch.Tensor, obs: Observation) -> np.ndarray:
+        """(C, 3) float64 per camera: the foreground's share of the image, the share of
+        the foreground unexplained, the share of the model outside it; NaN where the
+        camera has no image (all three), no foreground (the second) or no model point
+        in view (the third)."""
+        with torch.inference_mode():
+            pose = pose.detach().to("cpu", torch.float32)[None]
+            kin = self.model.forward(pose)
+            silhouette = obs.silhouette.to("cpu")
+            present = obs.present.to("cpu")
+            axes = project_axes(self.model, kin, self.rig)
+            images = cone_images(
+                axes.axis_pixels[0], axes.axis_depth[0], axes.radius_pixels[0], axes.cap_pixels[0]
+            )  # fields (C, S)
+            grid = silhouette[:, :: self.stride, :: self.stride]
+            cam, gy, gx = grid.nonzero(as_tuple=True)
+            qx, qy = (gx * self.stride).float(), (gy * self.stride).float()
+            per_point = type(images)(*(field[cam] for field in images))  # fields (N, S)
+            covered = torch.zeros(len(cam), dtype=torch.bool)
+            in_front = (axes.axis_depth[0] > 0).all(-1)[cam]  # (N, S)
+            for o in range(images.ax.shape[-1]):
+                inside = cover(qx, qy, per_point, o, point_dims=0)[0]
+                covered |= inside & in_front[:, o]
+            c = silhouette.shape[0]
+            foreground = torch.bincount(cam, minlength=c).double()
+            explained = torch.bincount(cam, weights=covered.double(), minlength=c)
+            cells = torch.tensor(
+                [len(range(0, h, self.stride)) * len(range(0, w, self.stride))
+                 for w, h in self.rig.image_sizes],
+                dtype=torch.float64,
+            )  # fmt: skip
+            cones = project_cones(
+                self.model, kin, self.rig, self.pattern, hidden_parts=False, placement="image"
+            )
+            pixels = cones.sample_pixels[0].reshape(c, -1, 2)  # (C, P, 2)
+            x, y = pixels[..., 0].round(), pixels[..., 1].round()
+            w, h = self.sizes[:, 0:1], self.sizes[:, 1:2]
+            seen = cones.visible[0].reshape(c, -1) & (x >= 0) & (y >= 0) & (x < w) & (y < h)
+            xi = x.clamp(0, silhouette.shape[2] - 1).long()
+            yi = y.clamp(0, silhouette.shape[1] - 1).long()
+            on = silhouette[torch.arange(c)[:, None], yi, xi] & seen
+            points, hits = seen.sum(-1).double(), on.sum(-1).double()
+        nan = torch.full((c,), float("nan"), dtype=torch.float64)
+        shares = torch.stack(
+            [
+                foreground / cells,
+                torch.where(foreground > 0, 1.0 - explained / foreground.clamp(min=1), nan),
+                torch.where(points > 0, 1.0 - hits / points.clamp(min=1), nan),
+            ],
+            dim=-1,
+        )
+        shares[~present] = float("nan")
+        return shares.numpy()
+
+
+def _pattern() -> torch.Tensor:
+    from torchhmc.body.geometry import stratified_pattern
+
+    return stratified_pattern(*PATTERN)
+
+
+@dataclass(frozen=True)
+class FitCheck:
+    """The run's fit (module docstring). unexplained, outside: (C,) per camera the
+    median over frames; foreground_first: the foreground's mean share of the image
+    over the first frames; frames: how many frames were measured."""
+
+    names: tuple[str, ...]
+    unexplained: np.ndarray
+    outside: np.ndarray
+    foreground_first: float
+    frames: int
+    thresholds: FitThresholds
+
+    @property
+    def unexplained_share(self) -> float:
+        return _mean(self.unexplained)
+
+    @property
+    def outside_share(self) -> float:
+        return _mean(self.outside)
+
+    @property
+    def poor(self) -> bool:
+        """Either share above its threshold (a camera-less run, NaN, counts as poor)."""
+        u, o = self.unexplained_share, self.outside_share
+        return not (u <= self.thresholds.unexplained and o <= self.thresholds.outside)
+
+    def as_dict(self) -> dict[str, Any]:
+        """metrics.json's ``fit_check`` entry."""
+
+        def rounded(values: np.ndarray) -> dict[str, float | None]:
+            return {
+                n: None if np.isnan(v) else round(float(v), 3)
+                for n, v in zip(self.names, values, strict=True)
+            }
+
+        return {
+            "verdict": "poor" if self.poor else "ok",
+            "unexplained_share": _rounded(self.unexplained_share),
+            "outside_share": _rounded(self.outside_share),
+            "unexplained_per_camera": rounded(self.unexplained),
+            "outside_per_camera": rounded(self.outside),
+            "foreground_share_first": _rounded(self.foreground_first),
+            "frames": self.frames,
+            "thresholds": {
+                "unexplained": self.thresholds.unexplained,
+                "outside": self.thresholds.outside,
+            },
+        }
+
+
+def _mean(values: np.ndarray) -> float:
+    finite = values[np.isfinite(values)]
+    return float(finite.mean()) if len(finite) else float("nan")
+
+
+def _rounded(value: float) -> float | None:
+    return None if not np.isfinite(value) else round(value, 3)
+
+
+def fit_check(
+    shares: np.ndarray, names: tuple[str, ...], thresholds: FitThresholds = THRESHOLDS
+) -> FitCheck:
+    """The run's :class:`FitCheck` from the per-frame shares (T, C, 3) of :class:`FitMeter`."""
+    shares = np.asarray(shares, np.float64)
+
+    def median(values: np.ndarray) -> np.ndarray:  # (T, C) -> (C,), NaN where none
+        out = np.full(values.shape[1], np.nan)
+        for c in range(values.shape[1]):  # C is a handful: not a hot path
+            finite = values[:, c][np.isfinite(values[:, c])]
+            if len(finite):
+                out[c] = np.median(finite)
+        return out
+
+    first = shares[:FIRST_FRAMES, :, 0]
+    return FitCheck(
+        names=tuple(names),
+        unexplained=median(shares[..., 1]),
+        outside=median(shares[..., 2]),
+        foreground_first=_mean(first.reshape(-1)),
+        frames=int(shares.shape[0]),
+        thresholds=thresholds,
+    )
+
+
+def poor_fit_message(check: FitCheck, background: str | None) -> str:
+    """One line: what the check measured, the likely cause and the fix.
+
+    background: where the silhouettes' background came from: "plates", the frames of
+    the recording it was learned from ("clip", "start"), or None (the sequence's own
+    masks).
+    """
+    u, o = check.unexplained_share, check.outside_share
+    worst = check.names[int(np.nanargmax(np.where(np.isnan(check.outside), -1, check.outside)))]
+    measured = (
+        f"the estimate leaves {u:.0%} of the foreground unexplained and {o:.0%} of the model "
+        f"lies outside it (medians over {check.frames} frames, mean of the cameras; worst "
+        f"camera {worst!r}; thresholds {check.thresholds.unexplained:.0%} and "
+        f"{check.thresholds.outside:.0%})"
+    )
+    segmenter = "a person segmenter (observe.segmenter=..., pip install torchhmc[segment])"
+    if background not in (None, "plates"):
+        cause = (
+            f"the background was learned from the recording ({background}), and a person who "
+            "stays in place is absorbed into it"
+        )
+        fix = (
+            "record background plates (background/CAM.png, or a short clip of the empty scene "
+            f"background/CAM.mp4: docs/sequences.md), or use {segmenter}"
+        )
+    elif u > check.thresholds.unexplained and o <= check.thresholds.outside:
+        cause = "the model covers only part of the silhouettes (another person, a moving object, a body too small)"
+        fix = f"start= at a frame where the person is seen alone and whole, or {segmenter}"
+    else:
+        cause = "the model is far from the silhouettes (a wrong first pose, or the track was lost)"
+        fix = (
+            "start= at a frame where the person is seen whole, init=file init_file=PATH, "
+            "and check that the plates show this scene"
+        )
+    return f"fit: poor: {measured}; likely cause: {cause}; fix: {fix}"
