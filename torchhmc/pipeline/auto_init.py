@@ -283,16 +283,29 @@ def _observe_first(seq: SequenceFolder, observer: Observer, start: int) -> list[
     return [observer.observe(frame) for frame in seq.frames_at(indices)]
 
 
-def _check_views(obs: Observation, rig: Rig, seq: SequenceFolder) -> None:
-    """Every camera with an image at the first frame must show someone."""
+#: The fix init=auto names when a recording without plates shows no one: the person
+#: who stays in place is in the background learned from the recording.
+PLATES_FIX = (
+    "a person who does not move is absorbed into a background learned from the recording: "
+    "record background plates (background/CAM.png, or a short clip of the empty scene "
+    "background/CAM.mp4: docs/sequences.md), or use a person segmenter "
+    "(observe.segmenter=..., pip install torchhmc[segment])"
+)
+
+
+def _check_views(obs: Observation, rig: Rig, seq: SequenceFolder, plates: bool) -> None:
+    """Every camera with an image at the first frame must show someone; without plates
+    (``plates`` False) the message names them as the fix for a person who stays in place."""
     for c, name in enumerate(rig.names):
         if bool(obs.present[c]) and not bool(obs.silhouette[c].any()):
+            hint = "move start=, or give init=file init_file=PATH"
+            if not plates:
+                hint = f"{PLATES_FIX}; or move start=, or give init=file init_file=PATH"
             raise InputError(
                 seq.path,
                 "init",
                 f"auto: no silhouette in camera {name!r} at frame {obs.index}, expected the "
-                "person in every camera's view at the first frame (move start=, or give "
-                "init=file init_file=PATH)",
+                f"person in every camera's view at the first frame ({hint})",
             )
 
 
@@ -314,7 +327,8 @@ def auto_initial_pose(
     observations = _observe_first(seq, observer, start)
     first = observations[0]
     rig = observer.rig or seq.rig  # the cameras the observations are made in
-    _check_views(first, rig, seq)
+    plates = seq.has_background or observer.segmentation == "given"
+    _check_views(first, rig, seq, plates)
     hulls = [locate_person(o.silhouette, o.present, rig) for o in observations]
     hull = hulls[0]
     if hull is None:
@@ -323,7 +337,9 @@ def auto_initial_pose(
             "init",
             f"auto: the cameras' silhouettes at frame {start} meet nowhere in the space they "
             "look at, expected one person seen by every camera (check the calibration, or "
-            "give init=file init_file=PATH)",
+            "give init=file init_file=PATH"
+            + ("" if plates else f"; or, if the person stays in place, {PLATES_FIX}")
+            + ")",
         )
     # The median of the crowns: a hand held over the head in some of the frames, or a
     # silhouette that misses part of the person in others, moves it less.
@@ -332,11 +348,17 @@ def auto_initial_pose(
     scale = float(np.clip(raw_scale, *SCALE_RANGE))
     if scale != raw_scale:
         log.warning(
-            "init=auto: the silhouettes' height %.2f m is %.2f times the model's; "
-            "the body is scaled by %.2f (the limit)",
+            "init=auto: the silhouettes' height %.2f m is %.2f times the model's; the body is "
+            "scaled by %.2f (the limit): the silhouettes are likely not one whole person "
+            "(part of them absorbed into the background, or other people or objects in them); "
+            "fix: %s",
             stature,
             raw_scale,
             scale,
+            "start= at a frame where the person is seen whole and alone, or init=file"
+            if plates
+            else "record background plates (background/CAM.png or CAM.mp4: docs/sequences.md), "
+            "start= at a frame where the person is seen whole, or a person segmenter",
         )
     subject = spec.scaled(scale)
     model = BodyModel.from_spec(subject, device=device)

@@ -243,7 +243,10 @@ def poor_fit_message(check: FitCheck, background: str | None) -> str:
             f"background/CAM.mp4: docs/sequences.md), or use {segmenter}"
         )
     elif u > check.thresholds.unexplained and o <= check.thresholds.outside:
-        cause = "the model covers only part of the silhouettes (another person, a moving object, a body too small)"
+        cause = (
+            "the model covers only part of the silhouettes (another person, a moving object, "
+            "a body too small)"
+        )
         fix = f"start= at a frame where the person is seen alone and whole, or {segmenter}"
     else:
         cause = "the model is far from the silhouettes (a wrong first pose, or the track was lost)"

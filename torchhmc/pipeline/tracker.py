@@ -31,7 +31,6 @@ from torchhmc.observe.observation import (
 )
 from torchhmc.pipeline.auto_init import AUTO_INIT_LAYERS
 from torchhmc.pipeline.config_files import group_values
-from torchhmc.pipeline.fit_check import FitMeter
 from torchhmc.pipeline.filter_config import (
     CONVERTED_FILTER_KEYS,
     converted_filter_option,
@@ -39,6 +38,7 @@ from torchhmc.pipeline.filter_config import (
     filter_options,
     time_power,
 )
+from torchhmc.pipeline.fit_check import FitMeter
 from torchhmc.pipeline.initial_pose import initial_pose, resolve_init
 from torchhmc.pipeline.settings import TrackerSettings
 from torchhmc.pipeline.tracking import LONG_FRAME_S, FrameRecord, TrackResult, track

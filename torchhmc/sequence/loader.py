@@ -431,9 +431,9 @@ def _plate_file(folder: Path, name: str) -> Path:
         raise SequenceError(
             folder,
             "plate",
-            f"{what} for camera {name!r} for camera {name!r}, expected one: {name}.png (the empty scene) "
-            f"or {name}.mp4 (a short clip of it), for every camera (or no {fmt.BACKGROUND}/ "
-            "folder: the background is then learned from the recording)",
+            f"{what} for camera {name!r}, expected one: {name}.png (the empty scene) "
+            f"or {name}.mp4 (a short clip of it), for every camera (or no "
+            f"{fmt.BACKGROUND}/ folder: the background is then learned from the recording)",
         )
     return found[0]
 
