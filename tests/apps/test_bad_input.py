@@ -180,6 +180,23 @@ def ws(tmp_path_factory: pytest.TempPathFactory) -> Path:
         "matrix = [[500, 0, 319.5], [0, 500, 239.5], [0, 0, 1]]\n"
         "distortions = [0, 0, 0, 0]\nrotation = [0, 0, 0]\ntranslation = [0, 0, 3]\n"
     )
+    # recording folders whose background plates are doubled, or of another size
+    for name in ("rec_plates_two", "rec_plate_size"):
+        (root / name / "background").mkdir(parents=True)
+        shutil.copy(root / "rec_nocal" / "cam0.mp4", root / name / "cam0.mp4")
+        (root / name / "Calib.toml").write_text(
+            (root / "rec_small" / "Calib.toml").read_text().replace("[640, 480]", "[64, 48]")
+        )
+    shutil.copy(root / "rec_nocal" / "cam0.mp4", root / "rec_plates_two" / "background")
+    cv2.imwrite(str(root / "rec_plates_two" / "background" / "cam0.png"), np.zeros((48, 64, 3)))
+    video = cv2.VideoWriter(
+        str(root / "rec_plate_size" / "background" / "cam0.mp4"),
+        cv2.VideoWriter_fourcc(*"mp4v"),
+        25.0,
+        (32, 24),
+    )
+    video.write(np.zeros((24, 32, 3), np.uint8))
+    video.release()
     (root / "focal.yaml").write_text(
         "cameras:\n  - {name: a, position: [3, 0, 1], look_at: [0, 0, 1], focal_px: abc}\n"
     )
@@ -513,6 +530,19 @@ CASES = [
         ("data={ws}/rec_small", "out={ws}/run", "progress=false"),
         "rec_small/cam0.mp4: size: 64 x 48 images, but the calibration's camera 'cam0' is "
         "640 x 480, expected the calibrated size, or one cropped by at most 12 x 9 px",
+    ),
+    Case(
+        "recording-two-plates",
+        "track",
+        ("data={ws}/rec_plates_two", "out={ws}/run", "progress=false"),
+        "rec_plates_two/background: plate: ['cam0.mp4', 'cam0.png'] for camera 'cam0', "
+        "expected one: cam0.png (the empty scene) or cam0.mp4 (a short clip of it)",
+    ),
+    Case(
+        "recording-plate-clip-size",
+        "track",
+        ("data={ws}/rec_plate_size", "out={ws}/run", "progress=false"),
+        "rec_plate_size/background/cam0.mp4: size: 32 x 24, expected camera 'cam0': 64 x 48",
     ),
     Case(
         "data-interrupted-synth",

@@ -135,7 +135,7 @@ class SequenceFolder:
                 raise SequenceError(
                     path,
                     "size",
-                    f"{plate.shape[1]} x {plate.shape[0]}, expected camera {name!r}'s {w} x {h}",
+                    f"{plate.shape[1]} x {plate.shape[0]}, expected camera {name!r}: {w} x {h}",
                 )
             plates[c, :h, :w] = plate
         return plates
