@@ -60,7 +60,7 @@ def main() -> None:
     parser.add_argument("--frames", type=int, default=None)
     parser.add_argument("--work", type=Path, default=ROOT / "outputs" / "bench_fit_check")
     parser.add_argument("overrides", nargs="*")
-    args = parser.parse_args()
+    args = parser.parse_intermixed_args()
     work = args.work / args.label
     work.mkdir(parents=True, exist_ok=True)
     data = args.seq if args.as_sequence else recording(args.seq, work / "rec", args.plates)

@@ -288,3 +288,25 @@ def test_edge_maps_are_made_only_for_the_edge_cue(sequence: Path) -> None:
     )
     seen = by_samples.observer.observe(frame)
     assert seen.foreground_samples is not None and seen.edges is None
+
+
+def test_a_poor_fit_is_kept_marked_and_exits_2(sequence: Path, tmp_path: Path) -> None:
+    """A first pose 1.5 m beside the person (init=file): the model never meets the
+    silhouettes, so the run ends with one line naming the fit, the cause and the fix,
+    exit 2, and the run folder kept with metrics.json's fit_check verdict poor."""
+    pose = tmp_path / "beside.yaml"
+    pose.write_text("root_tx: 1.5\nroot_tz: 0.95\n")
+    out = tmp_path / "run"
+    done = _track(
+        f"data={sequence}", "budget=60", "frames=4", f"out={out}", "init=file",
+        f"init_file={pose}", "overlay=false", "plot=false", "tensorboard=false",
+    )  # fmt: skip
+    lines = [line for line in done.stderr.splitlines() if line.strip()]
+    assert done.returncode == 2, done.stderr
+    assert len(lines) == 1 and ": fit: poor: the estimate leaves" in lines[0], lines
+    assert "likely cause: the model is far from the silhouettes" in lines[0]
+    assert f"the run is kept in {out}" in lines[0]
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["fit_check"]["verdict"] == "poor"
+    assert metrics["fit_check"]["outside_share"] > 0.9
+    assert np.load(out / "diagnostics.npz")["fit_shares"].shape == (2, 3, 3)  # frames 0, 3

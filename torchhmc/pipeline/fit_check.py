@@ -1,20 +1,21 @@
 """Does the estimate explain the silhouettes? A check of every run that needs no truth.
 
-Each frame, run 0's estimate (its MMSE pose) is laid over the silhouettes it was
+Every third frame (:data:`EVERY`), run 0's estimate (its MMSE pose) is laid over the silhouettes it was
 tracked in, per camera:
 
-- **unexplained**: the share of the silhouette's pixels (on a grid of about
-  :data:`GRID_PX` pixels across the image) that no cone of the model covers
-  (:func:`torchhmc.body.geometry.cover`: the cone's image, end discs included);
-- **outside**: the share of the model's sample points (a stratified pattern on
-  every cone, those inside the image and in front of the camera) that fall off
-  the silhouette.
+- **unexplained**: the share of the silhouette's pixels that no cone of the
+  model covers (:func:`torchhmc.body.geometry.cover`: the cone's image, end
+  discs included; cones in front of the camera);
+- **outside**: the share of the model's pixels (those its cones cover) off
+  the silhouette;
+
+both counted on a grid of about :data:`GRID_PX` pixels across the image.
 
 A person absorbed into a background learned from the clip leaves little
 foreground and a model off it (outside high); a model lost beside the person
 leaves both high; a model that covers a part of a larger silhouette (a body too
 small, another person) leaves the foreground unexplained. Over the run, each
-camera's median over frames; the run's figures are the mean of those over the
+camera's median over the frames measured; the run's figures are the mean of those over the
 cameras. A run is **poor** when either exceeds its threshold (:data:`THRESHOLDS`,
 set on tuning runs by the rule in docs/tracking.md, "Fit check"); the tracker
 then says so in one line naming the likely cause and the fix
@@ -29,15 +30,15 @@ from typing import Any
 import numpy as np
 import torch
 
-from torchhmc.body.geometry import cone_images, cover, project_axes, project_cones
+from torchhmc.body.geometry import cone_images, cover, project_axes
 from torchhmc.body.model import BodyModel
 from torchhmc.camera.rig import Rig
 from torchhmc.observe.observation import Observation
 
 #: The silhouette is read on a grid about this many pixels across (the longer side).
-GRID_PX = 160
-#: The sample pattern on every cone: points along and across.
-PATTERN = (4, 3)
+GRID_PX = 120
+#: Every this many frames is measured (about 3 ms each on a VGA rig: a tenth of a frame).
+EVERY = 3
 #: Frames at the start whose foreground share is reported (foreground_share_first).
 FIRST_FRAMES = 5
 
@@ -60,76 +61,58 @@ class FitMeter:
     """The per-frame shares of one pose against one observation (module docstring).
 
     model: the tracker's body (its spec is used, on the CPU, float32); rig: the cameras
-    the observations are made in (the observer's, scaled where it reduces images).
+    the observations are made in (the observer's, scaled where it reduces images);
+    every: the tracker measures every ``every``-th frame (the first included).
     """
 
-    def __init__(self, model: BodyModel, rig: Rig) -> None:
+    def __init__(self, model: BodyModel, rig: Rig, every: int = EVERY) -> None:
+        self.every = int(every)
         self.model = BodyModel.from_spec(model.spec)
         self.rig = rig.to("cpu")
         width, height = self.rig.canvas_size
         self.stride = max(1, round(max(width, height) / GRID_PX))
-        self.sizes = torch.tensor(self.rig.image_sizes, dtype=torch.float32)  # (C, 2) w, h
-        self.pattern = _pattern()
+        ys = torch.arange(0, height, self.stride, dtype=torch.float32)
+        xs = torch.arange(0, width, self.stride, dtype=torch.float32)
+        self.qy, self.qx = torch.meshgrid(ys, xs, indexing="ij")  # (Hg, Wg) pixels
+        sizes = torch.tensor(self.rig.image_sizes, dtype=torch.float32)  # (C, 2) w, h
+        #: (C, Hg, Wg) the grid cells inside each camera's own image
+        self.inside = (self.qx < sizes[:, 0, None, None]) & (self.qy < sizes[:, 1, None, None])
 
     def __call__(self, pose: torch.Tensor, obs: Observation) -> np.ndarray:
         """(C, 3) float64 per camera: the foreground's share of the image, the share of
         the foreground unexplained, the share of the model outside it; NaN where the
-        camera has no image (all three), no foreground (the second) or no model point
-        in view (the third)."""
+        camera has no image (all three), no foreground (the second) or no model in
+        view (the third). pose: (D,) radians and metres."""
         with torch.inference_mode():
-            pose = pose.detach().to("cpu", torch.float32)[None]
-            kin = self.model.forward(pose)
-            silhouette = obs.silhouette.to("cpu")
-            present = obs.present.to("cpu")
+            kin = self.model.forward(pose.detach().to("cpu", torch.float32)[None])
             axes = project_axes(self.model, kin, self.rig)
             images = cone_images(
                 axes.axis_pixels[0], axes.axis_depth[0], axes.radius_pixels[0], axes.cap_pixels[0]
             )  # fields (C, S)
-            grid = silhouette[:, :: self.stride, :: self.stride]
-            cam, gy, gx = grid.nonzero(as_tuple=True)
-            qx, qy = (gx * self.stride).float(), (gy * self.stride).float()
-            per_point = type(images)(*(field[cam] for field in images))  # fields (N, S)
-            covered = torch.zeros(len(cam), dtype=torch.bool)
-            in_front = (axes.axis_depth[0] > 0).all(-1)[cam]  # (N, S)
-            for o in range(images.ax.shape[-1]):
-                inside = cover(qx, qy, per_point, o, point_dims=0)[0]
-                covered |= inside & in_front[:, o]
-            c = silhouette.shape[0]
-            foreground = torch.bincount(cam, minlength=c).double()
-            explained = torch.bincount(cam, weights=covered.double(), minlength=c)
-            cells = torch.tensor(
-                [len(range(0, h, self.stride)) * len(range(0, w, self.stride))
-                 for w, h in self.rig.image_sizes],
-                dtype=torch.float64,
-            )  # fmt: skip
-            cones = project_cones(
-                self.model, kin, self.rig, self.pattern, hidden_parts=False, placement="image"
-            )
-            pixels = cones.sample_pixels[0].reshape(c, -1, 2)  # (C, P, 2)
-            x, y = pixels[..., 0].round(), pixels[..., 1].round()
-            w, h = self.sizes[:, 0:1], self.sizes[:, 1:2]
-            seen = cones.visible[0].reshape(c, -1) & (x >= 0) & (y >= 0) & (x < w) & (y < h)
-            xi = x.clamp(0, silhouette.shape[2] - 1).long()
-            yi = y.clamp(0, silhouette.shape[1] - 1).long()
-            on = silhouette[torch.arange(c)[:, None], yi, xi] & seen
-            points, hits = seen.sum(-1).double(), on.sum(-1).double()
-        nan = torch.full((c,), float("nan"), dtype=torch.float64)
+            in_front = (axes.axis_depth[0] > 0).all(-1)  # (C, S)
+            covered = torch.zeros(self.inside.shape, dtype=torch.bool)
+            for o in range(in_front.shape[-1]):  # the body's segments: a handful of cones
+                inside = cover(self.qx, self.qy, images, o, point_dims=2)[0]  # (C, Hg, Wg)
+                covered |= inside & in_front[:, o, None, None]
+            covered &= self.inside
+            silhouette = obs.silhouette.to("cpu")[:, :: self.stride, :: self.stride]
+            silhouette = silhouette & self.inside
+            present = obs.present.to("cpu")
+            foreground = silhouette.sum((-2, -1)).double()
+            model = covered.sum((-2, -1)).double()
+            both = (silhouette & covered).sum((-2, -1)).double()
+            cells = self.inside.sum((-2, -1)).double()
+        nan = torch.full_like(foreground, float("nan"))
         shares = torch.stack(
             [
                 foreground / cells,
-                torch.where(foreground > 0, 1.0 - explained / foreground.clamp(min=1), nan),
-                torch.where(points > 0, 1.0 - hits / points.clamp(min=1), nan),
+                torch.where(foreground > 0, 1.0 - both / foreground.clamp(min=1), nan),
+                torch.where(model > 0, 1.0 - both / model.clamp(min=1), nan),
             ],
             dim=-1,
         )
         shares[~present] = float("nan")
         return shares.numpy()
-
-
-def _pattern() -> torch.Tensor:
-    from torchhmc.body.geometry import stratified_pattern
-
-    return stratified_pattern(*PATTERN)
 
 
 @dataclass(frozen=True)

@@ -65,7 +65,8 @@ class TrackResult:
     loop_seconds: wall time of the frame loop, everything in it (the frames, the
     diagnostic's scoring, ``on_frame``), less warmup_seconds: the kernel's first
     call, made before the first frame's step (start-up, not tracking);
-    fit_shares: (T, C, 3) run 0's estimate against each frame's silhouettes (the
+    fit_shares: (T', C, 3) run 0's estimate against the silhouettes of every
+    ``fit_meter.every``-th frame, the first included (the
     foreground's share of the image, the share of it unexplained, the share of the
     model outside it: torchhmc.pipeline.fit_check), when a fit meter was given.
     """
@@ -143,8 +144,9 @@ def track(
     then dropped and the loop ends at once, rather than after all of it.
     on_start: called once all start-up is done, just before the first frame's
     step is timed (a progress bar restarts its clock there, so that its rate is
-    the loop's). fit_meter: measures run 0's estimate against each frame's
-    silhouettes (outside the frame's time; TrackResult.fit_shares).
+    the loop's). fit_meter: measures run 0's estimate against the
+    silhouettes of every ``fit_meter.every``-th frame (outside the frame's time;
+    TrackResult.fit_shares).
     """
     device = model.device
     generators = seeded_generators(seed, runs, device)
@@ -202,7 +204,7 @@ def track(
             estimate_log_l,
             truth_log_l,
         )
-        if fit_meter is not None:
+        if fit_meter is not None and len(records) % fit_meter.every == 0:
             shares.append(fit_meter(record.poses[0], obs))
         clock = time.perf_counter()
         records.append(record)

@@ -1,0 +1,106 @@
+"""The fit check against an independent rasteriser: the model's cones filled with OpenCV
+(trapezoids and end discs from the projected axes), pixels counted."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pytest
+import torch
+
+from torchhmc.body.geometry import project_axes
+from torchhmc.body.model import BodyModel
+from torchhmc.camera.calibration import load_rig
+from torchhmc.observe.observation import Observation
+from torchhmc.pipeline.fit_check import FitThresholds, FitMeter, fit_check, poor_fit_message
+
+
+@pytest.fixture(scope="module")
+def scene() -> tuple[BodyModel, object]:
+    return BodyModel.load("cones22"), load_rig("trinocular")
+
+
+def _drawn(model: BodyModel, rig, pose: torch.Tensor) -> np.ndarray:
+    """(C, H, W) bool the pose's cones filled by OpenCV: per cone the trapezoid swept by
+    its projected axis and radii, and at each end the disc of the end's half-width
+    (the cone's image as torchhmc.body.geometry defines it)."""
+    axes = project_axes(model, model.forward(pose[None]), rig)
+    w, h = rig.image_sizes[0]
+    masks = np.zeros((rig.num_cameras, h, w), np.uint8)
+    for c in range(rig.num_cameras):
+        for a, b, (ra, rb), (ca, cb) in zip(
+            axes.axis_pixels[0, c, :, 0].double().numpy(),
+            axes.axis_pixels[0, c, :, 1].double().numpy(),
+            axes.radius_pixels[0, c].double().numpy(),
+            axes.cap_pixels[0, c].double().numpy(),
+            strict=True,
+        ):
+            d = (b - a) / np.linalg.norm(b - a)
+            n = np.array([-d[1], d[0]])
+            quad = np.array([a + ra * n, b + rb * n, b - rb * n, a - ra * n])
+            cv2.fillConvexPoly(masks[c], np.round(quad * 16).astype(np.int32), 1, shift=4)
+            for end, r in ((a, ca), (b, cb)):
+                centre = tuple(int(v) for v in np.round(end * 16))
+                cv2.circle(masks[c], centre, round(float(r) * 16), 1, -1, shift=4)
+    return masks.astype(bool)
+
+
+def _observation(silhouette: np.ndarray) -> Observation:
+    c, h, w = silhouette.shape
+    return Observation(
+        index=0,
+        silhouette=torch.from_numpy(silhouette),
+        foreground_samples=None,
+        foreground_valid=None,
+        blob_centres=torch.zeros(c, 1, 2),
+        blob_areas=torch.zeros(c, 1),
+        blob_valid=torch.zeros(c, 1, dtype=torch.bool),
+        present=torch.ones(c, dtype=torch.bool),
+        skin_enabled=False,
+        image_size=(w, h),
+    )
+
+
+@pytest.mark.parametrize("shift_m", [0.0, 0.12, 0.6])
+def test_shares_match_counted_pixels(scene, shift_m: float) -> None:
+    """The silhouette is the model drawn 0, 0.12 or 0.6 m to the side; the meter's shares
+    match the pixel counts of the drawn masks within 0.06 (a grid and sample points
+    against every pixel)."""
+    model, rig = scene
+    pose = model.neutral.clone()
+    silhouette = _drawn(model, rig, pose)
+    moved = pose.clone()
+    moved[model.spec.dof_names.index("root_tx")] += shift_m
+    model_mask = _drawn(model, rig, moved)
+    shares = FitMeter(model, rig)(moved, _observation(silhouette))
+    for c in range(rig.num_cameras):
+        s, m = silhouette[c], model_mask[c]
+        unexplained = (s & ~m).sum() / s.sum()
+        outside = (m & ~s).sum() / m.sum()
+        assert shares[c, 0] == pytest.approx(s.mean(), abs=0.005)
+        assert shares[c, 1] == pytest.approx(unexplained, abs=0.06), c
+        assert shares[c, 2] == pytest.approx(outside, abs=0.06), c
+    if shift_m == 0.6:  # the mutant "the meter ignores the pose" fails here
+        assert shares[:, 1].min() > 0.6 and shares[:, 2].min() > 0.6
+
+
+def test_verdict_and_message() -> None:
+    """Medians over frames, the mean over cameras, the thresholds; the message names
+    plates for a background learned from the clip, and not with plates."""
+    thresholds = FitThresholds(unexplained=0.5, outside=0.3)
+    good = np.tile([0.05, 0.3, 0.1], (10, 3, 1))
+    good[0, 0] = [0.05, 0.99, 0.99]  # one bad frame does not move a median
+    check = fit_check(good, ("a", "b", "c"), thresholds)
+    assert not check.poor and check.as_dict()["verdict"] == "ok"
+    assert check.unexplained_share == pytest.approx(0.3)
+    bad = good.copy()
+    bad[:, :, 2] = 0.4
+    check = fit_check(bad, ("a", "b", "c"), thresholds)
+    assert check.poor and check.as_dict()["outside_share"] == 0.4
+    clip = poor_fit_message(check, "clip")
+    assert "\n" not in clip and "background plates" in clip and "person segmenter" in clip
+    assert "plates" not in poor_fit_message(check, "plates").split("likely cause")[1].split(
+        "fix"
+    )[0]
+    empty = np.full((4, 3, 3), np.nan)
+    assert fit_check(empty, ("a", "b", "c"), thresholds).poor  # nothing seen: not ok
