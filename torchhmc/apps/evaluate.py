@@ -288,6 +288,7 @@ def main(cfg: DictConfig) -> None:
                 stop,
                 on_frame,
                 diagnose,
+                fit_check=False,  # the study scores by the truth; its loop time stays as it was
             )
             found = part.search_diagnostic(
                 tracker.likelihood.settings.sharpness, measure.failure_mm
