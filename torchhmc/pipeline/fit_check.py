@@ -218,8 +218,9 @@ def poor_fit_message(check: FitCheck, background: str | None) -> str:
     segmenter = "a person segmenter (observe.segmenter=..., pip install torchhmc[segment])"
     if background not in (None, "plates"):
         cause = (
-            f"the background was learned from the recording ({background}), and a person who "
-            "stays in place is absorbed into it"
+            f"the background was learned from the recording ({background}): a person who "
+            "stays in place is absorbed into it (and other people who move stay in the "
+            "foreground)"
         )
         fix = (
             "record background plates (background/CAM.png, or a short clip of the empty scene "
