@@ -194,6 +194,26 @@ def test_no_silhouette_in_a_camera_is_a_one_line_error(walk) -> None:
     message = str(error.value)
     assert "\n" not in message
     assert message.startswith(f"{seq.path}: init: auto: no silhouette in camera 'cam1'")
+    assert "plates" not in message  # this sequence has them
+
+
+def test_without_plates_no_silhouette_names_plates(walk, tmp_path) -> None:
+    """The same sequence without its background/ folder: the message names plates (and a
+    person segmenter) as the fix for a person who does not move."""
+    bare = tmp_path / "bare"
+    bare.mkdir()
+    for item in walk.path.iterdir():
+        if item.name != "background":
+            (bare / item.name).symlink_to(item.resolve())
+    seq = open_sequence(bare)
+    assert not seq.has_background
+    blind = _BlindCamera(observer_for_sequence({"learn_frames": 3, "learn_refine": False}, seq))
+    with pytest.raises(InputError) as error:
+        auto_initial_pose(BodyModel.load("cones22").spec, seq, blind, CueSettings(), knobs=SMALL)
+    message = str(error.value)
+    assert "\n" not in message and ": init: auto: no silhouette in camera" in message
+    assert "a person who does not move is absorbed into a background learned" in message
+    assert "background/CAM.png" in message and "person segmenter" in message
 
 
 @pytest.mark.slow

@@ -327,7 +327,7 @@ def auto_initial_pose(
     observations = _observe_first(seq, observer, start)
     first = observations[0]
     rig = observer.rig or seq.rig  # the cameras the observations are made in
-    plates = seq.has_background or observer.segmentation == "given"
+    plates = seq.has_background or seq.has_foreground_masks  # a person is seen however still
     _check_views(first, rig, seq, plates)
     hulls = [locate_person(o.silhouette, o.present, rig) for o in observations]
     hull = hulls[0]
