@@ -289,7 +289,7 @@ PLATES_FIX = (
     "a person who does not move is absorbed into a background learned from the recording: "
     "record background plates (background/CAM.png, or a short clip of the empty scene "
     "background/CAM.mp4: docs/sequences.md), or use a person segmenter "
-    "(observe.segmenter=..., pip install torchhmc[segment])"
+    "(observe.person_segmenter=pose, pip install torchhmc[segment])"
 )
 
 

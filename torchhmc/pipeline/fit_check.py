@@ -54,7 +54,7 @@ class FitThresholds:
 
 
 #: Set by the rule written before the tuning runs (docs/tracking.md, "Fit check").
-THRESHOLDS = FitThresholds(unexplained=0.5, outside=0.5)
+THRESHOLDS = FitThresholds(unexplained=0.25, outside=0.216)
 
 
 class FitMeter:
@@ -215,7 +215,7 @@ def poor_fit_message(check: FitCheck, background: str | None) -> str:
         f"camera {worst!r}; thresholds {check.thresholds.unexplained:.0%} and "
         f"{check.thresholds.outside:.0%})"
     )
-    segmenter = "a person segmenter (observe.segmenter=..., pip install torchhmc[segment])"
+    segmenter = "a person segmenter (observe.person_segmenter=pose, pip install torchhmc[segment])"
     if background not in (None, "plates"):
         cause = (
             f"the background was learned from the recording ({background}): a person who "
