@@ -12,7 +12,7 @@ from torchhmc.body.geometry import project_axes
 from torchhmc.body.model import BodyModel
 from torchhmc.camera.calibration import load_rig
 from torchhmc.observe.observation import Observation
-from torchhmc.pipeline.fit_check import FitThresholds, FitMeter, fit_check, poor_fit_message
+from torchhmc.pipeline.fit_check import FitMeter, FitThresholds, fit_check, poor_fit_message
 
 
 @pytest.fixture(scope="module")
@@ -99,8 +99,8 @@ def test_verdict_and_message() -> None:
     assert check.poor and check.as_dict()["outside_share"] == 0.4
     clip = poor_fit_message(check, "clip")
     assert "\n" not in clip and "background plates" in clip and "person segmenter" in clip
-    assert "plates" not in poor_fit_message(check, "plates").split("likely cause")[1].split(
-        "fix"
-    )[0]
+    assert (
+        "plates" not in poor_fit_message(check, "plates").split("likely cause")[1].split("fix")[0]
+    )
     empty = np.full((4, 3, 3), np.nan)
     assert fit_check(empty, ("a", "b", "c"), thresholds).poor  # nothing seen: not ok

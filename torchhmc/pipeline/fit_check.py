@@ -1,7 +1,7 @@
 """Does the estimate explain the silhouettes? A check of every run that needs no truth.
 
-Every third frame (:data:`EVERY`), run 0's estimate (its MMSE pose) is laid over the silhouettes it was
-tracked in, per camera:
+Every third frame (:data:`EVERY`), run 0's estimate (its MMSE pose) is laid over
+the silhouettes it was tracked in, per camera:
 
 - **unexplained**: the share of the silhouette's pixels that no cone of the
   model covers (:func:`torchhmc.body.geometry.cover`: the cone's image, end
@@ -15,8 +15,8 @@ A person absorbed into a background learned from the clip leaves little
 foreground and a model off it (outside high); a model lost beside the person
 leaves both high; a model that covers a part of a larger silhouette (a body too
 small, another person) leaves the foreground unexplained. Over the run, each
-camera's median over the frames measured; the run's figures are the mean of those over the
-cameras. A run is **poor** when either exceeds its threshold (:data:`THRESHOLDS`,
+camera's median over the frames measured; the run's figures are the mean of
+those over the cameras. A run is **poor** when either exceeds its threshold (:data:`THRESHOLDS`,
 set on tuning runs by the rule in docs/tracking.md, "Fit check"); the tracker
 then says so in one line naming the likely cause and the fix
 (:func:`poor_fit_message`), and torchhmc-track marks metrics.json and exits 2.
@@ -37,7 +37,8 @@ from torchhmc.observe.observation import Observation
 
 #: The silhouette is read on a grid about this many pixels across (the longer side).
 GRID_PX = 120
-#: Every this many frames is measured (about 3 ms each on a VGA rig: a tenth of a frame).
+#: Every this many frames is measured (a VGA rig's measure took 38 ms on a busy 2-core
+#: machine, not quiet: most of a frame's time, so not every frame).
 EVERY = 3
 #: Frames at the start whose foreground share is reported (foreground_share_first).
 FIRST_FRAMES = 5
