@@ -37,8 +37,8 @@ from torchhmc.observe.observation import Observation
 
 #: The silhouette is read on a grid about this many pixels across (the longer side).
 GRID_PX = 120
-#: Every this many frames is measured (a VGA rig's measure took 38 ms on a busy 2-core
-#: machine, not quiet: most of a frame's time, so not every frame).
+#: Every this many frames is measured (one measure of three VGA cameras: about 7 ms of
+#: CPU time, one thread, on the busy 2-core machine; a tracked frame takes 35-70 ms).
 EVERY = 3
 #: Frames at the start whose foreground share is reported (foreground_share_first).
 FIRST_FRAMES = 5
@@ -91,10 +91,26 @@ class FitMeter:
                 axes.axis_pixels[0], axes.axis_depth[0], axes.radius_pixels[0], axes.cap_pixels[0]
             )  # fields (C, S)
             in_front = (axes.axis_depth[0] > 0).all(-1)  # (C, S)
+            # The cones cover nothing outside the box around their images in every camera:
+            # only the grid rows and columns inside it are tested.
+            reach = axes.radius_pixels[0].amax(-1, keepdim=True)[..., None]  # (C, S, 1, 1)
+            ends = axes.axis_pixels[0][in_front]  # (S', 2, 2) the cones in front
+            spans = [
+                torch.nonzero(
+                    (line >= float((ends - reach[in_front])[..., k].min()))
+                    & (line <= float((ends + reach[in_front])[..., k].max()))
+                )
+                for k, line in ((0, self.qx[0]), (1, self.qy[:, 0]))
+            ] if len(ends) else []  # fmt: skip
             covered = torch.zeros(self.inside.shape, dtype=torch.bool)
-            for o in range(in_front.shape[-1]):  # the body's segments: a handful of cones
-                inside = cover(self.qx, self.qy, images, o, point_dims=2)[0]  # (C, Hg, Wg)
-                covered |= inside & in_front[:, o, None, None]
+            if spans and all(len(span) for span in spans):
+                cols = slice(int(spans[0][0]), int(spans[0][-1]) + 1)
+                rows = slice(int(spans[1][0]), int(spans[1][-1]) + 1)
+                qx, qy = self.qx[rows, cols], self.qy[rows, cols]
+                window = covered[:, rows, cols]  # a view: written in place
+                for o in range(in_front.shape[-1]):  # the body's segments: a handful of cones
+                    inside = cover(qx, qy, images, o, point_dims=2)[0]  # (C, h, w)
+                    window |= inside & in_front[:, o, None, None]
             covered &= self.inside
             silhouette = obs.silhouette.to("cpu")[:, :: self.stride, :: self.stride]
             silhouette = silhouette & self.inside
