@@ -432,7 +432,10 @@ def test_frames_a_camera_could_not_decode_are_said_and_counted(
         "tensorboard=false",
         "progress=false",
     )
-    assert done.returncode == 0, done.stderr[-2000:]
+    # from a pose that is no fit to this scene the fit check may say so (exit 2); the run
+    # is kept either way, and its counts are what this test reads
+    fit_poor = done.returncode == 2 and ": fit: poor:" in done.stderr
+    assert done.returncode == 0 or fit_poor, done.stderr[-2000:]
     metrics = json.loads((tmp_path / "run" / "metrics.json").read_text())
     expected = sum(not f.present[1] for f in frames[:6])
     assert expected >= 1
