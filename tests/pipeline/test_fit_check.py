@@ -102,5 +102,7 @@ def test_verdict_and_message() -> None:
     assert (
         "plates" not in poor_fit_message(check, "plates").split("likely cause")[1].split("fix")[0]
     )
+    segmented = poor_fit_message(check, "clip+segmenter")
+    assert "person segmenter's masks" in segmented and "background plates" in segmented
     empty = np.full((4, 3, 3), np.nan)
     assert fit_check(empty, ("a", "b", "c"), thresholds).poor  # nothing seen: not ok

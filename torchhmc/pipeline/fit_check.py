@@ -221,8 +221,8 @@ def poor_fit_message(check: FitCheck, background: str | None) -> str:
     """One line: what the check measured, the likely cause and the fix.
 
     background: where the silhouettes' background came from: "plates", the frames of
-    the recording it was learned from ("clip", "start"), or None (the sequence's own
-    masks).
+    the recording it was learned from ("clip", "start", with "+segmenter" where it was
+    learned outside a person segmenter's masks), or None (the sequence's own masks).
     """
     u, o = check.unexplained_share, check.outside_share
     worst = check.names[int(np.nanargmax(np.where(np.isnan(check.outside), -1, check.outside)))]
@@ -233,7 +233,17 @@ def poor_fit_message(check: FitCheck, background: str | None) -> str:
         f"{check.thresholds.outside:.0%})"
     )
     segmenter = "a person segmenter (observe.person_segmenter=pose, pip install torchhmc[segment])"
-    if background not in (None, "plates"):
+    if background is not None and background.endswith("+segmenter"):
+        cause = (
+            "the background learned outside the person segmenter's masks leaves silhouettes "
+            "the model does not explain (limbs the segmenter missed, other people)"
+        )
+        fix = (
+            "record background plates (background/CAM.png, or a short clip of the empty scene "
+            "background/CAM.mp4: docs/sequences.md), or start= at a frame where the person is "
+            "seen alone and whole"
+        )
+    elif background not in (None, "plates"):
         cause = (
             f"the background was learned from the recording ({background}): a person who "
             "stays in place is absorbed into it (and other people who move stay in the "

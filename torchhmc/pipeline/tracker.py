@@ -57,7 +57,8 @@ class Tracker:
     (the initial pose's and the search diagnostic's are one, computed once per
     sequence and body and kept beside the sequence: torchhmc.pipeline.truth_fit);
     background_source: where the silhouettes' background came from: "plates", or the
-    frames it was learned from ("clip", "start"); None for the sequence's own masks.
+    frames it was learned from ("clip", "start"; "+segmenter" where it was learned
+    outside a person segmenter's masks); None for the sequence's own masks.
     """
 
     model: BodyModel
@@ -160,8 +161,10 @@ def build_tracker(settings: TrackerSettings, seq: SequenceFolder) -> Tracker:
     )
     background_source = None
     if observer.segmentation == "background":
-        learn_from = check_config(observe_raw, observe_source)["learn_from"]
-        background_source = "plates" if seq.has_background else str(learn_from)
+        knobs = check_config(observe_raw, observe_source)
+        background_source = "plates" if seq.has_background else str(knobs["learn_from"])
+        if not seq.has_background and knobs.get("person_segmenter", "none") != "none":
+            background_source += "+segmenter"  # learned outside a person segmenter's masks
     # One fit of the truth for the first pose and the search diagnostic; stored when the
     # tracker tracks, so that a run refused below leaves the sequence folder as it was.
     fits = TruthFits(deferred=True)
