@@ -1,8 +1,7 @@
 """torchhmc: markerless multi-camera human motion capture by batched particle filtering.
 
-Floors, bottom up: ``body`` (model, kinematics, cone geometry) and ``camera``
-(rig, projection, calibration files); ``viz`` draws them; ``apps`` holds the
-thin Hydra entry points.
+The packages stand in layers, each importing only from those below it: the table in
+docs/architecture.md ("Rules the code keeps"), checked by tests/test_layers.py.
 """
 
 from importlib.metadata import PackageNotFoundError, version
