@@ -11,7 +11,7 @@ import math
 from collections.abc import Mapping
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Any
+from typing import Any, NoReturn
 
 import yaml
 
@@ -399,185 +399,210 @@ def parse_body_spec(raw: dict[str, Any], source: str = "<body spec>") -> BodySpe
 
 
 def _parse_body_spec(raw: dict[str, Any], source: str) -> BodySpec:
-    dofs = _parse_dofs(_need(raw, "dofs", source, ""), source)
-    dof_names = [d.name for d in dofs]
+    reader = _SpecReader(source, tuple(_parse_dofs(_need(raw, "dofs", source, ""), source)))
+    segments = reader.segments(_need(raw, "segments", source, ""))
+    points = reader.points(_need(raw, "points", source, "") or {}, segments)
+    point_names = [p.name for p in points]
+    partitions = reader.partitions(_need(raw, "partitions", source, ""), "partitions")
+    spec = BodySpec(
+        name=str(raw.get("name", "body")),
+        source=source,
+        dofs=reader.dofs,
+        segments=segments,
+        points=points,
+        evaluation_joints=reader.point_list(raw, "evaluation_joints", point_names),
+        skin_points=reader.point_list(raw, "skin_points", point_names),
+        partitions=partitions,
+        neutral_pose=reader.neutral_pose(raw.get("neutral_pose") or {}),
+        partition_sets=reader.partition_sets(raw.get("partition_sets") or {}, partitions),
+    )
+    reader.check_stages(spec)
+    return spec
 
-    def dof(name: Any, field: str) -> int:
-        if name not in dof_names:
-            raise BodySpecError(source, field, f"unknown DOF {name!r}, expected one of {dof_names}")
-        return dof_names.index(name)
 
-    raw_segments = _need(raw, "segments", source, "")
-    if not isinstance(raw_segments, list) or not raw_segments:
-        raise BodySpecError(source, "segments", "expected a non-empty list")
-    for i, seg in enumerate(raw_segments):
-        if not isinstance(seg, dict):
-            raise BodySpecError(source, f"segments[{i}]", "expected a mapping")
-        _need(seg, "name", source, f"segments[{i}].")
-    order = _topological_order(raw_segments, source)
-    names = [str(raw_segments[i]["name"]) for i in order]
-    used: dict[int, str] = {}
-    segments: list[Segment] = []
-    for i in order:
-        seg = raw_segments[i]
-        where = f"segments[{i}]."
-        cone_raw = _need(seg, "cone", source, where)
-        cone = Cone(
-            axis=_axis(
-                _need(cone_raw, "axis", source, f"{where}cone."), source, f"{where}cone.axis"
-            ),
-            length=float(_need(cone_raw, "length", source, f"{where}cone.")),
-            radius_start=float(_need(cone_raw, "radius_start", source, f"{where}cone.")),
-            radius_end=float(_need(cone_raw, "radius_end", source, f"{where}cone.")),
-        )
-        for key in ("length", "radius_start", "radius_end"):
-            if not getattr(cone, key) > 0:
-                raise BodySpecError(source, f"{where}cone.{key}", "expected a positive number")
+@dataclass(frozen=True)
+class _SpecReader:
+    """The checks of one body file's parts, each error naming ``source`` and the field."""
+
+    source: str
+    dofs: tuple[Dof, ...]
+
+    @property
+    def dof_names(self) -> list[str]:
+        return [d.name for d in self.dofs]
+
+    def fail(self, field: str | None, message: str) -> NoReturn:
+        raise BodySpecError(self.source, field, message)
+
+    def dof(self, name: Any, field: str) -> int:
+        if name not in self.dof_names:
+            self.fail(field, f"unknown DOF {name!r}, expected one of {self.dof_names}")
+        return self.dof_names.index(name)
+
+    def segments(self, raw_segments: Any) -> tuple[Segment, ...]:
+        """The segments, parents first; every DOF moves exactly one of them."""
+        if not isinstance(raw_segments, list) or not raw_segments:
+            self.fail("segments", "expected a non-empty list")
+        for i, seg in enumerate(raw_segments):
+            if not isinstance(seg, dict):
+                self.fail(f"segments[{i}]", "expected a mapping")
+            _need(seg, "name", self.source, f"segments[{i}].")
+        order = _topological_order(raw_segments, self.source)
+        names = [str(raw_segments[i]["name"]) for i in order]
+        used: dict[int, str] = {}
+        segments: list[Segment] = []
+        for i in order:
+            segment = self.segment(raw_segments[i], f"segments[{i}].", names, segments)
+            for index in [*segment.translation, *(d for d, _ in segment.rotation)]:
+                if index in used:
+                    self.fail(
+                        f"segments[{i}]",
+                        f"DOF {self.dof_names[index]!r} already used by {used[index]}",
+                    )
+                used[index] = segment.name
+            segments.append(segment)
+        unused = [n for i, n in enumerate(self.dof_names) if i not in used]
+        if unused:
+            self.fail("dofs", f"DOFs {unused} move no segment")
+        return tuple(segments)
+
+    def segment(
+        self, seg: dict[str, Any], where: str, names: list[str], placed: list[Segment]
+    ) -> Segment:
+        """One segment; ``placed`` holds the segments before it (its parent among them)."""
+        cone = self.cone(_need(seg, "cone", self.source, where), f"{where}cone.")
         parent = -1 if seg.get("parent") is None else names.index(seg["parent"])
         origin_raw = seg.get("origin", [0.0, 0.0, 0.0])
         if origin_raw == "end":
             if parent < 0:
-                raise BodySpecError(source, f"{where}origin", "'end' needs a parent segment")
-            pc = segments[parent].cone
-            origin = tuple(a * pc.length for a in pc.axis)
+                self.fail(f"{where}origin", "'end' needs a parent segment")
+            parent_cone = placed[parent].cone
+            origin = tuple(a * parent_cone.length for a in parent_cone.axis)
         else:
-            origin = _vector(origin_raw, source, f"{where}origin")
+            origin = _vector(origin_raw, self.source, f"{where}origin")
         translation = tuple(
-            dof(n, f"{where}translation[{k}]") for k, n in enumerate(seg.get("translation", []))
+            self.dof(n, f"{where}translation[{k}]")
+            for k, n in enumerate(seg.get("translation", []))
         )
         if translation and len(translation) != 3:
-            raise BodySpecError(source, f"{where}translation", "expected 3 DOF names (x, y, z)")
+            self.fail(f"{where}translation", "expected 3 DOF names (x, y, z)")
         rotation = []
         for k, item in enumerate(seg.get("rotation", [])):
             if not (isinstance(item, list | tuple) and len(item) == 2):
-                raise BodySpecError(source, f"{where}rotation[{k}]", "expected [dof_name, axis]")
+                self.fail(f"{where}rotation[{k}]", "expected [dof_name, axis]")
             rotation.append(
                 (
-                    dof(item[0], f"{where}rotation[{k}]"),
-                    _axis(item[1], source, f"{where}rotation[{k}]"),
+                    self.dof(item[0], f"{where}rotation[{k}]"),
+                    _axis(item[1], self.source, f"{where}rotation[{k}]"),
                 )
             )
-        for index in [*translation, *(d for d, _ in rotation)]:
-            if index in used:
-                raise BodySpecError(
-                    source,
-                    where.rstrip("."),
-                    f"DOF {dof_names[index]!r} already used by {used[index]}",
-                )
-            used[index] = names[len(segments)]
         for index in translation:
-            if dofs[index].kind != "translation":
-                raise BodySpecError(
-                    source, f"{where}translation", f"{dof_names[index]} is a rotation"
-                )
+            if self.dofs[index].kind != "translation":
+                self.fail(f"{where}translation", f"{self.dof_names[index]} is a rotation")
         for index, _ in rotation:
-            if dofs[index].kind != "rotation":
-                raise BodySpecError(
-                    source, f"{where}rotation", f"{dof_names[index]} is a translation"
-                )
-        segments.append(
-            Segment(
-                names[len(segments)],
-                parent,
-                origin,
-                translation,
-                tuple(rotation),
-                cone,
-                origin_raw == "end",
-            )
+            if self.dofs[index].kind != "rotation":
+                self.fail(f"{where}rotation", f"{self.dof_names[index]} is a translation")
+        return Segment(
+            names[len(placed)],
+            parent,
+            origin,
+            translation,
+            tuple(rotation),
+            cone,
+            origin_raw == "end",
         )
-    unused = [n for i, n in enumerate(dof_names) if i not in used]
-    if unused:
-        raise BodySpecError(source, "dofs", f"DOFs {unused} move no segment")
 
-    points: list[Point] = []
-    for name, entry in (_need(raw, "points", source, "") or {}).items():
-        where = f"points.{name}."
-        seg_name = _need(entry, "segment", source, where)
-        if seg_name not in names:
-            raise BodySpecError(
-                source, f"{where}segment", f"unknown segment {seg_name!r}, expected one of {names}"
-            )
-        segment = segments[names.index(seg_name)]
-        along = entry.get("along", 0.0)
-        at_end = along == "end"
-        along = segment.cone.length if at_end else float(along)
-        offset = _vector(entry.get("offset", [0.0, 0.0, 0.0]), source, f"{where}offset")
-        points.append(Point(str(name), names.index(seg_name), along, offset, at_end))
-    point_names = [p.name for p in points]
+    def cone(self, cone_raw: Any, where: str) -> Cone:
+        cone = Cone(
+            axis=_axis(_need(cone_raw, "axis", self.source, where), self.source, f"{where}axis"),
+            length=float(_need(cone_raw, "length", self.source, where)),
+            radius_start=float(_need(cone_raw, "radius_start", self.source, where)),
+            radius_end=float(_need(cone_raw, "radius_end", self.source, where)),
+        )
+        for key in ("length", "radius_start", "radius_end"):
+            if not getattr(cone, key) > 0:
+                self.fail(f"{where}{key}", "expected a positive number")
+        return cone
 
-    def point_list(key: str) -> tuple[int, ...]:
-        listed = _need(raw, key, source, "")
+    def points(
+        self, raw_points: dict[str, Any], segments: tuple[Segment, ...]
+    ) -> tuple[Point, ...]:
+        names = [s.name for s in segments]
+        points: list[Point] = []
+        for name, entry in raw_points.items():
+            where = f"points.{name}."
+            seg_name = _need(entry, "segment", self.source, where)
+            if seg_name not in names:
+                self.fail(
+                    f"{where}segment", f"unknown segment {seg_name!r}, expected one of {names}"
+                )
+            segment = segments[names.index(seg_name)]
+            along = entry.get("along", 0.0)
+            at_end = along == "end"
+            along = segment.cone.length if at_end else float(along)
+            offset = _vector(entry.get("offset", [0.0, 0.0, 0.0]), self.source, f"{where}offset")
+            points.append(Point(str(name), names.index(seg_name), along, offset, at_end))
+        return tuple(points)
+
+    def point_list(self, raw: dict[str, Any], key: str, point_names: list[str]) -> tuple[int, ...]:
+        listed = _need(raw, key, self.source, "")
         for k, n in enumerate(listed):
             if n not in point_names:
-                raise BodySpecError(
-                    source, f"{key}[{k}]", f"unknown point {n!r}, expected one of {point_names}"
-                )
+                self.fail(f"{key}[{k}]", f"unknown point {n!r}, expected one of {point_names}")
         return tuple(point_names.index(n) for n in listed)
 
-    def partition_list(entry: Any, field: str) -> tuple[tuple[str, tuple[int, ...]], ...]:
+    def partitions(self, entry: Any, field: str) -> tuple[tuple[str, tuple[int, ...]], ...]:
+        """A partition of the DOFs: named groups that hold every DOF exactly once."""
         if not isinstance(entry, dict) or not entry:
-            raise BodySpecError(source, field, "expected a mapping of partition name to DOF names")
+            self.fail(field, "expected a mapping of partition name to DOF names")
         parts = []
         seen_in_partitions: list[int] = []
         for name, members in entry.items():
             if not isinstance(members, list):
-                raise BodySpecError(source, f"{field}.{name}", "expected a list of DOF names")
-            indices = tuple(dof(n, f"{field}.{name}") for n in members)
+                self.fail(f"{field}.{name}", "expected a list of DOF names")
+            indices = tuple(self.dof(n, f"{field}.{name}") for n in members)
             parts.append((str(name), indices))
             seen_in_partitions.extend(indices)
-        if sorted(seen_in_partitions) != list(range(len(dofs))):
-            missing = [n for i, n in enumerate(dof_names) if i not in seen_in_partitions]
-            raise BodySpecError(
-                source, field, f"must hold every DOF exactly once; missing {missing} or repeated"
-            )
+        if sorted(seen_in_partitions) != list(range(len(self.dofs))):
+            missing = [n for i, n in enumerate(self.dof_names) if i not in seen_in_partitions]
+            self.fail(field, f"must hold every DOF exactly once; missing {missing} or repeated")
         return tuple(parts)
 
-    partitions = partition_list(_need(raw, "partitions", source, ""), "partitions")
-    sets_raw = raw.get("partition_sets") or {}
-    if not isinstance(sets_raw, dict):
-        raise BodySpecError(
-            source, "partition_sets", "expected a mapping of set name to partitions"
-        )
-    if DEFAULT_PARTITION_SET in sets_raw:
-        raise BodySpecError(
-            source,
-            f"partition_sets.{DEFAULT_PARTITION_SET}",
-            "reserved: the name of `partitions`, expected another name",
-        )
-    partition_sets = (
-        (DEFAULT_PARTITION_SET, partitions),
-        *(
-            (str(name), partition_list(entry, f"partition_sets.{name}"))
-            for name, entry in sets_raw.items()
-        ),
-    )
-
-    neutral = [0.0] * len(dofs)
-    for name, value in (raw.get("neutral_pose") or {}).items():
-        neutral[dof(name, f"neutral_pose.{name}")] = float(value)
-    spec = BodySpec(
-        name=str(raw.get("name", "body")),
-        source=source,
-        dofs=tuple(dofs),
-        segments=tuple(segments),
-        points=tuple(points),
-        evaluation_joints=point_list("evaluation_joints"),
-        skin_points=point_list("skin_points"),
-        partitions=partitions,
-        neutral_pose=tuple(neutral),
-        partition_sets=partition_sets,
-    )
-    for name, parts in partition_sets:
-        # The partition-aware likelihood scores, at stage 0, the segments it places.
-        if not replace(spec, partitions=parts).segments_placed_by(0):
-            field = "partitions" if name == DEFAULT_PARTITION_SET else f"partition_sets.{name}"
-            raise BodySpecError(
-                source,
-                f"{field}.{parts[0][0]}",
-                "places no segment (the root segment's DOFs must all be in the first partition)",
+    def partition_sets(
+        self, sets_raw: Any, partitions: tuple[tuple[str, tuple[int, ...]], ...]
+    ) -> tuple[tuple[str, tuple[tuple[str, tuple[int, ...]], ...]], ...]:
+        if not isinstance(sets_raw, dict):
+            self.fail("partition_sets", "expected a mapping of set name to partitions")
+        if DEFAULT_PARTITION_SET in sets_raw:
+            self.fail(
+                f"partition_sets.{DEFAULT_PARTITION_SET}",
+                "reserved: the name of `partitions`, expected another name",
             )
-    for i, (value, d) in enumerate(zip(spec.neutral_pose, spec.dofs, strict=True)):
-        if not d.lower <= value <= d.upper:
-            raise BodySpecError(source, f"neutral_pose.{dof_names[i]}", "outside the DOF's limits")
-    return spec
+        return (
+            (DEFAULT_PARTITION_SET, partitions),
+            *(
+                (str(name), self.partitions(entry, f"partition_sets.{name}"))
+                for name, entry in sets_raw.items()
+            ),
+        )
+
+    def neutral_pose(self, raw_neutral: dict[str, Any]) -> tuple[float, ...]:
+        neutral = [0.0] * len(self.dofs)
+        for name, value in raw_neutral.items():
+            neutral[self.dof(name, f"neutral_pose.{name}")] = float(value)
+        return tuple(neutral)
+
+    def check_stages(self, spec: BodySpec) -> None:
+        """Every partition set places a segment at stage 0; the neutral pose is within limits."""
+        for name, parts in spec.partition_sets:
+            # The partition-aware likelihood scores, at stage 0, the segments it places.
+            if not replace(spec, partitions=parts).segments_placed_by(0):
+                field = "partitions" if name == DEFAULT_PARTITION_SET else f"partition_sets.{name}"
+                self.fail(
+                    f"{field}.{parts[0][0]}",
+                    "places no segment"
+                    " (the root segment's DOFs must all be in the first partition)",
+                )
+        for i, (value, d) in enumerate(zip(spec.neutral_pose, spec.dofs, strict=True)):
+            if not d.lower <= value <= d.upper:
+                self.fail(f"neutral_pose.{self.dof_names[i]}", "outside the DOF's limits")
