@@ -194,15 +194,67 @@ def _lerp(a: str, b: str, f: float) -> Anchor:
     return ((a, 1.0 - f), (b, f))
 
 
-def make_person(seed: int, knobs: RenderKnobs) -> PersonShape:
-    """A subject drawn from ``seed``: girths, cross-section shapes, clothes, hair and colours.
+_ZERO = (0.0, 0.0, 0.0)
 
-    Base sizes are an average adult's, in metres; ``knobs.radii_variation``
-    scales them per subject (one overall girth, then per body region), the
-    clothing widening ranges scale the clothed parts, and every colour is drawn
-    from the seed. The same seed and knobs give the same (equal) shape.
-    """
-    rng = np.random.default_rng([int(seed), 0x9E50])
+
+def _part(
+    name: str,
+    start: Anchor,
+    end: Anchor,
+    radii: tuple[float, float],
+    colour: tuple[int, int, int],
+    stretch: float = 1.0,
+    pad: float = 0.0,
+    start_offset: tuple[float, float, float] = _ZERO,
+    end_offset: tuple[float, float, float] = _ZERO,
+    frame: str = "body",
+    reference: str = "forward",
+    skin_part: bool = False,
+) -> Part:
+    """A :class:`Part` with the defaults most parts take (radii as floats)."""
+    return Part(
+        name,
+        start,
+        end,
+        start_offset,
+        end_offset,
+        frame,
+        stretch,
+        pad,
+        (float(radii[0]), float(radii[1])),
+        reference,
+        colour,
+        skin_part,
+    )
+
+
+@dataclass(frozen=True)
+class _Subject:
+    """One subject's draws: size factors about 1 per body region, cross-section aspects,
+    clothing widening, hair volume, the toes' turn (metres) and BGR colours."""
+
+    torso: float
+    arms: float
+    legs: float
+    head: float
+    hands: float
+    belly: float
+    aspect_arm: float
+    aspect_fore: float
+    aspect_leg: float
+    shirt: float
+    trousers: float
+    hair_volume: float
+    toe_out: float
+    skin_c: tuple[int, int, int]
+    shirt_c: tuple[int, int, int]
+    trousers_c: tuple[int, int, int]
+    shoe_c: tuple[int, int, int]
+    hair_c: tuple[int, int, int] | None
+
+
+def _draw_subject(rng: np.random.Generator, knobs: RenderKnobs) -> _Subject:
+    """The subject's sizes and colours, drawn in a fixed order (the order is the data)."""
     sigma = knobs.radii_variation
 
     def factor(spread: float) -> float:
@@ -225,176 +277,171 @@ def make_person(seed: int, knobs: RenderKnobs) -> PersonShape:
     trousers = rng.uniform(*knobs.trousers_widening)
     hair_volume = rng.uniform(*knobs.hair_volume)
     toe_out = rng.uniform(0.0, 0.04)
-
     skin = skin_colour(rng, knobs.skin_luma)
     shirt_c = random_colour(rng, (0.35, 0.9), (0.3, 0.85))
     trousers_c = random_colour(rng, (0.2, 0.8), (0.2, 0.6))
     shoe_c = neutral_colour(rng, (25.0, 70.0) if rng.uniform() < 0.7 else (180.0, 230.0))
     hair_c = neutral_colour(rng, (20.0, 60.0)) if knobs.hair else None
+    return _Subject(
+        torso, arms, legs, head, hands, belly, aspect_arm, aspect_fore, aspect_leg,
+        shirt, trousers, hair_volume, toe_out, skin, shirt_c, trousers_c, shoe_c, hair_c,
+    )  # fmt: skip
 
-    zero = (0.0, 0.0, 0.0)
 
-    def part(
-        name: str,
-        start: Anchor,
-        end: Anchor,
-        radii: tuple[float, float],
-        colour: tuple[int, int, int],
-        stretch: float = 1.0,
-        pad: float = 0.0,
-        start_offset: tuple[float, float, float] = zero,
-        end_offset: tuple[float, float, float] = zero,
-        frame: str = "body",
-        reference: str = "forward",
-        skin_part: bool = False,
-    ) -> Part:
-        return Part(
-            name,
-            start,
-            end,
-            start_offset,
-            end_offset,
-            frame,
-            stretch,
-            pad,
-            (float(radii[0]), float(radii[1])),
-            reference,
-            colour,
-            skin_part,
-        )
-
+def _trunk_parts(s: _Subject) -> list[Part]:
+    """Pelvis, belly, chest, neck, head and (with hair) the hair."""
     parts = [
-        part(
+        _part(
             "pelvis",
             _one("pelvis"),
             _one("pelvis"),
-            (0.1 * torso * trousers**0.5 * belly**0.5, 0.14 * torso * trousers**0.5),
-            trousers_c,
+            (0.1 * s.torso * s.trousers**0.5 * s.belly**0.5, 0.14 * s.torso * s.trousers**0.5),
+            s.trousers_c,
             start_offset=(0.0, 0.0, -0.1),
             end_offset=(0.0, 0.0, 0.12),
         ),
-        part(
+        _part(
             "belly",
             _lerp("pelvis", "thorax", 0.15),
             _lerp("pelvis", "thorax", 0.65),
-            (0.10 * torso * shirt * belly, 0.145 * torso * shirt),
-            shirt_c,
+            (0.10 * s.torso * s.shirt * s.belly, 0.145 * s.torso * s.shirt),
+            s.shirt_c,
             stretch=1.1,
         ),
-        part(
+        _part(
             "chest",
             _lerp("pelvis", "thorax", 0.4),
             _one("thorax"),
-            (0.11 * torso * shirt, 0.175 * torso * shirt),
-            shirt_c,
+            (0.11 * s.torso * s.shirt, 0.175 * s.torso * s.shirt),
+            s.shirt_c,
             stretch=1.05,
             end_offset=(0.0, 0.0, 0.01),
         ),
-        part(
+        _part(
             "neck",
             _one("thorax"),
             _lerp("thorax", "head", 0.55),
-            (0.052 * head, 0.058 * head),
-            shirt_c,
+            (0.052 * s.head, 0.058 * s.head),
+            s.shirt_c,
             start_offset=(0.0, 0.0, -0.03),
         ),
         # The head's long axis runs from below the head centre up to head_top,
         # so the centre sits on the joint "head" and the crown on "head_top".
-        part(
+        _part(
             "head",
             (("head", 2.0), ("head_top", -1.0)),
             _one("head_top"),
-            (0.098 * head, 0.078 * head),
-            skin,
+            (0.098 * s.head, 0.078 * s.head),
+            s.skin_c,
             stretch=1.04,
             skin_part=True,
         ),
     ]
-    if hair_c is not None:
+    if s.hair_c is not None:
         # A slightly larger ellipsoid pushed back and up: it wraps the crown and
         # the back of the head while the face stays in front of it.
         parts.append(
-            part(
+            _part(
                 "hair",
                 (("head", 1.7), ("head_top", -0.7)),
                 (("head_top", 1.12), ("head", -0.12)),
-                (0.098 * head * hair_volume, 0.078 * head * hair_volume * 1.04),
-                hair_c,
-                stretch=1.04 * hair_volume / 0.91,
-                start_offset=(0.0, -0.035 * head, 0.0),
-                end_offset=(0.0, -0.035 * head, 0.0),
+                (0.098 * s.head * s.hair_volume, 0.078 * s.head * s.hair_volume * 1.04),
+                s.hair_c,
+                stretch=1.04 * s.hair_volume / 0.91,
+                start_offset=(0.0, -0.035 * s.head, 0.0),
+                end_offset=(0.0, -0.035 * s.head, 0.0),
             )
         )
+    return parts
+
+
+def _side_parts(s: _Subject, side: str, sign: float) -> list[Part]:
+    """One side's shoulder, arm, hand, leg and shoe; ``sign`` -1 left, +1 right."""
+    return [
+        _part(
+            f"{side}_shoulder",
+            _one(f"{side}_shoulder"),
+            _one(f"{side}_shoulder"),
+            (0.058 * s.arms * s.shirt, 0.062 * s.arms * s.shirt),
+            s.shirt_c,
+            pad=0.06 * s.arms * s.shirt,
+            start_offset=(-0.01 * sign, 0.0, -0.005),
+            end_offset=(-0.01 * sign, 0.0, -0.005),
+        ),
+        _part(
+            f"{side}_upper_arm",
+            _one(f"{side}_shoulder"),
+            _one(f"{side}_elbow"),
+            (0.05 * s.arms * s.shirt, 0.05 * s.arms * s.shirt * s.aspect_arm),
+            s.shirt_c,
+            stretch=1.12,
+        ),
+        _part(
+            f"{side}_forearm",
+            _one(f"{side}_elbow"),
+            _one(f"{side}_wrist"),
+            (0.04 * s.arms * s.shirt * s.aspect_fore, 0.042 * s.arms * s.shirt),
+            s.shirt_c,
+            stretch=1.1,
+        ),
+        # A flat hand hanging at the side: wide front to back, thin across.
+        _part(
+            f"{side}_hand",
+            _one(f"{side}_wrist"),
+            ((f"{side}_hand", 1.5), (f"{side}_wrist", -0.5)),
+            (0.045 * s.hands, 0.024 * s.hands),
+            s.skin_c,
+            stretch=1.1,
+            skin_part=True,
+        ),
+        _part(
+            f"{side}_thigh",
+            _one(f"{side}_hip"),
+            _one(f"{side}_knee"),
+            (0.075 * s.legs * s.trousers, 0.075 * s.legs * s.trousers * s.aspect_leg),
+            s.trousers_c,
+            stretch=1.1,
+        ),
+        _part(
+            f"{side}_shin",
+            _one(f"{side}_knee"),
+            _one(f"{side}_ankle"),
+            (0.055 * s.legs * s.trousers, 0.055 * s.legs * s.trousers * s.aspect_leg),
+            s.trousers_c,
+            stretch=1.12,
+        ),
+        # From the heel to the toes along the horizontal heading, the sole
+        # about 9 cm below the ankle, toes turned a little outwards.
+        _part(
+            f"{side}_shoe",
+            _one(f"{side}_ankle"),
+            _one(f"{side}_ankle"),
+            (0.045, 0.048),
+            s.shoe_c,
+            stretch=1.1,
+            start_offset=(0.0, -0.06, -0.04),
+            end_offset=(sign * s.toe_out, 0.16, -0.05),
+            frame="ground",
+            reference="up",
+        ),
+    ]
+
+
+def make_person(seed: int, knobs: RenderKnobs) -> PersonShape:
+    """A subject drawn from ``seed``: girths, cross-section shapes, clothes, hair and colours.
+
+    Base sizes are an average adult's, in metres; ``knobs.radii_variation``
+    scales them per subject (one overall girth, then per body region), the
+    clothing widening ranges scale the clothed parts, and every colour is drawn
+    from the seed. The same seed and knobs give the same (equal) shape.
+    """
+    s = _draw_subject(np.random.default_rng([int(seed), 0x9E50]), knobs)
+    parts = _trunk_parts(s)
     for side, sign in (("l", -1.0), ("r", 1.0)):
-        parts += [
-            part(
-                f"{side}_shoulder",
-                _one(f"{side}_shoulder"),
-                _one(f"{side}_shoulder"),
-                (0.058 * arms * shirt, 0.062 * arms * shirt),
-                shirt_c,
-                pad=0.06 * arms * shirt,
-                start_offset=(-0.01 * sign, 0.0, -0.005),
-                end_offset=(-0.01 * sign, 0.0, -0.005),
-            ),
-            part(
-                f"{side}_upper_arm",
-                _one(f"{side}_shoulder"),
-                _one(f"{side}_elbow"),
-                (0.05 * arms * shirt, 0.05 * arms * shirt * aspect_arm),
-                shirt_c,
-                stretch=1.12,
-            ),
-            part(
-                f"{side}_forearm",
-                _one(f"{side}_elbow"),
-                _one(f"{side}_wrist"),
-                (0.04 * arms * shirt * aspect_fore, 0.042 * arms * shirt),
-                shirt_c,
-                stretch=1.1,
-            ),
-            # A flat hand hanging at the side: wide front to back, thin across.
-            part(
-                f"{side}_hand",
-                _one(f"{side}_wrist"),
-                ((f"{side}_hand", 1.5), (f"{side}_wrist", -0.5)),
-                (0.045 * hands, 0.024 * hands),
-                skin,
-                stretch=1.1,
-                skin_part=True,
-            ),
-            part(
-                f"{side}_thigh",
-                _one(f"{side}_hip"),
-                _one(f"{side}_knee"),
-                (0.075 * legs * trousers, 0.075 * legs * trousers * aspect_leg),
-                trousers_c,
-                stretch=1.1,
-            ),
-            part(
-                f"{side}_shin",
-                _one(f"{side}_knee"),
-                _one(f"{side}_ankle"),
-                (0.055 * legs * trousers, 0.055 * legs * trousers * aspect_leg),
-                trousers_c,
-                stretch=1.12,
-            ),
-            # From the heel to the toes along the horizontal heading, the sole
-            # about 9 cm below the ankle, toes turned a little outwards.
-            part(
-                f"{side}_shoe",
-                _one(f"{side}_ankle"),
-                _one(f"{side}_ankle"),
-                (0.045, 0.048),
-                shoe_c,
-                stretch=1.1,
-                start_offset=(0.0, -0.06, -0.04),
-                end_offset=(sign * toe_out, 0.16, -0.05),
-                frame="ground",
-                reference="up",
-            ),
-        ]
-    return PersonShape(int(seed), tuple(parts), skin, shirt_c, trousers_c, shoe_c, hair_c)
+        parts += _side_parts(s, side, sign)
+    return PersonShape(
+        int(seed), tuple(parts), s.skin_c, s.shirt_c, s.trousers_c, s.shoe_c, s.hair_c
+    )
 
 
 class Ellipsoids(NamedTuple):
