@@ -37,7 +37,7 @@ import math
 import xml.etree.ElementTree as ElementTree
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import cv2
 import numpy as np
@@ -539,78 +539,24 @@ def read_qualisys(path: Path, dtype: torch.dtype = torch.float32) -> Rig:
         raise CalibrationError(
             path, None, f"not valid XML ({exc}), expected a QTM export"
         ) from None
-    cameras = root.findall("cameras/camera")
-    if root.tag != "calibration" or not cameras:
+    elements = root.findall("cameras/camera")
+    if root.tag != "calibration" or not elements:
         raise CalibrationError(
             path, "cameras", "no <calibration><cameras><camera>, expected a Qualisys .qca.txt"
         )
-    names, K, dist, R, t, sizes, factors = [], [], [], [], [], [], []
-    for i, camera in enumerate(cameras):
-        name = camera.get("serial") or f"cam{i}"
-        where = f"camera[{name}]"
-        if camera.get("viewrotation", "0") not in ("0", "0.0"):
-            raise CalibrationError(
-                path,
-                f"{where}.viewrotation",
-                f"{camera.get('viewrotation')}: a rotated view is not supported, expected 0",
-            )
-        parts = {}
-        for tag in ("fov_video", "intrinsic", "transform"):
-            element = camera.find(tag)
-            if element is None:
-                raise CalibrationError(path, f"{where}.{tag}", "missing")
-            parts[tag] = element
-        left, top, right, bottom = _attributes(
-            parts["fov_video"], ("left", "top", "right", "bottom"), path, f"{where}.fov_video"
-        )
-        fu, fv, cu, cv, skew = (
-            v / QUALISYS_SUBPIXELS
-            for v in _attributes(
-                parts["intrinsic"],
-                ("focalLengthU", "focalLengthV", "centerPointU", "centerPointV", "skew"),
-                path,
-                f"{where}.intrinsic",
-            )
-        )
-        k1, k2, k3, p1, p2 = _attributes(
-            parts["intrinsic"],
-            (
-                "radialDistortion1",
-                "radialDistortion2",
-                "radialDistortion3",
-                "tangentalDistortion1",
-                "tangentalDistortion2",
-            ),
-            path,
-            f"{where}.intrinsic",
-        )
-        rows = _attributes(
-            parts["transform"],
-            (*(f"r{a}{b}" for a in "123" for b in "123"), "x", "y", "z"),
-            path,
-            f"{where}.transform",
-        )
-        rotation = _QUALISYS_TO_OPENCV @ np.asarray(rows[:9]).reshape(3, 3)
-        centre = np.asarray(rows[9:]) * UNITS["mm"]
-        names.append(name)
-        sizes.append((round(right - left + 1), round(bottom - top + 1)))
-        K.append(np.array([[fu, skew, cu - left], [0.0, fv, cv - top], [0.0, 0.0, 1.0]]))
-        dist.append(np.array([k1, k2, p1, p2, k3]))
-        R.append(rotation)
-        t.append(-rotation @ centre)
-        factors.append(_video_resolution(camera, path, where))
+    read = [_qualisys_camera(camera, i, path) for i, camera in enumerate(elements)]
     rig = make_rig(
-        names,
-        np.stack(K),
-        np.stack(dist),
-        np.stack(R),
-        np.stack(t),
-        sizes,
+        [c.name for c in read],
+        np.stack([c.K for c in read]),
+        np.stack([c.dist for c in read]),
+        np.stack([c.R for c in read]),
+        np.stack([c.t for c in read]),
+        [c.size for c in read],
         str(path),
         torch.float64,
     )
     # a video recorded below the calibrated 1080p: that camera scaled (factor 1: itself)
-    cameras = [rig.subset([i]).scaled(f) for i, f in enumerate(factors)]
+    cameras = [rig.subset([i]).scaled(c.factor) for i, c in enumerate(read)]
     return make_rig(
         rig.names,
         torch.cat([c.K for c in cameras]),
@@ -620,6 +566,79 @@ def read_qualisys(path: Path, dtype: torch.dtype = torch.float32) -> Rig:
         [c.image_sizes[0] for c in cameras],
         str(path),
         dtype,
+    )
+
+
+class _QualisysCamera(NamedTuple):
+    """One ``<camera>`` in OpenCV's terms: K (3, 3) pixels of the video window, dist
+    (k1, k2, p1, p2, k3), R (3, 3) world-to-camera, t (3,) metres, the video window's
+    (width, height) and the video resolution's factor on the calibrated 1080p."""
+
+    name: str
+    K: np.ndarray
+    dist: np.ndarray
+    R: np.ndarray
+    t: np.ndarray
+    size: tuple[int, int]
+    factor: float
+
+
+def _qualisys_camera(camera: ElementTree.Element, index: int, path: Path) -> _QualisysCamera:
+    """One ``<camera>`` of a QTM export, as :func:`read_qualisys` describes it."""
+    name = camera.get("serial") or f"cam{index}"
+    where = f"camera[{name}]"
+    if camera.get("viewrotation", "0") not in ("0", "0.0"):
+        raise CalibrationError(
+            path,
+            f"{where}.viewrotation",
+            f"{camera.get('viewrotation')}: a rotated view is not supported, expected 0",
+        )
+    parts = {}
+    for tag in ("fov_video", "intrinsic", "transform"):
+        element = camera.find(tag)
+        if element is None:
+            raise CalibrationError(path, f"{where}.{tag}", "missing")
+        parts[tag] = element
+    left, top, right, bottom = _attributes(
+        parts["fov_video"], ("left", "top", "right", "bottom"), path, f"{where}.fov_video"
+    )
+    fu, fv, cu, cv, skew = (
+        v / QUALISYS_SUBPIXELS
+        for v in _attributes(
+            parts["intrinsic"],
+            ("focalLengthU", "focalLengthV", "centerPointU", "centerPointV", "skew"),
+            path,
+            f"{where}.intrinsic",
+        )
+    )
+    k1, k2, k3, p1, p2 = _attributes(
+        parts["intrinsic"],
+        (
+            "radialDistortion1",
+            "radialDistortion2",
+            "radialDistortion3",
+            "tangentalDistortion1",
+            "tangentalDistortion2",
+        ),
+        path,
+        f"{where}.intrinsic",
+    )
+    rows = _attributes(
+        parts["transform"],
+        (*(f"r{a}{b}" for a in "123" for b in "123"), "x", "y", "z"),
+        path,
+        f"{where}.transform",
+    )
+    rotation = _QUALISYS_TO_OPENCV @ np.asarray(rows[:9]).reshape(3, 3)
+    centre = np.asarray(rows[9:]) * UNITS["mm"]
+    return _QualisysCamera(
+        name,
+        np.array([[fu, skew, cu - left], [0.0, fv, cv - top], [0.0, 0.0, 1.0]]),
+        np.array([k1, k2, p1, p2, k3]),
+        rotation,
+        -rotation @ centre,
+        (round(right - left + 1), round(bottom - top + 1)),
+        _video_resolution(camera, path, where),
     )
 
 
