@@ -205,74 +205,10 @@ def read_asf(path: str | Path) -> Skeleton:
     for needed in ("root", "bonedata", "hierarchy"):
         if needed not in sections:
             raise MotionFormatError(path, f":{needed}", "missing, expected an ASF section")
-
-    # Without :units, a unit is an inch and angles are degrees, as in CMU's files.
-    metres_per_unit, radians_per_angle = METRES_PER_INCH, np.pi / 180.0
-    for number, line in sections.get("units", (0, []))[1]:
-        key, *words = line.split()
-        if key == "length":
-            value = _numbers(words, 1, path, number, "length")[0]
-            if value <= 0:
-                raise MotionFormatError(path, f"line {number}", "length: expected > 0")
-            metres_per_unit = METRES_PER_INCH / value
-        elif key == "angle":
-            unit = words[0].lower() if words else ""
-            if unit not in ("deg", "rad"):
-                raise MotionFormatError(
-                    path, f"line {number}", f"angle {unit!r}, expected 'deg' or 'rad'"
-                )
-            radians_per_angle = np.pi / 180.0 if unit == "deg" else 1.0
-
-    root_order: tuple[str, ...] = ("tx", "ty", "tz", "rx", "ry", "rz")
-    root_axis, root_position, root_orientation = "xyz", [0.0] * 3, [0.0] * 3
-    for number, line in sections["root"][1]:
-        key, *words = line.split()
-        if key == "order":
-            root_order = tuple(w.lower() for w in words)
-            if any(d not in _DOFS[:6] for d in root_order) or len(set(root_order)) != len(
-                root_order
-            ):
-                raise MotionFormatError(
-                    path, f"line {number}", f"order {' '.join(words)!r}, expected TX..RZ"
-                )
-        elif key == "axis":
-            root_axis = _order(words[0] if words else "", path, number)
-        elif key == "position":
-            root_position = _numbers(words, 3, path, number, "position")
-        elif key == "orientation":
-            root_orientation = _numbers(words, 3, path, number, "orientation")
-
+    metres_per_unit, radians_per_angle = _asf_units(sections.get("units", (0, []))[1], path)
+    root_order, root_axis, root_position, root_orientation = _asf_root(sections["root"][1], path)
     bones = _read_bones(sections["bonedata"][1], path)
-    children: dict[str, list[str]] = {}
-    hierarchy_line, hierarchy = sections["hierarchy"]
-    for number, line in hierarchy:
-        parent, *kids = line.split()
-        if parent in ("begin", "end"):
-            continue
-        for name in (parent, *kids):
-            if name != "root" and name not in bones:
-                raise MotionFormatError(
-                    path, f"line {number}", f"bone {name!r} is not in :bonedata"
-                )
-        children.setdefault(parent, []).extend(kids)
-
-    names, parents, seen = ["root"], [-1], {"root"}
-    stack = [(kid, 0) for kid in reversed(children.get("root", []))]
-    while stack:  # depth first, so the joint order follows the file's hierarchy
-        name, parent = stack.pop()
-        if name in seen:
-            raise MotionFormatError(
-                path, f"line {hierarchy_line}", f"bone {name!r} has two parents or a cycle"
-            )
-        seen.add(name)
-        names.append(name)
-        parents.append(parent)
-        stack.extend((kid, len(names) - 1) for kid in reversed(children.get(name, [])))
-    orphans = sorted(set(bones) - seen)
-    if orphans:
-        raise MotionFormatError(
-            path, f"line {hierarchy_line}", f"bones not reachable from the root: {orphans}"
-        )
+    names, parents = _asf_hierarchy(*sections["hierarchy"], bones, path)
 
     directions = np.zeros((len(names), 3))
     lengths, axes = np.zeros(len(names)), np.zeros((len(names), 3))
@@ -302,6 +238,90 @@ def read_asf(path: str | Path) -> Skeleton:
         radians_per_angle=radians_per_angle,
         source=str(path),
     )
+
+
+def _asf_units(lines: list[tuple[int, str]], path: Path) -> tuple[float, float]:
+    """(metres per length unit, radians per angle unit) from the :units section's lines.
+
+    Without :units, a unit is an inch and angles are degrees, as in CMU's files.
+    """
+    metres_per_unit, radians_per_angle = METRES_PER_INCH, np.pi / 180.0
+    for number, line in lines:
+        key, *words = line.split()
+        if key == "length":
+            value = _numbers(words, 1, path, number, "length")[0]
+            if value <= 0:
+                raise MotionFormatError(path, f"line {number}", "length: expected > 0")
+            metres_per_unit = METRES_PER_INCH / value
+        elif key == "angle":
+            unit = words[0].lower() if words else ""
+            if unit not in ("deg", "rad"):
+                raise MotionFormatError(
+                    path, f"line {number}", f"angle {unit!r}, expected 'deg' or 'rad'"
+                )
+            radians_per_angle = np.pi / 180.0 if unit == "deg" else 1.0
+    return metres_per_unit, radians_per_angle
+
+
+def _asf_root(
+    lines: list[tuple[int, str]], path: Path
+) -> tuple[tuple[str, ...], str, list[float], list[float]]:
+    """The :root section: its DOF order, axis order, position and orientation (file units)."""
+    root_order: tuple[str, ...] = ("tx", "ty", "tz", "rx", "ry", "rz")
+    root_axis, root_position, root_orientation = "xyz", [0.0] * 3, [0.0] * 3
+    for number, line in lines:
+        key, *words = line.split()
+        if key == "order":
+            root_order = tuple(w.lower() for w in words)
+            if any(d not in _DOFS[:6] for d in root_order) or len(set(root_order)) != len(
+                root_order
+            ):
+                raise MotionFormatError(
+                    path, f"line {number}", f"order {' '.join(words)!r}, expected TX..RZ"
+                )
+        elif key == "axis":
+            root_axis = _order(words[0] if words else "", path, number)
+        elif key == "position":
+            root_position = _numbers(words, 3, path, number, "position")
+        elif key == "orientation":
+            root_orientation = _numbers(words, 3, path, number, "orientation")
+    return root_order, root_axis, root_position, root_orientation
+
+
+def _asf_hierarchy(
+    hierarchy_line: int, hierarchy: list[tuple[int, str]], bones: dict[str, _Bone], path: Path
+) -> tuple[list[str], list[int]]:
+    """The joints depth first from "root" (the file's order) and each one's parent index."""
+    children: dict[str, list[str]] = {}
+    for number, line in hierarchy:
+        parent, *kids = line.split()
+        if parent in ("begin", "end"):
+            continue
+        for name in (parent, *kids):
+            if name != "root" and name not in bones:
+                raise MotionFormatError(
+                    path, f"line {number}", f"bone {name!r} is not in :bonedata"
+                )
+        children.setdefault(parent, []).extend(kids)
+
+    names, parents, seen = ["root"], [-1], {"root"}
+    stack = [(kid, 0) for kid in reversed(children.get("root", []))]
+    while stack:  # depth first, so the joint order follows the file's hierarchy
+        name, parent = stack.pop()
+        if name in seen:
+            raise MotionFormatError(
+                path, f"line {hierarchy_line}", f"bone {name!r} has two parents or a cycle"
+            )
+        seen.add(name)
+        names.append(name)
+        parents.append(parent)
+        stack.extend((kid, len(names) - 1) for kid in reversed(children.get(name, [])))
+    orphans = sorted(set(bones) - seen)
+    if orphans:
+        raise MotionFormatError(
+            path, f"line {hierarchy_line}", f"bones not reachable from the root: {orphans}"
+        )
+    return names, parents
 
 
 def euler_matrices(angles: np.ndarray, order: str) -> np.ndarray:
