@@ -209,7 +209,14 @@ def _parse(path: Path) -> tuple[list[_Joint], np.ndarray, float]:
         raise tokens.error(f"found {tokens.peek()!r} after the root joint, expected MOTION")
     if not tokens.motion_line:
         raise MotionFormatError(source, f"line {len(lines)}", "the file ends before MOTION")
-    header = [(n + 1, lines[n].strip()) for n in range(tokens.motion_line + 1, len(lines))]
+    num_frames, frame_time, time_line = _motion_header(lines, tokens.motion_line, source)
+    values = _frame_values(lines, time_line, num_frames, columns, source)
+    return joints, values, frame_time
+
+
+def _motion_header(lines: list[str], motion_line: int, source: str) -> tuple[int, float, int]:
+    """The frame count, the frame time (s) and the 1-based line of 'Frame Time:'."""
+    header = [(n + 1, lines[n].strip()) for n in range(motion_line + 1, len(lines))]
     header = [(n, line) for n, line in header if line][:2]
     if len(header) < 2:
         raise MotionFormatError(
@@ -238,7 +245,13 @@ def _parse(path: Path) -> tuple[list[_Joint], np.ndarray, float]:
             f"line {time_line}",
             f"Frame Time {time_word} s, expected {MIN_FRAME_TIME:g} to {MAX_FRAME_TIME:g} s",
         )
-    num_frames = int(frames_word)
+    return int(frames_word), frame_time, time_line
+
+
+def _frame_values(
+    lines: list[str], time_line: int, num_frames: int, columns: int, source: str
+) -> np.ndarray:
+    """The (num_frames, columns) channel values on the lines after 'Frame Time:'."""
     data_lines = [(n, line) for n, line in enumerate(lines[time_line:], start=time_line + 1)]
     data_lines = [(n, line) for n, line in data_lines if line.strip()]
     if len(data_lines) < num_frames:
@@ -277,7 +290,7 @@ def _parse(path: Path) -> tuple[list[_Joint], np.ndarray, float]:
         raise MotionFormatError(
             source, f"line {data_lines[bad][0]}", "a value is not finite, expected finite numbers"
         )
-    return joints, values, frame_time
+    return values
 
 
 def read_bvh(path: str | Path, scale: float = 0.01, up: str = "y") -> Motion:
