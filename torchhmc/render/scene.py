@@ -381,6 +381,64 @@ def _shade_plate(
     return colour * (light * (1.0 + variation))[:, None]
 
 
+def _camera_plate(
+    view: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray],
+    size: tuple[int, int],
+    rng: np.random.Generator,
+    room: tuple[float, float, float],
+    distractors: tuple[Distractor, ...],
+    palette: dict[str, tuple[float, float, float]],
+    grids: list[np.ndarray],
+    knobs: RenderKnobs,
+) -> CameraPlate:
+    """One camera's plate. ``view``: its centre (3,) m, K (3, 3), dist (5,), R (3, 3) and
+    t (3,) m; ``size``: (w, h) pixels. The undistorted canvas ray-cast and shaded, its
+    floor points (metres), the distortion maps and the distorted plate; two drift phases
+    drawn from ``rng`` last (the order of the scene's draws is its data)."""
+    centre, K, dist, R, t = view
+    sources, (wc, hc), Kc = _canvas_maps(K, dist, size)
+    us, vs = np.meshgrid(np.arange(wc, dtype=np.float64), np.arange(hc, dtype=np.float64))
+    pixels = np.stack([us, vs, np.ones_like(us)], axis=-1)
+    rays = pixels @ (R.T @ np.linalg.inv(Kc)).T  # world directions, camera z = 1
+    hits, kind, which, axis = _ray_cast(centre, rays, room, distractors, Kc, R, t)
+    colour = _shade_plate(
+        hits.reshape(-1, 3),
+        kind.ravel(),
+        which.ravel(),
+        axis.ravel(),
+        distractors,
+        palette,
+        grids,
+        knobs,
+        room,
+    )
+    canvas = np.clip(colour, 0, 255).round().astype(np.uint8).reshape(hc, wc, 3)
+    floor_xy = np.where((kind == _FLOOR)[..., None], hits[..., :2], np.nan)
+    map1, map2 = cv2.convertMaps(sources[..., 0], sources[..., 1], cv2.CV_16SC2)
+    nearest, _ = cv2.convertMaps(
+        sources[..., 0], sources[..., 1], cv2.CV_16SC2, nninterpolation=True
+    )
+    plate = cv2.remap(canvas, map1, map2, cv2.INTER_LINEAR)
+    arrays = [
+        canvas,
+        floor_xy.astype(np.float32).reshape(hc, wc, 2),
+        Kc,
+        R,
+        t,
+        centre,
+        K,
+        dist,
+        map1,
+        map2,
+        nearest,
+        plate,
+        rng.uniform(0.0, 2.0 * math.pi, size=2),
+    ]
+    for array in arrays:
+        array.setflags(write=False)  # shared by every frame: nobody may paint on it
+    return CameraPlate(*arrays)
+
+
 def make_scene(rig: Rig, knobs: RenderKnobs, seed: int) -> Scene:
     """The empty scene for ``rig`` drawn from ``seed``: room, distractors, plates, sensor.
 
@@ -406,56 +464,18 @@ def make_scene(rig: Rig, knobs: RenderKnobs, seed: int) -> Scene:
     }
     grids = [rng.uniform(-1.0, 1.0, size=(97, 97)).astype(np.float32) for _ in range(3)]
     distractors = _place_distractors(rng, rig, room, knobs)
-    K_all = rig.K.double().numpy()
-    dist_all = rig.dist.double().numpy()
-    R_all = rig.R.double().numpy()
-    t_all = rig.t.double().numpy()
     size = rig.image_sizes[0]
-    cameras = []
-    for c in range(rig.num_cameras):
-        sources, (wc, hc), Kc = _canvas_maps(K_all[c], dist_all[c], size)
-        us, vs = np.meshgrid(np.arange(wc, dtype=np.float64), np.arange(hc, dtype=np.float64))
-        pixels = np.stack([us, vs, np.ones_like(us)], axis=-1)
-        rays = pixels @ (R_all[c].T @ np.linalg.inv(Kc)).T  # world directions, camera z = 1
-        hits, kind, which, axis = _ray_cast(
-            centres[c], rays, room, distractors, Kc, R_all[c], t_all[c]
-        )
-        colour = _shade_plate(
-            hits.reshape(-1, 3),
-            kind.ravel(),
-            which.ravel(),
-            axis.ravel(),
-            distractors,
-            palette,
-            grids,
-            knobs,
-            room,
-        )
-        canvas = np.clip(colour, 0, 255).round().astype(np.uint8).reshape(hc, wc, 3)
-        floor_xy = np.where((kind == _FLOOR)[..., None], hits[..., :2], np.nan)
-        map1, map2 = cv2.convertMaps(sources[..., 0], sources[..., 1], cv2.CV_16SC2)
-        nearest, _ = cv2.convertMaps(
-            sources[..., 0], sources[..., 1], cv2.CV_16SC2, nninterpolation=True
-        )
-        plate = cv2.remap(canvas, map1, map2, cv2.INTER_LINEAR)
-        arrays = [
-            canvas,
-            floor_xy.astype(np.float32).reshape(hc, wc, 2),
-            Kc,
-            R_all[c],
-            t_all[c],
-            centres[c],
-            K_all[c],
-            dist_all[c],
-            map1,
-            map2,
-            nearest,
-            plate,
-            rng.uniform(0.0, 2.0 * math.pi, size=2),
-        ]
-        for array in arrays:
-            array.setflags(write=False)  # shared by every frame: nobody may paint on it
-        cameras.append(CameraPlate(*arrays))
+    views = zip(
+        centres,
+        rig.K.double().numpy(),
+        rig.dist.double().numpy(),
+        rig.R.double().numpy(),
+        rig.t.double().numpy(),
+        strict=True,
+    )
+    cameras = [
+        _camera_plate(view, size, rng, room, distractors, palette, grids, knobs) for view in views
+    ]
     noise = None
     if knobs.noise_sigma > 0:
         w, h = size
