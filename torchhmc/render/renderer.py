@@ -115,20 +115,13 @@ def _draw_shadow(
     return (int(x0), int(y0), int(x1), int(y1))
 
 
-def _draw_parts(
-    cam: CameraPlate,
-    parts: Ellipsoids,
-    colours: np.ndarray,
-    ambient: float,
-    canvas: np.ndarray,
-    labels: np.ndarray,
-) -> Box | None:
-    """Z-buffer every ellipsoid into ``canvas`` (Hc, Wc, 3) uint8 and ``labels`` (Hc, Wc) uint8.
-
-    colours: (N, 3) BGR floats. Labels get 1 + the part index where it is seen.
-    Returns the canvas box holding every drawn part, or None.
-    """
-    hc, wc = labels.shape
+def _part_boxes(
+    cam: CameraPlate, parts: Ellipsoids, size: tuple[int, int]
+) -> tuple[np.ndarray, np.ndarray]:
+    """Each ellipsoid's canvas box (N, 4) int64 (x0, y0, x1, y1), clipped to ``size`` (wc, hc),
+    from the dual conic of its image, and whether it is drawn (N,) bool: wholly in front of
+    the near plane, finite, and a non-empty box."""
+    wc, hc = size
     centres, axes, semi = parts
     n = len(centres)
     E = axes * semi[:, None, :]  # (N, 3, 3): columns the scaled semi-axes
@@ -152,6 +145,25 @@ def _draw_parts(
     boxes[valid, 2] = np.minimum(np.ceil(mid_u[valid] + half_u[valid]) + 1, wc)
     boxes[valid, 3] = np.minimum(np.ceil(mid_v[valid] + half_v[valid]) + 1, hc)
     valid &= (boxes[:, 2] > boxes[:, 0]) & (boxes[:, 3] > boxes[:, 1])
+    return boxes, valid
+
+
+def _draw_parts(
+    cam: CameraPlate,
+    parts: Ellipsoids,
+    colours: np.ndarray,
+    ambient: float,
+    canvas: np.ndarray,
+    labels: np.ndarray,
+) -> Box | None:
+    """Z-buffer every ellipsoid into ``canvas`` (Hc, Wc, 3) uint8 and ``labels`` (Hc, Wc) uint8.
+
+    colours: (N, 3) BGR floats. Labels get 1 + the part index where it is seen.
+    Returns the canvas box holding every drawn part, or None.
+    """
+    hc, wc = labels.shape
+    centres, axes, semi = parts
+    boxes, valid = _part_boxes(cam, parts, (wc, hc))
     if not valid.any():
         return None
     union = (
