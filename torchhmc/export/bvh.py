@@ -36,7 +36,7 @@ from pathlib import Path
 import numpy as np
 
 from torchhmc.atomic import atomic_write
-from torchhmc.body.spec import BodySpec
+from torchhmc.body.spec import BodySpec, Segment
 from torchhmc.export.axes import BVH_Y_UP
 
 #: BVH file units per metre: centimetres, the common unit of BVH files.
@@ -95,7 +95,38 @@ def bvh_layout(spec: BodySpec, points: Sequence[str] | None = None) -> tuple[Bvh
     for i, seg in enumerate(spec.segments):
         if seg.parent >= 0:
             children[seg.parent].append(i)
-    dof_names = spec.dof_names
+    placed, ends = _place_points(spec, wanted, children)
+    channels: list[BvhChannel] = []
+    lines = ["HIERARCHY"]
+
+    def write(i: int, depth: int) -> None:
+        seg = spec.segments[i]
+        pad = "\t" * depth
+        lines.append(f"{pad}{'ROOT' if seg.parent < 0 else 'JOINT'} {seg.name}")
+        lines.append(f"{pad}{{")
+        offset = BVH_Y_UP @ np.asarray(seg.origin) * CENTIMETRES
+        lines.append(f"{pad}\tOFFSET {_fmt(offset)}")
+        mine = _segment_channels(seg, offset, spec.dof_names)
+        channels.extend(mine)
+        lines.append(f"{pad}\tCHANNELS {len(mine)} {' '.join(c.channel for c in mine)}".rstrip())
+        for child in children[i]:
+            write(child, depth + 1)
+        for local in ends[i]:
+            lines.append(f"{pad}\tEnd Site")
+            lines.append(f"{pad}\t{{")
+            lines.append(f"{pad}\t\tOFFSET {_fmt(BVH_Y_UP @ local * CENTIMETRES)}")
+            lines.append(f"{pad}\t}}")
+        lines.append(f"{pad}}}")
+
+    write(next(i for i, s in enumerate(spec.segments) if s.parent < 0), 0)
+    return BvhLayout(tuple(channels), placed), "\n".join(lines) + "\n"
+
+
+def _place_points(
+    spec: BodySpec, wanted: list[str], children: dict[int, list[int]]
+) -> tuple[dict[str, str], dict[int, list[np.ndarray]]]:
+    """Where each wanted point sits in the file: {point: joint or End Site name}, and each
+    segment's End Site offsets (segment frame, metres; a leaf gets its cone's far end)."""
     placed: dict[str, str] = {}
     ends: dict[int, list[np.ndarray]] = {i: [] for i in range(len(spec.segments))}
     for name in wanted:
@@ -123,52 +154,36 @@ def bvh_layout(spec: BodySpec, points: Sequence[str] | None = None) -> tuple[Bvh
     for i, seg in enumerate(spec.segments):
         if not children[i] and not ends[i]:  # a leaf needs a tip: its cone's far end
             ends[i].append(np.asarray(seg.cone.axis) * seg.cone.length)
+    return placed, ends
 
+
+def _segment_channels(
+    seg: Segment, offset: np.ndarray, dof_names: Sequence[str]
+) -> list[BvhChannel]:
+    """One joint's channels: its positions (file axes, centimetres over its OFFSET) if it
+    translates, then its rotations, padded to three distinct axes for Blender."""
     channels: list[BvhChannel] = []
-    lines = ["HIERARCHY"]
-
-    def write(i: int, depth: int) -> None:
-        seg = spec.segments[i]
-        pad = "\t" * depth
-        lines.append(f"{pad}{'ROOT' if seg.parent < 0 else 'JOINT'} {seg.name}")
-        lines.append(f"{pad}{{")
-        offset = BVH_Y_UP @ np.asarray(seg.origin) * CENTIMETRES
-        lines.append(f"{pad}\tOFFSET {_fmt(offset)}")
-        names: list[str] = []
-        if seg.translation:
-            for k in range(3):
-                j = int(np.argmax(np.abs(BVH_Y_UP[k])))
-                sign = float(BVH_Y_UP[k, j])
-                names.append(f"{_AXIS_LETTERS[k]}position")
-                channels.append(
-                    BvhChannel(
-                        seg.name,
-                        names[-1],
-                        dof_names[seg.translation[j]],
-                        sign * CENTIMETRES,
-                        float(offset[k]),
-                    )
+    if seg.translation:
+        for k in range(3):
+            j = int(np.argmax(np.abs(BVH_Y_UP[k])))
+            sign = float(BVH_Y_UP[k, j])
+            channels.append(
+                BvhChannel(
+                    seg.name,
+                    f"{_AXIS_LETTERS[k]}position",
+                    dof_names[seg.translation[j]],
+                    sign * CENTIMETRES,
+                    float(offset[k]),
                 )
-        axes = [(_file_axis(axis), dof) for dof, axis in seg.rotation]
-        used = [k for (k, _), _ in axes]
-        rotations = [(k, sign, dof_names[dof]) for (k, sign), dof in axes]
-        if len(set(used)) == len(used) <= 3:  # pad to three distinct axes for Blender
-            rotations += [(k, 1.0, None) for k in range(3) if k not in used]
-        for k, sign, dof in rotations:
-            names.append(f"{_AXIS_LETTERS[k]}rotation")
-            channels.append(BvhChannel(seg.name, names[-1], dof, sign))
-        lines.append(f"{pad}\tCHANNELS {len(names)} {' '.join(names)}".rstrip())
-        for child in children[i]:
-            write(child, depth + 1)
-        for local in ends[i]:
-            lines.append(f"{pad}\tEnd Site")
-            lines.append(f"{pad}\t{{")
-            lines.append(f"{pad}\t\tOFFSET {_fmt(BVH_Y_UP @ local * CENTIMETRES)}")
-            lines.append(f"{pad}\t}}")
-        lines.append(f"{pad}}}")
-
-    write(next(i for i, s in enumerate(spec.segments) if s.parent < 0), 0)
-    return BvhLayout(tuple(channels), placed), "\n".join(lines) + "\n"
+            )
+    axes = [(_file_axis(axis), dof) for dof, axis in seg.rotation]
+    used = [k for (k, _), _ in axes]
+    rotations = [(k, sign, dof_names[dof]) for (k, sign), dof in axes]
+    if len(set(used)) == len(used) <= 3:  # pad to three distinct axes for Blender
+        rotations += [(k, 1.0, None) for k in range(3) if k not in used]
+    for k, sign, dof in rotations:
+        channels.append(BvhChannel(seg.name, f"{_AXIS_LETTERS[k]}rotation", dof, sign))
+    return channels
 
 
 def bvh_motion(spec: BodySpec, layout: BvhLayout, poses: np.ndarray) -> np.ndarray:
