@@ -262,22 +262,7 @@ def study_metrics(
     per_run_abs = error.mean(axis=(1, 2))
     per_run_pck = (error <= settings.pck_mm).mean(axis=(1, 2))
     per_run_fail = (error > settings.failure_mm).mean(axis=(1, 2))
-    flat_est = est.reshape(runs, -1)  # (R, T*J*3)
-    flat_sq = (est**2).sum(axis=-1).reshape(runs, -1)  # (R, T*J)
-
     weights = np.vstack([np.full((1, runs), 1.0 / runs), bootstrap_weights(runs, settings)])
-    # A resample of R runs is a sample of R: the same unbiased divisor and floor.
-    unbiased = runs / (runs - 1) if runs > 1 else 0.0
-
-    def across_runs(w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Dispersion and squared bias b^2 (noise floor removed) per (draw, frame, joint),
-        mm and mm^2, for run weights w (B, R)."""
-        mean = (w @ flat_est).reshape(len(w), *gt.shape)  # (B, T, J, 3)
-        spread = (w @ flat_sq).reshape(len(w), *gt.shape[:2]) - (mean**2).sum(-1)
-        var = np.clip(spread, 0.0, None) * unbiased  # S^2, divisor R - 1
-        b2 = ((mean - gt[None]) ** 2).sum(-1) - var / runs
-        return np.sqrt(var), b2
-
     columns = {
         "rmse_mm": np.sqrt(weights @ per_run_sq),
         "mpjpe_mm": weights @ per_run_abs,
@@ -285,36 +270,14 @@ def study_metrics(
         "failure_rate": weights @ per_run_fail,
         "lost_runs": weights @ lost.astype(np.float64),
     }
-    # Row 0 (the figure itself) per frame and joint, then the draws in chunks.
-    point_dispersion, point_b2 = (a[0] for a in across_runs(weights[:1]))  # (T, J)
-    dispersion, sq_bias = [point_dispersion.mean()[None]], [point_b2.mean()[None]]
-    draws = weights[1:]
-    for chunk in np.array_split(draws, max(1, len(draws) // 64)):
-        d, b2 = across_runs(chunk)
-        dispersion.append(d.mean(axis=(1, 2)))
-        sq_bias.append(b2.mean(axis=(1, 2)))
-    columns["dispersion_mm"] = np.concatenate(dispersion)
+    point_dispersion, point_b2, columns["dispersion_mm"], b2 = _across_runs(est, gt, weights)
     # The bias is bootstrapped on the squared scale, where its estimate is unbiased and the
     # re-centring removes what a resample adds (a resample's b^2 is centred on the plain
     # |x̄ - g|^2 of the sample: its own floor correction is for its repeated runs), then
     # the square root of the draws (a monotone map: their percentiles map too).
-    b2 = np.concatenate(sq_bias)
     b2_draws = b2[1:] + (b2[0] - b2[1:].mean())
     columns["bias_mm"] = np.sqrt(np.clip(np.concatenate([b2[:1], b2_draws]), 0.0, None))
-
-    scalars = {}
-    for name in CRITERIA:
-        if name == "bias_mm":
-            # The interval of b^2 (its draws re-centred above), then its root.
-            sq = bootstrap_interval(float(b2[0]), b2_draws, settings.confidence, None, runs)
-            lo, hi = (math.sqrt(max(v, 0.0)) for v in (sq.lo, sq.hi))
-            scalars[name] = Interval(float(columns[name][0]), lo, hi)
-            continue
-        top = 1.0 if name in SHARES else np.inf
-        values = columns[name]
-        scalars[name] = bootstrap_interval(
-            float(values[0]), values[1:], settings.confidence, (0.0, top), runs
-        )
+    scalars = _intervals(columns, float(b2[0]), b2_draws, settings, runs)
 
     return StudyMetrics(
         scalars=scalars,
@@ -338,6 +301,65 @@ def study_metrics(
             "lost": lost,
         },
     )
+
+
+def _across_runs(
+    est: np.ndarray, gt: np.ndarray, weights: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Dispersion and squared bias across runs, mm and mm^2.
+
+    est: (R, T, J, 3) mm; gt: (T, J, 3) mm; weights: (1 + B, R) run weights, row 0 the
+    plain mean, then the bootstrap draws. Returns row 0's dispersion and b^2 per frame
+    and joint (T, J) each, and per row the dispersion (1 + B,) and b^2 (1 + B,) averaged
+    over frames and joints (b^2 with the noise floor removed).
+    """
+    runs = est.shape[0]
+    flat_est = est.reshape(runs, -1)  # (R, T*J*3)
+    flat_sq = (est**2).sum(axis=-1).reshape(runs, -1)  # (R, T*J)
+    # A resample of R runs is a sample of R: the same unbiased divisor and floor.
+    unbiased = runs / (runs - 1) if runs > 1 else 0.0
+
+    def spread(w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Dispersion and b^2 per (draw, frame, joint) for run weights w (B, R)."""
+        mean = (w @ flat_est).reshape(len(w), *gt.shape)  # (B, T, J, 3)
+        second = (w @ flat_sq).reshape(len(w), *gt.shape[:2]) - (mean**2).sum(-1)
+        var = np.clip(second, 0.0, None) * unbiased  # S^2, divisor R - 1
+        b2 = ((mean - gt[None]) ** 2).sum(-1) - var / runs
+        return np.sqrt(var), b2
+
+    # Row 0 (the figure itself) per frame and joint, then the draws in chunks.
+    point_dispersion, point_b2 = (a[0] for a in spread(weights[:1]))  # (T, J)
+    dispersion, sq_bias = [point_dispersion.mean()[None]], [point_b2.mean()[None]]
+    draws = weights[1:]
+    for chunk in np.array_split(draws, max(1, len(draws) // 64)):
+        d, b2 = spread(chunk)
+        dispersion.append(d.mean(axis=(1, 2)))
+        sq_bias.append(b2.mean(axis=(1, 2)))
+    return point_dispersion, point_b2, np.concatenate(dispersion), np.concatenate(sq_bias)
+
+
+def _intervals(
+    columns: dict[str, np.ndarray],
+    b2: float,
+    b2_draws: np.ndarray,
+    settings: MetricSettings,
+    runs: int,
+) -> dict[str, Interval]:
+    """Each criterion's figure (column row 0) with its bootstrap interval over the draws;
+    the bias's from the interval of b^2 (its draws re-centred), then its root."""
+    scalars = {}
+    for name in CRITERIA:
+        if name == "bias_mm":
+            sq = bootstrap_interval(b2, b2_draws, settings.confidence, None, runs)
+            lo, hi = (math.sqrt(max(v, 0.0)) for v in (sq.lo, sq.hi))
+            scalars[name] = Interval(float(columns[name][0]), lo, hi)
+            continue
+        top = 1.0 if name in SHARES else np.inf
+        values = columns[name]
+        scalars[name] = bootstrap_interval(
+            float(values[0]), values[1:], settings.confidence, (0.0, top), runs
+        )
+    return scalars
 
 
 def root_mean(b2: np.ndarray, axis: int | tuple[int, ...] | None = None) -> np.ndarray:
