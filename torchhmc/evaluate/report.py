@@ -569,20 +569,15 @@ def _ranking_section(ranking: Ranking) -> list[str]:
     return lines
 
 
-def write_report(results_dir: Path) -> Path:
-    """Write ``results_dir/report.md`` and PNG plots in ``results_dir/plots/``; returns its path.
-
-    Raises :class:`InputError` when the folder or results.csv is missing,
-    empty, or lacks a column the report needs.
-    """
-    results_dir = Path(results_dir)
-    results = read_results(results_dir)
-    sequences = sorted(set(results["sequence"].tolist()))
-    filters = _filters(results)
-    budgets = sorted(set(results["budget"].tolist()))
-    draws = ResultsStore(results_dir).draws()
-    ranking = rank_filters(_rows(results), draws=draws)
-    plots = results_dir / PLOTS_DIR
+def _figures(
+    results: Results,
+    plots: Path,
+    sequences: list[str],
+    filters: list[str],
+    budgets: list[int],
+) -> list[tuple[str, Path, str]]:
+    """The report's plots, drawn into ``plots``: (title, path, caption) each; every
+    criterion, the search diagnostic where results hold it, and the frame rate."""
 
     def grid(column: str) -> np.ndarray:
         return _grid(results, column, sequences, filters, budgets)
@@ -628,9 +623,18 @@ def write_report(results_dir: Path) -> Path:
             "Frames per second against the budget (log-log), mean over the sequences.",
         )
     )
+    return figures
 
-    frames = {s: results["frames"][results["sequence"] == s] for s in sequences}
-    lines = [
+
+def _header(
+    results: Results,
+    results_dir: Path,
+    sequences: list[str],
+    filters: list[str],
+    budgets: list[int],
+) -> list[str]:
+    """The report's title, the grid's size and the plots' legend."""
+    return [
         "# Study report",
         "",
         f"From `{RESULTS_FILE}` in `{results_dir.name or results_dir}`.",
@@ -652,6 +656,23 @@ def write_report(results_dir: Path) -> Path:
         "the sequences' CI half-widths, a guide to the spread, not a CI of the mean.",
         "",
     ]
+
+
+def write_report(results_dir: Path) -> Path:
+    """Write ``results_dir/report.md`` and PNG plots in ``results_dir/plots/``; returns its path.
+
+    Raises :class:`InputError` when the folder or results.csv is missing,
+    empty, or lacks a column the report needs.
+    """
+    results_dir = Path(results_dir)
+    results = read_results(results_dir)
+    sequences = sorted(set(results["sequence"].tolist()))
+    filters = _filters(results)
+    budgets = sorted(set(results["budget"].tolist()))
+    draws = ResultsStore(results_dir).draws()
+    ranking = rank_filters(_rows(results), draws=draws)
+    figures = _figures(results, results_dir / PLOTS_DIR, sequences, filters, budgets)
+    lines = _header(results, results_dir, sequences, filters, budgets)
     for title, path, caption in figures:
         rel = path.relative_to(results_dir).as_posix()
         lines += [f"![{title}]({rel})", "", f"*{caption}*", ""]
@@ -664,10 +685,11 @@ def write_report(results_dir: Path) -> Path:
         "",
     ]
     for s in sequences:
+        frames = results["frames"][results["sequence"] == s]
         lines += [
             f"### {s}",
             "",
-            f"{_fmt_span(frames[s])} frames, {_fmt_span(results['runs'][results['sequence'] == s])}"
+            f"{_fmt_span(frames)} frames, {_fmt_span(results['runs'][results['sequence'] == s])}"
             " runs per job.",
             "",
             *_sequence_table(results, s, filters),
