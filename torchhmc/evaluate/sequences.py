@@ -17,31 +17,25 @@ runs the same from any folder.
 from __future__ import annotations
 
 from collections.abc import Mapping
+from dataclasses import MISSING, fields
 from pathlib import Path
 from typing import Any
 
 from torchhmc.body.spec import BodySpec
 from torchhmc.errors import InputError
 from torchhmc.sequence.loader import SequenceFolder, open_sequence
-from torchhmc.synth.clips import ClipRequest, render_clip
+from torchhmc.synth.clips import LATER_FIELDS, ClipRequest, render_clip
 from torchhmc.synth.synthesis import LOOPS
 
 #: The recordings' folder when ``mocap`` is not given: ../shared/data/mocap beside the repository.
 SHARED_MOCAP = Path(__file__).resolve().parents[2].parent / "shared" / "data" / "mocap"
 
-# What a clip entry may hold, with its default.
+#: What a clip entry may hold, with its default: the fields of :class:`ClipRequest` a study
+#: names (all but the LATER_FIELDS), ``motion`` required (None here).
 CLIP_FIELDS: dict[str, Any] = {
-    "motion": None,  # required: a .bvh / .amc file or a built-in motion's name
-    "skeleton": None,  # the .asf of an .amc
-    "skeleton_map": "auto",
-    "start": 0.0,  # seconds into the recording
-    "clip": None,  # seconds of the recording used (default: what `seconds` needs)
-    "seconds": 10.0,  # the sequence's length
-    "loop": "none",  # or pingpong
-    "fps": 25.0,
-    "preset": "clean",  # conf/preset/NAME.yaml or a path
-    "rig": "trinocular",  # a shipped rig name or a calibration file
-    "seed": 0,
+    f.name: None if f.default is MISSING else f.default
+    for f in fields(ClipRequest)
+    if f.name not in LATER_FIELDS
 }
 
 
