@@ -21,6 +21,16 @@ learn_from: clip
 # other cameras' visual hull puts them (docs/observe.md). Helps where the person
 # covers a pixel in most frames (walking along a camera's line of sight).
 learn_refine: true
+# A person who never leaves their spot stays in a background learned from the
+# clip. "pose": learn it outside the person instead, where a pretrained person
+# segmenter (MediaPipe's BlazePose, the segment extra: pip install
+# 'torchhmc[segment]' && pip install --no-deps mediapipe==0.10.14) puts them in
+# each learning frame, and fill what they cover in every frame from around it
+# (docs/observe.md). Replaces learn_refine; unused with plates; statistical model
+# only. "none": no segmenter.
+person_segmenter: none
+# The segmenter's masks are widened by this many pixels before learning.
+person_widen_px: 9
 
 # Background model: "statistical" (per-pixel mean and sigma, shadow test
 # on brightness ratio and chroma; the default, see docs/observe.md for the

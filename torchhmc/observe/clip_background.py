@@ -19,14 +19,21 @@ there. Two passes fix what can be fixed:
    those masks, which are wider than the person.
 
 A person who never leaves a place (exercises on the spot) still stays in the
-background there, and only plates help. Images: (N, C, H, W, 3) uint8 BGR; world metres, z up.
+background there. For them, :func:`learn_outside_person` learns each pixel's
+median over the frames in which a person segmenter
+(:mod:`torchhmc.observe.person_segmenter`, ``observe.person_segmenter``) does
+not put the person there, and fills the pixels the person covers in every frame
+from around them (OpenCV's Telea inpainting), so that the person stands out of
+the background wherever they are. Images: (N, C, H, W, 3) uint8 BGR; world
+metres, z up.
 """
 
 from __future__ import annotations
 
 import logging
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
+from typing import Protocol
 
 import cv2
 import numpy as np
@@ -48,6 +55,8 @@ OWN_WIDEN_PX = 7
 KEEP_SHARE = 0.3
 #: Masked passes after the plain median (each sees the silhouettes the last one gave).
 PASSES = 2
+#: The radius of the inpainting that fills what the person covers in every frame, pixels.
+INPAINT_RADIUS_PX = 5
 
 log = logging.getLogger("torchhmc")
 
@@ -99,7 +108,7 @@ def person_masks(
     return out
 
 
-def _masked_median(values: np.ndarray, keep: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def masked_median(values: np.ndarray, keep: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Per-pixel median (H, W, 3) float32 of values (N, H, W, 3) over the frames where
     ``keep`` (N, H, W) is True, and (H, W) bool where no frame is kept."""
     stacked = np.where(keep[..., None], values.astype(np.float32), np.nan)
@@ -176,10 +185,10 @@ def _relearn(
         w, h = first.sizes[cam]
         stack = images[frames, cam, :h, :w]
         keep = _frames_to_keep(np.ascontiguousarray(covered[frames, cam, :h, :w]))
-        median, never = _masked_median(stack, keep)
+        median, never = masked_median(stack, keep)
         median[never] = mean[never]
         centre = np.abs(stack.astype(np.float32) - median)
-        spread, _ = _masked_median(centre, keep)
+        spread, _ = masked_median(centre, keep)
         new_sigma = np.maximum(knobs.noise_sigma, 1.4826 * spread.mean(axis=-1))
         new_sigma = np.where(never | (keep.sum(axis=0) < 3), sigma, new_sigma)
         cameras[cam] = StatisticalCamera(median, new_sigma.astype(np.float32), knobs)
@@ -202,3 +211,90 @@ def _frames_to_keep(covered: np.ndarray) -> np.ndarray:
     least = max(1, int(np.ceil(KEEP_SHARE * n)))
     rank = np.argsort(np.argsort(-signed, axis=0), axis=0)  # 0: farthest outside
     return ~covered | (rank < least)
+
+
+class PersonMasker(Protocol):
+    """What :func:`learn_outside_person` needs of a person segmenter
+    (:class:`torchhmc.observe.person_segmenter.PoseSegmenter`)."""
+
+    def mask(self, image: np.ndarray) -> np.ndarray:
+        """(H, W) bool: the person in ``image`` (H, W, 3) uint8 BGR."""
+        ...
+
+
+def learn_outside_person(
+    images: np.ndarray,
+    present: np.ndarray,
+    segmenter: PersonMasker,
+    knobs: SegmentKnobs | None = None,
+    sizes: Sequence[tuple[int, int]] | None = None,
+    widen_px: int = 9,
+) -> BackgroundModel:
+    """The statistical background model of frames images (N, C, H, W, 3) uint8 BGR,
+    present (N, C) bool, learned outside the person.
+
+    Per camera and frame, ``segmenter``'s mask of the person, widened by ``widen_px``
+    pixels (its ragged edge, hair, motion blur), is left out: each pixel's mean is
+    the median of the frames that leave it uncovered, its sigma 1.4826 times their
+    median absolute deviation (with at least 3 such frames; floored at
+    ``knobs.noise_sigma``). The pixels the person covers in every frame are filled
+    from around them (:data:`INPAINT_RADIUS_PX`, OpenCV's Telea inpainting), mean
+    and sigma alike. ``sizes``: each camera's (width, height) at the top-left of the
+    canvas (default: every camera fills it). A camera present in no frame gets no model.
+    """
+    knobs = knobs or SegmentKnobs()
+    if knobs.model != "statistical":
+        raise ValueError(f"model {knobs.model!r}: learning outside the person needs 'statistical'")
+    images = np.asarray(images)
+    n, c, canvas_h, canvas_w = images.shape[:4]
+    present = np.asarray(present, bool)
+    sizes = tuple(sizes) if sizes is not None else ((canvas_w, canvas_h),) * c
+    size = 2 * max(int(widen_px), 0) + 1
+    widen = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (size, size))
+    log.info(
+        "background: learning the empty scene from %d frames of %d cameras (no plates) "
+        "outside the person segmenter's masks (observe.person_segmenter)",
+        n,
+        c,
+    )
+    begun = time.perf_counter()
+    cameras: list[StatisticalCamera | None] = []
+    with tqdm(total=n * c, desc="background", unit="image", leave=False, disable=None) as bar:
+        for cam, (w, h) in enumerate(sizes):
+            stack = images[present[:, cam], cam, :h, :w]
+            if len(stack) == 0:
+                cameras.append(None)
+                bar.update(n)
+                continue
+            covered = np.empty(stack.shape[:3], bool)
+            for i, image in enumerate(stack):
+                person = np.asarray(segmenter.mask(np.ascontiguousarray(image)), bool)
+                covered[i] = cv2.dilate(person.view(np.uint8), widen) > 0
+                bar.update()
+            bar.update(n - len(stack))
+            cameras.append(_outside_person(stack, ~covered, knobs))
+            never = covered.all(axis=0).mean()
+            log.info(
+                "background: camera %d: the person covers %.1f %% of its pixels in every "
+                "frame (filled from around them)",
+                cam,
+                100.0 * never,
+            )
+    log.info("background: learned in %.1f s", time.perf_counter() - begun)
+    return BackgroundModel(cameras, (canvas_w, canvas_h), knobs, sizes)
+
+
+def _outside_person(stack: np.ndarray, keep: np.ndarray, knobs: SegmentKnobs) -> StatisticalCamera:
+    """One camera's model from its frames stack (N, H, W, 3) uint8 where keep (N, H, W)
+    bool is True (:func:`learn_outside_person`)."""
+    median, never = masked_median(stack, keep)
+    median[never] = 0.0
+    spread, _ = masked_median(np.abs(stack.astype(np.float32) - median), keep)
+    sigma = np.maximum(knobs.noise_sigma, 1.4826 * spread.mean(axis=-1))
+    sigma = np.where(keep.sum(axis=0) < 3, knobs.noise_sigma, sigma).astype(np.float32)
+    if never.any():
+        hole = never.view(np.uint8)
+        mean = np.clip(np.rint(median), 0, 255).astype(np.uint8)
+        median = cv2.inpaint(mean, hole, INPAINT_RADIUS_PX, cv2.INPAINT_TELEA).astype(np.float32)
+        sigma = cv2.inpaint(sigma, hole, INPAINT_RADIUS_PX, cv2.INPAINT_TELEA)
+    return StatisticalCamera(median, sigma, knobs)

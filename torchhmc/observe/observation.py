@@ -38,8 +38,9 @@ import yaml
 from torchhmc.camera.rig import Rig, canvas_size
 from torchhmc.errors import InputError
 from torchhmc.observe.background import MODELS, BackgroundModel, SegmentKnobs
-from torchhmc.observe.clip_background import learn_clip_background
+from torchhmc.observe.clip_background import learn_clip_background, learn_outside_person
 from torchhmc.observe.edges import EdgeKnobs, edge_maps
+from torchhmc.observe.person_segmenter import PERSON_SEGMENTERS, PoseSegmenter
 from torchhmc.observe.skin import SkinBlobs, SkinDetector, SkinKnobs
 from torchhmc.resources import config_file
 from torchhmc.sequence.loader import Frame, SequenceFolder
@@ -369,6 +370,8 @@ _RULES: dict[str, tuple[str, Any, Any]] = {
     "learn_frames": ("int", 1, 100_000),
     "learn_from": ("choice", LEARN_FROM, None),
     "learn_refine": ("bool", None, None),
+    "person_segmenter": ("choice", PERSON_SEGMENTERS, None),
+    "person_widen_px": ("int", 0, 101),
     "model": ("choice", MODELS, None),
     "threshold": ("float", 0.1, 200.0),
     "noise_sigma": ("float", 0.1, 100.0),
@@ -485,7 +488,10 @@ def observer_from_config(
     :class:`Frame`); ignored for "given". colour: False for grey sources.
     rig: the sequence's cameras; with frames and ``learn_refine``, the
     background is learned again with the person masked out by the other
-    cameras (:func:`torchhmc.observe.clip_background.learn_clip_background`).
+    cameras (:func:`torchhmc.observe.clip_background.learn_clip_background`);
+    with frames and ``person_segmenter`` "pose", it is learned outside the person's
+    masks instead (:func:`torchhmc.observe.clip_background.learn_outside_person`;
+    needs the segment extra, an InputError naming it where absent).
     With a rig, images larger than ``max_pixels`` are observed reduced
     (:func:`observation_rig`; the observer's ``rig`` is the scaled one);
     without one, at the size they come. layers: what to make (:class:`Observer`).
@@ -510,15 +516,31 @@ def observer_from_config(
             k["max_pixels"],
         )
     model = None
+    segmenter = None
+    if k["segmentation"] == "background" and k["person_segmenter"] != "none":
+        if k["model"] != "statistical":
+            raise InputError(
+                source,
+                "observe.person_segmenter",
+                f"{k['person_segmenter']!r} learns a statistical background and observe.model "
+                f"is {k['model']!r}, expected observe.model statistical or person_segmenter none",
+            )
+        segmenter = PoseSegmenter(source=source)
     if k["segmentation"] == "background":
         knobs = SegmentKnobs(**{f.name: k[f.name] for f in fields(SegmentKnobs)})
         sizes = None if seen is None else seen.image_sizes
         if isinstance(background, np.ndarray):
+            if segmenter is not None:
+                logger.info("observe: background plates, so observe.person_segmenter is unused")
             model = BackgroundModel.from_plates(fit(background), knobs, sizes=sizes)
         elif background is not None and len(background) > 0:
             images = np.stack([fit(f.images) for f in background])
             present = np.stack([np.asarray(f.present, bool) for f in background])
-            if k["learn_refine"] and seen is not None:
+            if segmenter is not None:
+                model = learn_outside_person(
+                    images, present, segmenter, knobs, sizes, k["person_widen_px"]
+                )
+            elif k["learn_refine"] and seen is not None:
                 model = learn_clip_background(images, present, seen, knobs)
             else:
                 model = BackgroundModel.from_frames(images, present, knobs, sizes)
