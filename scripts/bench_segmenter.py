@@ -37,7 +37,9 @@ from torchhmc.observe.observation import check_config
 from torchhmc.observe.person_segmenter import PoseSegmenter, missing
 from torchhmc.sequence.loader import open_sequence
 
-BODYTRACK = Path(__file__).resolve().parents[2] / "shared/data/multiview/parsec-bodytrack-sequenceB_1"
+BODYTRACK = (
+    Path(__file__).resolve().parents[2] / "shared/data/multiview/parsec-bodytrack-sequenceB_1"
+)
 
 
 def iou(a: np.ndarray, b: np.ndarray) -> float:
@@ -48,7 +50,9 @@ def iou(a: np.ndarray, b: np.ndarray) -> float:
 def knobs() -> tuple[SegmentKnobs, int]:
     """The shipped defaults' background knobs and person_widen_px."""
     k = check_config({})
-    return SegmentKnobs(**{f: k[f] for f in SegmentKnobs.__dataclass_fields__}), k["person_widen_px"]
+    return SegmentKnobs(**{f: k[f] for f in SegmentKnobs.__dataclass_fields__}), k[
+        "person_widen_px"
+    ]
 
 
 def bench(name: str, images: np.ndarray, truth: np.ndarray, segmenter: PoseSegmenter) -> None:
@@ -69,7 +73,10 @@ def bench(name: str, images: np.ndarray, truth: np.ndarray, segmenter: PoseSegme
         row |= {"silhouette_iou": round(sils[-1], 3), "ms": round(ms, 1)}
         print(json.dumps(row))
     summary = {"bench": "segmenter", "data": name, "frames_learned": n}
-    summary |= {"mask_iou_mean": round(float(np.mean(masks)), 3), "mask_iou_min": round(min(masks), 3)}
+    summary |= {
+        "mask_iou_mean": round(float(np.mean(masks)), 3),
+        "mask_iou_min": round(min(masks), 3),
+    }
     summary |= {"silhouette_iou_mean": round(float(np.mean(sils)), 3)}
     summary |= {"silhouette_iou_min": round(min(sils), 3)}
     summary |= {"date": datetime.date.today().isoformat(), "machine": platform.machine()}

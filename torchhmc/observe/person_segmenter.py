@@ -49,7 +49,9 @@ MODEL_PACKAGE = "mediapipe"
 MODEL_VERSION = "0.10.14"
 DETECTOR_FILE = "mediapipe/modules/pose_detection/pose_detection.tflite"
 LANDMARK_FILE = "mediapipe/modules/pose_landmark/pose_landmark_full.tflite"
-INSTALL = f"pip install 'torchhmc[segment]' && pip install --no-deps {MODEL_PACKAGE}=={MODEL_VERSION}"
+INSTALL = (
+    f"pip install 'torchhmc[segment]' && pip install --no-deps {MODEL_PACKAGE}=={MODEL_VERSION}"
+)
 
 #: The detector's input side, pixels, and the landmark model's.
 DETECTOR_SIZE = 224

@@ -1,0 +1,181 @@
+"""The person segmenter (observe.person_segmenter) and the background learned outside it.
+
+The fast tests need nothing installed: a segmenter that returns the true masks shows
+that the background is learned outside the person (the plain median keeps a person who
+never moves), and the option is checked. The slow ones run MediaPipe's pose models (the
+segment extra) on PARSEC bodytrack's real frames against the dataset's foreground masks.
+"""
+
+from __future__ import annotations
+
+from functools import lru_cache
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+from observe_scenes import iou, make_scene
+
+from torchhmc.errors import InputError
+from torchhmc.observe import person_segmenter
+from torchhmc.observe.background import BackgroundModel, SegmentKnobs
+from torchhmc.observe.clip_background import learn_outside_person
+from torchhmc.observe.observation import check_config, observer_from_config
+from torchhmc.observe.person_segmenter import PoseSegmenter, missing
+from torchhmc.sequence.loader import Frame
+
+FRAMES = 5
+SIZE = (240, 320)  # (H, W)
+
+
+class TrueMasks:
+    """A segmenter that knows the answer: the true mask of each image it was given."""
+
+    def __init__(self, images: np.ndarray, masks: np.ndarray) -> None:
+        self._masks = {im.tobytes(): m for im, m in zip(images, masks, strict=True)}
+
+    def mask(self, image: np.ndarray) -> np.ndarray:
+        return self._masks[image.tobytes()]
+
+
+@lru_cache(maxsize=1)
+def standing_person() -> tuple[np.ndarray, np.ndarray]:
+    """FRAMES frames (N, 3, H, W, 3) of 3 cameras of 320 x 240 in which one person stands
+    on one spot (only the sensor noise changes), and the true masks (N, 3, H, W)."""
+    scenes = [make_scene(40 + c, *SIZE, room=50 + c, x=0.5, shadow_strength=0.0) for c in range(3)]
+    rng = np.random.default_rng(0)
+    images = np.stack(
+        [
+            [
+                np.clip(s.image + rng.normal(0, 3, s.image.shape), 0, 255).astype(np.uint8)
+                for s in scenes
+            ]
+            for _ in range(FRAMES)
+        ]
+    )
+    masks = np.broadcast_to(np.stack([s.foreground for s in scenes]), images.shape[:4])
+    return images, np.ascontiguousarray(masks)
+
+
+def test_standing_person_is_learned_outside_the_mask() -> None:
+    images, masks = standing_person()
+    present = np.ones(images.shape[:2], bool)
+    segmenter = TrueMasks(
+        images.reshape(-1, *images.shape[2:]), masks.reshape(-1, *masks.shape[2:])
+    )
+    outside = learn_outside_person(images, present, segmenter, SegmentKnobs(), widen_px=5)
+    median = BackgroundModel.from_frames(images, present, SegmentKnobs())
+    found = outside.segment(images[0], present[0])
+    absorbed = median.segment(images[0], present[0])
+    for cam in range(3):
+        assert iou(found[cam], masks[0, cam]) > 0.85
+        # Without the mask the person is the median: the mechanism's absence fails above.
+        assert iou(absorbed[cam], masks[0, cam]) < 0.1
+
+
+def test_a_pixel_uncovered_in_some_frames_learns_from_those() -> None:
+    images, masks = standing_person()
+    present = np.ones(images.shape[:2], bool)
+    # The true background where frames 1 and 3 are told the person is elsewhere: a
+    # plate's colour there (the scene's pixels differ from the person's by far more).
+    plate = make_scene(40, *SIZE, room=50, x=0.5, shadow_strength=0.0).plate
+    images = images.copy()
+    for i in (1, 3):
+        images[i, 0][masks[0, 0]] = plate[masks[0, 0]]
+    told = masks.copy()
+    told[1, 0] = told[3, 0] = False
+    segmenter = TrueMasks(images.reshape(-1, *images.shape[2:]), told.reshape(-1, *told.shape[2:]))
+    model = learn_outside_person(images, present, segmenter, SegmentKnobs(), widen_px=0)
+    mean, _ = model.statistics(0)
+    inside = masks[0, 0]
+    assert np.abs(mean[inside] - plate[inside].astype(np.float32)).mean() < 1.0
+
+
+def test_the_option_is_checked() -> None:
+    assert check_config({})["person_segmenter"] == "none"
+    with pytest.raises(InputError, match=r"observe\.person_segmenter: got 'selfie', expected"):
+        check_config({"person_segmenter": "selfie"})
+    with pytest.raises(InputError, match=r"observe\.person_widen_px: got -1, expected an integer"):
+        check_config({"person_widen_px": -1})
+    frames = [Frame(0, standing_person()[0][0], np.ones(3, bool), None, None)]
+    with pytest.raises(InputError, match=r"observe\.person_segmenter: 'pose' learns a statis"):
+        observer_from_config({"person_segmenter": "pose", "model": "mog2"}, frames, True)
+
+
+def test_a_missing_extra_is_one_line_naming_it(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(person_segmenter, "model_files", lambda: None)
+    frames = [Frame(0, standing_person()[0][0], np.ones(3, bool), None, None)]
+    with pytest.raises(InputError) as info:
+        observer_from_config({"person_segmenter": "pose"}, frames, True)
+    message = str(info.value)
+    assert info.value.field == "observe.person_segmenter" and "\n" not in message
+    assert "segment extra" in message and "torchhmc[segment]" in message
+    assert "mediapipe==0.10.14" in message
+    # Not chosen: nothing is asked of the extra.
+    observer_from_config({}, frames, True)
+
+
+def _needs_extra() -> None:
+    why = missing()
+    if why is not None:
+        pytest.skip(f"the segment extra is not installed: {why}")
+
+
+def _bodytrack(folder: Path) -> tuple[np.ndarray, np.ndarray]:
+    images = [cv2.imread(str(folder / f"CAM{c}" / "image0000.bmp")) for c in range(1, 5)]
+    masks = [cv2.imread(str(folder / f"FG{c}" / "image0000.bmp"), 0) > 127 for c in range(1, 5)]
+    return np.stack(images), np.stack(masks)
+
+
+#: Measured 0.87, 0.86, 0.77, 0.78 (docs/observe.md). Mutants tried: an inverted mask
+#: scores 0.01, the crop left upright (not turned to the body's axis) 0.64 to 0.79, every
+#: pixel the person 0.05 to 0.08; RGB read as BGR cannot show on grey images (the colour
+#: clip's test below catches it: 0.0 in one view).
+MIN_MASK_IOU = 0.7
+MIN_MEAN_MASK_IOU = 0.75
+
+
+@pytest.mark.slow
+def test_person_masks_match_bodytrack_foreground(bodytrack: Path) -> None:
+    _needs_extra()
+    images, truth = _bodytrack(bodytrack)
+    segmenter = PoseSegmenter()
+    scores = [iou(segmenter.mask(images[c]), truth[c]) for c in range(4)]
+    assert min(scores) > MIN_MASK_IOU, scores
+    assert np.mean(scores) > MIN_MEAN_MASK_IOU, scores
+
+
+@pytest.mark.slow
+def test_silhouettes_learned_outside_the_person_on_bodytrack(bodytrack: Path) -> None:
+    """One frame per camera: the person covers their pixels in every frame learned
+    from, so the silhouette is what stands out of the background filled around them."""
+    _needs_extra()
+    images, truth = _bodytrack(bodytrack)
+    k = check_config({})
+    knobs = SegmentKnobs(**{f: k[f] for f in SegmentKnobs.__dataclass_fields__})
+    present = np.ones((1, 4), bool)
+    model = learn_outside_person(images[None], present, PoseSegmenter(), knobs, None, 9)
+    found = model.segment(images, present[0])
+    plain = BackgroundModel.from_frames(images[None], present, knobs).segment(images, present[0])
+    scores = [iou(found[c], truth[c]) for c in range(4)]
+    assert min(scores) > 0.4 and np.mean(scores) > 0.5, scores  # measured 0.47 to 0.62
+    assert not plain.any()  # learned from the frame itself, the person is background
+
+
+@pytest.mark.slow
+def test_person_masks_match_a_rendered_colour_clip(tmp_path: Path) -> None:
+    """Colour images (bodytrack's are grey, so they cannot tell RGB from BGR): a person
+    waving, 3 cameras, 6 frames over 5 s, against the renderer's true masks."""
+    _needs_extra()
+    from torchhmc.body.model import BodyModel
+    from torchhmc.synth.clips import ClipRequest, render_clip
+
+    request = ClipRequest("arm_waving", seconds=5.0, fps=1.2, video="png", fit_fps=0.0)
+    seq = render_clip(request, tmp_path / "wave", BodyModel.load("cones22").spec)
+    segmenter = PoseSegmenter()
+    scores = [
+        iou(segmenter.mask(frame.images[c]), np.asarray(frame.masks[c], bool))
+        for frame in seq.frames()
+        for c in range(seq.rig.num_cameras)
+    ]
+    assert len(scores) == 18 and min(scores) > 0.85, np.round(scores, 3)
