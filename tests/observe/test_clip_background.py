@@ -11,8 +11,8 @@ from torchhmc.observe.clip_background import (
     KEEP_SHARE,
     PASSES,
     _frames_to_keep,
-    _masked_median,
     learn_clip_background,
+    masked_median,
     person_masks,
 )
 
@@ -23,7 +23,7 @@ def test_masked_median_is_numpys_nanmedian() -> None:
     values = rng.integers(0, 256, (9, 6, 7, 3)).astype(np.uint8)
     keep = rng.random((9, 6, 7)) < 0.6
     keep[:, 0, 0] = False  # a pixel no frame keeps
-    median, never = _masked_median(values, keep)
+    median, never = masked_median(values, keep)
     expected = np.nanmedian(np.where(keep[..., None], values.astype(np.float64), np.nan), axis=0)
     assert never[0, 0] and never.sum() == (~keep.any(axis=0)).sum()
     np.testing.assert_allclose(median[~never], expected[~never])
