@@ -8,6 +8,7 @@ segment extra) on PARSEC bodytrack's real frames against the dataset's foregroun
 
 from __future__ import annotations
 
+import shutil
 from functools import lru_cache
 from pathlib import Path
 
@@ -20,9 +21,9 @@ from torchhmc.errors import InputError
 from torchhmc.observe import person_segmenter
 from torchhmc.observe.background import BackgroundModel, SegmentKnobs
 from torchhmc.observe.clip_background import learn_outside_person
-from torchhmc.observe.observation import check_config, observer_from_config
+from torchhmc.observe.observation import check_config, observer_for_sequence, observer_from_config
 from torchhmc.observe.person_segmenter import PoseSegmenter, missing
-from torchhmc.sequence.loader import Frame
+from torchhmc.sequence.loader import Frame, open_sequence
 
 FRAMES = 5
 SIZE = (240, 320)  # (H, W)
@@ -179,3 +180,16 @@ def test_person_masks_match_a_rendered_colour_clip(tmp_path: Path) -> None:
         for c in range(seq.rig.num_cameras)
     ]
     assert len(scores) == 18 and min(scores) > 0.85, np.round(scores, 3)
+    # The same clip as a recording without plates: the person, who stays in place,
+    # is learned into the background unless it is learned outside their masks.
+    shutil.rmtree(tmp_path / "wave" / "background")
+    recording = open_sequence(tmp_path / "wave")
+    assert recording.background() is None
+    first = next(recording.frames())
+    truth = np.asarray(first.masks, bool)
+    seen = {}
+    for name in ("none", "pose"):
+        observer = observer_for_sequence({"person_segmenter": name}, recording)
+        silhouette = observer.observe(first).silhouette.numpy()
+        seen[name] = [iou(silhouette[c], truth[c]) for c in range(3)]
+    assert min(seen["pose"]) > 0.7 and max(seen["none"]) < min(seen["pose"]) - 0.2, seen

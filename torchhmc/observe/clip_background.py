@@ -273,13 +273,24 @@ def learn_outside_person(
                 bar.update()
             bar.update(n - len(stack))
             cameras.append(_outside_person(stack, ~covered, knobs))
-            never = covered.all(axis=0).mean()
+            found = int(covered.any(axis=(1, 2)).sum())
             log.info(
-                "background: camera %d: the person covers %.1f %% of its pixels in every "
-                "frame (filled from around them)",
+                "background: camera %d: the person found in %d of %d frames, covering %.1f %% "
+                "of its pixels in every frame (filled from around them)",
                 cam,
-                100.0 * never,
+                found,
+                len(stack),
+                100.0 * covered.all(axis=0).mean(),
             )
+            if found < len(stack) / 2:
+                log.warning(
+                    "background: camera %d: the person segmenter found no person in %d of %d "
+                    "frames, so a person who stays in place may stay in its background there "
+                    "(record background plates: docs/sequences.md)",
+                    cam,
+                    len(stack) - found,
+                    len(stack),
+                )
     log.info("background: learned in %.1f s", time.perf_counter() - begun)
     return BackgroundModel(cameras, (canvas_w, canvas_h), knobs, sizes)
 
