@@ -7,7 +7,9 @@ JSON line per camera and one summary line per data set:
 
   {"bench": "segmenter", "data": ..., "camera": ..., "mask_iou": ..., "silhouette_iou": ...}
 
-mask_iou: the segmenter's person mask against the reference mask. silhouette_iou: the
+mask_iou: the segmenter's person mask against the reference mask (frame 0; with several
+frames, frames_alone_*: each frame segmented alone, frames_masks_*: as one camera's
+frames, PoseSegmenter.masks, the unsure ones cropped by the surest). silhouette_iou: the
 observer's silhouette, its background learned from the frames outside the segmenter's
 masks (torchhmc.observe.clip_background.learn_outside_person; bodytrack's single frame:
 the person covers their pixels in every frame, which are filled from around them), with
@@ -71,6 +73,14 @@ def bench(name: str, images: np.ndarray, truth: np.ndarray, segmenter: PoseSegme
         sils.append(iou(silhouettes[cam], truth[0, cam]))
         row = {"bench": "segmenter", "data": name, "camera": cam, "mask_iou": round(masks[-1], 3)}
         row |= {"silhouette_iou": round(sils[-1], 3), "ms": round(ms, 1)}
+        if n > 1:  # every frame: each alone, and as one camera's frames (masks' fallback crop)
+            alone = [iou(segmenter.mask(images[i, cam]), truth[i, cam]) for i in range(n)]
+            joint = segmenter.masks(images[:, cam])
+            together = [iou(joint[i], truth[i, cam]) for i in range(n)]
+            row |= {"frames_alone_mean": round(float(np.mean(alone)), 3)}
+            row |= {"frames_alone_min": round(min(alone), 3)}
+            row |= {"frames_masks_mean": round(float(np.mean(together)), 3)}
+            row |= {"frames_masks_min": round(min(together), 3)}
         print(json.dumps(row))
     summary = {"bench": "segmenter", "data": name, "frames_learned": n}
     summary |= {

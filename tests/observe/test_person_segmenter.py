@@ -35,8 +35,8 @@ class TrueMasks:
     def __init__(self, images: np.ndarray, masks: np.ndarray) -> None:
         self._masks = {im.tobytes(): m for im, m in zip(images, masks, strict=True)}
 
-    def mask(self, image: np.ndarray) -> np.ndarray:
-        return self._masks[image.tobytes()]
+    def masks(self, images: np.ndarray) -> np.ndarray:
+        return np.stack([self._masks[image.tobytes()] for image in images])
 
 
 @lru_cache(maxsize=1)

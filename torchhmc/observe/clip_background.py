@@ -217,8 +217,8 @@ class PersonMasker(Protocol):
     """What :func:`learn_outside_person` needs of a person segmenter
     (:class:`torchhmc.observe.person_segmenter.PoseSegmenter`)."""
 
-    def mask(self, image: np.ndarray) -> np.ndarray:
-        """(H, W) bool: the person in ``image`` (H, W, 3) uint8 BGR."""
+    def masks(self, images: np.ndarray) -> np.ndarray:
+        """(N, H, W) bool: the person in each of one camera's frames (N, H, W, 3) uint8 BGR."""
         ...
 
 
@@ -233,7 +233,7 @@ def learn_outside_person(
     """The statistical background model of frames images (N, C, H, W, 3) uint8 BGR,
     present (N, C) bool, learned outside the person.
 
-    Per camera and frame, ``segmenter``'s mask of the person, widened by ``widen_px``
+    Per camera, ``segmenter``'s masks of the person in its frames, widened by ``widen_px``
     pixels (its ragged edge, hair, motion blur), is left out: each pixel's mean is
     the median of the frames that leave it uncovered, its sigma 1.4826 times their
     median absolute deviation (with at least 3 such frames; floored at
@@ -266,12 +266,11 @@ def learn_outside_person(
                 cameras.append(None)
                 bar.update(n)
                 continue
+            person = np.asarray(segmenter.masks(np.ascontiguousarray(stack)), bool)
             covered = np.empty(stack.shape[:3], bool)
-            for i, image in enumerate(stack):
-                person = np.asarray(segmenter.mask(np.ascontiguousarray(image)), bool)
-                covered[i] = cv2.dilate(person.view(np.uint8), widen) > 0
-                bar.update()
-            bar.update(n - len(stack))
+            for i in range(len(stack)):
+                covered[i] = cv2.dilate(person[i].view(np.uint8), widen) > 0
+            bar.update(n)
             cameras.append(_outside_person(stack, ~covered, knobs))
             found = int(covered.any(axis=(1, 2)).sum())
             log.info(

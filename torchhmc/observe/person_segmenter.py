@@ -20,8 +20,15 @@ MediaPipe's pose graph (modules/pose_landmark, CPU):
 2. ``pose_landmark_full.tflite`` on a square crop (256 x 256, RGB in [0, 1])
    centred on the hips, 2.5 times the hips-to-head-point distance wide and
    turned so that this direction points up (a person lying, or seen by a camera
-   on its side, is upright in the crop); its segmentation logits (256 x 256),
-   through a sigmoid, are warped back into the image.
+   on its side, is upright in the crop); where its presence flag is below
+   :data:`MIN_PRESENCE` there is no person, else its segmentation logits
+   (256 x 256), through a sigmoid, are warped back into the image.
+
+:meth:`PoseSegmenter.masks` segments one camera's frames of a person who stays in
+place: a frame whose detection is unsure (a side view, an arm raised) takes the
+crop of the camera's surest detection, and the presence flag says whether the
+person is in it (MediaPipe's video mode likewise crops a frame where the last
+one's person was, and falls back to the detector when the flag says they left).
 
 Images are (H, W, 3) uint8 BGR (grey images with equal channels work); masks
 are (H, W) float32 probabilities in [0, 1] or bool.
@@ -62,6 +69,9 @@ MIN_SCORE = 0.5
 CROP_SCALE = 2.5
 #: A pixel is the person where the probability exceeds this.
 THRESHOLD = 0.5
+#: The landmark model's presence flag (a probability) below this: no person in the
+#: crop (MediaPipe's min_tracking_confidence default).
+MIN_PRESENCE = 0.5
 
 
 def _anchors() -> np.ndarray:
@@ -132,7 +142,9 @@ class PoseSegmenter:
         outputs = self._detector.get_output_details()
         self._boxes, self._scores = (outputs[0]["index"], outputs[1]["index"])
         by_name = {d["name"]: d for d in self._landmarks.get_output_details()}
-        # pose_landmark_full's outputs: Identity_2 is the (1, 256, 256, 1) segmentation.
+        # pose_landmark_full's outputs: Identity_1 the (1, 1) presence flag, a
+        # probability; Identity_2 the (1, 256, 256, 1) segmentation logits.
+        self._presence = by_name["Identity_1"]["index"]
         self._segmentation = by_name["Identity_2"]["index"]
         if len(self._anchors) != self._detector.get_output_details()[0]["shape"][1]:
             raise RuntimeError("pose_detection.tflite: anchors do not match its outputs")
@@ -159,13 +171,40 @@ class PoseSegmenter:
         pixels = (keypoints * DETECTOR_SIZE - np.array([ox, oy], np.float32)) / scale
         return score, pixels
 
-    def probability(self, image: np.ndarray) -> np.ndarray:
+    def probability(self, image: np.ndarray, hint: np.ndarray | None = None) -> np.ndarray:
         """(H, W) float32 in [0, 1]: how sure the model is that each pixel of ``image``
-        (H, W, 3) uint8 BGR is the person; all 0 where no person is detected."""
-        h, w = image.shape[:2]
+        (H, W, 3) uint8 BGR is the person; all 0 where none is found. ``hint``: the
+        keypoints (4, 2) to crop by where the detector is unsure (:meth:`masks`)."""
         rgb = np.ascontiguousarray(image[..., ::-1])
         score, keypoints = self.detect(rgb)
         if score < MIN_SCORE:
+            keypoints = hint
+        return self._segment(rgb, keypoints)
+
+    def mask(self, image: np.ndarray) -> np.ndarray:
+        """(H, W) bool: the person in ``image`` (H, W, 3) uint8 BGR."""
+        return self.probability(image) > THRESHOLD
+
+    def masks(self, images: np.ndarray) -> np.ndarray:
+        """(N, H, W) bool: the person in each of one camera's frames (N, H, W, 3) uint8
+        BGR, a person who stays in place: a frame the detector is unsure of is cropped
+        where the surest detection among them puts the person."""
+        rgbs = [np.ascontiguousarray(image[..., ::-1]) for image in images]
+        found = [self.detect(rgb) for rgb in rgbs]
+        scores = np.array([score for score, _ in found])
+        surest = int(np.argmax(scores)) if len(found) else 0
+        hint = found[surest][1] if len(found) and scores[surest] >= MIN_SCORE else None
+        out = np.zeros(np.shape(images)[:3], bool)
+        for i, (rgb, (score, keypoints)) in enumerate(zip(rgbs, found, strict=True)):
+            out[i] = self._segment(rgb, keypoints if score >= MIN_SCORE else hint) > THRESHOLD
+        return out
+
+    def _segment(self, rgb: np.ndarray, keypoints: np.ndarray | None) -> np.ndarray:
+        """(H, W) float32: the landmark model's person probability in ``rgb`` (H, W, 3)
+        uint8 RGB, cropped by ``keypoints`` (4, 2) pixels; all 0 for None or where
+        its presence flag says nobody is in the crop."""
+        h, w = rgb.shape[:2]
+        if keypoints is None:
             return np.zeros((h, w), np.float32)
         crop_to_image = _crop_transform(keypoints[0], keypoints[1])
         crop = cv2.warpAffine(
@@ -178,6 +217,8 @@ class PoseSegmenter:
         tensor = (crop.astype(np.float32) / 255.0)[None]
         self._landmarks.set_tensor(self._landmarks.get_input_details()[0]["index"], tensor)
         self._landmarks.invoke()
+        if float(self._landmarks.get_tensor(self._presence).ravel()[0]) < MIN_PRESENCE:
+            return np.zeros((h, w), np.float32)
         logits = self._landmarks.get_tensor(self._segmentation)[0, ..., 0]
         inside = (1.0 / (1.0 + np.exp(-np.clip(logits, -30.0, 30.0)))).astype(np.float32)
         image_to_crop = cv2.invertAffineTransform(crop_to_image)
@@ -189,10 +230,6 @@ class PoseSegmenter:
             borderMode=cv2.BORDER_CONSTANT,
             borderValue=0.0,
         )
-
-    def mask(self, image: np.ndarray) -> np.ndarray:
-        """(H, W) bool: the person in ``image`` (H, W, 3) uint8 BGR."""
-        return self.probability(image) > THRESHOLD
 
 
 def _crop_transform(hips: np.ndarray, above_head: np.ndarray) -> np.ndarray:
