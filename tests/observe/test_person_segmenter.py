@@ -23,7 +23,7 @@ from torchhmc.observe.background import BackgroundModel, SegmentKnobs
 from torchhmc.observe.clip_background import learn_outside_person
 from torchhmc.observe.observation import check_config, observer_for_sequence, observer_from_config
 from torchhmc.observe.person_segmenter import PoseSegmenter, missing
-from torchhmc.sequence.loader import Frame, open_sequence
+from torchhmc.sequence.loader import Frame, SequenceFolder, open_sequence
 
 FRAMES = 5
 SIZE = (240, 320)  # (H, W)
@@ -163,16 +163,24 @@ def test_silhouettes_learned_outside_the_person_on_bodytrack(bodytrack: Path) ->
     assert not plain.any()  # learned from the frame itself, the person is background
 
 
-@pytest.mark.slow
-def test_person_masks_match_a_rendered_colour_clip(tmp_path: Path) -> None:
-    """Colour images (bodytrack's are grey, so they cannot tell RGB from BGR): a person
-    waving, 3 cameras, 6 frames over 5 s, against the renderer's true masks."""
-    _needs_extra()
+def _render(folder: Path, preset: str, seed: int) -> SequenceFolder:
+    """A rendered person waving on one spot, 3 cameras, 6 frames over 4 s."""
     from torchhmc.body.model import BodyModel
     from torchhmc.synth.clips import ClipRequest, render_clip
 
-    request = ClipRequest("arm_waving", seconds=5.0, fps=1.2, video="png", fit_fps=0.0)
-    seq = render_clip(request, tmp_path / "wave", BodyModel.load("cones22").spec)
+    request = ClipRequest(
+        "arm_waving", seconds=4.0, fps=1.5, preset=preset, seed=seed, video="png", fit_fps=0.0
+    )
+    return render_clip(request, folder, BodyModel.load("cones22").spec)
+
+
+@pytest.mark.slow
+def test_person_masks_match_a_rendered_colour_clip(tmp_path: Path) -> None:
+    """Colour images (bodytrack's are grey, so they cannot tell RGB from BGR), each
+    segmented alone, against the renderer's true masks; then the same clip as a
+    recording without plates, with and without the segmenter."""
+    _needs_extra()
+    seq = _render(tmp_path / "wave", "clean", 0)
     segmenter = PoseSegmenter()
     scores = [
         iou(segmenter.mask(frame.images[c]), np.asarray(frame.masks[c], bool))
@@ -180,8 +188,8 @@ def test_person_masks_match_a_rendered_colour_clip(tmp_path: Path) -> None:
         for c in range(seq.rig.num_cameras)
     ]
     assert len(scores) == 18 and min(scores) > 0.85, np.round(scores, 3)
-    # The same clip as a recording without plates: the person, who stays in place,
-    # is learned into the background unless it is learned outside their masks.
+    # The person, who stays in place, is learned into the background unless it is
+    # learned outside their masks.
     shutil.rmtree(tmp_path / "wave" / "background")
     recording = open_sequence(tmp_path / "wave")
     assert recording.background() is None
@@ -193,3 +201,22 @@ def test_person_masks_match_a_rendered_colour_clip(tmp_path: Path) -> None:
         silhouette = observer.observe(first).silhouette.numpy()
         seen[name] = [iou(silhouette[c], truth[c]) for c in range(3)]
     assert min(seen["pose"]) > 0.7 and max(seen["none"]) < min(seen["pose"]) - 0.2, seen
+
+
+@pytest.mark.slow
+def test_frames_the_detector_is_unsure_of_take_the_surest_crop(tmp_path: Path) -> None:
+    """The hard preset's camera 0 sees the person from the side with an arm up: the
+    detector is unsure of 4 of its 6 frames (IoU 0.0 each, segmented alone), and
+    segmented together they take the surest frame's crop (0.95 or so)."""
+    _needs_extra()
+    seq = _render(tmp_path / "wave", "hard", 1)
+    frames = list(seq.frames())
+    images = np.stack([frame.images for frame in frames])  # (N, C, H, W, 3)
+    truth = np.stack([np.asarray(frame.masks, bool) for frame in frames])
+    segmenter = PoseSegmenter()
+    scores = [
+        iou(found, true)
+        for c in range(seq.rig.num_cameras)
+        for found, true in zip(segmenter.masks(images[:, c]), truth[:, c], strict=True)
+    ]
+    assert len(scores) == 18 and min(scores) > 0.85, np.round(scores, 3)

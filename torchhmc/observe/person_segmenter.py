@@ -25,10 +25,11 @@ MediaPipe's pose graph (modules/pose_landmark, CPU):
    (256 x 256), through a sigmoid, are warped back into the image.
 
 :meth:`PoseSegmenter.masks` segments one camera's frames of a person who stays in
-place: a frame whose detection is unsure (a side view, an arm raised) takes the
-crop of the camera's surest detection, and the presence flag says whether the
-person is in it (MediaPipe's video mode likewise crops a frame where the last
-one's person was, and falls back to the detector when the flag says they left).
+place: a frame whose detection is unsure (a side view, an arm raised), or whose
+crop the presence flag finds empty, takes the crop of the camera's surest
+detection, where the presence flag must find the person too (MediaPipe's video
+mode likewise crops a frame where the last one's person was, and falls back to
+the detector when the flag says they left).
 
 Images are (H, W, 3) uint8 BGR (grey images with equal channels work); masks
 are (H, W) float32 probabilities in [0, 1] or bool.
@@ -177,9 +178,8 @@ class PoseSegmenter:
         keypoints (4, 2) to crop by where the detector is unsure (:meth:`masks`)."""
         rgb = np.ascontiguousarray(image[..., ::-1])
         score, keypoints = self.detect(rgb)
-        if score < MIN_SCORE:
-            keypoints = hint
-        return self._segment(rgb, keypoints)
+        crops = [keypoints] if score >= MIN_SCORE else []
+        return self._first_present(rgb, crops if hint is None else [*crops, hint])
 
     def mask(self, image: np.ndarray) -> np.ndarray:
         """(H, W) bool: the person in ``image`` (H, W, 3) uint8 BGR."""
@@ -187,8 +187,9 @@ class PoseSegmenter:
 
     def masks(self, images: np.ndarray) -> np.ndarray:
         """(N, H, W) bool: the person in each of one camera's frames (N, H, W, 3) uint8
-        BGR, a person who stays in place: a frame the detector is unsure of is cropped
-        where the surest detection among them puts the person."""
+        BGR, a person who stays in place: a frame whose own detection is unsure, or
+        whose crop the presence flag finds empty, is cropped where the surest
+        detection among them puts the person."""
         rgbs = [np.ascontiguousarray(image[..., ::-1]) for image in images]
         found = [self.detect(rgb) for rgb in rgbs]
         scores = np.array([score for score, _ in found])
@@ -196,16 +197,26 @@ class PoseSegmenter:
         hint = found[surest][1] if len(found) and scores[surest] >= MIN_SCORE else None
         out = np.zeros(np.shape(images)[:3], bool)
         for i, (rgb, (score, keypoints)) in enumerate(zip(rgbs, found, strict=True)):
-            out[i] = self._segment(rgb, keypoints if score >= MIN_SCORE else hint) > THRESHOLD
+            crops = [keypoints] if score >= MIN_SCORE else []
+            if hint is not None and i != surest:
+                crops.append(hint)
+            out[i] = self._first_present(rgb, crops) > THRESHOLD
         return out
 
-    def _segment(self, rgb: np.ndarray, keypoints: np.ndarray | None) -> np.ndarray:
+    def _first_present(self, rgb: np.ndarray, crops: list[np.ndarray]) -> np.ndarray:
+        """(H, W) float32: the person probability from the first of ``crops`` (keypoints
+        (4, 2), pixels) in which the presence flag finds the person; all 0 if none."""
+        for keypoints in crops:
+            probability = self._segment(rgb, keypoints)
+            if probability is not None:
+                return probability
+        return np.zeros(rgb.shape[:2], np.float32)
+
+    def _segment(self, rgb: np.ndarray, keypoints: np.ndarray) -> np.ndarray | None:
         """(H, W) float32: the landmark model's person probability in ``rgb`` (H, W, 3)
-        uint8 RGB, cropped by ``keypoints`` (4, 2) pixels; all 0 for None or where
-        its presence flag says nobody is in the crop."""
+        uint8 RGB, cropped by ``keypoints`` (4, 2) pixels; None where its presence
+        flag says nobody is in the crop."""
         h, w = rgb.shape[:2]
-        if keypoints is None:
-            return np.zeros((h, w), np.float32)
         crop_to_image = _crop_transform(keypoints[0], keypoints[1])
         crop = cv2.warpAffine(
             rgb,
@@ -218,7 +229,7 @@ class PoseSegmenter:
         self._landmarks.set_tensor(self._landmarks.get_input_details()[0]["index"], tensor)
         self._landmarks.invoke()
         if float(self._landmarks.get_tensor(self._presence).ravel()[0]) < MIN_PRESENCE:
-            return np.zeros((h, w), np.float32)
+            return None
         logits = self._landmarks.get_tensor(self._segmentation)[0, ..., 0]
         inside = (1.0 / (1.0 + np.exp(-np.clip(logits, -30.0, 30.0)))).astype(np.float32)
         image_to_crop = cv2.invertAffineTransform(crop_to_image)
