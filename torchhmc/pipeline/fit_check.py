@@ -232,7 +232,9 @@ def poor_fit_message(check: FitCheck, background: str | None) -> str:
         f"camera {worst!r}; thresholds {check.thresholds.unexplained:.0%} and "
         f"{check.thresholds.outside:.0%})"
     )
-    segmenter = "a person segmenter (observe.person_segmenter=pose, the segment extra: docs/observe.md)"
+    segmenter = (
+        "a person segmenter (observe.person_segmenter=pose, the segment extra: docs/observe.md)"
+    )
     if background is not None and background.endswith("+segmenter"):
         cause = (
             "the background learned outside the person segmenter's masks leaves silhouettes "
