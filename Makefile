@@ -24,7 +24,16 @@ demo: $(STAMP)
 test: $(STAMP)
 	$(PY) -m pytest -q
 
-test-slow: $(STAMP)
+# The slow tests run with the optional person segmenter (docs/observe.md: the LiteRT
+# runtime, and the mediapipe wheel for its models only, without its dependencies).
+SEGMENT_STAMP := $(VENV)/.segment
+
+$(SEGMENT_STAMP): $(STAMP)
+	$(PY) -m pip install -e ".[segment]"
+	$(PY) -m pip install --no-deps mediapipe==0.10.14
+	touch $(SEGMENT_STAMP)
+
+test-slow: $(SEGMENT_STAMP)
 	$(PY) -m pytest -q -m slow
 
 lint: $(STAMP)
