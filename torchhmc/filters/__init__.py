@@ -15,7 +15,8 @@ one torch.Generator per run. This package never imports torchhmc.cues or
 torchhmc.observe: the tracker hands the likelihood in.
 """
 
-from torchhmc.filters.annealed import APF, find_exponent, survival_rate
+from torchhmc.filters.annealed import APF
+from torchhmc.filters.annealing_moves import find_exponent, survival_rate, temper
 from torchhmc.filters.base import LogLikelihoodFn, ParticleFilter
 from torchhmc.filters.condensation import Condensation
 from torchhmc.filters.dynamics import RandomWalk
@@ -58,4 +59,5 @@ __all__ = [
     "particles_for_budget",
     "seeded_generators",
     "survival_rate",
+    "temper",
 ]

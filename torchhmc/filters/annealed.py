@@ -39,7 +39,12 @@ from typing import Any, Literal
 import torch
 
 from torchhmc.errors import InputError
-from torchhmc.filters.annealing_moves import adaptive_diffusion, cross_over, part_membership
+from torchhmc.filters.annealing_moves import (
+    adaptive_diffusion,
+    cross_over,
+    part_membership,
+    temper,
+)
 from torchhmc.filters.base import LogLikelihoodFn, ParticleFilter
 from torchhmc.filters.dynamics import RandomWalk
 from torchhmc.filters.noise import NoiseSource
@@ -51,52 +56,6 @@ from torchhmc.filters.state import (
     effective_sample_size,
     normalise_log_weights,
 )
-
-
-def survival_rate(log_weights: torch.Tensor) -> torch.Tensor:
-    """(sum w)^2 / (N sum w^2) (...,) of unnormalised log-weights (..., N), in (0, 1]."""
-    n = log_weights.shape[-1]
-    return torch.exp(
-        2.0 * torch.logsumexp(log_weights, dim=-1)
-        - torch.logsumexp(2.0 * log_weights, dim=-1)
-        - math.log(n)
-    )
-
-
-def find_exponent(
-    log_l: torch.Tensor,
-    target: float = 0.5,
-    log_beta_range: tuple[float, float] = (-25.0, 10.0),
-    iterations: int = 50,
-) -> torch.Tensor:
-    """beta (R,) with survival_rate(beta * log_l) = target, log_l (R, N), by bisection.
-
-    The survival rate falls as beta grows (from 1 at beta = 0), so bisection on
-    log beta in ``log_beta_range`` (about 1e-11 .. 2e4) converges; a run whose
-    rate stays above target at the top (a flat likelihood) gets the top value.
-    The bracket is 35 wide in log, so 50 halvings leave a relative error in
-    beta of about 3e-14.
-    """
-    ll = log_l.double()
-    finite = torch.isfinite(ll)
-    # Shift by the max so exp never overflows; impossible particles keep weight 0.
-    top = torch.where(finite, ll, torch.full_like(ll, -torch.inf)).amax(dim=-1, keepdim=True)
-    ll = torch.where(finite, ll - top.clamp_min(-1e300), torch.full_like(ll, -torch.inf))
-    lo = torch.full(ll.shape[:-1], log_beta_range[0], dtype=torch.float64, device=ll.device)
-    hi = torch.full_like(lo, log_beta_range[1])
-    n = ll.shape[-1]
-    for _ in range(iterations):
-        mid = 0.5 * (lo + hi)
-        # survival_rate of beta * ll without its log-sum-exps: ll <= 0 with a 0 in every
-        # run that has a finite value, so the weights lie in [0, 1] with a 1 among them
-        # (no overflow, no sum below 1); a third of the operations per halving
-        weights = torch.exp(torch.exp(mid).unsqueeze(-1) * ll)
-        rate = weights.sum(-1).square() / (n * (weights * weights).sum(-1))
-        above = rate > target
-        lo = torch.where(above, mid, lo)
-        hi = torch.where(above, hi, mid)
-    return torch.exp(0.5 * (lo + hi))
-
 
 Diffusion = Literal["fixed", "adaptive"]
 DIFFUSIONS = ("fixed", "adaptive")
@@ -206,8 +165,8 @@ class APF(ParticleFilter):
             else:
                 x = self._searched_children(x, parents, layer, gens)
             log_l = self._evaluate(x, observation, None)
-            beta = find_exponent(log_l, self.survival)
-            log_w = normalise_log_weights((beta.unsqueeze(-1) * log_l.double()).to(log_l.dtype))
+            beta, tempered = temper(log_l, self.survival)
+            log_w = normalise_log_weights(tempered.to(log_l.dtype))
             ess.append(effective_sample_size(log_w))
             betas.append(beta.to(log_l.dtype))
         diag = Diagnostics(
@@ -231,10 +190,5 @@ class APF(ParticleFilter):
             x = cross_over(x, self.membership, self.crossover, uniforms)
         if self.diffusion == "adaptive" and layer > 0:
             moved = adaptive_diffusion(x, normals, self.moved, self.diffusion_scale)
-        else:
-            scale = self.noise_decay**layer
-            moved = x.clone()
-            moved[..., self.moved] = x[..., self.moved] + scale * self.dynamics.std[
-                self.moved
-            ] * normals.to(x.dtype)
-        return self.dynamics.limit(moved)
+            return self.dynamics.limit(moved)
+        return self.dynamics.move(x, normals, self.moved, self.noise_decay**layer)

@@ -62,15 +62,18 @@ class RandomWalk:
         """Particles (..., D) brought into the joint limits."""
         return apply_limits(particles, self.lower, self.upper, self.limit_mode)
 
-    def _move(
+    def move(
         self,
         particles: torch.Tensor,
         normals: torch.Tensor,
-        dofs: torch.Tensor | None,
-        scale: float | torch.Tensor,
+        dofs: torch.Tensor | None = None,
+        scale: float | torch.Tensor = 1.0,
     ) -> torch.Tensor:
-        """Add scale * std * normals on ``dofs`` (all if None), then apply the limits;
-        ``scale`` a number or a tensor that broadcasts against (N, K), e.g. (N, 1) per particle."""
+        """The random-walk move: particles (..., N, D) plus scale * std * normals on
+        ``dofs`` (K,) (all if None), normals (..., N, K) standard normals from any
+        source, then the limits; ``scale`` a number or a tensor that broadcasts
+        against (N, K), e.g. (N, 1) per particle. The one move of every filter and
+        of the automatic initialisation's search."""
         if dofs is None:
             moved = particles + scale * self.std * normals.to(particles.dtype)
         else:
@@ -96,7 +99,7 @@ class RandomWalk:
         normals = per_run_randn(
             generators, (particles.shape[1], k), particles.device, particles.dtype
         )
-        return self._move(particles, normals, dofs, scale)
+        return self.move(particles, normals, dofs, scale)
 
     def from_uniform(
         self,
@@ -113,4 +116,4 @@ class RandomWalk:
         """
         eps = torch.finfo(u.dtype).eps
         normals = torch.special.ndtri(u.clamp(eps, 1.0 - eps))
-        return self._move(particles, normals, dofs, scale)
+        return self.move(particles, normals, dofs, scale)

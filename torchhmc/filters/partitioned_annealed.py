@@ -54,7 +54,7 @@ from typing import Any
 import torch
 
 from torchhmc.errors import InputError
-from torchhmc.filters.annealed import find_exponent
+from torchhmc.filters.annealing_moves import temper
 from torchhmc.filters.base import LogLikelihoodFn, ParticleFilter
 from torchhmc.filters.dynamics import RandomWalk
 from torchhmc.filters.noise import NoiseSource
@@ -159,8 +159,8 @@ class PartitionedAnnealed(ParticleFilter):
                 log_l = self._evaluate(x, observation, m)
                 increment = log_l if base is None else incremental_log_weights(log_l, base)
                 if layer < self.layers - 1:
-                    beta = find_exponent(increment, self.survival)
-                    increment = (beta.unsqueeze(-1) * increment.double()).to(log_l.dtype)
+                    beta, tempered = temper(increment, self.survival)
+                    increment = tempered.to(log_l.dtype)
                     betas.append(beta.to(log_l.dtype))
                 elif self.exponent != 1.0:
                     increment = self.exponent * increment

@@ -37,14 +37,15 @@ from dataclasses import dataclass, fields
 import numpy as np
 import torch
 
-from torchhmc.body.limits import apply_limits
 from torchhmc.body.model import BodyModel
 from torchhmc.body.spec import BodySpec
 from torchhmc.camera.rig import Rig
 from torchhmc.cues.likelihood import CueSettings, Likelihood, PreparedObservation
 from torchhmc.errors import InputError
-from torchhmc.filters.annealed import find_exponent
+from torchhmc.filters.annealing_moves import temper
+from torchhmc.filters.dynamics import RandomWalk
 from torchhmc.filters.resampling import multinomial
+from torchhmc.filters.rng import per_run_randn
 from torchhmc.observe.hull import HullEstimate, locate_person
 from torchhmc.observe.observation import Observation, Observer
 from torchhmc.pipeline.progress import counted
@@ -222,13 +223,16 @@ def anneal(
 ) -> tuple[torch.Tensor, float]:
     """The best pose (D,) and its log-likelihood of an annealed search from
     ``particles`` (N, D): each layer scores all N at once, tempers the scores so
-    that half survive, resamples and moves them by N(0, spread^2) (spread (D,),
-    times ``shrink`` per layer), within the body's limits. ``progress`` is told the
-    N evaluations of every layer (a progress bar)."""
+    that half survive (the filters' :func:`~torchhmc.filters.annealing_moves.temper`),
+    resamples them and moves them by the random walk of std ``spread`` (D,), times
+    ``shrink`` per layer, within the body's limits (the filters'
+    :meth:`~torchhmc.filters.dynamics.RandomWalk.move`). On the likelihood's device;
+    the noise is drawn by ``generator`` on its own device, so a CPU generator gives
+    the same numbers whatever the device. ``progress`` is told the N evaluations
+    of every layer (a progress bar)."""
     model = likelihood.model
-    lower, upper = model.lower, model.upper
-    x = apply_limits(particles.to(lower), lower, upper)
-    spread = spread.to(lower)
+    walk = RandomWalk(spread.to(model.lower), model.lower, model.upper)
+    x = walk.limit(particles.to(model.lower))
     best, best_log_l = x[0], -math.inf
     for layer in range(layers + 1):
         with torch.inference_mode():
@@ -240,10 +244,10 @@ def anneal(
             best, best_log_l = x[top].clone(), float(log_l[top])
         if layer == layers:
             break
-        beta = find_exponent(log_l[None].double())  # (1,)
-        parents = multinomial((beta[:, None] * log_l[None].double()), [generator])[0]
-        noise = torch.randn(x.shape, generator=generator, dtype=x.dtype) * spread * shrink**layer
-        x = apply_limits(x[parents] + noise, lower, upper)
+        _, tempered = temper(log_l[None])  # (1, N)
+        parents = multinomial(tempered, [generator])[0]
+        normals = per_run_randn([generator], x.shape, x.device, x.dtype)[0]
+        x = walk.move(x[parents], normals, scale=shrink**layer)
     return best, best_log_l
 
 
@@ -452,8 +456,8 @@ def face_votes(model: BodyModel, pose: torch.Tensor, obs: Observation, rig: Rig)
     radius = float(spec.segments[head].cone.radius_end)
     reach = 2.0 * radius * rig.K[:, 0, 0] / depth[:, 0].clamp(min=1e-3)  # (C,) pixels
     gap = (obs.blob_centres.to(centre) - pixels).norm(dim=-1)  # (C, B)
-    blob = ((gap <= reach[:, None]) & obs.blob_valid).any(dim=-1)  # (C,)
-    clear = (facing.abs() > 0.3) & obs.present
+    blob = ((gap <= reach[:, None]) & obs.blob_valid.to(centre.device)).any(dim=-1)  # (C,)
+    clear = (facing.abs() > 0.3) & obs.present.to(centre.device)
     sign = torch.where(blob, 1.0, -1.0) * torch.sign(facing)
     return float((sign * clear).sum())
 
