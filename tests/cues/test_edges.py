@@ -19,7 +19,6 @@ from torchhmc.body.model import BodyModel
 from torchhmc.camera.rig import matrix_to_rodrigues
 from torchhmc.cues.edges import (
     EdgeCue,
-    edge_cost,
     edge_cost_from_sums,
     edge_sums,
     outline_points,
@@ -125,6 +124,16 @@ def test_outlines_match_opencv_projected_contour_generators(scene) -> None:
     assert checked >= 20
 
 
+def edge_cost(
+    strength: torch.Tensor, valid: torch.Tensor, present: torch.Tensor, dtype=torch.float32
+) -> torch.Tensor:
+    """The edge cost from the outline points' reads themselves: strength (..., C, S, P)
+    uint8, valid (..., C, S) bool, present (C,) bool -> (...,) (edge_sums, then
+    edge_cost_from_sums, as the kernels and the cue do)."""
+    total, count = edge_sums(strength, valid)
+    return edge_cost_from_sums(total, count, present, dtype)
+
+
 def test_edge_cost_range_and_absent_cameras() -> None:
     valid = torch.ones(2, 3, 4, dtype=torch.bool)  # (..., C, S)
     full = torch.full((2, 3, 4, 6), 255, dtype=torch.uint8)
@@ -148,8 +157,12 @@ def test_edge_cost_range_and_absent_cameras() -> None:
     assert float(total[0, 1]) == (sum(range(24, 48)) - sum(range(36, 42))) / 255
     mean = total / count
     torch.testing.assert_close(
-        edge_cost_from_sums(total, count, present), (1 - mean.float()).mean(-1)
+        edge_cost_from_sums(total, count, present, torch.float32), (1 - mean.float()).mean(-1)
     )
+    # the cost follows the dtype asked for (the poses'), not torch's default
+    in64 = edge_cost_from_sums(total, count, present, torch.float64)
+    assert in64.dtype == torch.float64
+    torch.testing.assert_close(in64, (1 - mean).mean(-1))
 
 
 def test_the_edge_cue_prefers_the_true_limbs(scene) -> None:
@@ -198,7 +211,7 @@ def _reference_edge_cost(
     axes = project_axes(model, model.forward(poses), likelihood.rig, likelihood._segments[m])
     pixels, valid = outline_points(axes, likelihood.settings["edge"].points)
     strength = obs.layers["edges"].read(pixels.flatten(-3, -2)).reshape(pixels.shape[:-1])
-    return edge_cost(strength, valid, obs.present)
+    return edge_cost(strength, valid, obs.present, poses.dtype)
 
 
 @pytest.mark.parametrize("backend", ["numba", "torch"])

@@ -15,7 +15,7 @@ import pytest
 
 from torchhmc.evaluate.claims import Claim, check_claims, holm, table2_claims
 from torchhmc.evaluate.metrics import bootstrap_interval, bootstrap_p_value
-from torchhmc.evaluate.ranking import CRITERIA, PAPER_RANKS
+from torchhmc.evaluate.ranking import PAPER_RANKS, RANKED_CRITERIA
 
 
 def _student_t_two_sided(t: float, dof: int) -> float:
@@ -88,7 +88,7 @@ def test_holm_by_hand() -> None:
 
 def test_table2_gives_every_pair_it_ranks_apart() -> None:
     claims = table2_claims()
-    assert len(claims) == 10 * len(CRITERIA)
+    assert len(claims) == 10 * len(RANKED_CRITERIA)
     for c in claims:
         assert PAPER_RANKS[c.lower][c.criterion] < PAPER_RANKS[c.higher][c.criterion]
     assert Claim("bias_mm", "apf", "partitioned_qrs") in claims

@@ -13,9 +13,9 @@ import pytest
 from torchhmc.apps.report import main
 from torchhmc.errors import InputError
 from torchhmc.evaluate.ranking import (
-    CRITERIA,
-    FILTERS,
+    PAPER_FILTERS,
     PAPER_RANKS,
+    RANKED_CRITERIA,
     agreement,
     average_ranks,
     rank_criterion,
@@ -97,11 +97,11 @@ def _hand_rows() -> list[dict[str, Any]]:
 
 def _full_rows() -> list[dict[str, Any]]:
     """Two sequences, the five filters, three budgets; RMSE falls with budget, apf best."""
-    offset = dict(zip(FILTERS, (50.0, 40.0, 30.0, 20.0, 10.0), strict=True))
+    offset = dict(zip(PAPER_FILTERS, (50.0, 40.0, 30.0, 20.0, 10.0), strict=True))
     return [
         _row(seq, f, b, offset[f] + 1000.0 / b + (3.0 if seq == "walk" else 0.0))
         for seq in ("jog", "walk")
-        for f in FILTERS
+        for f in PAPER_FILTERS
         for b in (100, 500, 2000)
     ]
 
@@ -127,7 +127,7 @@ def test_rank_filters_reports_the_missing_filter_and_compares_on_the_present_one
     ranking = rank_filters(_hand_rows())
     assert ranking.filters == FOUR
     assert ranking.missing == ("apf",)
-    assert set(ranking.criteria) == set(CRITERIA)
+    assert set(ranking.criteria) == set(RANKED_CRITERIA)
     # our rmse ranks 4 1 3 2; the paper's 5 4 3 1 re-ranked among the four: 4 3 2 1
     # d = 0 -2 1 1, sum d^2 = 6, rho = 1 - 6 * 6 / (4 * 15) = 0.4; only condensation agrees
     a = ranking.agreement["rmse_mm"]
@@ -179,12 +179,12 @@ def test_spearman_against_hand_values() -> None:
 
 
 def test_the_paper_ranks_agree_with_themselves() -> None:
-    for c in CRITERIA:
-        a = agreement({f: float(PAPER_RANKS[f][c]) for f in FILTERS}, c)
+    for c in RANKED_CRITERIA:
+        a = agreement({f: float(PAPER_RANKS[f][c]) for f in PAPER_FILTERS}, c)
         assert (a.spearman, a.same, a.n) == (pytest.approx(1.0), 5, 5)
     # Table 2 as in the paper (RMSE, dispersion, failure, bias)
-    assert [PAPER_RANKS["partitioned"][c] for c in CRITERIA] == [3, 2, 3, 3]
-    assert [PAPER_RANKS["apf"][c] for c in CRITERIA] == [2, 3, 2, 1]
+    assert [PAPER_RANKS["partitioned"][c] for c in RANKED_CRITERIA] == [3, 2, 3, 3]
+    assert [PAPER_RANKS["apf"][c] for c in RANKED_CRITERIA] == [2, 3, 2, 1]
 
 
 def _table_row(text: str, heading: str, first_cell: str) -> list[str]:
@@ -215,12 +215,12 @@ def test_report_has_plots_tables_and_the_paper_ranks(tmp_path: Path) -> None:
     assert cells[4] == "2.3 ± 0.2" and cells[-1] == "10.00"
     # ranks follow the offsets (apf best ... condensation worst); the paper's next to ours
     for c, heading in (("rmse_mm", "### RMSE (mm)"), ("bias_mm", "### bias (mm)")):
-        for i, f in enumerate(FILTERS):
+        for i, f in enumerate(PAPER_FILTERS):
             row = _table_row(text.split("## Ranking", 1)[1], heading, f)
             assert row[1:3] == [str(5 - i)] * 2  # jog, walk
             assert row[-2:] == [str(5 - i), str(PAPER_RANKS[f][c])]
     # our order reverses the paper's on condensation..apf except where Table 2 disagrees
-    expected = spearman([5, 4, 3, 2, 1], [PAPER_RANKS[f]["rmse_mm"] for f in FILTERS])
+    expected = spearman([5, 4, 3, 2, 1], [PAPER_RANKS[f]["rmse_mm"] for f in PAPER_FILTERS])
     assert f"| RMSE (mm) | {expected:.2f} | " in text
 
 

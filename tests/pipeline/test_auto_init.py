@@ -16,11 +16,17 @@ from scenes import rendered_scene
 
 from torchhmc.body.model import BodyModel
 from torchhmc.camera.calibration import load_rig
-from torchhmc.cues.likelihood import CueSettings
+from torchhmc.cues.likelihood import CueSettings, Likelihood
 from torchhmc.errors import InputError
 from torchhmc.observe.hull import locate_person, rig_centre
 from torchhmc.observe.observation import Observer, observer_for_sequence
-from torchhmc.pipeline.auto_init import SearchKnobs, auto_initial_pose, standing_height
+from torchhmc.pipeline.auto_init import (
+    SearchKnobs,
+    anneal,
+    auto_initial_pose,
+    face_votes,
+    standing_height,
+)
 from torchhmc.pipeline.initial_pose import resolve_init
 from torchhmc.pipeline.settings import TrackerSettings
 from torchhmc.sequence.loader import open_sequence
@@ -155,6 +161,29 @@ def test_auto_init_finds_a_rendered_walker(walk, monkeypatch: pytest.MonkeyPatch
     joints = model.evaluation_index
     error = (points[joints] - truth[joints]).norm(dim=-1).mean()
     assert float(error) < 0.2
+
+
+def test_the_search_runs_on_the_device(walk, device: torch.device) -> None:
+    """init=auto's tensor path on ``device``: the likelihood, the anneal (tempering,
+    resampling and random-walk moves, its noise drawn by a CPU generator) and the
+    face votes. The search keeps the best pose it scored, so it ends no worse than
+    the best of its start, and near the truth it started around."""
+    model = BodyModel.from_spec(walk.model.spec, device=device)
+    likelihood = Likelihood(model, walk.rig, CueSettings())
+    obs = walk.observations[0]
+    prepared = likelihood.prepare(obs)
+    truth = walk.poses[0]
+    gen = torch.Generator().manual_seed(0)
+    start = truth + 0.05 * torch.randn(200, len(truth), generator=gen)
+    start = torch.maximum(torch.minimum(start, model.upper.cpu()), model.lower.cpu())
+    spread = torch.full_like(truth, 0.05)
+    pose, log_l = anneal(likelihood, prepared, start, spread, 3, 0.8, gen)
+    assert pose.device.type == device.type and pose.shape == truth.shape
+    with torch.inference_mode():
+        first = float(likelihood(start.to(device), prepared).max())
+    assert math.isfinite(log_l) and log_l >= first
+    assert float((pose.cpu() - truth).abs().max()) < 0.3
+    assert isinstance(face_votes(model, pose, obs, likelihood.rig), float)
 
 
 def test_init_auto_is_the_default_without_truth(walk, caplog: pytest.LogCaptureFixture) -> None:

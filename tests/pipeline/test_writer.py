@@ -13,6 +13,7 @@ import torch
 
 from torchhmc.body.model import BodyModel
 from torchhmc.camera.rig import Rig
+from torchhmc.cues.likelihood import CueSettings
 from torchhmc.pipeline import outputs
 from torchhmc.pipeline.outputs import LiveOutputs
 from torchhmc.pipeline.tracking import FrameRecord
@@ -109,7 +110,17 @@ def test_the_overlay_videos_hold_every_frame_in_order(
     from torchhmc.viz.video import video_codec
 
     av = pytest.importorskip("av")
-    live = LiveOutputs(tmp_path, model, rig, 25.0, None, overlay=True, tensorboard=False, depth=2)
+    live = LiveOutputs(
+        tmp_path,
+        model,
+        rig,
+        25.0,
+        None,
+        overlay=True,
+        tensorboard=False,
+        cues=CueSettings(),
+        depth=2,
+    )
     frames = _frames(rig, 9)
     for frame in frames:
         live(frame, None, _record(model, frame.index))  # type: ignore[arg-type]
@@ -134,7 +145,17 @@ def test_a_failing_overlay_writer_fails_the_run_and_leaves_no_video(
         real(self, image)
 
     monkeypatch.setattr(outputs.H264Writer, "write", write)
-    live = LiveOutputs(tmp_path, model, rig, 25.0, None, overlay=True, tensorboard=False, depth=2)
+    live = LiveOutputs(
+        tmp_path,
+        model,
+        rig,
+        25.0,
+        None,
+        overlay=True,
+        tensorboard=False,
+        cues=CueSettings(),
+        depth=2,
+    )
     with pytest.raises(Broken, match="disk full"):
         for frame in _frames(rig, 8):
             live(frame, None, _record(model, frame.index))  # type: ignore[arg-type]
@@ -154,10 +175,43 @@ def test_a_writer_failing_after_the_last_frame_fails_finish_and_keeps_no_video(
         real(self, image)
 
     monkeypatch.setattr(outputs.H264Writer, "write", write)
-    live = LiveOutputs(tmp_path, model, rig, 25.0, None, overlay=True, tensorboard=False, depth=8)
+    live = LiveOutputs(
+        tmp_path,
+        model,
+        rig,
+        25.0,
+        None,
+        overlay=True,
+        tensorboard=False,
+        cues=CueSettings(),
+        depth=8,
+    )
     for frame in _frames(rig, 5):  # the queue takes them all: the failure comes later
         live(frame, None, _record(model, frame.index))  # type: ignore[arg-type]
     with pytest.raises(Broken, match="disk full"):
         live.finish({}, 1.0, None)
     live.close()  # the app's finally: the failed run keeps no video
     assert not list((tmp_path / "overlay").glob("*.mp4"))
+
+
+@pytest.mark.parametrize("placement", ["image", "world"])
+def test_the_overlay_places_the_cones_as_the_cues_score_them(
+    tmp_path: Path, model: BodyModel, rig: Rig, monkeypatch: pytest.MonkeyPatch, placement: str
+) -> None:
+    pytest.importorskip("av")
+    real = outputs.project_cones
+    used: list[str] = []
+
+    def project_cones(*args, **kwargs):
+        used.append(kwargs["placement"])
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(outputs, "project_cones", project_cones)
+    cues = CueSettings(placement=placement)
+    live = LiveOutputs(
+        tmp_path, model, rig, 25.0, None, overlay=True, tensorboard=False, cues=cues, depth=2
+    )
+    for frame in _frames(rig, 2):
+        live(frame, None, _record(model, frame.index))  # type: ignore[arg-type]
+    live.close()
+    assert used == [placement, placement]

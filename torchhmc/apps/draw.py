@@ -26,6 +26,7 @@ from torchhmc.body.model import BodyModel
 from torchhmc.body.spec import BodySpec, parse_body_spec
 from torchhmc.camera.calibration import rig_from_config
 from torchhmc.camera.rig import Rig
+from torchhmc.cues.likelihood import CueSettings
 from torchhmc.pipeline.config_files import pose_values
 from torchhmc.resources import CONFIG_PACKAGE
 from torchhmc.viz.draw import blank_views, draw_cones, tile_views, write_png
@@ -40,10 +41,14 @@ def draw_pose(
     n_across: int,
     show_samples: bool,
 ) -> Path:
-    """Render ``pose`` (degrees and metres by DOF name) to ``out``/model.png; returns the path."""
+    """Render ``pose`` (degrees and metres by DOF name) to ``out``/model.png; returns the path.
+    The pattern is placed as the default likelihood places it (``CueSettings.placement``)."""
     model = BodyModel.from_spec(spec)
     values = torch.tensor(spec.pose_from_dict(pose, source=SOURCE), dtype=torch.float32)
-    cones = project_cones(model, model.forward(values), rig, stratified_pattern(n_along, n_across))
+    pattern = stratified_pattern(n_along, n_across)
+    cones = project_cones(
+        model, model.forward(values), rig, pattern, placement=CueSettings().placement
+    )
     joint_pixels, joint_depth = rig.project(model.joints(values))
     views = [
         draw_cones(view, cones, c, joint_pixels[c][joint_depth[c] > 0].numpy(), show_samples)

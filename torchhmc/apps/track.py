@@ -126,7 +126,14 @@ def track_into(
     run_dir = staged.path
     save_config(cfg, run_dir)
     live = LiveOutputs(
-        run_dir, tracker.model, seq.rig, seq.fps, seq.ground_truth, overlay, tensorboard
+        run_dir,
+        tracker.model,
+        seq.rig,
+        seq.fps,
+        seq.ground_truth,
+        overlay,
+        tensorboard,
+        tracker.likelihood.settings,
     )
     bar = tqdm(
         total=stop - start, desc=f"track {seq.path.name}", unit="frame", disable=not progress

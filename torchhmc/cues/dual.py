@@ -67,31 +67,15 @@ def sample_areas(
     return length[..., None] * 2.0 * rho / pattern.shape[0]
 
 
-def dual_area_cost(
-    inside: torch.Tensor,
-    visible: torch.Tensor,
-    areas: torch.Tensor,
-    silhouette_area: torch.Tensor,
-    present: torch.Tensor,
-) -> torch.Tensor:
-    """Share of the silhouette's area that the model leaves uncovered.
-
-    inside, visible: (..., C, S, K) bool; areas: (..., C, S, K) square pixels
-    from :func:`sample_areas`; silhouette_area: (C,) pixel counts; present:
-    (C,) bool. Returns (...,) in [0, 1], averaged over present cameras with a
-    non-empty silhouette (0 if none).
-    """
-    # where, not a product: points far behind a camera can have overflowing areas
-    counted = torch.where(inside & visible, areas, torch.zeros_like(areas))
-    return dual_area_cost_from_covered(counted.flatten(-2).sum(-1), silhouette_area, present)
-
-
 def dual_area_cost_from_covered(
-    covered: torch.Tensor, silhouette_area: torch.Tensor, present: torch.Tensor
+    covered: torch.Tensor, silhouette_area: torch.Tensor, present: torch.Tensor, dtype: torch.dtype
 ) -> torch.Tensor:
-    """:func:`dual_area_cost` from covered (..., C), the square pixels of the
-    silhouette that the visible points on it stand for."""
-    covered = covered.to(torch.get_default_dtype())
+    """Share of the silhouette's area that the model leaves uncovered: covered
+    (..., C), the square pixels of the silhouette that the visible points on it
+    stand for (the kernel's sum of :func:`sample_areas`); silhouette_area: (C,)
+    pixel counts; present: (C,) bool. Returns (...,) in [0, 1] of ``dtype`` (the
+    poses'), averaged over present cameras with a non-empty silhouette (0 if none)."""
+    covered = covered.to(dtype)
     share = (covered / silhouette_area.clamp(min=1.0)).clamp(max=1.0)
     weight = (present & (silhouette_area > 0)).to(covered.dtype)
     return ((1.0 - share) * weight).sum(-1) / weight.sum().clamp(min=1.0)
@@ -120,7 +104,9 @@ class DualCue(Cue):
         obs = block.obs
         if self.method == "area":
             covered = block.interior("silhouette").covered
-            return dual_area_cost_from_covered(covered, obs.silhouette_area, obs.present)
+            return dual_area_cost_from_covered(
+                covered, obs.silhouette_area, obs.present, block.poses.dtype
+            )
         axes = block.axes
         images = cone_images(axes.axis_pixels, axes.axis_depth, axes.radius_pixels, axes.cap_pixels)
         assert obs.samples is not None and obs.samples_valid is not None  # its layer is checked

@@ -83,33 +83,22 @@ def edge_sums(strength: torch.Tensor, valid: torch.Tensor) -> tuple[torch.Tensor
 
 
 def edge_cost_from_sums(
-    strength: torch.Tensor, count: torch.Tensor, present: torch.Tensor
+    strength: torch.Tensor, count: torch.Tensor, present: torch.Tensor, dtype: torch.dtype
 ) -> torch.Tensor:
     """One minus the mean edge strength under the outlines, averaged over cameras.
 
     strength: (..., C) the strengths (in [0, 1]) summed over each camera's
     outline points; count: (..., C) how many points that is; present: (C,)
-    bool cameras with an image. Returns (...,) in [0, 1]: 0 when every outline
-    lies on full-strength edges, 1 when none does or nothing is seen.
+    bool cameras with an image. Returns (...,) in [0, 1] of ``dtype`` (the poses'):
+    0 when every outline lies on full-strength edges, 1 when none does or nothing
+    is seen.
     """
-    dtype = torch.get_default_dtype()
     count = count.to(torch.float64)
     seen = count > 0
     mean = (strength.to(torch.float64) / count.clamp(min=1.0)).to(dtype)
     cost = torch.where(seen, 1.0 - mean, torch.ones_like(mean))
     cameras = present.to(dtype)
     return (cost * cameras).sum(-1) / cameras.sum().clamp(min=1.0)
-
-
-def edge_cost(strength: torch.Tensor, valid: torch.Tensor, present: torch.Tensor) -> torch.Tensor:
-    """:func:`edge_cost_from_sums` from the reads themselves.
-
-    strength: (..., C, S, P) uint8 edge map values at the outline points; valid:
-    (..., C, S) bool cones with outlines; present: (C,) bool cameras with an
-    image. Returns (...,) in [0, 1].
-    """
-    total, count = edge_sums(strength, valid)
-    return edge_cost_from_sums(total, count, present)
 
 
 @register
@@ -131,4 +120,6 @@ class EdgeCue(Cue):
 
     def cost(self, block: Block) -> torch.Tensor:
         counts = block.outline("edges", self.points)
-        return edge_cost_from_sums(counts.edge_strength, counts.edge_count, block.obs.present)
+        return edge_cost_from_sums(
+            counts.edge_strength, counts.edge_count, block.obs.present, block.poses.dtype
+        )

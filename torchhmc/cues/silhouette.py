@@ -10,28 +10,15 @@ import torch
 from torchhmc.cues.registry import Block, Cue, Reads, register
 
 
-def silhouette_cost(
-    inside: torch.Tensor, visible: torch.Tensor, present: torch.Tensor
-) -> torch.Tensor:
-    """Share of the model's visible sample points that fall outside the silhouette.
-
-    inside: (..., C, S, K) bool, the sample points that land on the mask;
-    visible: (..., C, S, K) bool; present: (C,) bool cameras with an image.
-    Returns (...,) in [0, 1], averaged over present cameras; 0 where no
-    camera is present. A camera in which the whole model is out of sight
-    scores 1 (nothing is explained).
-    """
-    seen = visible.flatten(-2).sum(-1)  # (..., C)
-    hits = (inside & visible).flatten(-2).sum(-1)
-    return silhouette_cost_from_counts(seen, hits, present)
-
-
 def silhouette_cost_from_counts(
-    seen: torch.Tensor, hits: torch.Tensor, present: torch.Tensor
+    seen: torch.Tensor, hits: torch.Tensor, present: torch.Tensor, dtype: torch.dtype
 ) -> torch.Tensor:
-    """:func:`silhouette_cost` from the counts per camera: seen (..., C) visible
-    sample points, hits (..., C) those on the silhouette."""
-    dtype = torch.get_default_dtype()
+    """Share of the model's visible sample points that fall outside the silhouette,
+    from the counts per camera: seen (..., C) visible sample points, hits (..., C)
+    those on the silhouette; present: (C,) bool cameras with an image. Returns
+    (...,) in [0, 1] of ``dtype`` (the poses'), averaged over present cameras; 0
+    where no camera is present. A camera in which the whole model is out of sight
+    scores 1 (nothing is explained)."""
     seen, hits = seen.to(dtype), hits.to(dtype)
     per_camera = torch.where(seen > 0, 1.0 - hits / seen.clamp(min=1.0), torch.ones_like(seen))
     weight = present.to(dtype)
@@ -55,4 +42,6 @@ class SilhouetteCue(Cue):
 
     def cost(self, block: Block) -> torch.Tensor:
         counts = block.interior("silhouette")
-        return silhouette_cost_from_counts(counts.seen, counts.hits, block.obs.present)
+        return silhouette_cost_from_counts(
+            counts.seen, counts.hits, block.obs.present, block.poses.dtype
+        )

@@ -30,7 +30,7 @@ import numpy as np
 
 from torchhmc.evaluate.metrics import Interval, PValue, bootstrap_p_value
 from torchhmc.evaluate.paired import Estimate, paired_difference, pool
-from torchhmc.evaluate.ranking import CRITERIA, PAPER_RANKS, Draws
+from torchhmc.evaluate.ranking import PAPER_RANKS, RANKED_CRITERIA, Draws
 
 
 @dataclass(frozen=True)
@@ -64,7 +64,7 @@ class ClaimCheck:
 def table2_claims() -> list[Claim]:
     """Every pair of filters Table 2 ranks apart, on each criterion, over all budgets."""
     claims = []
-    for criterion in CRITERIA:
+    for criterion in RANKED_CRITERIA:
         order = sorted(PAPER_RANKS, key=lambda f: PAPER_RANKS[f][criterion])
         for i, lower in enumerate(order):
             for higher in order[i + 1 :]:

@@ -24,12 +24,11 @@ import numpy as np
 from torchhmc.evaluate.paired import Estimate, interval_ranks, pool
 from torchhmc.filters.registry import PAPER_FILTERS
 
-#: The study's criteria, all "lower is better": RMSE (mm), dispersion (mm),
-#: failure rate (share of frames in [0, 1]), bias (mm).
-CRITERIA: tuple[str, ...] = ("rmse_mm", "dispersion_mm", "failure_rate", "bias_mm")
-
-#: The five filters in the paper's order, as ``make_filter`` names them.
-FILTERS: tuple[str, ...] = PAPER_FILTERS
+#: The criteria the paper's Table 2 ranks the filters on (a subset of the study's
+#: evaluate.metrics.CRITERIA), all "lower is better": RMSE (mm), dispersion (mm),
+#: failure rate (share of frames in [0, 1]), bias (mm). The filters are ranked in
+#: the paper's order, filters.registry.PAPER_FILTERS.
+RANKED_CRITERIA: tuple[str, ...] = ("rmse_mm", "dispersion_mm", "failure_rate", "bias_mm")
 
 #: The paper's Table 2: the rank (1 = best) of each filter on each criterion.
 PAPER_RANKS: dict[str, dict[str, int]] = {
@@ -140,7 +139,9 @@ class Ranking:
 def order_filters(names: Iterable[str]) -> tuple[str, ...]:
     """The distinct ``names``: the paper's five in its order, then any other, sorted."""
     present = set(names)
-    return tuple(f for f in FILTERS if f in present) + tuple(sorted(present - set(FILTERS)))
+    return tuple(f for f in PAPER_FILTERS if f in present) + tuple(
+        sorted(present - set(PAPER_FILTERS))
+    )
 
 
 def rank_criterion(
@@ -270,7 +271,7 @@ def agreement(ranks: Mapping[str, float], criterion: str) -> Agreement:
 
 def rank_filters(
     rows: Sequence[Mapping[str, Any]],
-    criteria: Sequence[str] = CRITERIA,
+    criteria: Sequence[str] = RANKED_CRITERIA,
     draws: Mapping[str, Draws] | None = None,
 ) -> Ranking:
     """Rank the filters in ``rows`` on each of ``criteria`` and compare with the paper.
@@ -279,7 +280,7 @@ def rank_filters(
     ``draws``: criterion -> its draws per job (:data:`Draws`), where there are any.
     """
     compared = order_filters(r["filter"] for r in rows)
-    missing = tuple(f for f in FILTERS if f not in compared)
+    missing = tuple(f for f in PAPER_FILTERS if f not in compared)
     by_criterion = {
         c: rank_criterion(rows, c, compared, None if draws is None else draws.get(c))
         for c in criteria

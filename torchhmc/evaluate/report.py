@@ -26,9 +26,9 @@ from torchhmc.errors import InputError
 from torchhmc.evaluate.claims import TEXT_CLAIMS, ClaimCheck, check_claims, table2_claims
 from torchhmc.evaluate.paired import Estimate, paired_difference, pool
 from torchhmc.evaluate.ranking import (
-    CRITERIA,
-    FILTERS,
+    PAPER_FILTERS,
     PAPER_RANKS,
+    RANKED_CRITERIA,
     CriterionRanking,
     Draws,
     Ranking,
@@ -198,14 +198,14 @@ def read_results(results_dir: Path) -> Results:
 
 
 def _rows(results: Results) -> list[dict[str, Any]]:
-    keys = ("sequence", "filter", "budget", "runs", *CRITERIA)
+    keys = ("sequence", "filter", "budget", "runs", *RANKED_CRITERIA)
     n = len(results["sequence"])
     return [{k: results[k][i].item() for k in keys} for i in range(n)]
 
 
 def _filters(results: Results) -> list[str]:
     present = set(results["filter"].tolist())
-    return [f for f in FILTERS if f in present] + sorted(present - set(FILTERS))
+    return [f for f in PAPER_FILTERS if f in present] + sorted(present - set(PAPER_FILTERS))
 
 
 def _grid(
@@ -286,8 +286,8 @@ def _plot_criterion(
                 y[keep],
                 yerr=err[..., keep],
                 label=FILTER_LABELS.get(f, f),
-                color=_COLOURS[FILTERS.index(f) if f in FILTERS else -1],
-                marker=_MARKERS[FILTERS.index(f) if f in FILTERS else -1],
+                color=_COLOURS[PAPER_FILTERS.index(f) if f in PAPER_FILTERS else -1],
+                marker=_MARKERS[PAPER_FILTERS.index(f) if f in PAPER_FILTERS else -1],
                 markersize=4,
                 capsize=3,
                 linewidth=1.2,
@@ -329,8 +329,8 @@ def _plot_fps(
                 x[keep],
                 mean[i, keep],
                 label=FILTER_LABELS.get(f, f),
-                color=_COLOURS[FILTERS.index(f) if f in FILTERS else -1],
-                marker=_MARKERS[FILTERS.index(f) if f in FILTERS else -1],
+                color=_COLOURS[PAPER_FILTERS.index(f) if f in PAPER_FILTERS else -1],
+                marker=_MARKERS[PAPER_FILTERS.index(f) if f in PAPER_FILTERS else -1],
                 markersize=4,
             )
     _log_budget_axis(ax, budgets)
@@ -414,19 +414,19 @@ def _paired_section(results: Results, ranking: Ranking, draws: Mapping[str, Draw
     value = {
         (str(s), int(b), str(f)): {
             "runs": int(results["runs"][i]),
-            **{c: float(results[c][i]) for c in CRITERIA},
+            **{c: float(results[c][i]) for c in RANKED_CRITERIA},
         }
         for i, (s, f, b) in enumerate(
             zip(results["sequence"], results["filter"], results["budget"], strict=True)
         )
     }
-    heads = ["A", "B", *(METRICS[c].label for c in CRITERIA)]
+    heads = ["A", "B", *(METRICS[c].label for c in RANKED_CRITERIA)]
     rows: list[str] = []
     filters = ranking.filters
     for i, a in enumerate(filters):
         for b in filters[i + 1 :]:
             cells_out = [a, b]
-            for c in CRITERIA:
+            for c in RANKED_CRITERIA:
                 cr: CriterionRanking = ranking.criteria[c]
                 if cr.method != "intervals":
                     cells_out.append("–")
@@ -529,7 +529,7 @@ def _ranking_section(ranking: Ranking) -> list[str]:
             "",
         ]
     seqs = list(ranking.sequences)
-    for c in CRITERIA:
+    for c in RANKED_CRITERIA:
         cr = ranking.criteria[c]
         label = METRICS[c].label
         heads = ["filter", *seqs, "mean rank", "overall", "paper"]
@@ -563,7 +563,7 @@ def _ranking_section(ranking: Ranking) -> list[str]:
         "| criterion | Spearman ρ | same rank | filters compared |",
         "|---|---|---|---|",
     ]
-    for c in CRITERIA:
+    for c in RANKED_CRITERIA:
         a = ranking.agreement[c]
         lines.append(f"| {METRICS[c].label} | {_fmt(a.spearman, 2)} | {a.same} | {a.n} |")
     return lines
@@ -588,7 +588,7 @@ def write_report(results_dir: Path) -> Path:
         return _grid(results, column, sequences, filters, budgets)
 
     figures: list[tuple[str, Path, str]] = []
-    for m in CRITERIA:
+    for m in RANKED_CRITERIA:
         path = _plot_criterion(
             plots / f"{m}.png",
             m,

@@ -5,7 +5,7 @@ from __future__ import annotations
 from collections.abc import Iterable, Mapping
 from typing import Any
 
-from torchhmc.evaluate.ranking import FILTERS
+from torchhmc.evaluate.ranking import PAPER_FILTERS
 
 
 def best_per_filter(
@@ -45,7 +45,9 @@ def tuning_table(
         "| filter | " + " | ".join(f"{knob} {v:g}" for v in values) + " | chosen |",
         "|---|" + "---|" * (len(values) + 1),
     ]
-    for name in sorted(chosen, key=lambda f: (FILTERS.index(f) if f in FILTERS else 99, f)):
+    for name in sorted(
+        chosen, key=lambda f: (PAPER_FILTERS.index(f) if f in PAPER_FILTERS else 99, f)
+    ):
         row = [cells.get((name, v), "") for v in values]
         lines.append(
             f"| {name} | " + " | ".join(row) + f" | {float(chosen[name]['settings'][knob]):g} |"

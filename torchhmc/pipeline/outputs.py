@@ -33,6 +33,7 @@ from torchhmc.atomic import atomic_write
 from torchhmc.body.geometry import project_cones, stratified_pattern
 from torchhmc.body.model import BodyModel
 from torchhmc.camera.rig import Rig
+from torchhmc.cues.likelihood import CueSettings
 from torchhmc.export.run_folder import RunMotion, body_arrays, write_exports
 from torchhmc.observe.observation import Observation
 from torchhmc.pipeline.tracking import FrameRecord, TrackResult, joint_errors_mm
@@ -69,7 +70,9 @@ class LiveOutputs:
     on a thread beside the frame loop (the module docstring).
 
     truth: the sequence's ground truth or None; its joints are drawn and
-    scored where it has the frame. depth: frames queued for the writer at most.
+    scored where it has the frame. cues: the likelihood's settings, so that the
+    cones are drawn as they were scored (their ``placement``). depth: frames
+    queued for the writer at most.
     """
 
     def __init__(
@@ -81,9 +84,11 @@ class LiveOutputs:
         truth: GroundTruth | None,
         overlay: bool,
         tensorboard: bool,
+        cues: CueSettings,
         depth: int = WRITER_DEPTH,
     ) -> None:
         self.out, self.model, self.rig, self.truth = out, model, rig.to("cpu"), truth
+        self.placement = cues.placement
         self.cpu_model = BodyModel.from_spec(model.spec)
         self.names = model.spec.evaluation_joint_names
         self.pattern = stratified_pattern(2, 2)
@@ -140,7 +145,14 @@ class LiveOutputs:
         """Run 0's cones and joints, the truth's stick figure and a caption, per camera."""
         pose = record.poses[0].float()
         kin = self.cpu_model.forward(pose)
-        cones = project_cones(self.cpu_model, kin, self.rig, self.pattern, hidden_parts=False)
+        cones = project_cones(
+            self.cpu_model,
+            kin,
+            self.rig,
+            self.pattern,
+            hidden_parts=False,
+            placement=self.placement,
+        )
         estimate_px, estimate_depth = self.rig.project(record.joints[0].float())
         truth_px = truth_depth = None
         if truth is not None:
