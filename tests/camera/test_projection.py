@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import cv2
+import kornia
 import numpy as np
 import pytest
 import torch
@@ -60,11 +61,31 @@ def test_projection_on_the_device_matches_opencv(
     np.testing.assert_allclose(got, expected, atol=2e-3)
 
 
+def _kornia_projection(rig: Rig, points: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """The oracle: rig.project's model through kornia (transform_points, project_points,
+    distort_points); points (..., P, 3) -> pixels (..., C, P, 2), depth (..., C, P)."""
+    extrinsics = torch.eye(4, dtype=rig.R.dtype).repeat(rig.num_cameras, 1, 1)
+    extrinsics[:, :3, :3] = rig.R
+    extrinsics[:, :3, 3] = rig.t
+    lead, p = points.shape[:-2], points.shape[-2]
+    flat = points.reshape(-1, p, 3)  # (B, P, 3)
+    cam = kornia.geometry.linalg.transform_points(
+        extrinsics[None].expand(flat.shape[0], -1, -1, -1),
+        flat[:, None].expand(-1, rig.num_cameras, -1, -1),
+    )  # (B, C, P, 3)
+    ideal = kornia.geometry.camera.project_points(cam, rig.K[None, :, None])
+    pixels = kornia.geometry.calibration.distort_points(ideal, rig.K[None], rig.dist[None])
+    return (
+        pixels.reshape(*lead, rig.num_cameras, p, 2),
+        cam[..., 2].reshape(*lead, rig.num_cameras, p),
+    )
+
+
 def test_fast_path_matches_kornia_on_batches(rig: Rig) -> None:
     rig64 = rig.to(dtype=torch.float64)
     points = _points_in_view(rig, 4 * 6 * 15, seed=2).reshape(4, 6, 15, 3)
     fast, fast_depth = rig64.project(points)
-    ref, ref_depth = rig64.project_kornia(points)
+    ref, ref_depth = _kornia_projection(rig64, points)
     assert fast.shape == (4, 6, 3, 15, 2)
     np.testing.assert_allclose(fast.numpy(), ref.numpy(), atol=1e-6)
     np.testing.assert_allclose(fast_depth.numpy(), ref_depth.numpy(), atol=1e-9)

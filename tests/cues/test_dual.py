@@ -29,13 +29,15 @@ SPREAD_NATS = 0.5
 
 def dense(obs: PreparedObservation, silhouette: torch.Tensor) -> PreparedObservation:
     """obs with every silhouette pixel (x, y) as a dual sample, silhouette (C, H, W)."""
-    pixels = [torch.nonzero(s).flip(-1).to(obs.samples.dtype) for s in silhouette]
+    pixels = [torch.nonzero(s).flip(-1).to(obs.foreground_samples.dtype) for s in silhouette]
     m = max(len(p) for p in pixels)
-    samples = torch.zeros(len(pixels), m, 2, dtype=obs.samples.dtype)
+    samples = torch.zeros(len(pixels), m, 2, dtype=obs.foreground_samples.dtype)
     valid = torch.zeros(len(pixels), m, dtype=torch.bool)
     for c, p in enumerate(pixels):
         samples[c, : len(p)], valid[c, : len(p)] = p, True
-    return dataclasses.replace(obs, samples=samples, samples_valid=valid & obs.present[:, None])
+    return dataclasses.replace(
+        obs, foreground_samples=samples, foreground_valid=valid & obs.present[:, None]
+    )
 
 
 def pose_sets(scene) -> dict[str, torch.Tensor]:

@@ -5,8 +5,9 @@ Conventions: world metres, z up. Camera frame X right, Y down, Z forward
 the top-left pixel at (0, 0). Distortion ``(k1, k2, p1, p2, k3)``.
 
 :meth:`Rig.project` is the hot-path projection (einsum and the polynomial
-written out); :meth:`Rig.project_kornia` is the same model through kornia,
-which the tests check against each other and against ``cv2.projectPoints``.
+written out); the tests check it against ``cv2.projectPoints`` and against the
+same model through kornia (``transform_points``, ``project_points``,
+``distort_points``).
 """
 
 from __future__ import annotations
@@ -129,28 +130,6 @@ class Rig:
     ) -> tuple[torch.Tensor, torch.Tensor]:
         """Normalised image coordinates (..., C, P) each -> distorted pixels u, v (..., C, P)."""
         return distort_to_pixels(x, y, self.K, self.dist)
-
-    def project_kornia(self, points: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """The reference path of :meth:`project`, through kornia; same shapes and meaning."""
-        extrinsics = torch.eye(4, dtype=self.R.dtype, device=self.device).repeat(
-            self.num_cameras, 1, 1
-        )
-        extrinsics[:, :3, :3] = self.R
-        extrinsics[:, :3, 3] = self.t
-        lead = points.shape[:-2]
-        flat = points.reshape(-1, points.shape[-2], 3)  # (B, P, 3)
-        batch = flat.shape[0]
-        cam = kornia.geometry.linalg.transform_points(
-            extrinsics[None].expand(batch, -1, -1, -1),
-            flat[:, None].expand(-1, self.num_cameras, -1, -1),
-        )  # (B, C, P, 3)
-        depth = cam[..., 2]
-        ideal = kornia.geometry.camera.project_points(cam, self.K[None, :, None])
-        pixels = kornia.geometry.calibration.distort_points(ideal, self.K[None], self.dist[None])
-        return (
-            pixels.reshape(*lead, self.num_cameras, points.shape[-2], 2),
-            depth.reshape(*lead, self.num_cameras, points.shape[-2]),
-        )
 
 
 def canvas_size(sizes: Sequence[tuple[int, int]]) -> tuple[int, int]:

@@ -674,7 +674,7 @@ def sample_counts_loop(
     margin: float,
     hidden_parts: bool,
     world_placement: bool,
-    samples: bool,
+    interior_reads: bool,
     edge_reads: bool,
     edges: np.ndarray,
     edge_height: int,
@@ -694,8 +694,8 @@ def sample_counts_loop(
     tables (order: segments parents first); segments (S',) the scored segments;
     skin_segments (P',), skin_local (P', 3) the skin points; the Rig's R, t, K,
     dist and centres (C, ...); pattern (K, 2); masks the MaskLookup buffer of
-    (C, height + 2, width + 2); margin in the poses' dtype. samples: place and
-    count the sample points (else seen, hits, covered are 0). edge_reads: read
+    (C, height + 2, width + 2); margin in the poses' dtype. interior_reads: place
+    and count the sample points (else seen, hits, covered are 0). edge_reads: read
     edges, the edge maps' MaskLookup buffer of (C, edge_height + 2, edge_width +
     2), under the outline points at fractions (P,) of each axis. Writes seen,
     hits (N, C) int32, covered (N, C) float64, skin_pixels (N, C, P', 2),
@@ -781,11 +781,11 @@ def sample_counts_loop(
                     skin_depth[first + lane, c, i] = skin_z[lane]
         for c in range(cameras):
             sums[:, :] = const[ZERO]
-            if samples or edge_reads:
+            if interior_reads or edge_reads:
                 _cone_table(
                     c, starts, ends, R, t, K, dist, centres, radii, const, ends_pixels, cones
                 )
-            for j in range(S * samples):  # a segment at a time: its points stay in L1
+            for j in range(S * interior_reads):  # a segment at a time: its points stay in L1
                 if world_placement:
                     _place_in_world(j, c, starts, ends, R, t, K, dist, centres, cones, along,
                                     across, root, radii, const, world, points)  # fmt: skip

@@ -109,5 +109,6 @@ class DualCue(Cue):
             )
         axes = block.axes
         images = cone_images(axes.axis_pixels, axes.axis_depth, axes.radius_pixels, axes.cap_pixels)
-        assert obs.samples is not None and obs.samples_valid is not None  # its layer is checked
-        return dual_cost(images, obs.samples, obs.samples_valid, obs.present)
+        samples, valid = obs.foreground_samples, obs.foreground_valid
+        assert samples is not None and valid is not None  # its layer is checked
+        return dual_cost(images, samples, valid, obs.present)

@@ -168,8 +168,9 @@ class PreparedObservation:
     the mask, "edges" the edge strength, torchhmc.observe.edges) that the kernel
     reads; provides: every layer this observation has (image or not, names of
     torchhmc.observe.observation.LAYERS); silhouette_area: (C,) pixel counts;
-    samples: (C, M, 2) foreground pixels and samples_valid (C, M), or None where
-    not made; blob_centres: (C, B, 2) pixels, blob_valid (C, B); present: (C,)
+    foreground_samples: (C, M, 2) silhouette pixels and foreground_valid (C, M)
+    (observe.Observation's, in the poses' dtype), or None where not made;
+    blob_centres: (C, B, 2) pixels, blob_valid (C, B); present: (C,)
     cameras with an image; skin_enabled: whether skin blobs were looked for.
     interrupt: asked before each block of poses after the first (None: never);
     True raises :class:`ScoringInterrupted` (a caller's way to end a long frame,
@@ -179,8 +180,8 @@ class PreparedObservation:
     layers: Mapping[str, MaskLookup]
     provides: frozenset[str]
     silhouette_area: torch.Tensor
-    samples: torch.Tensor | None
-    samples_valid: torch.Tensor | None
+    foreground_samples: torch.Tensor | None
+    foreground_valid: torch.Tensor | None
     blob_centres: torch.Tensor
     blob_valid: torch.Tensor
     present: torch.Tensor
@@ -205,8 +206,8 @@ class PreparedObservation:
             layers=layers,
             provides=frozenset(provides),
             silhouette_area=silhouette.flatten(1).sum(-1).to(dtype),
-            samples=obs.foreground_samples.to(dtype) if has_samples else None,
-            samples_valid=obs.foreground_valid & present[:, None] if has_samples else None,
+            foreground_samples=obs.foreground_samples.to(dtype) if has_samples else None,
+            foreground_valid=obs.foreground_valid & present[:, None] if has_samples else None,
             blob_centres=obs.blob_centres.to(dtype),
             blob_valid=obs.blob_valid & present[:, None] & obs.skin_enabled,
             present=present,

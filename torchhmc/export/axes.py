@@ -24,8 +24,3 @@ BVH_Y_UP = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])
 def to_opensim(points: np.ndarray) -> np.ndarray:
     """points: (..., 3) world, any unit -> (..., 3) in OpenSim's axes (X forward, Y up)."""
     return np.asarray(points, np.float64) @ OPENSIM.T
-
-
-def to_bvh_y_up(points: np.ndarray) -> np.ndarray:
-    """points: (..., 3) world, any unit -> (..., 3) in a Y-up BVH file's axes."""
-    return np.asarray(points, np.float64) @ BVH_Y_UP.T

@@ -4,7 +4,7 @@ One BVH joint per segment of the body spec (cones22: torso, head, upper arms,
 forearms, thighs, shins), with the segment's origin as its OFFSET, so the
 hierarchy is the subject's own skeleton; the MOTION block carries the pose's
 DOFs as channels, in centimetres and degrees, Y up (the axes of
-:func:`torchhmc.export.axes.to_bvh_y_up`, Blender's default import and
+``torchhmc.export.axes.BVH_Y_UP``, Blender's default import and
 :func:`torchhmc.motion.bvh.read_bvh` with ``up="y"``, ``scale=0.01``).
 
 How a pose becomes channels: a segment turns by its rotation DOFs in order,

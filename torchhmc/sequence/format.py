@@ -62,11 +62,6 @@ class GroundTruth:
     dof_names: tuple[str, ...] | None = None
 
 
-def is_sequence(folder: Path) -> bool:
-    """A complete torchhmc sequence lies in ``folder``."""
-    return (folder / METADATA).is_file()
-
-
 def finish_output(staged: StagedFolder, metadata: dict[str, Any]) -> Path:
     """Write metadata.json last, then swap the staged folder into place."""
     write_json(staged.path / METADATA, metadata)
