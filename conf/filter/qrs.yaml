@@ -2,6 +2,8 @@
 name: qrs
 resampler: multinomial      # multinomial (the paper's), systematic, stratified, residual
 limit_mode: clamp           # joint limits after every move: clamp or reflect
+sobol_seed: 0               # salt of every run's Sobol scramble (an integer >= 0; the runs' own
+                            # scrambles come from their generators: docs/filters.md)
 dynamics:                   # Gaussian random walk, std per second (per frame: divided by the fps)
   translation_m_per_s: 0.75       # root position (tuned at 15 fps, docs/study.md: 0.05 m per frame)
   root_rotation_deg_per_s: 120.0  # torso heading and lean (8 degrees per frame at 15 fps)

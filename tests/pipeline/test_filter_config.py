@@ -195,3 +195,22 @@ def test_the_partitioned_weighting_is_a_conf_key(name: str, model: BodyModel) ->
     assert _filter_from_conf(name, model, weighting="cumulative").weighting == "cumulative"
     with pytest.raises(InputError, match="weighting: got 'literal'"):
         _filter_from_conf(name, model, weighting="literal")
+
+
+def test_every_shipped_filter_yaml_names_its_noise_sources_options() -> None:
+    """conf/filter/NAME.yaml holds its noise source's options (the QRS variants'
+    ``sobol_seed``) with the defaults of the source's ``from_options``, so that every
+    option is reachable from, and shown in, conf/."""
+    import inspect
+
+    from torchhmc.filters import FILTERS
+
+    checked = 0
+    for path in sorted((config_dir() / "filter").glob("*.yaml")):
+        raw = yaml.safe_load(path.read_text())
+        recipe = FILTERS[raw["name"]]
+        defaults = inspect.signature(recipe.noise.from_options).parameters
+        for option in recipe.noise_options:
+            assert raw.get(option) == defaults[option].default, (path.name, option)
+            checked += 1
+    assert checked == 2  # qrs and partitioned_qrs: sobol_seed
