@@ -104,23 +104,30 @@ def _record(model: BodyModel, index: int) -> FrameRecord:
     return FrameRecord(index, pose, model.joints(pose), torch.ones(1, 2), 100, 0.01)
 
 
-def test_the_overlay_videos_hold_every_frame_in_order(
-    tmp_path: Path, model: BodyModel, rig: Rig
-) -> None:
-    from torchhmc.viz.video import video_codec
-
-    av = pytest.importorskip("av")
-    live = LiveOutputs(
-        tmp_path,
+def _overlays(
+    out: Path, model: BodyModel, rig: Rig, depth: int, cues: CueSettings | None = None
+) -> LiveOutputs:
+    """Overlay videos only (no TensorBoard, no truth) at 25 fps, ``depth`` frames queued."""
+    return LiveOutputs(
+        out,
         model,
         rig,
         25.0,
         None,
         overlay=True,
         tensorboard=False,
-        cues=CueSettings(),
-        depth=2,
+        cues=cues or CueSettings(),
+        depth=depth,
     )
+
+
+def test_the_overlay_videos_hold_every_frame_in_order(
+    tmp_path: Path, model: BodyModel, rig: Rig
+) -> None:
+    from torchhmc.viz.video import video_codec
+
+    av = pytest.importorskip("av")
+    live = _overlays(tmp_path, model, rig, 2)
     frames = _frames(rig, 9)
     for frame in frames:
         live(frame, None, _record(model, frame.index))  # type: ignore[arg-type]
@@ -145,17 +152,7 @@ def test_a_failing_overlay_writer_fails_the_run_and_leaves_no_video(
         real(self, image)
 
     monkeypatch.setattr(outputs.H264Writer, "write", write)
-    live = LiveOutputs(
-        tmp_path,
-        model,
-        rig,
-        25.0,
-        None,
-        overlay=True,
-        tensorboard=False,
-        cues=CueSettings(),
-        depth=2,
-    )
+    live = _overlays(tmp_path, model, rig, 2)
     with pytest.raises(Broken, match="disk full"):
         for frame in _frames(rig, 8):
             live(frame, None, _record(model, frame.index))  # type: ignore[arg-type]
@@ -175,17 +172,7 @@ def test_a_writer_failing_after_the_last_frame_fails_finish_and_keeps_no_video(
         real(self, image)
 
     monkeypatch.setattr(outputs.H264Writer, "write", write)
-    live = LiveOutputs(
-        tmp_path,
-        model,
-        rig,
-        25.0,
-        None,
-        overlay=True,
-        tensorboard=False,
-        cues=CueSettings(),
-        depth=8,
-    )
+    live = _overlays(tmp_path, model, rig, 8)
     for frame in _frames(rig, 5):  # the queue takes them all: the failure comes later
         live(frame, None, _record(model, frame.index))  # type: ignore[arg-type]
     with pytest.raises(Broken, match="disk full"):
@@ -207,10 +194,7 @@ def test_the_overlay_places_the_cones_as_the_cues_score_them(
         return real(*args, **kwargs)
 
     monkeypatch.setattr(outputs, "project_cones", project_cones)
-    cues = CueSettings(placement=placement)
-    live = LiveOutputs(
-        tmp_path, model, rig, 25.0, None, overlay=True, tensorboard=False, cues=cues, depth=2
-    )
+    live = _overlays(tmp_path, model, rig, 2, CueSettings(placement=placement))
     for frame in _frames(rig, 2):
         live(frame, None, _record(model, frame.index))  # type: ignore[arg-type]
     live.close()
