@@ -205,16 +205,16 @@ def test_shipped_cue_groups_load(name: str) -> None:
 def test_costs_follow_the_poses_dtype(scene, backend: str) -> None:
     """Float64 poses on a float64 model get float64 costs from every cue (not torch's
     default float32), close to the float32 likelihood's on the same frame."""
-    from conftest import FRAME
-
     settings = cue_settings({"edge": 1.0, "backend": backend})
     rig = scene.likelihood.rig
     model64 = BodyModel.from_spec(scene.model.spec, dtype=torch.float64)
     in64 = Likelihood(model64, rig, settings)
     poses = scene.pose.expand(4, -1).clone()
     poses[1:, scene.model.spec.dof_index("root_tx")] += torch.tensor([0.03, 0.08, 0.15])
-    costs64 = in64.costs(poses.double(), in64.prepare(scene.observations[FRAME]))
-    costs32 = Likelihood(scene.model, rig, settings).costs(poses, scene.obs)
+    obs = scene.observations[-1]
+    costs64 = in64.costs(poses.double(), in64.prepare(obs))
+    in32 = Likelihood(scene.model, rig, settings)
+    costs32 = in32.costs(poses, in32.prepare(obs))
     assert set(costs64) == {"silhouette", "dual", "skin", "edge"}
     for name, cost in costs64.items():
         assert cost.dtype == torch.float64, name
