@@ -1,0 +1,273 @@
+"""Offline smoothing of a particle filter's stored clouds: the marginal
+forward-filtering backward-smoothing pass (FFBSm) and its fixed-lag form.
+
+The filter leaves one weighted cloud per frame, ``{x_t^i, w_t^i}`` (its final
+set: the particles and normalised weights that make the filtered estimate).
+With a transition density ``f(x' | x)`` the smoothed weights of frame t given
+every frame up to ``T - 1`` are, from ``t = T - 2`` down (Doucet, Godsill and
+Andrieu 2000; the marginal smoother of Briers, Doucet and Maskell's review):
+
+    w_{t|T}^i  =  w_t^i  sum_j  w_{t+1|T}^j f(x_{t+1}^j | x_t^i) / sum_k w_t^k f(x_{t+1}^j | x_t^k)
+
+starting from ``w_{T-1|T} = w_{T-1}``. The particles stay the filter's; only
+their weights change, and the smoothed estimate is the weighted mean
+``sum_i w_{t|T}^i x_t^i``, as the filtered one is. The fixed-lag form
+(``lag:L``) gives frame t the weights of the same recursion run back from
+frame ``t + L`` alone (the frames a delay of L frames can see), so frame t's
+estimate reads frames up to ``t + L``.
+
+Cost: one (N, N) matrix of log-densities per frame pair (built once, also for
+the fixed lag, which keeps the L latest in memory), two log-sum-exps over it
+per backward step (one step per frame, L per frame for the fixed lag). All in
+log space and float64; no loop over particles.
+
+The transition density (:class:`Transition`) is the filter's per-frame random
+walk per DOF with its joint limits: Gaussian inside them; with ``clamp`` a
+DOF sitting at a limit has the probability mass the clamp put there
+(``Phi((lower - x) / s)``); with ``reflect`` the walk's density plus its
+mirror images in the two limits (the nearest fold of each; farther folds are
+left out). A point mass and a density never meet in one normalisation: the
+recursion normalises over the previous frame's particles for each fixed
+``x_{t+1}^j``, whose DOFs at limits are the same for every term. DOFs the
+filter never moves (std 0 or lower == upper) are constant along every
+particle's history and are left out. :func:`filter_transition` reads the std
+from a filter, with the rule written there.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Literal
+
+import torch
+
+from torchhmc.body.limits import LimitMode
+from torchhmc.errors import InputError
+from torchhmc.filters.base import ParticleFilter
+from torchhmc.filters.state import normalise_log_weights
+
+SmoothingMethod = Literal["none", "ffbs", "lag"]
+
+#: Elements of the (rows, N, D) temporary the density builds at most at once.
+CHUNK_ELEMENTS = 4_000_000
+
+
+@dataclass(frozen=True)
+class Smoothing:
+    """What offline smoothing to do: ``none``, ``ffbs`` (every frame given all of
+    them) or ``lag`` (frame t given frames up to t + ``lag``, lag >= 1)."""
+
+    method: SmoothingMethod = "none"
+    lag: int = 0
+
+    @property
+    def enabled(self) -> bool:
+        return self.method != "none"
+
+    def __str__(self) -> str:
+        return f"lag:{self.lag}" if self.method == "lag" else self.method
+
+
+def parse_smoothing(value: object, source: str | None = None, key: str = "smooth") -> Smoothing:
+    """A :class:`Smoothing` from ``none``, ``ffbs`` or ``lag:N`` (N an integer >= 1),
+    or a Smoothing itself; anything else is an InputError naming ``source`` and ``key``."""
+    if isinstance(value, Smoothing):
+        return value
+    expected = "expected none, ffbs or lag:N (N an integer >= 1)"
+    if value is None or value is False:
+        return Smoothing()
+    if not isinstance(value, str):
+        raise InputError(source, key, f"got {value!r}, {expected}")
+    text = value.strip().lower()
+    if text in ("none", "ffbs"):
+        return Smoothing(text)  # type: ignore[arg-type]
+    if text.startswith("lag:"):
+        digits = text[4:].strip()
+        if digits.isdigit() and int(digits) >= 1:
+            return Smoothing("lag", int(digits))
+    raise InputError(source, key, f"got {value!r}, {expected}")
+
+
+@dataclass(frozen=True)
+class Transition:
+    """The per-frame random walk ``x' = limits(x + std * e)`` as a density.
+
+    std: (D,) per frame (radians, metres); lower, upper: (D,) the joint limits;
+    limit_mode: how the filter brings a move back into them.
+    """
+
+    std: torch.Tensor
+    lower: torch.Tensor
+    upper: torch.Tensor
+    limit_mode: LimitMode = "clamp"
+
+    def __post_init__(self) -> None:
+        if self.std.ndim != 1 or self.lower.shape != self.std.shape:
+            raise ValueError("std, lower and upper must be (D,) tensors of one shape")
+        if self.upper.shape != self.std.shape or bool((self.std < 0).any()):
+            raise ValueError("std must be >= 0 and upper (D,) like std")
+        if self.limit_mode not in ("clamp", "reflect"):
+            raise ValueError(f"limit_mode: got {self.limit_mode!r}, expected clamp or reflect")
+
+    @property
+    def moving(self) -> torch.Tensor:
+        """The DOF indices (K,) the walk moves: std > 0 and lower < upper."""
+        return torch.nonzero((self.std > 0) & (self.upper > self.lower)).flatten()
+
+    def log_density(self, x_next: torch.Tensor, x_prev: torch.Tensor) -> torch.Tensor:
+        """log f(x_next^j | x_prev^i) (R, Nn, Np) float64 for x_next (R, Nn, D) and
+        x_prev (R, Np, D), over the moving DOFs (the others are left out: constant)."""
+        dofs = self.moving.to(x_next.device)
+        a = x_next[..., dofs].double()  # (R, Nn, K)
+        b = x_prev[..., dofs].double()  # (R, Np, K)
+        s = self.std.to(a.device, torch.float64)[dofs]
+        lo = self.lower.to(a.device, torch.float64)[dofs]
+        hi = self.upper.to(a.device, torch.float64)[dofs]
+        if self.limit_mode == "clamp":
+            return _clamped_log_density(a, b, s, lo, hi)
+        rows = max(1, CHUNK_ELEMENTS // max(1, b.shape[1] * max(1, dofs.numel())))
+        parts = [
+            _reflected_log_density(a[:, r : r + rows], b, s, lo, hi)
+            for r in range(0, a.shape[1], rows)
+        ]
+        return torch.cat(parts, dim=1)
+
+
+def _log_norm(s: torch.Tensor) -> torch.Tensor:
+    """log of the Gaussian's normalising constant per DOF (K,): -log s - log(2 pi) / 2."""
+    return -torch.log(s) - 0.5 * math.log(2.0 * math.pi)
+
+
+def _clamped_log_density(
+    a: torch.Tensor, b: torch.Tensor, s: torch.Tensor, lo: torch.Tensor, hi: torch.Tensor
+) -> torch.Tensor:
+    """The clamped walk's log-density (R, Nn, Np) of a (R, Nn, K) given b (R, Np, K), by
+    matrix products (no (Nn, Np, K) temporary): for each a^j, the DOFs inside the limits
+    add the Gaussian's log-density, those at a limit the log of the mass clamped there."""
+    at_lo, at_hi = a <= lo, a >= hi
+    inside = (~(at_lo | at_hi)).double()  # (R, Nn, K)
+    an, bn = a / s, b / s
+    # sum_k inside_jk (-(a_jk - b_ik)^2 / 2 s_k^2 + log_norm_k), expanded into products
+    quad = (
+        (inside * an * an).sum(-1, keepdim=True)
+        + inside @ (bn * bn).transpose(1, 2)
+        - 2.0 * (inside * an) @ bn.transpose(1, 2)
+    )
+    out = -0.5 * quad + (inside * _log_norm(s)).sum(-1, keepdim=True)
+    mass_lo = torch.special.log_ndtr((lo - b) / s)  # (R, Np, K): P(x + s e <= lo)
+    mass_hi = torch.special.log_ndtr((b - hi) / s)  # P(x + s e >= hi)
+    out = out + at_lo.double() @ mass_lo.transpose(1, 2) + at_hi.double() @ mass_hi.transpose(1, 2)
+    return out
+
+
+def _reflected_log_density(
+    a: torch.Tensor, b: torch.Tensor, s: torch.Tensor, lo: torch.Tensor, hi: torch.Tensor
+) -> torch.Tensor:
+    """The reflected walk's log-density (R, n, Np) of a block a (R, n, K) given b
+    (R, Np, K): the direct move and its mirror images in the two limits, per DOF."""
+    an, bn = a[:, :, None, :], b[:, None, :, :]  # (R, n, 1, K), (R, 1, Np, K)
+
+    def gauss(diff: torch.Tensor) -> torch.Tensor:
+        return -0.5 * (diff / s) ** 2 + _log_norm(s)
+
+    terms = torch.logsumexp(
+        torch.stack([gauss(an - bn), gauss(2.0 * lo - an - bn), gauss(2.0 * hi - an - bn)]),
+        dim=0,
+    )
+    return terms.sum(dim=-1)
+
+
+def backward_step(
+    log_w: torch.Tensor, log_w_next_smoothed: torch.Tensor, log_f: torch.Tensor
+) -> torch.Tensor:
+    """One step of the recursion: frame t's filtered log-weights (R, Np), frame t+1's
+    smoothed log-weights (R, Nn) and log f(x_{t+1}^j | x_t^i) (R, Nn, Np) -> frame t's
+    smoothed log-weights (R, Np), normalised. A run whose result has no finite weight
+    (every filtered weight -inf) keeps its filtered weights."""
+    log_w = log_w.double()
+    log_den = torch.logsumexp(log_w[:, None, :] + log_f, dim=-1)  # (R, Nn): predictive at j
+    ratio = log_w_next_smoothed.double() - log_den
+    ratio = torch.where(torch.isfinite(log_den), ratio, torch.full_like(ratio, -torch.inf))
+    out = log_w + torch.logsumexp(ratio[:, :, None] + log_f, dim=1)  # (R, Np)
+    finite = torch.isfinite(torch.logsumexp(out, dim=-1, keepdim=True))
+    return torch.where(finite, normalise_log_weights(out), log_w)
+
+
+def smooth_log_weights(
+    particles: torch.Tensor,
+    log_weights: torch.Tensor,
+    transition: Transition,
+    smoothing: Smoothing,
+) -> torch.Tensor:
+    """The smoothed log-weights (T, R, N) float64 of the filtered clouds: particles
+    (T, R, N, D) and normalised log-weights (T, R, N), frame by frame; see the module
+    docstring. ``none`` returns the filtered log-weights."""
+    frames = particles.shape[0]
+    filtered = log_weights.double()
+    if not smoothing.enabled or frames < 2:
+        return filtered.clone()
+    out = filtered.clone()
+    if smoothing.method == "ffbs":
+        for t in range(frames - 2, -1, -1):
+            log_f = transition.log_density(particles[t + 1], particles[t])
+            out[t] = backward_step(filtered[t], out[t + 1], log_f)
+        return out
+    lag = smoothing.lag
+    pairs: dict[int, torch.Tensor] = {}  # s -> log f(x_{s+1} | x_s), the L latest kept
+    for t in range(frames - 2, -1, -1):
+        pairs[t] = transition.log_density(particles[t + 1], particles[t])
+        pairs.pop(t + lag, None)
+        end = min(t + lag, frames - 1)
+        w = filtered[end]
+        for s in range(end - 1, t - 1, -1):
+            w = backward_step(filtered[s], w, pairs[s])
+        out[t] = w
+    return out
+
+
+def weighted_mean(particles: torch.Tensor, log_weights: torch.Tensor) -> torch.Tensor:
+    """sum_i w^i x^i (..., D) of particles (..., N, D) with normalised log-weights (..., N)."""
+    w = torch.exp(log_weights).to(particles.dtype)
+    return torch.einsum("...n,...nd->...d", w, particles)
+
+
+def filter_transition(particle_filter: ParticleFilter) -> Transition:
+    """The smoother's transition density for ``particle_filter``: its own random walk.
+
+    The rule (written before any smoothing run): per DOF the Gaussian whose
+    variance is the sum of the variances of every move the filter makes on that
+    DOF in one frame, as if no stage selected between them, no further inflation:
+
+    - each layer l of the L layers (``layers``, 1 where the filter has none) moves
+      with std ``sigma * noise_decay ** l``;
+    - the children's std factors ``child_scale`` (PARTITIONED ANNEALED's ``scales``,
+      used in turn) count by their mean square;
+    - a refine stage (``refine_walk``) adds its own std times the same factors on
+      its DOFs.
+
+    DOFs outside the filter's partitions do not move (std 0). CONDENSATION,
+    QRS and PARTITIONED [QRS] have one plain move: the walk's own std.
+    """
+    walk = particle_filter.dynamics
+    layers = int(getattr(particle_filter, "layers", 1))
+    decay = float(getattr(particle_filter, "noise_decay", 1.0))
+    child = getattr(particle_filter, "child_scale", None)
+    mean_square = 1.0 if child is None else float((child.double() ** 2).mean())
+    layer_sum = sum(decay ** (2 * layer) for layer in range(layers))
+    var = walk.std.double() ** 2 * layer_sum * mean_square
+    refine = getattr(particle_filter, "refine_walk", None)
+    if refine is not None:
+        var = var + refine.std.double() ** 2 * mean_square
+    moved = torch.zeros_like(var, dtype=torch.bool)
+    moved[particle_filter.moved] = True
+    std = torch.where(moved, var.sqrt(), torch.zeros_like(var)).to(walk.std.dtype)
+    return Transition(std, walk.lower, walk.upper, walk.limit_mode)
+
+
+def stack_clouds(
+    clouds: Sequence[tuple[torch.Tensor, torch.Tensor]],
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """Per-frame (particles (R, N, D), log-weights (R, N)) -> (T, R, N, D), (T, R, N)."""
+    return torch.stack([c[0] for c in clouds]), torch.stack([c[1] for c in clouds])
