@@ -121,7 +121,8 @@ def test_ffbs_matches_the_rts_smoother(toy: dict) -> None:
     ratio = var.mean(dim=1).numpy() / ps
     assert abs(float(ratio.mean()) - 1.0) < 0.15, ratio.mean()
     # the weights are normalised
-    assert torch.allclose(torch.logsumexp(smoothed, -1), torch.zeros(FRAMES, RUNS, dtype=torch.float64))
+    sums = torch.logsumexp(smoothed, -1)
+    assert torch.allclose(sums, torch.zeros(FRAMES, RUNS, dtype=torch.float64))
 
 
 def test_fixed_lag_matches_the_rts_smoother_on_the_window(toy: dict) -> None:
@@ -153,7 +154,10 @@ def test_the_transition_density_integrates_to_one_inside_the_limits(mode: str) -
     matches a histogram of the filter's own moves (RandomWalk)."""
     std, lower, upper = 0.3, -0.5, 0.7
     transition = Transition(
-        torch.tensor([std]), torch.tensor([lower]), torch.tensor([upper]), mode  # type: ignore[arg-type]
+        torch.tensor([std]),
+        torch.tensor([lower]),
+        torch.tensor([upper]),
+        mode,  # type: ignore[arg-type]
     )
     grid = torch.linspace(lower, upper, 20001, dtype=torch.float64)[1:-1]
     step = float(grid[1] - grid[0])
@@ -172,7 +176,7 @@ def test_the_transition_density_integrates_to_one_inside_the_limits(mode: str) -
     centres = (edges[1:] + edges[:-1]) / 2
     expected = transition.log_density(centres[None, :, None], torch.tensor([[[0.55]]]))[0, :, 0]
     observed = counts / moved.numel() / float(edges[1] - edges[0])
-    assert torch.allclose(observed, expected.exp(), rtol=0.03, atol=0.02), (observed, expected.exp())
+    assert torch.allclose(observed, expected.exp(), rtol=0.03, atol=0.02), observed
 
 
 def test_the_smoothers_walk_follows_the_written_rule() -> None:

@@ -88,5 +88,6 @@ def settings_from_config(
         ),
         device=str(device),
         compile=flag(cfg, "compile", "config"),
+        smooth=cfg.smooth if "smooth" in cfg else "none",
         origin="track",
     )

@@ -34,6 +34,7 @@ from torchhmc.apps.pipeline import device_from_config, search_knobs, settings_fr
 from torchhmc.atomic import PARTIAL, StagedFolder
 from torchhmc.body.spec import BodySpec, parse_body_spec
 from torchhmc.errors import InputError
+from torchhmc.filters.smoothing import parse_smoothing
 from torchhmc.observe.observation import Observation
 from torchhmc.pipeline.initial_pose import warn_unseen
 from torchhmc.pipeline.outputs import (
@@ -88,6 +89,7 @@ def main(cfg: DictConfig) -> None:
     start = integer(cfg, "start", SOURCE, minimum=0)
     count = integer(cfg, "frames", SOURCE, minimum=1, optional=True)
     number(cfg, "init_noise", SOURCE, minimum=0.0)
+    parse_smoothing(cfg.smooth, SOURCE)  # read again into the settings below
     search_knobs(cfg, SOURCE)  # read again into the settings below
     for key in FLAGS:
         flag(cfg, key, SOURCE)  # read again as plain bools below
@@ -166,6 +168,7 @@ def track_into(
             "sequence": str(seq.path),
             "seed": seed,
             "device": str(device),
+            "smooth": str(tracker.smoothing),
             # a stop asked after the last frame leaves a complete run
             "partial": bool(stopped) and len(frames) < stop - start,
             "missing_images": missing.counts,
@@ -216,6 +219,9 @@ def track_into(
         sys.exit(INTERRUPTED_STATUS)
     error = metrics.get("mean_joint_error_mm")
     summary = f", mean joint error {error:.1f} mm" if error is not None else ""
+    smoothed = metrics.get("smoothed_mean_joint_error_mm")
+    if smoothed is not None:
+        summary += f" ({metrics['smooth']} smoothed: {smoothed:.1f} mm)"
     if "cue_fault_share" in metrics:
         summary += (
             f" (search gap {metrics['search_gap_nats']:.1f} nats, "

@@ -16,10 +16,11 @@ their weights change, and the smoothed estimate is the weighted mean
 frame ``t + L`` alone (the frames a delay of L frames can see), so frame t's
 estimate reads frames up to ``t + L``.
 
-Cost: one (N, N) matrix of log-densities per frame pair (built once, also for
-the fixed lag, which keeps the L latest in memory), two log-sum-exps over it
-per backward step (one step per frame, L per frame for the fixed lag). All in
-log space and float64; no loop over particles.
+Cost: one (N, N) matrix of log-densities per frame pair, and the predictive
+log-sum-exp over it, built once for a block of frame pairs (also for the fixed
+lag, which keeps the L latest in memory), then one log-sum-exp over it per
+backward step (one step per frame, L per frame for the fixed lag). All in log
+space and float64; no loop over particles, a loop over frames.
 
 The transition density (:class:`Transition`) is the filter's per-frame random
 walk per DOF with its joint limits: Gaussian inside them; with ``clamp`` a
@@ -37,7 +38,6 @@ from a filter, with the rule written there.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Literal
 
@@ -179,20 +179,70 @@ def _reflected_log_density(
     return terms.sum(dim=-1)
 
 
+def predictive_log_density(log_w: torch.Tensor, log_f: torch.Tensor) -> torch.Tensor:
+    """log sum_k w_t^k f(x_{t+1}^j | x_t^k) (..., Nn): the filter's prediction of frame
+    t+1 at its particles, from frame t's log-weights (..., Np) and log f (..., Nn, Np)."""
+    return torch.logsumexp(log_w.double()[..., None, :] + log_f, dim=-1)
+
+
 def backward_step(
-    log_w: torch.Tensor, log_w_next_smoothed: torch.Tensor, log_f: torch.Tensor
+    log_w: torch.Tensor,
+    log_w_next_smoothed: torch.Tensor,
+    log_f: torch.Tensor,
+    log_den: torch.Tensor | None = None,
 ) -> torch.Tensor:
     """One step of the recursion: frame t's filtered log-weights (R, Np), frame t+1's
     smoothed log-weights (R, Nn) and log f(x_{t+1}^j | x_t^i) (R, Nn, Np) -> frame t's
-    smoothed log-weights (R, Np), normalised. A run whose result has no finite weight
-    (every filtered weight -inf) keeps its filtered weights."""
+    smoothed log-weights (R, Np), normalised. ``log_den`` (R, Nn) is
+    :func:`predictive_log_density` (computed here when None). A run whose result has
+    no finite weight (every filtered weight -inf) keeps its filtered weights.
+
+    The new weights sum to sum_j w_{t+1|T}^j = 1 by construction; they are normalised
+    again only against rounding."""
     log_w = log_w.double()
-    log_den = torch.logsumexp(log_w[:, None, :] + log_f, dim=-1)  # (R, Nn): predictive at j
+    if log_den is None:
+        log_den = predictive_log_density(log_w, log_f)
     ratio = log_w_next_smoothed.double() - log_den
     ratio = torch.where(torch.isfinite(log_den), ratio, torch.full_like(ratio, -torch.inf))
     out = log_w + torch.logsumexp(ratio[:, :, None] + log_f, dim=1)  # (R, Np)
     finite = torch.isfinite(torch.logsumexp(out, dim=-1, keepdim=True))
     return torch.where(finite, normalise_log_weights(out), log_w)
+
+
+#: Elements of the frame pairs' (pairs, R, N, N) log-densities built at once (float64).
+PAIR_ELEMENTS = 8_000_000
+
+
+class _FramePairs:
+    """log f(x_{s+1} | x_s) (R, Nn, Np) and the predictive (R, Nn) of each frame pair s,
+    built for several pairs at once (fewer, larger tensor calls: the loop over frames
+    stays short) and dropped once no later step needs them."""
+
+    def __init__(
+        self, particles: torch.Tensor, log_weights: torch.Tensor, transition: Transition
+    ) -> None:
+        self.particles, self.log_weights, self.transition = particles, log_weights, transition
+        runs, n = particles.shape[1], particles.shape[2]
+        self.chunk = max(1, PAIR_ELEMENTS // max(1, runs * n * n))
+        self.held: dict[int, tuple[torch.Tensor, torch.Tensor]] = {}
+
+    def __getitem__(self, s: int) -> tuple[torch.Tensor, torch.Tensor]:
+        if s not in self.held:  # the pairs s - chunk + 1 .. s, the next ones a backward pass needs
+            first = max(0, s - self.chunk + 1)
+            x = self.particles
+            runs, n = x.shape[1], x.shape[2]
+            log_f = self.transition.log_density(
+                x[first + 1 : s + 2].flatten(0, 1), x[first : s + 1].flatten(0, 1)
+            ).view(s + 1 - first, runs, n, n)
+            log_den = predictive_log_density(self.log_weights[first : s + 1], log_f)
+            for k in range(first, s + 1):
+                self.held[k] = (log_f[k - first], log_den[k - first])
+        return self.held[s]
+
+    def drop_from(self, s: int) -> None:
+        """Forget the pairs s and later."""
+        for k in [k for k in self.held if k >= s]:
+            del self.held[k]
 
 
 def smooth_log_weights(
@@ -203,27 +253,31 @@ def smooth_log_weights(
 ) -> torch.Tensor:
     """The smoothed log-weights (T, R, N) float64 of the filtered clouds: particles
     (T, R, N, D) and normalised log-weights (T, R, N), frame by frame; see the module
-    docstring. ``none`` returns the filtered log-weights."""
+    docstring. ``none`` returns the filtered log-weights.
+
+    Memory: the frame pairs' log-densities, R N^2 float64 each, for up to
+    PAIR_ELEMENTS / (R N^2) pairs at once (plus the lag's L with ``lag:L``)."""
     frames = particles.shape[0]
     filtered = log_weights.double()
-    if not smoothing.enabled or frames < 2:
-        return filtered.clone()
     out = filtered.clone()
+    if not smoothing.enabled or frames < 2:
+        return out
+    pairs = _FramePairs(particles, filtered, transition)
     if smoothing.method == "ffbs":
         for t in range(frames - 2, -1, -1):
-            log_f = transition.log_density(particles[t + 1], particles[t])
-            out[t] = backward_step(filtered[t], out[t + 1], log_f)
+            log_f, log_den = pairs[t]
+            out[t] = backward_step(filtered[t], out[t + 1], log_f, log_den)
+            pairs.drop_from(t + 1)
         return out
     lag = smoothing.lag
-    pairs: dict[int, torch.Tensor] = {}  # s -> log f(x_{s+1} | x_s), the L latest kept
     for t in range(frames - 2, -1, -1):
-        pairs[t] = transition.log_density(particles[t + 1], particles[t])
-        pairs.pop(t + lag, None)
         end = min(t + lag, frames - 1)
         w = filtered[end]
         for s in range(end - 1, t - 1, -1):
-            w = backward_step(filtered[s], w, pairs[s])
+            log_f, log_den = pairs[s]
+            w = backward_step(filtered[s], w, log_f, log_den)
         out[t] = w
+        pairs.drop_from(t + lag - 1)  # frame t - 1's window ends at t - 1 + lag
     return out
 
 
@@ -233,8 +287,10 @@ def weighted_mean(particles: torch.Tensor, log_weights: torch.Tensor) -> torch.T
     return torch.einsum("...n,...nd->...d", w, particles)
 
 
-def filter_transition(particle_filter: ParticleFilter) -> Transition:
-    """The smoother's transition density for ``particle_filter``: its own random walk.
+def filter_transition(particle_filter: ParticleFilter, inflation: float = 1.0) -> Transition:
+    """The smoother's transition density for ``particle_filter``: its own random walk,
+    its std times ``inflation`` (1: the rule below as it is; other values only for
+    the comparison in docs/benchmarks.md, "Offline smoothing").
 
     The rule (written before any smoothing run): per DOF the Gaussian whose
     variance is the sum of the variances of every move the filter makes on that
@@ -262,12 +318,7 @@ def filter_transition(particle_filter: ParticleFilter) -> Transition:
         var = var + refine.std.double() ** 2 * mean_square
     moved = torch.zeros_like(var, dtype=torch.bool)
     moved[particle_filter.moved] = True
-    std = torch.where(moved, var.sqrt(), torch.zeros_like(var)).to(walk.std.dtype)
+    if not (math.isfinite(inflation) and inflation > 0):
+        raise ValueError(f"inflation: got {inflation!r}, expected a number > 0")
+    std = torch.where(moved, var.sqrt() * inflation, torch.zeros_like(var)).to(walk.std.dtype)
     return Transition(std, walk.lower, walk.upper, walk.limit_mode)
-
-
-def stack_clouds(
-    clouds: Sequence[tuple[torch.Tensor, torch.Tensor]],
-) -> tuple[torch.Tensor, torch.Tensor]:
-    """Per-frame (particles (R, N, D), log-weights (R, N)) -> (T, R, N, D), (T, R, N)."""
-    return torch.stack([c[0] for c in clouds]), torch.stack([c[1] for c in clouds])

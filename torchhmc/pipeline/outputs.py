@@ -1,14 +1,17 @@
 """What ``torchhmc-track`` writes to its run folder, frame by frame and at the end.
 
 - estimates.npz: joints (R, T, J, 3) metres, poses (R, T, D), names, dof_names, frames,
-  fps, and the subject's body (segment_names, segment_lengths, segment_origins)
+  fps, and the subject's body (segment_names, segment_lengths, segment_origins); with
+  ``smooth``, smoothed_joints and smoothed_poses beside them (the filtered ones stay)
 - estimates.csv: run, frame, joint, x, y, z (metres), the MMSE joints
 - diagnostics.npz: ess (T, R, stages), calls (T,), seconds (T,), exponents (APF),
   truth_log_l (T,) and estimate_log_l (R, T) (with ground truth)
 - metrics.json: fps, likelihood_calls_per_frame, mean_joint_error_mm (with ground truth),
-  the search diagnostic (cue_fault_share, search_gap_nats; torchhmc.pipeline.search), ...
+  the search diagnostic (cue_fault_share, search_gap_nats; torchhmc.pipeline.search),
+  with ``smooth``: smoothed_mean_joint_error_mm[_per_run], smoothing_ms_per_frame, ...
 - errors.png: joint error per frame and per joint (with ground truth)
-- export/: joints.trc, joints.c3d, motion.bvh, joints.json (torchhmc.export)
+- export/: joints.trc, joints.c3d, motion.bvh, joints.json (torchhmc.export); with
+  ``smooth``, the same four of the smoothed estimate in export/smoothed/
 - tensorboard/: per-frame joint error (mean and per joint), ESS, likelihood calls,
   frames per second, and the run's hparams (torchhmc.viz.tensorboard)
 - overlay/CAM.mp4 and overlay/mosaic.mp4: H.264, run 0's estimate and the truth
@@ -227,10 +230,18 @@ def write_results(
 
         atomic_write(path, write)
 
+    smoothed = result.smoothed
+    extra_estimates = {}
+    if smoothed is not None:
+        extra_estimates = {
+            "smoothed_joints": smoothed.joints.astype(np.float32),
+            "smoothed_poses": smoothed.poses.astype(np.float32),
+        }
     npz(
         out / "estimates.npz",
         joints=result.joints.astype(np.float32),
         poses=result.poses.astype(np.float32),
+        **extra_estimates,
         names=np.array(result.names),
         dof_names=np.array(model.spec.dof_names),
         frames=frames,
@@ -268,6 +279,15 @@ def write_results(
     if result.error_mm is not None:
         metrics["mean_joint_error_mm"] = round(float(result.error_mm.mean()), 2)
         metrics["mean_joint_error_mm_per_run"] = np.round(result.error_mm.mean(axis=1), 2).tolist()
+    if smoothed is not None:  # beside the filtered estimate, which stays the criterion
+        metrics["smooth"] = smoothed.method
+        if smoothed.error_mm is not None:
+            metrics["smoothed_mean_joint_error_mm"] = round(float(smoothed.error_mm.mean()), 2)
+            metrics["smoothed_mean_joint_error_mm_per_run"] = np.round(
+                smoothed.error_mm.mean(axis=1), 2
+            ).tolist()
+        metrics["smoothing_seconds"] = round(smoothed.seconds, 3)
+        metrics["smoothing_ms_per_frame"] = round(1e3 * smoothed.seconds / len(frames), 3)
     search = result.search_diagnostic(sharpness)
     if search is not None:
         metrics.update(search.as_dict())
@@ -290,14 +310,24 @@ def write_error_plot(
 def write_run_exports(
     out: Path, result: TrackResult, model: BodyModel, frames: np.ndarray, fps: float
 ) -> list[Path]:
-    """export/: run 0's estimate as TRC, C3D, BVH and JSON (torchhmc.export)."""
-    motion = RunMotion(
-        spec=model.spec,
-        poses=result.poses[0].astype(np.float64),
-        joints=result.joints[0].astype(np.float64),
-        names=tuple(result.names),
-        frames=frames,
-        fps=fps,
-        run=0,
-    )
-    return write_exports(out / "export", motion)
+    """export/: run 0's estimate as TRC, C3D, BVH and JSON (torchhmc.export); with a
+    smoothed estimate, its run 0 in export/smoothed/ as the same four files."""
+
+    def motion(poses: np.ndarray, joints: np.ndarray) -> RunMotion:
+        return RunMotion(
+            spec=model.spec,
+            poses=poses[0].astype(np.float64),
+            joints=joints[0].astype(np.float64),
+            names=tuple(result.names),
+            frames=frames,
+            fps=fps,
+            run=0,
+        )
+
+    written = write_exports(out / "export", motion(result.poses, result.joints))
+    if result.smoothed is not None:
+        smoothed = result.smoothed
+        written += write_exports(
+            out / "export" / "smoothed", motion(smoothed.poses, smoothed.joints)
+        )
+    return written

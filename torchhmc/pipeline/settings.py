@@ -17,6 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from torchhmc.errors import InputError
+from torchhmc.filters.smoothing import parse_smoothing
 from torchhmc.pipeline.auto_init import SearchKnobs
 from torchhmc.pipeline.config_files import check_device
 from torchhmc.pipeline.initial_pose import INIT_MODES
@@ -41,9 +42,11 @@ class TrackerSettings:
     dynamics_scale: multiplies the filter's random walk (and refine stage);
     device: ``cpu``, ``cuda`` or ``cuda:N``; compile: the likelihood's
     kernel through torch.compile (its ``torch-compile`` backend, whatever
-    ``cues.backend`` says). ``sources`` names where a group given as a mapping came
-    from (an app passes the file Hydra read), and ``origin`` the settings
-    themselves, for error messages.
+    ``cues.backend`` says); smooth: the offline smoother over the stored clouds,
+    ``none``, ``ffbs`` or ``lag:N`` (a string or a
+    :class:`torchhmc.filters.smoothing.Smoothing`; docs/tracking.md). ``sources``
+    names where a group given as a mapping came from (an app passes the file
+    Hydra read), and ``origin`` the settings themselves, for error messages.
     """
 
     filter: Group = "partitioned_annealed"
@@ -60,6 +63,7 @@ class TrackerSettings:
     dynamics_scale: float = 1.0
     device: str = "cpu"
     compile: bool = False
+    smooth: Any = "none"  # a str or a torchhmc.filters.smoothing.Smoothing
     sources: Mapping[str, str] = field(default_factory=dict)
     origin: str = "settings"
 
@@ -102,3 +106,4 @@ class TrackerSettings:
         if not isinstance(self.compile, bool):
             raise InputError(self.origin, "compile", f"got {self.compile!r}, expected a bool")
         check_device(str(self.device), self.origin)
+        parse_smoothing(self.smooth, self.origin)

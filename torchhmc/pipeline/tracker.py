@@ -14,6 +14,7 @@ import dataclasses
 from collections.abc import Callable
 from dataclasses import dataclass
 
+import numpy as np
 import torch
 
 from torchhmc.body.model import BodyModel
@@ -22,6 +23,7 @@ from torchhmc.cues.likelihood import CueSettings, Likelihood, check_layers, cue_
 from torchhmc.errors import InputError
 from torchhmc.filters.base import ParticleFilter
 from torchhmc.filters.registry import make_filter
+from torchhmc.filters.smoothing import Smoothing, parse_smoothing
 from torchhmc.observe.observation import (
     Observation,
     Observer,
@@ -40,6 +42,7 @@ from torchhmc.pipeline.filter_config import (
 )
 from torchhmc.pipeline.initial_pose import initial_pose, resolve_init
 from torchhmc.pipeline.settings import TrackerSettings
+from torchhmc.pipeline.smoothing import smooth_clouds
 from torchhmc.pipeline.tracking import LONG_FRAME_S, FrameRecord, TrackResult, track
 from torchhmc.pipeline.truth_fit import TruthFits
 from torchhmc.resources import config_file
@@ -54,7 +57,9 @@ class Tracker:
     initial particles' spread; runs: the independent runs the filter was built
     for; start: the frame the prior belongs to; fits: the truth fits of this tracker
     (the initial pose's and the search diagnostic's are one, computed once per
-    sequence and body and kept beside the sequence: torchhmc.pipeline.truth_fit).
+    sequence and body and kept beside the sequence: torchhmc.pipeline.truth_fit);
+    smoothing: the offline smoother run over the clouds once the frames are tracked
+    (the result's ``smoothed``; torchhmc.pipeline.smoothing).
     """
 
     model: BodyModel
@@ -66,6 +71,7 @@ class Tracker:
     runs: int = 1
     start: int = 0
     fits: TruthFits = dataclasses.field(default_factory=TruthFits)
+    smoothing: Smoothing = dataclasses.field(default_factory=Smoothing)
 
     def track(
         self,
@@ -84,7 +90,9 @@ class Tracker:
         this tracker (``runs`` and ``start`` default to the built ones); with ground truth and
         ``diagnose``, the search diagnostic's scores too; ``should_stop`` ends it early;
         ``on_start`` is called when start-up is over (a progress bar's clock starts there);
-        a stop drops a frame still running after ``long_frame_s`` seconds."""
+        a stop drops a frame still running after ``long_frame_s`` seconds; with the
+        tracker's ``smoothing``, the result's ``smoothed`` holds the smoothed estimate
+        (and ``clouds`` the clouds it was made from)."""
         runs = self.runs if runs is None else runs
         if runs != self.runs:
             raise InputError(
@@ -96,7 +104,7 @@ class Tracker:
             poses = self.fits.poses(seq, self.model.spec)
             reference = None if poses is None else torch.from_numpy(poses).float()
         self.fits.store()  # the run goes ahead: what was fitted is kept for the next
-        return track(
+        result = track(
             seq,
             self.model,
             self.likelihood,
@@ -113,7 +121,17 @@ class Tracker:
             should_stop,
             on_start,
             long_frame_s,
+            keep_clouds=self.smoothing.enabled,
         )
+        if self.smoothing.enabled and result.clouds is not None:
+            truth = seq.ground_truth
+            frames = start + np.arange(result.joints.shape[1])
+            if truth is not None and frames.max() >= len(truth.joints):
+                truth = None
+            result.smoothed = smooth_clouds(
+                *result.clouds, self.particle_filter, self.model, self.smoothing, truth, frames
+            )
+        return result
 
 
 def body_spec(value: object, source: str | None = None) -> BodySpec:
@@ -222,4 +240,5 @@ def build_tracker(settings: TrackerSettings, seq: SequenceFolder) -> Tracker:
         settings.runs,
         settings.start,
         fits,
+        parse_smoothing(settings.smooth, settings.origin),
     )

@@ -26,6 +26,7 @@ from torchhmc.filters.base import ParticleFilter
 from torchhmc.filters.rng import seeded_generators
 from torchhmc.observe.observation import Observation, Observer
 from torchhmc.pipeline.search import SearchDiagnostic, search_diagnostic
+from torchhmc.pipeline.smoothing import SmoothedTrack
 from torchhmc.pipeline.truth_fit import TruthFits
 from torchhmc.sequence.loader import Frame, SequenceFolder
 
@@ -63,7 +64,10 @@ class TrackResult:
     truth's poses were given (the search diagnostic, torchhmc.pipeline.search);
     loop_seconds: wall time of the frame loop, everything in it (the frames, the
     diagnostic's scoring, ``on_frame``), less warmup_seconds: the kernel's first
-    call, made before the first frame's step (start-up, not tracking).
+    call, made before the first frame's step (start-up, not tracking). clouds: with
+    ``keep_clouds``, every frame's final particles (T, R, N, D) and log-weights
+    (T, R, N), CPU float32; smoothed: the smoothed estimate, when one was asked for
+    (torchhmc.pipeline.smoothing).
     """
 
     poses: np.ndarray
@@ -79,6 +83,8 @@ class TrackResult:
     extra: dict[str, Any] = field(default_factory=dict)
     loop_seconds: float = 0.0
     warmup_seconds: float = 0.0
+    clouds: tuple[torch.Tensor, torch.Tensor] | None = None
+    smoothed: SmoothedTrack | None = None
 
     @property
     def fps(self) -> float:
@@ -117,6 +123,7 @@ def track(
     should_stop: Callable[[], bool] | None = None,
     on_start: Callable[[], None] | None = None,
     long_frame_s: float = LONG_FRAME_S,
+    keep_clouds: bool = False,
 ) -> TrackResult:
     """Track ``sequence`` frames [start, stop) with ``runs`` independent runs.
 
@@ -138,12 +145,15 @@ def track(
     on_start: called once all start-up is done, just before the first frame's
     step is timed (a progress bar restarts its clock there, so that its rate is
     the loop's).
+    keep_clouds: keep every frame's final cloud (CPU, float32) in the result, for an
+    offline smoother (torchhmc.pipeline.smoothing).
     """
     device = model.device
     generators = seeded_generators(seed, runs, device)
     state = particle_filter.init(prior_mean.to(device), prior_std.to(device), generators)
     truth = sequence.ground_truth
     records: list[FrameRecord] = []
+    clouds: list[tuple[torch.Tensor, torch.Tensor]] = []
     warmup = 0.0
     began = clock = time.perf_counter()
 
@@ -174,6 +184,8 @@ def track(
                 break  # this frame is dropped; the frames done are the result
             poses = state.mmse()  # (R, D)
             joints = model.joints(poses)  # (R, J, 3)
+            if keep_clouds:
+                clouds.append((state.particles.float().cpu(), state.log_weights.float().cpu()))
         now = time.perf_counter()
         estimate_log_l = truth_log_l = None
         if truth_poses is not None:
@@ -228,6 +240,11 @@ def track(
         truth_log_l=np.array([r.truth_log_l for r in records]) if scored else None,
         loop_seconds=loop_seconds,
         warmup_seconds=warmup,
+        clouds=(
+            (torch.stack([c[0] for c in clouds]), torch.stack([c[1] for c in clouds]))
+            if keep_clouds
+            else None
+        ),
     )
 
 

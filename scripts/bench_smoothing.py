@@ -1,0 +1,144 @@
+"""Offline smoothing against the filtered estimate: per clip, paired, one tracking per clip.
+
+    python scripts/bench_smoothing.py SEQ_DIR [SEQ_DIR ...] [--budget 1000] [--runs 3] \
+        [--smooth ffbs lag:5] [--inflation 0.5 1 2] [--frames N] [--seed 0] [--draws 2000]
+
+Each sequence is tracked once as ``torchhmc-track`` would (the default tracker unless
+``--override`` says otherwise, no outputs written), keeping the clouds; every method of
+``--smooth`` then smooths the same clouds, so the smoothed and the filtered estimates
+are paired run by run and frame by frame. One JSON line per (sequence, method):
+filtered and smoothed mean joint error (mm), their paired difference with a 95 %
+interval from a circular block bootstrap over frames (blocks of one second; the runs'
+mean error per frame, the same resampled frames for both, through
+torchhmc.evaluate.paired), the per-run paired differences, and the backward pass's
+time per frame. Figures in docs/benchmarks.md ("Offline smoothing").
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+from hydra import compose, initialize_config_module
+
+from torchhmc.apps.common import plain
+from torchhmc.apps.pipeline import settings_from_config
+from torchhmc.body.spec import parse_body_spec
+from torchhmc.evaluate.paired import Estimate, paired_difference
+from torchhmc.filters.smoothing import parse_smoothing
+from torchhmc.pipeline.smoothing import smooth_clouds
+from torchhmc.pipeline.tracker import build_tracker
+from torchhmc.sequence.loader import open_sequence
+
+
+def block_draws(frames: int, block: int, draws: int, seed: int) -> np.ndarray:
+    """Frame indices (draws, frames) of a circular block bootstrap with blocks of ``block``."""
+    rng = np.random.default_rng(seed)
+    blocks = -(-frames // block)
+    starts = rng.integers(0, frames, size=(draws, blocks))
+    index = (starts[:, :, None] + np.arange(block)[None, None]) % frames
+    return index.reshape(draws, -1)[:, :frames]
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("sequences", nargs="+", type=Path)
+    parser.add_argument("--filter", default="partitioned_annealed")
+    parser.add_argument("--budget", type=int, default=1000)
+    parser.add_argument("--runs", type=int, default=3)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--frames", type=int, default=None)
+    parser.add_argument("--smooth", nargs="+", default=["ffbs", "lag:5"])
+    parser.add_argument("--draws", type=int, default=2000)
+    parser.add_argument(
+        "--inflation", nargs="+", type=float, default=[1.0], help="the transition std's factors"
+    )
+    parser.add_argument("--override", action="append", default=[], help="a track.yaml override")
+    args = parser.parse_args()
+    methods = [parse_smoothing(m, "--smooth") for m in args.smooth]
+    for path in args.sequences:
+        seq = open_sequence(path)
+        overrides = [f"data={path}", f"filter={args.filter}", *args.override]
+        with initialize_config_module("torchhmc.conf", version_base="1.3"):
+            cfg = compose("track", overrides=overrides)
+        cues = next((o.split("=", 1)[1] for o in args.override if o.startswith("cues=")), None)
+        choices = {
+            "filter": args.filter,
+            "cues": cues or "all_edges",
+            "observe": "default",
+            "body": "cones22",
+        }
+        spec = parse_body_spec(plain(cfg.body, "body"), "conf/body")
+        settings = settings_from_config(
+            cfg, choices, spec, args.budget, args.runs, 0, torch.device("cpu")
+        )
+        tracker = build_tracker(settings, seq)
+        tracker.smoothing = methods[0]  # the loop keeps the clouds for a smoother
+        began = time.perf_counter()
+
+        def progress(
+            frame: object, obs: object, record: object, name: str = path.name, t0: float = began
+        ) -> None:
+            index = getattr(record, "index", 0)
+            if index % 25 == 0:
+                print(f"{name}: frame {index}, {time.perf_counter() - t0:.0f} s", file=sys.stderr)
+
+        result = tracker.track(
+            seq, args.runs, args.seed, 0, args.frames, on_frame=progress, diagnose=False
+        )
+        track_s = time.perf_counter() - began
+        assert result.error_mm is not None and result.clouds is not None
+        filtered = result.error_mm  # (R, T)
+        frames = np.arange(filtered.shape[1])
+        block = max(1, round(seq.fps))  # one second
+        index = block_draws(len(frames), block, args.draws, args.seed)
+        blocks = -(-len(frames) // block)  # the resampled units: the interval is widened for them
+        for method, inflation in ((m, c) for m in methods for c in args.inflation):
+            smoothed = smooth_clouds(
+                *result.clouds,
+                tracker.particle_filter,
+                tracker.model,
+                method,
+                seq.ground_truth,
+                frames,
+                inflation,
+            )
+            assert smoothed.error_mm is not None
+            f_frame, s_frame = filtered.mean(0), smoothed.error_mm.mean(0)  # (T,)
+            a = Estimate(float(s_frame.mean()), s_frame[index].mean(1), blocks)
+            b = Estimate(float(f_frame.mean()), f_frame[index].mean(1), blocks)
+            diff = paired_difference(a, b)
+            line = {
+                "sequence": path.name,
+                "filter": args.filter,
+                "smooth": str(method),
+                "inflation": inflation,
+                "budget": args.budget,
+                "runs": args.runs,
+                "frames": len(frames),
+                "particles": tracker.particle_filter.n,
+                "filtered_mm": round(b.value, 1),
+                "smoothed_mm": round(a.value, 1),
+                "difference_mm": round(diff.value, 1),
+                "difference_lo": round(diff.lo, 1),
+                "difference_hi": round(diff.hi, 1),
+                "relative": round(a.value / b.value - 1.0, 3),
+                "per_run_difference_mm": np.round(
+                    smoothed.error_mm.mean(1) - filtered.mean(1), 1
+                ).tolist(),
+                "smoothing_ms_per_frame": round(1e3 * smoothed.seconds / len(frames), 2),
+                "track_s": round(track_s, 1),
+                "transition_std": np.round(smoothed.std, 4).tolist(),
+                "machine": f"{platform.machine()}, {torch.get_num_threads()} threads",
+            }
+            print(json.dumps(line), flush=True)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,94 @@
+"""The smoothed estimate of a finished run: the offline smoother
+(:mod:`torchhmc.filters.smoothing`) over the clouds the frame loop kept, reported
+beside the filtered estimate (which stays the run's, and the study's, criterion).
+
+Memory: the loop keeps every frame's final cloud on the CPU in float32,
+T x R x N x (D + 1) x 4 bytes: 250 frames of 1000 particles, 22 DOFs and one run
+are 23 MB (PARTITIONED ANNEALED at budget 1000 has N = 200: 4.6 MB).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, replace
+
+import numpy as np
+import torch
+
+from torchhmc.body.model import BodyModel
+from torchhmc.filters.base import ParticleFilter
+from torchhmc.filters.smoothing import (
+    Smoothing,
+    Transition,
+    filter_transition,
+    smooth_log_weights,
+    weighted_mean,
+)
+from torchhmc.sequence.format import GroundTruth
+
+
+@dataclass(frozen=True)
+class SmoothedTrack:
+    """The smoothed estimate of a run.
+
+    method: ``ffbs`` or ``lag:L``; poses: (R, T, D) radians and metres; joints:
+    (R, T, J, 3) metres (the evaluation joints); error_mm: (R, T) mean joint error
+    per run and frame with ground truth; seconds: wall time of the backward pass;
+    std: (D,) the transition's per-frame std it used (radians, metres).
+    """
+
+    method: str
+    poses: np.ndarray
+    joints: np.ndarray
+    error_mm: np.ndarray | None
+    seconds: float
+    std: np.ndarray
+
+    @property
+    def mean_joint_error_mm(self) -> float | None:
+        return None if self.error_mm is None else float(self.error_mm.mean())
+
+
+def smooth_clouds(
+    particles: torch.Tensor,
+    log_weights: torch.Tensor,
+    particle_filter: ParticleFilter,
+    model: BodyModel,
+    smoothing: Smoothing,
+    truth: GroundTruth | None = None,
+    frames: np.ndarray | None = None,
+    inflation: float = 1.0,
+) -> SmoothedTrack:
+    """The smoothed estimate from the clouds: particles (T, R, N, D) and normalised
+    log-weights (T, R, N) of every frame, the filter that made them (its walk is the
+    transition: :func:`torchhmc.filters.smoothing.filter_transition`), the model for
+    the joints; with ``truth`` and the video ``frames`` (T,), the joint error too;
+    ``inflation`` multiplies the transition's std (1 in the tracker)."""
+    from torchhmc.pipeline.tracking import joint_error_mm  # tracking imports this module
+
+    began = time.perf_counter()
+    transition = _on_cpu(filter_transition(particle_filter, inflation))
+    with torch.inference_mode():
+        log_w = smooth_log_weights(particles, log_weights, transition, smoothing)
+        poses = weighted_mean(particles.double(), log_w).to(particles.dtype)  # (T, R, D)
+        poses = poses.transpose(0, 1).contiguous()  # (R, T, D)
+        seconds = time.perf_counter() - began
+        joints = model.joints(poses.to(model.device)).cpu().numpy()  # (R, T, J, 3)
+    error = None
+    if truth is not None and frames is not None:
+        error = joint_error_mm(
+            joints, truth.joints[frames], model.spec.evaluation_joint_names, truth.names
+        )
+    return SmoothedTrack(
+        str(smoothing), poses.numpy(), joints, error, seconds, transition.std.cpu().numpy()
+    )
+
+
+def _on_cpu(transition: Transition) -> Transition:
+    """The transition's tensors on the CPU, where the clouds are kept."""
+    return replace(
+        transition,
+        std=transition.std.cpu(),
+        lower=transition.lower.cpu(),
+        upper=transition.upper.cpu(),
+    )
