@@ -222,3 +222,15 @@ def test_bad_smooth_values_are_one_line_errors(value: object) -> None:
         parse_smoothing(value, "track")
     message = str(caught.value)
     assert message.startswith("track: smooth: got") and "lag:N" in message and "\n" not in message
+
+
+def test_the_fast_backward_sum_is_the_exact_one(toy: dict, monkeypatch: pytest.MonkeyPatch) -> None:
+    """The matrix-product path against the plain log-sum-exp (FAST_PATH_FLOOR = inf)."""
+    import torchhmc.filters.smoothing as smoothing
+
+    frames = slice(0, 8)
+    x, log_w = toy["x"][frames], toy["log_w"][frames]
+    fast = smooth_log_weights(x, log_w, _transition(), Smoothing("ffbs"))
+    monkeypatch.setattr(smoothing, "FAST_PATH_FLOOR", float("inf"))
+    exact = smooth_log_weights(x, log_w, _transition(), Smoothing("ffbs"))
+    assert torch.allclose(fast.exp(), exact.exp(), atol=1e-12)

@@ -185,17 +185,36 @@ def predictive_log_density(log_w: torch.Tensor, log_f: torch.Tensor) -> torch.Te
     return torch.logsumexp(log_w.double()[..., None, :] + log_f, dim=-1)
 
 
+#: The backward sum's fast path (matrix products of exp-scaled densities) stands when
+#: every run's total is above this, in its own scale; else the exact log-sum-exp runs.
+FAST_PATH_FLOOR = 1e-200
+
+
+def scaled_density(log_f: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """log f (..., Nn, Np) as (M (..., Nn), E (..., Nn, Np)): M_j = max_i log f_ji and
+    E_ji = exp(log f_ji - M_j) in [0, 1], for :func:`backward_step`'s fast path."""
+    top = log_f.amax(dim=-1)
+    top = torch.where(torch.isfinite(top), top, torch.zeros_like(top))
+    return top, torch.exp(log_f - top[..., None])
+
+
 def backward_step(
     log_w: torch.Tensor,
     log_w_next_smoothed: torch.Tensor,
     log_f: torch.Tensor,
     log_den: torch.Tensor | None = None,
+    scaled: tuple[torch.Tensor, torch.Tensor] | None = None,
 ) -> torch.Tensor:
     """One step of the recursion: frame t's filtered log-weights (R, Np), frame t+1's
     smoothed log-weights (R, Nn) and log f(x_{t+1}^j | x_t^i) (R, Nn, Np) -> frame t's
     smoothed log-weights (R, Np), normalised. ``log_den`` (R, Nn) is
     :func:`predictive_log_density` (computed here when None). A run whose result has
     no finite weight (every filtered weight -inf) keeps its filtered weights.
+
+    ``scaled``: :func:`scaled_density` of log_f; then the sum over j is a matrix
+    product, sum_j exp(v_j - max v) E_ji with v_j = ratio_j + M_j, exact but for the
+    terms that underflow (below e^-745 of the largest); where a run's total falls
+    under FAST_PATH_FLOOR the exact log-sum-exp is taken instead.
 
     The new weights sum to sum_j w_{t+1|T}^j = 1 by construction; they are normalised
     again only against rounding."""
@@ -204,7 +223,18 @@ def backward_step(
         log_den = predictive_log_density(log_w, log_f)
     ratio = log_w_next_smoothed.double() - log_den
     ratio = torch.where(torch.isfinite(log_den), ratio, torch.full_like(ratio, -torch.inf))
-    out = log_w + torch.logsumexp(ratio[:, :, None] + log_f, dim=1)  # (R, Np)
+    out = None
+    if scaled is not None:
+        top, e = scaled
+        v = ratio + top  # (R, Nn)
+        v_max = v.amax(dim=-1, keepdim=True)
+        if bool(torch.isfinite(v_max).all()):
+            s = torch.bmm(torch.exp(v - v_max)[:, None, :], e)[:, 0]  # (R, Np)
+            total = (torch.exp(log_w) * s).sum(dim=-1)
+            if bool((total > FAST_PATH_FLOOR).all()):
+                out = log_w + v_max + torch.log(s)
+    if out is None:
+        out = log_w + torch.logsumexp(ratio[:, :, None] + log_f, dim=1)  # (R, Np)
     finite = torch.isfinite(torch.logsumexp(out, dim=-1, keepdim=True))
     return torch.where(finite, normalise_log_weights(out), log_w)
 
@@ -214,7 +244,8 @@ PAIR_ELEMENTS = 8_000_000
 
 
 class _FramePairs:
-    """log f(x_{s+1} | x_s) (R, Nn, Np) and the predictive (R, Nn) of each frame pair s,
+    """log f(x_{s+1} | x_s) (R, Nn, Np), the predictive (R, Nn) and the scaled density
+    (:func:`scaled_density`) of each frame pair s,
     built for several pairs at once (fewer, larger tensor calls: the loop over frames
     stays short) and dropped once no later step needs them."""
 
@@ -224,9 +255,10 @@ class _FramePairs:
         self.particles, self.log_weights, self.transition = particles, log_weights, transition
         runs, n = particles.shape[1], particles.shape[2]
         self.chunk = max(1, PAIR_ELEMENTS // max(1, runs * n * n))
-        self.held: dict[int, tuple[torch.Tensor, torch.Tensor]] = {}
+        self.held: dict[int, tuple[torch.Tensor, ...]] = {}
 
-    def __getitem__(self, s: int) -> tuple[torch.Tensor, torch.Tensor]:
+    def __getitem__(self, s: int) -> tuple[torch.Tensor, ...]:
+        """(log f, predictive, M, E) of pair s: see :func:`backward_step`."""
         if s not in self.held:  # the pairs s - chunk + 1 .. s, the next ones a backward pass needs
             first = max(0, s - self.chunk + 1)
             x = self.particles
@@ -235,8 +267,10 @@ class _FramePairs:
                 x[first + 1 : s + 2].flatten(0, 1), x[first : s + 1].flatten(0, 1)
             ).view(s + 1 - first, runs, n, n)
             log_den = predictive_log_density(self.log_weights[first : s + 1], log_f)
+            top, e = scaled_density(log_f)
             for k in range(first, s + 1):
-                self.held[k] = (log_f[k - first], log_den[k - first])
+                i = k - first
+                self.held[k] = (log_f[i], log_den[i], top[i], e[i])
         return self.held[s]
 
     def drop_from(self, s: int) -> None:
@@ -265,8 +299,8 @@ def smooth_log_weights(
     pairs = _FramePairs(particles, filtered, transition)
     if smoothing.method == "ffbs":
         for t in range(frames - 2, -1, -1):
-            log_f, log_den = pairs[t]
-            out[t] = backward_step(filtered[t], out[t + 1], log_f, log_den)
+            log_f, log_den, top, e = pairs[t]
+            out[t] = backward_step(filtered[t], out[t + 1], log_f, log_den, (top, e))
             pairs.drop_from(t + 1)
         return out
     lag = smoothing.lag
@@ -274,8 +308,8 @@ def smooth_log_weights(
         end = min(t + lag, frames - 1)
         w = filtered[end]
         for s in range(end - 1, t - 1, -1):
-            log_f, log_den = pairs[s]
-            w = backward_step(filtered[s], w, log_f, log_den)
+            log_f, log_den, top, e = pairs[s]
+            w = backward_step(filtered[s], w, log_f, log_den, (top, e))
         out[t] = w
         pairs.drop_from(t + lag - 1)  # frame t - 1's window ends at t - 1 + lag
     return out

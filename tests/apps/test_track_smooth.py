@@ -1,0 +1,79 @@
+"""torchhmc-track smooth=: the smoothed estimate beside the filtered one (metrics.json,
+estimates.npz, export/smoothed/), the filtered one left as it was, bad values refused."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from app_runner import run_app
+from test_track import sequence  # noqa: F401  (the module's rendered walk)
+
+from torchhmc.errors import InputError
+from torchhmc.pipeline import TrackerSettings
+
+RUN = ("progress=false", "budget=60", "runs=2", "frames=5", "seed=1", "overlay=false")
+QUIET = ("plot=false", "tensorboard=false", "search_diagnostic=false")
+
+
+def test_smooth_adds_the_smoothed_estimate_and_leaves_the_filtered_one(
+    sequence: Path,  # noqa: F811
+    tmp_path: Path,
+) -> None:
+    plain, smoothed = tmp_path / "plain", tmp_path / "ffbs"
+    for out, extra in ((plain, ()), (smoothed, ("smooth=lag:2",))):
+        done = run_app(
+            "torchhmc.apps.track", f"data={sequence}", *RUN, *QUIET, f"out={out}", *extra
+        )
+        assert done.returncode == 0, done.stderr
+    assert "lag:2 smoothed:" in done.stdout
+    a = json.loads((plain / "metrics.json").read_text())
+    b = json.loads((smoothed / "metrics.json").read_text())
+    # the filtered estimate, the run's criterion, is the same run's with or without smoothing
+    assert a["mean_joint_error_mm"] == b["mean_joint_error_mm"] and a["smooth"] == "none"
+    assert "smoothed_mean_joint_error_mm" not in a
+    assert b["smooth"] == "lag:2" and b["smoothing_ms_per_frame"] > 0
+    est = np.load(smoothed / "estimates.npz")
+    assert np.array_equal(est["joints"], np.load(plain / "estimates.npz")["joints"])
+    assert est["smoothed_joints"].shape == est["joints"].shape == (2, 5, 15, 3)
+    assert est["smoothed_poses"].shape == (2, 5, 22)
+    assert not np.allclose(est["smoothed_joints"][:, :-1], est["joints"][:, :-1])
+    # the last frame has no later frame to learn from: smoothed == filtered there
+    np.testing.assert_allclose(est["smoothed_joints"][:, -1], est["joints"][:, -1], atol=1e-5)
+    # the reported smoothed error is the smoothed joints' (truth from the sequence)
+    truth = np.load(sequence / "ground_truth.npz")
+    names = [str(n) for n in truth["names"]]
+    index = [names.index(str(n)) for n in est["names"]]
+    error = np.linalg.norm(est["smoothed_joints"] - truth["joints"][None, :5, index], axis=-1)
+    assert b["smoothed_mean_joint_error_mm"] == pytest.approx(1e3 * error.mean(), abs=0.02)
+    # export/smoothed/: the same four files, of the smoothed run 0
+    files = sorted(p.name for p in (smoothed / "export" / "smoothed").iterdir())
+    assert files == ["joints.c3d", "joints.json", "joints.trc", "motion.bvh"]
+    trc = np.loadtxt(smoothed / "export" / "smoothed" / "joints.trc", skiprows=6, delimiter="\t")
+    smoothed_run0 = est["smoothed_joints"][0].astype(np.float64)
+    np.testing.assert_allclose(
+        trc[:, 2:].reshape(smoothed_run0.shape), smoothed_run0[..., [1, 2, 0]] * 1e3, atol=1e-2
+    )
+    assert not (plain / "export" / "smoothed").exists()
+
+
+@pytest.mark.parametrize("value", ["lag:0", "fixed", "lag:x"])
+def test_a_bad_smooth_value_is_one_line_and_writes_nothing(
+    sequence: Path,  # noqa: F811
+    tmp_path: Path,
+    value: str,
+) -> None:
+    out = tmp_path / "run"
+    done = run_app("torchhmc.apps.track", f"data={sequence}", *RUN, f"out={out}", f"smooth={value}")
+    assert done.returncode == 2
+    assert "track: smooth: got" in done.stderr and "Traceback" not in done.stderr
+    assert not out.exists()
+
+
+def test_tracker_settings_check_smooth() -> None:
+    assert str(TrackerSettings(smooth="ffbs").smooth) == "ffbs"
+    with pytest.raises(InputError) as caught:
+        TrackerSettings(smooth="lag:-3")
+    assert caught.value.source == "settings" and caught.value.field == "smooth"
