@@ -1,7 +1,8 @@
 """Offline smoothing against the filtered estimate: per clip, paired, one tracking per clip.
 
     python scripts/bench_smoothing.py SEQ_DIR [SEQ_DIR ...] [--budget 1000] [--runs 3] \
-        [--smooth ffbs lag:5] [--inflation 0.5 1 2] [--frames N] [--seed 0] [--draws 2000]
+        [--smooth ffbs lag:5] [--inflation 0.5 1 2] [--frames N] [--seed 0] [--draws 2000] \
+        [--save DIR]
 
 Each sequence is tracked once as ``torchhmc-track`` would (the default tracker unless
 ``--override`` says otherwise, no outputs written), keeping the clouds; every method of
@@ -60,6 +61,9 @@ def main() -> None:
         "--inflation", nargs="+", type=float, default=[1.0], help="the transition std's factors"
     )
     parser.add_argument("--override", action="append", default=[], help="a track.yaml override")
+    parser.add_argument(
+        "--save", type=Path, default=None, help="a folder for SEQ.npz: the joints and errors"
+    )
     args = parser.parse_args()
     methods = [parse_smoothing(m, "--smooth") for m in args.smooth]
     for path in args.sequences:
@@ -99,6 +103,12 @@ def main() -> None:
         block = max(1, round(seq.fps))  # one second
         index = block_draws(len(frames), block, args.draws, args.seed)
         blocks = -(-len(frames) // block)  # the resampled units: the interval is widened for them
+        saved: dict[str, np.ndarray] = {
+            "filtered_joints": result.joints,
+            "filtered_mm": filtered,
+            "cloud_particles": result.clouds[0].numpy(),
+            "cloud_log_weights": result.clouds[1].numpy(),
+        }
         for method, inflation in ((m, c) for m in methods for c in args.inflation):
             smoothed = smooth_clouds(
                 *result.clouds,
@@ -138,6 +148,11 @@ def main() -> None:
                 "machine": f"{platform.machine()}, {torch.get_num_threads()} threads",
             }
             print(json.dumps(line), flush=True)
+            saved[f"{method}_x{inflation:g}_joints"] = smoothed.joints
+            saved[f"{method}_x{inflation:g}_mm"] = smoothed.error_mm
+        if args.save is not None:
+            args.save.mkdir(parents=True, exist_ok=True)
+            np.savez_compressed(args.save / f"{path.name}.npz", **saved)
 
 
 if __name__ == "__main__":
