@@ -1,8 +1,13 @@
 """The offline smoother against an exact oracle: a linear-Gaussian random walk, where the
 Rauch-Tung-Striebel smoother (the Kalman filter run forward, then backward) gives the
 smoothed means and variances exactly. The particle clouds come from the project's own
-CONDENSATION filter; the tolerance is one a broken smoother fails (forward weights
-reused, the predictive not divided out, the density's sign flipped: each tried).
+CONDENSATION filter; the tolerance is one a broken smoother fails. Mutants tried
+(2026-12-18, the standardised gap of the runs' mean to the RTS mean, the test's bound
+0.1; correct: 0.048 for ffbs, 0.053 for lag:1): forward weights reused 0.62 / 0.52;
+the predictive not divided out (the backward kernel not normalised over the previous
+frame's particles) 0.19 / 0.17; the density's sign flipped 2.3 / 3.2 (and the
+variance ratio 1.40 and 10.8 against the bound |r - 1| < 0.15). Leaving out the final
+normalisation changes nothing: the update sums to 1 by construction.
 """
 
 from __future__ import annotations
