@@ -18,44 +18,65 @@ RUN = ("progress=false", "budget=60", "runs=2", "frames=5", "seed=1", "overlay=f
 QUIET = ("plot=false", "tensorboard=false", "search_diagnostic=false")
 
 
-def test_smooth_adds_the_smoothed_estimate_and_leaves_the_filtered_one(
+def _error_mm(joints: np.ndarray, folder: Path, names: np.ndarray) -> float:
+    """Mean joint error (mm) of joints (R, T, J, 3) against the truth of sequence ``folder``."""
+    truth = np.load(folder / "ground_truth.npz")
+    truth_names = [str(n) for n in truth["names"]]
+    index = [truth_names.index(str(n)) for n in names]
+    frames = joints.shape[1]
+    gap = joints - truth["joints"][None, :frames, index]
+    return float(1e3 * np.linalg.norm(gap, axis=-1).mean())
+
+
+def test_smooth_adds_the_smoothed_estimate_beside_the_filtered_one(
     sequence: Path,  # noqa: F811
     tmp_path: Path,
 ) -> None:
-    plain, smoothed = tmp_path / "plain", tmp_path / "ffbs"
-    for out, extra in ((plain, ()), (smoothed, ("smooth=lag:2",))):
-        done = run_app(
-            "torchhmc.apps.track", f"data={sequence}", *RUN, *QUIET, f"out={out}", *extra
-        )
-        assert done.returncode == 0, done.stderr
+    out = tmp_path / "lag"
+    done = run_app(
+        "torchhmc.apps.track", f"data={sequence}", *RUN, *QUIET, f"out={out}", "smooth=lag:2"
+    )
+    assert done.returncode == 0, done.stderr
     assert "lag:2 smoothed:" in done.stdout
-    a = json.loads((plain / "metrics.json").read_text())
-    b = json.loads((smoothed / "metrics.json").read_text())
-    # the filtered estimate, the run's criterion, is the same run's with or without smoothing
-    assert a["mean_joint_error_mm"] == b["mean_joint_error_mm"] and a["smooth"] == "none"
-    assert "smoothed_mean_joint_error_mm" not in a
-    assert b["smooth"] == "lag:2" and b["smoothing_ms_per_frame"] > 0
-    est = np.load(smoothed / "estimates.npz")
-    assert np.array_equal(est["joints"], np.load(plain / "estimates.npz")["joints"])
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["smooth"] == "lag:2" and metrics["smoothing_ms_per_frame"] > 0
+    est = np.load(out / "estimates.npz")
     assert est["smoothed_joints"].shape == est["joints"].shape == (2, 5, 15, 3)
     assert est["smoothed_poses"].shape == (2, 5, 22)
     assert not np.allclose(est["smoothed_joints"][:, :-1], est["joints"][:, :-1])
     # the last frame has no later frame to learn from: smoothed == filtered there
     np.testing.assert_allclose(est["smoothed_joints"][:, -1], est["joints"][:, -1], atol=1e-5)
-    # the reported smoothed error is the smoothed joints' (truth from the sequence)
-    truth = np.load(sequence / "ground_truth.npz")
-    names = [str(n) for n in truth["names"]]
-    index = [names.index(str(n)) for n in est["names"]]
-    error = np.linalg.norm(est["smoothed_joints"] - truth["joints"][None, :5, index], axis=-1)
-    assert b["smoothed_mean_joint_error_mm"] == pytest.approx(1e3 * error.mean(), abs=0.02)
+    # the criterion stays the filtered joints' error; the smoothed one is reported beside it
+    names = est["names"]
+    error = _error_mm(est["joints"], sequence, names)
+    assert metrics["mean_joint_error_mm"] == pytest.approx(error, abs=0.02)
+    smoothed_error = _error_mm(est["smoothed_joints"], sequence, names)
+    assert metrics["smoothed_mean_joint_error_mm"] == pytest.approx(smoothed_error, abs=0.02)
+    assert len(metrics["smoothed_mean_joint_error_mm_per_run"]) == 2
     # export/smoothed/: the same four files, of the smoothed run 0
-    files = sorted(p.name for p in (smoothed / "export" / "smoothed").iterdir())
+    files = sorted(p.name for p in (out / "export" / "smoothed").iterdir())
     assert files == ["joints.c3d", "joints.json", "joints.trc", "motion.bvh"]
-    trc = np.loadtxt(smoothed / "export" / "smoothed" / "joints.trc", skiprows=6, delimiter="\t")
-    smoothed_run0 = est["smoothed_joints"][0].astype(np.float64)
-    np.testing.assert_allclose(
-        trc[:, 2:].reshape(smoothed_run0.shape), smoothed_run0[..., [1, 2, 0]] * 1e3, atol=1e-2
-    )
+    trc = np.loadtxt(out / "export" / "smoothed" / "joints.trc", skiprows=6, delimiter="\t")
+    run0 = est["smoothed_joints"][0].astype(np.float64)
+    trc_joints = trc[:, 2:].reshape(run0.shape)
+    np.testing.assert_allclose(trc_joints, run0[..., [1, 2, 0]] * 1e3, atol=1e-2)
+
+
+def test_smoothing_leaves_the_filtered_estimate_as_it_was(
+    sequence: Path,  # noqa: F811
+    tmp_path: Path,
+) -> None:
+    plain, smoothed = tmp_path / "plain", tmp_path / "ffbs"
+    for out, extra in ((plain, ()), (smoothed, ("smooth=ffbs",))):
+        args = (f"data={sequence}", *RUN, *QUIET, f"out={out}", *extra)
+        done = run_app("torchhmc.apps.track", *args)
+        assert done.returncode == 0, done.stderr
+    a = json.loads((plain / "metrics.json").read_text())
+    b = json.loads((smoothed / "metrics.json").read_text())
+    assert a["mean_joint_error_mm"] == b["mean_joint_error_mm"] and a["smooth"] == "none"
+    assert "smoothed_mean_joint_error_mm" not in a
+    joints = np.load(plain / "estimates.npz")["joints"]
+    assert np.array_equal(np.load(smoothed / "estimates.npz")["joints"], joints)
     assert not (plain / "export" / "smoothed").exists()
 
 
