@@ -289,8 +289,9 @@ def smooth_log_weights(
     (T, R, N, D) and normalised log-weights (T, R, N), frame by frame; see the module
     docstring. ``none`` returns the filtered log-weights.
 
-    Memory: the frame pairs' log-densities, R N^2 float64 each, for up to
-    PAIR_ELEMENTS / (R N^2) pairs at once (plus the lag's L with ``lag:L``)."""
+    Memory: the frame pairs' log-densities and their exp-scaled copies, 2 R N^2
+    float64 each, for up to PAIR_ELEMENTS / (R N^2) pairs at once (128 MB), plus
+    the lag's L with ``lag:L``."""
     frames = particles.shape[0]
     filtered = log_weights.double()
     out = filtered.clone()
