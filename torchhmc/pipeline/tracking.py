@@ -27,6 +27,7 @@ from torchhmc.filters.rng import seeded_generators
 from torchhmc.observe.observation import Observation, Observer
 from torchhmc.pipeline.fit_check import FitMeter
 from torchhmc.pipeline.search import SearchDiagnostic, search_diagnostic
+from torchhmc.pipeline.smoothing import SmoothedTrack
 from torchhmc.pipeline.truth_fit import TruthFits
 from torchhmc.sequence.loader import Frame, SequenceFolder
 
@@ -68,7 +69,10 @@ class TrackResult:
     fit_shares: (T', C, 3) run 0's estimate against the silhouettes of every
     ``fit_meter.every``-th frame, the first included (the
     foreground's share of the image, the share of it unexplained, the share of the
-    model outside it: torchhmc.pipeline.fit_check), when a fit meter was given.
+    model outside it: torchhmc.pipeline.fit_check), when a fit meter was given. clouds: with
+    ``keep_clouds``, every frame's final particles (T, R, N, D) and log-weights
+    (T, R, N), CPU float32; smoothed: the smoothed estimate, when one was asked for
+    (torchhmc.pipeline.smoothing).
     """
 
     poses: np.ndarray
@@ -85,6 +89,8 @@ class TrackResult:
     loop_seconds: float = 0.0
     warmup_seconds: float = 0.0
     fit_shares: np.ndarray | None = None
+    clouds: tuple[torch.Tensor, torch.Tensor] | None = None
+    smoothed: SmoothedTrack | None = None
 
     @property
     def fps(self) -> float:
@@ -124,6 +130,7 @@ def track(
     on_start: Callable[[], None] | None = None,
     long_frame_s: float = LONG_FRAME_S,
     fit_meter: FitMeter | None = None,
+    keep_clouds: bool = False,
 ) -> TrackResult:
     """Track ``sequence`` frames [start, stop) with ``runs`` independent runs.
 
@@ -147,6 +154,8 @@ def track(
     the loop's). fit_meter: measures run 0's estimate against the
     silhouettes of every ``fit_meter.every``-th frame (outside the frame's time;
     TrackResult.fit_shares).
+    keep_clouds: keep every frame's final cloud (CPU, float32) in the result, for an
+    offline smoother (torchhmc.pipeline.smoothing).
     """
     device = model.device
     generators = seeded_generators(seed, runs, device)
@@ -154,6 +163,7 @@ def track(
     truth = sequence.ground_truth
     records: list[FrameRecord] = []
     shares: list[np.ndarray] = []
+    clouds: list[tuple[torch.Tensor, torch.Tensor]] = []
     warmup = 0.0
     began = clock = time.perf_counter()
 
@@ -184,6 +194,8 @@ def track(
                 break  # this frame is dropped; the frames done are the result
             poses = state.mmse()  # (R, D)
             joints = model.joints(poses)  # (R, J, 3)
+            if keep_clouds:
+                clouds.append((state.particles.float().cpu(), state.log_weights.float().cpu()))
         now = time.perf_counter()
         estimate_log_l = truth_log_l = None
         if truth_poses is not None:
@@ -241,6 +253,11 @@ def track(
         loop_seconds=loop_seconds,
         warmup_seconds=warmup,
         fit_shares=np.stack(shares) if fit_meter is not None else None,
+        clouds=(
+            (torch.stack([c[0] for c in clouds]), torch.stack([c[1] for c in clouds]))
+            if keep_clouds
+            else None
+        ),
     )
 
 
