@@ -52,6 +52,7 @@ from torchhmc.evaluate.metrics import (
     StudyMetrics,
     study_metrics,
 )
+from torchhmc.evaluate.progress import job_ended
 from torchhmc.evaluate.records import (
     SEARCH_COLUMNS,
     ResultsStore,
@@ -245,142 +246,153 @@ def main(cfg: DictConfig) -> None:
     inputs = input_identities(
         {**reads, "init_file": None if cfg.init_file is None else Path(str(cfg.init_file))}
     )
-    truth = seq.ground_truth
-    if store.is_done(key, stamp, settings, inputs):
-        if (store.read(key) or {}).get("statistics") != STATISTICS_VERSION:
-            upgrade_statistics(store, key, truth.joints, list(truth.names), measure)
-            print(f"{key}: done before, its statistics recomputed (v{STATISTICS_VERSION})")
-        else:
-            print(f"{key}: done before, skipped")
+    sweep = Path(str(HydraConfig.get().sweep.dir))
+
+    def ended(status: str) -> None:
+        print(job_ended(store, sweep, key, status, time.time() - started, tensorboard))
+
+    # one process per job at a time, on any host sharing the folder (records.py)
+    with store.job_claim(key, lambda who: print(f"{key}: held by {who}; waiting for it")):
+        truth = seq.ground_truth
+        if store.is_done(key, stamp, settings, inputs):
+            upgraded = (store.read(key) or {}).get("statistics") != STATISTICS_VERSION
+            if upgraded:
+                upgrade_statistics(store, key, truth.joints, list(truth.names), measure)
+                print(f"{key}: done before, its statistics recomputed (v{STATISTICS_VERSION})")
+            else:
+                print(f"{key}: done before, skipped")
+            store.aggregate()
+            ended("recomputed" if upgraded else "skipped")
+            return
+        sizes = block_sizes(runs, renderings)
+        # Every rendering first: a clip whose motion changes with the seed is refused before
+        # any tracking (each block is scored against the one truth).
+        sequences = [seq, *(rendering(k)[1] for k in range(1, renderings))]
+        if any(not np.array_equal(s.ground_truth.joints, truth.joints) for s in sequences[1:]):
+            raise InputError(
+                group_source("study", choices),
+                "renderings",
+                f"clip {name!r} moves differently in each rendering (a built-in motion drawn "
+                "from the seed): expected renderings=1 for it",
+            )
+        bar = tqdm(total=(stop - start) * renderings, desc=key, unit="frame", disable=not progress)
+
+        missing = MissingImages(seq.rig.names)
+
+        def on_frame(frame: Frame, obs: Observation, record: FrameRecord) -> None:
+            missing.add(frame)
+            bar.update()
+
+        blocks, searches = [], []
+        try:
+            for k, (block_runs, block_seq) in enumerate(zip(sizes, sequences, strict=True)):
+                tracker = build_tracker(
+                    settings_from_config(cfg, choices, spec, budget, block_runs, start, device),
+                    block_seq,
+                )
+                part = tracker.track(
+                    block_seq,
+                    block_runs,
+                    block_seed(seed, renderings, k),
+                    start,
+                    stop,
+                    on_frame,
+                    diagnose,
+                )
+                found = part.search_diagnostic(
+                    tracker.likelihood.settings.sharpness, measure.failure_mm
+                )
+                blocks.append(part)
+                searches.append({} if found is None else found.as_dict())
+        finally:
+            bar.close()
+        missing.report(seq.path)
+        result = join_results(blocks)
+        frames = np.arange(start, start + result.joints.shape[1])
+        index = [truth.names.index(n) for n in result.names]
+        metrics = study_metrics(result.joints, truth.joints[frames][:, index], measure)
+        search_values = join_search(searches, sizes)
+        hparams = {
+            "sequence": name,
+            "filter": filter_name,
+            "budget": budget,
+            "runs": runs,
+            "dynamics_scale": dynamics_scale,
+        }
+        if tensorboard:
+            errors = joint_errors_mm(result.joints, truth.joints[frames], result.names, truth.names)
+            log_tensorboard(
+                store.root / "tensorboard" / key,
+                result,
+                metrics,
+                hparams,
+                frames,
+                errors,
+                search_values,
+            )
+        record = {
+            "statistics": STATISTICS_VERSION,
+            "renderings": renderings,
+            "key": key,
+            "sequence": name,
+            "filter": filter_name,
+            "budget": budget,
+            "runs": runs,
+            "frames": len(frames),
+            "particles": tracker.particle_filter.n,
+            "seed": seed,
+            "label": cfg.label,
+            "study": choices.get("study"),
+            "device": str(device),
+            "threads": torch.get_num_threads(),
+            "code_version": code_version(),
+            "fingerprint": stamp,
+            "settings": settings,
+            "inputs": inputs,
+            "metrics": metrics.flat(),
+            "search": search_values,
+            "fps": result.fps,
+            "track_seconds": float(result.seconds.sum()),
+            "seconds": time.time() - started,
+            "likelihood_calls_per_frame": float(result.calls.mean()),
+            "missing_images": missing.counts,
+            "finished": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+            "joint_names": list(result.names),
+        }
+        arrays = {
+            "estimates": result.joints.astype(np.float32),
+            "frames": frames,
+            "ess": result.ess,
+            "frame_seconds": result.seconds,
+            **(
+                {
+                    # (T,) with one rendering, (K, T) one row per rendering block otherwise
+                    "truth_log_l": blocks[0].truth_log_l
+                    if len(blocks) == 1
+                    else np.stack([b.truth_log_l for b in blocks]),
+                    "estimate_log_l": result.estimate_log_l,
+                }
+                if search_values
+                else {}
+            ),
+            **metric_arrays(metrics),
+        }
+        store.write(record, arrays)
         store.aggregate()
-        return
-    sizes = block_sizes(runs, renderings)
-    # Every rendering first: a clip whose motion changes with the seed is refused before
-    # any tracking (each block is scored against the one truth).
-    sequences = [seq, *(rendering(k)[1] for k in range(1, renderings))]
-    if any(not np.array_equal(s.ground_truth.joints, truth.joints) for s in sequences[1:]):
-        raise InputError(
-            group_source("study", choices),
-            "renderings",
-            f"clip {name!r} moves differently in each rendering (a built-in motion drawn "
-            "from the seed): expected renderings=1 for it",
-        )
-    bar = tqdm(total=(stop - start) * renderings, desc=key, unit="frame", disable=not progress)
-
-    missing = MissingImages(seq.rig.names)
-
-    def on_frame(frame: Frame, obs: Observation, record: FrameRecord) -> None:
-        missing.add(frame)
-        bar.update()
-
-    blocks, searches = [], []
-    try:
-        for k, (block_runs, block_seq) in enumerate(zip(sizes, sequences, strict=True)):
-            tracker = build_tracker(
-                settings_from_config(cfg, choices, spec, budget, block_runs, start, device),
-                block_seq,
+        m = metrics.scalars
+        print(
+            f"{key}: RMSE {m['rmse_mm'].value:.1f} mm "
+            f"[{m['rmse_mm'].lo:.1f}, {m['rmse_mm'].hi:.1f}], "
+            f"dispersion {m['dispersion_mm'].value:.1f} mm, failure {m['failure_rate'].value:.1%}, "
+            f"bias {m['bias_mm'].value:.1f} mm, {result.fps:.2f} fps"
+            + (
+                f", search gap {search_values['search_gap_nats']:.1f} nats, cue at fault "
+                f"{search_values['cue_fault_share']:.0%}"
+                if search_values
+                else ""
             )
-            part = tracker.track(
-                block_seq,
-                block_runs,
-                block_seed(seed, renderings, k),
-                start,
-                stop,
-                on_frame,
-                diagnose,
-            )
-            found = part.search_diagnostic(
-                tracker.likelihood.settings.sharpness, measure.failure_mm
-            )
-            blocks.append(part)
-            searches.append({} if found is None else found.as_dict())
-    finally:
-        bar.close()
-    missing.report(seq.path)
-    result = join_results(blocks)
-    frames = np.arange(start, start + result.joints.shape[1])
-    index = [truth.names.index(n) for n in result.names]
-    metrics = study_metrics(result.joints, truth.joints[frames][:, index], measure)
-    search_values = join_search(searches, sizes)
-    hparams = {
-        "sequence": name,
-        "filter": filter_name,
-        "budget": budget,
-        "runs": runs,
-        "dynamics_scale": dynamics_scale,
-    }
-    if tensorboard:
-        errors = joint_errors_mm(result.joints, truth.joints[frames], result.names, truth.names)
-        log_tensorboard(
-            store.root / "tensorboard" / key,
-            result,
-            metrics,
-            hparams,
-            frames,
-            errors,
-            search_values,
         )
-    record = {
-        "statistics": STATISTICS_VERSION,
-        "renderings": renderings,
-        "key": key,
-        "sequence": name,
-        "filter": filter_name,
-        "budget": budget,
-        "runs": runs,
-        "frames": len(frames),
-        "particles": tracker.particle_filter.n,
-        "seed": seed,
-        "label": cfg.label,
-        "study": choices.get("study"),
-        "device": str(device),
-        "threads": torch.get_num_threads(),
-        "code_version": code_version(),
-        "fingerprint": stamp,
-        "settings": settings,
-        "inputs": inputs,
-        "metrics": metrics.flat(),
-        "search": search_values,
-        "fps": result.fps,
-        "track_seconds": float(result.seconds.sum()),
-        "seconds": time.time() - started,
-        "likelihood_calls_per_frame": float(result.calls.mean()),
-        "missing_images": missing.counts,
-        "finished": datetime.now(timezone.utc).isoformat(timespec="seconds"),
-        "joint_names": list(result.names),
-    }
-    arrays = {
-        "estimates": result.joints.astype(np.float32),
-        "frames": frames,
-        "ess": result.ess,
-        "frame_seconds": result.seconds,
-        **(
-            {
-                # (T,) with one rendering, (K, T) one row per rendering block otherwise
-                "truth_log_l": blocks[0].truth_log_l
-                if len(blocks) == 1
-                else np.stack([b.truth_log_l for b in blocks]),
-                "estimate_log_l": result.estimate_log_l,
-            }
-            if search_values
-            else {}
-        ),
-        **metric_arrays(metrics),
-    }
-    store.write(record, arrays)
-    store.aggregate()
-    m = metrics.scalars
-    print(
-        f"{key}: RMSE {m['rmse_mm'].value:.1f} mm [{m['rmse_mm'].lo:.1f}, {m['rmse_mm'].hi:.1f}], "
-        f"dispersion {m['dispersion_mm'].value:.1f} mm, failure {m['failure_rate'].value:.1%}, "
-        f"bias {m['bias_mm'].value:.1f} mm, {result.fps:.2f} fps"
-        + (
-            f", search gap {search_values['search_gap_nats']:.1f} nats, cue at fault "
-            f"{search_values['cue_fault_share']:.0%}"
-            if search_values
-            else ""
-        )
-    )
+        ended("tracked")
 
 
 if __name__ == "__main__":

@@ -10,9 +10,13 @@ Layout of RESULTS_DIR::
 
 A job's .npz is written before its .json, and each by rename, so a record
 that exists is whole: a study killed at any point and started again redoes
-only the jobs without one. A record holds the fingerprint of the settings
-that made it; a job whose settings changed is refused rather than mixed
-into the table or silently overwritten.
+only the jobs without one. A job runs under its claim (:meth:`ResultsStore.job_claim`:
+an exclusive lock on ``records/.KEY.claim``, which the kernel, or an NFS server,
+drops when the process dies however it dies), so two launches of one study, on
+one host or several sharing the folder, never track a job twice at once. A
+record holds the fingerprint of the settings that made it; a job whose
+settings changed is refused rather than mixed into the table or silently
+overwritten.
 """
 
 from __future__ import annotations
@@ -21,10 +25,13 @@ import csv
 import fcntl
 import io
 import json
+import os
+import socket
 import subprocess
+import time
 import zipfile
 import zlib
-from collections.abc import Iterable, Iterator, Mapping
+from collections.abc import Callable, Iterable, Iterator, Mapping
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
@@ -192,6 +199,45 @@ class ResultsStore:
                 )
         return True
 
+    @contextmanager
+    def job_claim(self, key: str, waiting: Callable[[str], None] | None = None) -> Iterator[None]:
+        """Hold job ``key``'s claim while the body runs: an exclusive ``flock`` on
+        ``records/.KEY.claim`` (a POSIX lock on NFS: it holds across hosts sharing the
+        folder). Another process holding it (the same job launched twice: a study
+        started again while a cluster still runs the first launch's jobs) is waited
+        for, ``waiting(who)`` told who holds it (the pid, host and time it wrote into
+        the file); the body then finds that job's record and skips it. A holder that
+        dies, even by SIGKILL, drops the lock with its process, so a killed job
+        leaves nothing to clean: its claim is free and it has no record."""
+        self.records_dir.mkdir(parents=True, exist_ok=True)
+        path = self.records_dir / f".{key}.claim"
+        with path.open("a+") as fh:
+            try:
+                fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                fh.seek(0)
+                if waiting is not None:
+                    waiting(fh.read().strip() or "another process")
+                fcntl.flock(fh, fcntl.LOCK_EX)
+            try:
+                fh.truncate(0)
+                fh.write(
+                    f"pid {os.getpid()} on {socket.gethostname()} since "
+                    f"{time.strftime('%Y-%m-%d %H:%M:%S %Z')}\n"
+                )
+                fh.flush()
+                yield
+            finally:
+                fcntl.flock(fh, fcntl.LOCK_UN)
+
+    @contextmanager
+    def locked(self) -> Iterator[None]:
+        """The study folder's lock (``.results.lock``): the table and the sittings'
+        progress ledgers (progress.py) are written under it."""
+        self.root.mkdir(parents=True, exist_ok=True)
+        with _locked(self.root / ".results.lock"):
+            yield
+
     def write(self, record: Mapping[str, Any], arrays: Mapping[str, np.ndarray]) -> Path:
         """Write one job's arrays, then its record (the record marks the job done)."""
         key = str(record["key"])
@@ -263,8 +309,7 @@ class ResultsStore:
     def aggregate(self) -> list[dict[str, Any]]:
         """Rewrite results.csv and results.json from the records, under a lock so that
         jobs finishing at once (joblib, a cluster's shared disk) leave a whole table."""
-        self.root.mkdir(parents=True, exist_ok=True)
-        with _locked(self.root / ".results.lock"):
+        with self.locked():
             rows = self.rows()
             columns = (
                 list(rows[0])
