@@ -125,10 +125,11 @@ def test_a_job_killed_under_the_engine_resumes_to_the_same_table(
 ) -> None:
     reference, sequences = plain
     out = tmp_path / "killed"
+    errors = (tmp_path / "launch.err").open("w")
     launch = subprocess.Popen(
         _command(out, sequences, *GRID, *ENGINE),
         stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
+        stderr=errors,
         start_new_session=True,
         env=_environment(),
     )
@@ -151,7 +152,12 @@ def test_a_job_killed_under_the_engine_resumes_to_the_same_table(
         if launch.poll() is None:
             os.killpg(launch.pid, signal.SIGKILL)
             launch.wait()
-    assert launch.returncode != 0  # the launcher reports the lost job
+    errors.close()
+    # the launcher reports the lost job in one line, no traceback
+    assert launch.returncode == 1
+    told = (tmp_path / "launch.err").read_text()
+    assert "error: a job's process was lost (UncompletedJobError" in told, told[-3000:]
+    assert "run the same command again to resume" in told and "Traceback" not in told
     assert not (out / "records" / f"{key}.json").exists(), f"{key} ended before its kill"
     # a job of the killed launch's batch that still runs is waited for (its claim)
     store = ResultsStore(out)

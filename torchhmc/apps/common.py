@@ -30,6 +30,11 @@ from torchhmc.threads import default_threads, set_threads
 
 #: Exit status of a run stopped by Ctrl-C or SIGTERM (128 + SIGINT, the shell's convention).
 INTERRUPTED_STATUS = 130
+#: What a multirun's launcher raises when a job's process died (killed, its host lost):
+#: submitit's, and joblib's (loky) for a worker of its pool.
+LOST_JOB_ERRORS = ("UncompletedJobError", "TerminatedWorkerError")
+#: Exit status of a multirun that lost a job (what the other jobs finished is kept).
+LOST_JOB_STATUS = 1
 
 
 def plain(node: Any, field: str = "config") -> dict[str, Any]:
@@ -446,6 +451,16 @@ def hydra_entry(hydra_main: Callable[..., Any]) -> Callable[..., Any]:
                 "a folder that can be made and written",
                 file=sys.stderr,
             )
+        except Exception as exc:
+            if type(exc).__name__ not in LOST_JOB_ERRORS:
+                raise
+            first = (str(exc).strip().splitlines() or [""])[0]
+            print(
+                f"error: a job's process was lost ({type(exc).__name__}: {first}); the jobs "
+                "that finished are kept: run the same command again to resume",
+                file=sys.stderr,
+            )
+            sys.exit(LOST_JOB_STATUS)
         except KeyboardInterrupt:  # while Hydra reads the configs: nothing started yet
             print("interrupted: nothing was started", file=sys.stderr)
             sys.exit(INTERRUPTED_STATUS)
