@@ -73,6 +73,8 @@ def test_the_grid_size_is_the_basic_sweepers() -> None:
     assert sweep_size(sweeper, ["filter=qrs", "budget=20,40,60", "runs=2"]) == 3
     assert sweep_size({"_target_": BASIC, "params": None}, ["data=s1,s2", "budget=1,2"]) == 4
     assert sweep_size({"_target_": "hydra_plugins.optuna.OptunaSweeper"}, ["budget=1,2"]) is None
+    assert sweep_size({"_target_": BASIC}, ["budget=range(100,500,100)", "runs=2"]) == 4
+    assert sweep_size({"_target_": BASIC}, ["dynamics_scale=interval(0.5,2)"]) is None
 
 
 def _record(store: ResultsStore, key: str, budget: int, rmse: float) -> None:

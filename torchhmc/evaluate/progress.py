@@ -127,19 +127,23 @@ def sweep_size(sweeper: Mapping[str, Any], task_overrides: Sequence[str]) -> int
     ``hydra.sweeper`` node: ``_target_``, ``params``) and the command line's
     ``task_overrides`` (``hydra.overrides.task``): the product of each key's choices,
     a key on the command line replacing the preset's, as the sweeper does. None for
-    another sweeper (its trials are not a fixed grid)."""
+    another sweeper (its trials are not a fixed grid), or for overrides it could not
+    enumerate (an interval): the progress line then goes without a count."""
     from hydra.core.override_parser.overrides_parser import OverridesParser
+    from hydra.errors import HydraException
 
     if not str(sweeper.get("_target_", "")).endswith("BasicSweeper"):
         return None
     params = sweeper.get("params") or {}
     arguments = [f"{k}={v}" for k, v in params.items()] + list(task_overrides)
     sizes: dict[str, int] = {}
-    for override in OverridesParser.create().parse_overrides(arguments):
-        key = override.get_key_element()
-        sizes[key] = (
-            len(list(override.sweep_string_iterator())) if override.is_sweep_override() else 1
-        )
+    try:
+        for override in OverridesParser.create().parse_overrides(arguments):
+            key = override.get_key_element()
+            sweep = override.is_sweep_override()
+            sizes[key] = len(list(override.sweep_string_iterator())) if sweep else 1
+    except HydraException:
+        return None
     return math.prod(sizes.values())
 
 
