@@ -179,9 +179,68 @@ def test_partitioned_annealed_exponent_sharpens_the_final_weights() -> None:
     assert (two.ess() < one.ess()).all()
 
 
+def _box_walk(std: float) -> RandomWalk:
+    """The toy's four DOFs in the box [-1, 3], every std ``std``."""
+    return RandomWalk(torch.full((4,), std), torch.full((4,), -1.0), torch.full((4,), 3.0))
+
+
+def test_partitioned_annealed_reseed_redraws_limb_dofs_uniformly_within_their_limits() -> None:
+    """reseed 0.2, a walk too small to see, flat weights: in the second partition a share
+    0.2 of each DOF's values is redrawn, uniform in [-1, 3] (mean 1, variance 16/12), each
+    DOF on its own; the first partition (the root's) is never redrawn."""
+    flt = FILTERS["partitioned_annealed"](
+        _box_walk(1e-6), _flat, PARTITIONS, "systematic", 20000, 2, layers=1, reseed=0.2
+    )
+    gens = make_generators(0, 2)
+    state = flt.init(torch.zeros(4), torch.zeros(4), gens)
+    x = flt.step(state, None, gens).particles  # (R, N, 4)
+    redrawn = x.abs() > 1e-3
+    assert not redrawn[..., :2].any()
+    torch.testing.assert_close(
+        redrawn[..., 2:].double().mean((0, 1)), torch.full((2,), 0.2, dtype=torch.float64),
+        atol=0.01, rtol=0,
+    )  # fmt: skip
+    both = (redrawn[..., 2] & redrawn[..., 3]).double().mean()
+    assert abs(float(both) - 0.04) < 0.005  # independent per DOF, not per particle
+    values = x[..., 2:][redrawn[..., 2:]].double()
+    assert values.min() >= -1.0 and values.max() <= 3.0
+    assert abs(float(values.mean()) - 1.0) < 0.03 and abs(float(values.var()) - 16 / 12) < 0.05
+
+
+def _bump(particles: torch.Tensor, _z: Any, partition: int | None) -> torch.Tensor:
+    """A narrow bump (std 0.2) at (0, 0, 2, 2) on a flat floor: far from it the likelihood
+    has no slope (a limb that overlaps nothing of its image), over partitions 0..partition."""
+    peak = torch.tensor([0.0, 0.0, 2.0, 2.0], dtype=particles.dtype)
+    terms = torch.log(1e-3 + torch.exp(-0.5 * ((particles - peak) / 0.2) ** 2))
+    if partition is not None:
+        terms = terms[..., torch.cat(PARTITIONS[: partition + 1])]
+    return terms.sum(dim=-1)
+
+
+def test_partitioned_annealed_reseed_finds_a_limb_the_walk_lost() -> None:
+    """The limb's DOFs start 3 units from the bump with a walk of std 0.02: the walk alone
+    stays lost (no slope to follow), the reseeded filter jumps onto the bump within ten
+    frames (the mechanism, not the tuning: reseed 0.05)."""
+    start = torch.tensor([0.0, 0.0, -1.0, -1.0])
+    means = {}
+    for reseed in (0.0, 0.05):
+        flt = FILTERS["partitioned_annealed"](
+            _box_walk(0.02), _bump, PARTITIONS, "systematic", 400, 2, layers=1, reseed=reseed
+        )
+        gens = make_generators(3, 2)
+        state = flt.init(start, torch.full((4,), 0.02), gens)
+        for _ in range(10):
+            state = flt.step(state, None, gens)
+        means[reseed] = state.mmse()[..., 2:]  # (R, 2)
+    assert (means[0.0] < -0.8).all()
+    assert ((means[0.05] - 2.0).abs() < 0.2).all()
+
+
 @pytest.mark.parametrize(
     ("option", "value", "words"),
     [
+        ("reseed", 1.0, "expected a number in \\[0, 1\\)"),
+        ("reseed", -0.1, "expected a number in"),
         ("scales", (0.5, -1.0), "expected a list of numbers > 0"),
         ("scales", "wide", "expected a list"),
         ("exponent", 0.0, "expected a number > 0"),

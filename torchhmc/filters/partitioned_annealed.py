@@ -59,7 +59,7 @@ from torchhmc.filters.base import LogLikelihoodFn, ParticleFilter
 from torchhmc.filters.dynamics import RandomWalk
 from torchhmc.filters.noise import NoiseSource
 from torchhmc.filters.partitioned import incremental_log_weights
-from torchhmc.filters.rng import Generators, check_generators
+from torchhmc.filters.rng import Generators, check_generators, per_run_rand
 from torchhmc.filters.state import (
     Diagnostics,
     FilterState,
@@ -94,6 +94,7 @@ class PartitionedAnnealed(ParticleFilter):
         scales: Sequence[float] = (1.0,),
         exponent: float = 1.0,
         refine_std: Sequence[float] | torch.Tensor | None = None,
+        reseed: float = 0.0,
     ) -> None:
         super().__init__(dynamics, likelihood, partitions, resampler, n, runs, noise=noise)
         for key, value, ok, expected in (
@@ -101,6 +102,7 @@ class PartitionedAnnealed(ParticleFilter):
             ("survival", survival, lambda v: 0.0 < v < 1.0, "a number in (0, 1)"),
             ("noise_decay", noise_decay, lambda v: 0.0 < v <= 1.0, "a number in (0, 1]"),
             ("exponent", exponent, lambda v: math.isfinite(v) and v > 0, "a number > 0"),
+            ("reseed", reseed, lambda v: 0.0 <= v < 1.0, "a number in [0, 1)"),
         ):
             if isinstance(value, bool) or not isinstance(value, int | float) or not ok(value):
                 raise InputError("filter", key, f"got {value!r}, expected {expected}")
@@ -117,6 +119,7 @@ class PartitionedAnnealed(ParticleFilter):
         self.survival = float(survival)
         self.noise_decay = float(noise_decay)
         self.exponent = float(exponent)
+        self.reseed = float(reseed)
         # Child i moves with std x scales[i % S]: parents' children are contiguous after
         # resampling, so a parent with several children searches near and far at once.
         pattern = torch.tensor(
@@ -154,6 +157,8 @@ class PartitionedAnnealed(ParticleFilter):
                 parents = self._parents(log_w, gens)
                 scale = self.child_scale * self.noise_decay**layer
                 x = self._children(x, parents, dofs, gens, scale)
+                if m > 0 and layer == 0 and self.reseed > 0:
+                    x = self._reseed(x, dofs, gens)
                 if base is not None:
                     base = torch.gather(base, 1, parents)
                 log_l = self._evaluate(x, observation, m)
@@ -186,6 +191,18 @@ class PartitionedAnnealed(ParticleFilter):
             likelihood_calls=self.n * len(ess),
         )
         return FilterState(x, log_w, diag)
+
+    def _reseed(self, x: torch.Tensor, dofs: torch.Tensor, gens: Generators) -> torch.Tensor:
+        """x (R, N, D) with each of ``dofs``' values redrawn, with probability ``reseed``
+        and independently, uniformly within the DOF's limits: a jump that the random walk
+        cannot make (a shin folded up behind the thigh comes back in one frame)."""
+        shape = (self.n, len(dofs))
+        redraw = per_run_rand(gens, shape, x.device, x.dtype) < self.reseed
+        lower, upper = self.dynamics.lower[dofs], self.dynamics.upper[dofs]
+        fresh = lower + per_run_rand(gens, shape, x.device, x.dtype) * (upper - lower)
+        x = x.clone()
+        x[..., dofs] = torch.where(redraw, fresh, x[..., dofs])
+        return x
 
 
 def refine_stage_wanted(refine_std: Sequence[float] | torch.Tensor | None) -> bool:
