@@ -398,6 +398,18 @@ CASES = [
         _track("observe.max_pixels=vga"),
         "observe.max_pixels: got 'vga', expected 0 (full resolution) or an integer",
     ),
+    Case(
+        "observe-person-segmenter-unknown",
+        "track",
+        _track("observe.person_segmenter=yes"),
+        "observe.person_segmenter: got 'yes', expected one of ['none', 'pose']",
+    ),
+    Case(
+        "observe-person-widen-too-wide",
+        "track",
+        _track("observe.person_widen_px=500"),
+        "observe.person_widen_px: got 500, expected an integer in [0, 101]",
+    ),
     # track: init=auto's search (checked whatever init is: before any work)
     Case(
         "auto-init-particles-zero",
