@@ -144,6 +144,44 @@ def order_filters(names: Iterable[str]) -> tuple[str, ...]:
     )
 
 
+def _criterion_table(
+    rows: Sequence[Mapping[str, Any]], criterion: str, compared: Sequence[str]
+) -> tuple[dict[tuple[str, int], np.ndarray], dict[tuple[str, int, str], int]]:
+    """(sequence, budget) -> the compared filters' values of ``criterion`` (NaN where a row
+    is absent or has none), and each (sequence, budget, filter)'s runs (for the intervals'
+    expansion). Two rows for one (sequence, filter, budget) raise ValueError."""
+    column = {f: i for i, f in enumerate(compared)}
+    table: dict[tuple[str, int], np.ndarray] = {}
+    seen: set[tuple[str, int, str]] = set()
+    runs_of: dict[tuple[str, int, str], int] = {}
+    for r in rows:
+        f = r["filter"]
+        if f not in column:
+            continue
+        key = (str(r["sequence"]), int(r["budget"]))
+        if (*key, f) in seen:
+            raise ValueError(f"two rows for sequence {key[0]!r}, filter {f!r}, budget {key[1]}")
+        seen.add((*key, f))
+        value = r[criterion]
+        runs_of[(*key, f)] = int(r.get("runs") or 0)
+        cell = table.setdefault(key, np.full(len(compared), np.nan))
+        cell[column[f]] = np.nan if value is None else float(value)
+    return table, runs_of
+
+
+def _paired_draws(
+    draws: Draws, compared: Sequence[str], counted: Mapping[str, Sequence[int]]
+) -> bool:
+    """Whether every counted (sequence, budget) of every compared filter has draws, all of
+    one shape (paired: the same run indices in every job)."""
+    jobs = [(s, b, f) for s, budgets in counted.items() for b in budgets for f in compared]
+    return (
+        bool(compared)
+        and all(job in draws for job in jobs)
+        and len({np.shape(draws[job]) for job in jobs}) == 1
+    )
+
+
 def rank_criterion(
     rows: Sequence[Mapping[str, Any]],
     criterion: str,
@@ -161,38 +199,15 @@ def rank_criterion(
     docstring), otherwise they are strict.
     """
     compared = order_filters(r["filter"] for r in rows) if filters is None else tuple(filters)
-    column = {f: i for i, f in enumerate(compared)}
     sequences = sorted({str(r["sequence"]) for r in rows})
-    # (sequence, budget) -> values of the compared filters, NaN where a row is absent
-    table: dict[tuple[str, int], np.ndarray] = {}
-    seen: set[tuple[str, int, str]] = set()
-    runs_of: dict[tuple[str, int, str], int] = {}  # for the intervals' expansion
-    for r in rows:
-        f = r["filter"]
-        if f not in column:
-            continue
-        key = (str(r["sequence"]), int(r["budget"]))
-        if (*key, f) in seen:
-            raise ValueError(f"two rows for sequence {key[0]!r}, filter {f!r}, budget {key[1]}")
-        seen.add((*key, f))
-        value = r[criterion]
-        runs_of[(*key, f)] = int(r.get("runs") or 0)
-        cell = table.setdefault(key, np.full(len(compared), np.nan))
-        cell[column[f]] = np.nan if value is None else float(value)
-
+    table, runs_of = _criterion_table(rows, criterion, compared)
     counted = {
         seq: [
             b for b in sorted(b for s, b in table if s == seq) if np.isfinite(table[seq, b]).all()
         ]
         for seq in sequences
     }
-    paired = (
-        draws is not None
-        and bool(compared)
-        and all((s, b, f) in draws for s in sequences for b in counted[s] for f in compared)
-        and len({np.shape(draws[s, b, f]) for s in sequences for b in counted[s] for f in compared})
-        == 1
-    )
+    paired = draws is not None and _paired_draws(draws, compared, counted)
 
     def figures(cells: Sequence[tuple[str, int]]) -> list[Estimate]:
         """Each compared filter's figure pooled over ``cells``."""
