@@ -472,49 +472,21 @@ def check_config(cfg: Mapping[str, Any], source: str = DEFAULT_SOURCE) -> dict[s
     return values
 
 
-def observer_from_config(
-    cfg: Mapping[str, Any],
+def _background_model(
+    k: dict[str, Any],
     background: np.ndarray | Sequence[Frame] | None,
-    colour: bool,
-    device: str | torch.device = "cpu",
-    source: str = DEFAULT_SOURCE,
-    rig: Rig | None = None,
-    layers: Collection[str] | None = None,
-) -> Observer:
-    """An :class:`Observer` from conf/observe knobs (a plain dict; missing keys take the defaults).
-
-    background: what segmentation "background" learns from: plates
-    (C, H, W, 3) uint8 BGR, or frames of the sequence (a list of
-    :class:`Frame`); ignored for "given". colour: False for grey sources.
-    rig: the sequence's cameras; with frames and ``learn_refine``, the
-    background is learned again with the person masked out by the other
-    cameras (:func:`torchhmc.observe.clip_background.learn_clip_background`);
-    with frames and ``person_segmenter`` "pose", it is learned outside the person's
-    masks instead (:func:`torchhmc.observe.clip_background.learn_outside_person`;
-    needs the segment extra, an InputError naming it where absent).
-    With a rig, images larger than ``max_pixels`` are observed reduced
-    (:func:`observation_rig`; the observer's ``rig`` is the scaled one);
-    without one, at the size they come. layers: what to make (:class:`Observer`).
-    Raises :class:`InputError` naming ``observe.<key>`` for a bad knob, and
-    ``observe.segmentation`` when "background" has nothing to learn from.
-    """
-    k = check_config(cfg, source)
-    if k["segmentation"] == "auto":  # no sequence to ask for masks: learn a background
-        k["segmentation"] = "background"
-    divisor = reduction(rig, k["max_pixels"]) if rig is not None else 1
-    seen = observation_rig(rig, k["max_pixels"]) if rig is not None else None
+    seen: Rig | None,
+    divisor: int,
+    source: str,
+) -> BackgroundModel | None:
+    """The background model segmentation "background" uses (None for "given"): from the
+    plates, or learned from the frames (outside a person segmenter's masks, or refined
+    with the other cameras' hulls, or plainly), the images fitted to the observation's
+    cameras ``seen`` (reduced by ``divisor``). k: the checked knobs."""
 
     def fit(images: np.ndarray) -> np.ndarray:
         return images if seen is None else fit_images(images, seen.image_sizes, divisor)
 
-    if seen is not None and divisor > 1:
-        logger.info(
-            "observe: images observed at 1/%d, %s pixels (observe.max_pixels=%d; "
-            "0: full resolution)",
-            divisor,
-            ", ".join(f"{w} x {h}" for w, h in dict.fromkeys(seen.image_sizes)),
-            k["max_pixels"],
-        )
     model = None
     segmenter = None
     if k["segmentation"] == "background" and k["person_segmenter"] != "none":
@@ -551,6 +523,49 @@ def observer_from_config(
                 "'background' needs background plates or frames to learn from and got none, "
                 "expected 'given' for a sequence with its own masks",
             )
+    return model
+
+
+def observer_from_config(
+    cfg: Mapping[str, Any],
+    background: np.ndarray | Sequence[Frame] | None,
+    colour: bool,
+    device: str | torch.device = "cpu",
+    source: str = DEFAULT_SOURCE,
+    rig: Rig | None = None,
+    layers: Collection[str] | None = None,
+) -> Observer:
+    """An :class:`Observer` from conf/observe knobs (a plain dict; missing keys take the defaults).
+
+    background: what segmentation "background" learns from: plates
+    (C, H, W, 3) uint8 BGR, or frames of the sequence (a list of
+    :class:`Frame`); ignored for "given". colour: False for grey sources.
+    rig: the sequence's cameras; with frames and ``learn_refine``, the
+    background is learned again with the person masked out by the other
+    cameras (:func:`torchhmc.observe.clip_background.learn_clip_background`);
+    with frames and ``person_segmenter`` "pose", it is learned outside the person's
+    masks instead (:func:`torchhmc.observe.clip_background.learn_outside_person`;
+    needs the segment extra, an InputError naming it where absent).
+    With a rig, images larger than ``max_pixels`` are observed reduced
+    (:func:`observation_rig`; the observer's ``rig`` is the scaled one);
+    without one, at the size they come. layers: what to make (:class:`Observer`).
+    Raises :class:`InputError` naming ``observe.<key>`` for a bad knob, and
+    ``observe.segmentation`` when "background" has nothing to learn from.
+    """
+    k = check_config(cfg, source)
+    if k["segmentation"] == "auto":  # no sequence to ask for masks: learn a background
+        k["segmentation"] = "background"
+    divisor = reduction(rig, k["max_pixels"]) if rig is not None else 1
+    seen = observation_rig(rig, k["max_pixels"]) if rig is not None else None
+    if seen is not None and divisor > 1:
+        logger.info(
+            "observe: images observed at 1/%d, %s pixels (observe.max_pixels=%d; "
+            "0: full resolution)",
+            divisor,
+            ", ".join(f"{w} x {h}" for w, h in dict.fromkeys(seen.image_sizes)),
+            k["max_pixels"],
+        )
+    model = _background_model(k, background, seen, divisor, source)
     skin = None
     if k["skin"]:
         skin = SkinKnobs(
