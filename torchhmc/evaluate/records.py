@@ -11,7 +11,7 @@ Layout of RESULTS_DIR::
 A job's .npz is written before its .json, and each by rename, so a record
 that exists is whole: a study killed at any point and started again redoes
 only the jobs without one. A job runs under its claim (:meth:`ResultsStore.job_claim`:
-an exclusive lock on ``records/.KEY.claim``, which the kernel, or an NFS server,
+an exclusive lock on ``.claims/KEY.claim``, which the kernel, or an NFS server,
 drops when the process dies however it dies), so two launches of one study, on
 one host or several sharing the folder, never track a job twice at once. A
 record holds the fingerprint of the settings that made it; a job whose
@@ -127,6 +127,10 @@ def code_version() -> str:
     return f"{base}+{commit}" if commit else base
 
 
+#: The jobs' claims, beside records/ in the study folder (one lock file per job).
+CLAIMS_DIR = ".claims"
+
+
 class ResultsStore:
     """The records and the table of one results folder."""
 
@@ -202,15 +206,16 @@ class ResultsStore:
     @contextmanager
     def job_claim(self, key: str, waiting: Callable[[str], None] | None = None) -> Iterator[None]:
         """Hold job ``key``'s claim while the body runs: an exclusive ``flock`` on
-        ``records/.KEY.claim`` (a POSIX lock on NFS: it holds across hosts sharing the
+        ``.claims/KEY.claim`` (a POSIX lock on NFS: it holds across hosts sharing the
         folder). Another process holding it (the same job launched twice: a study
         started again while a cluster still runs the first launch's jobs) is waited
         for, ``waiting(who)`` told who holds it (the pid, host and time it wrote into
         the file); the body then finds that job's record and skips it. A holder that
         dies, even by SIGKILL, drops the lock with its process, so a killed job
         leaves nothing to clean: its claim is free and it has no record."""
-        self.records_dir.mkdir(parents=True, exist_ok=True)
-        path = self.records_dir / f".{key}.claim"
+        claims = self.root / CLAIMS_DIR  # not records/: a job refused under its claim
+        claims.mkdir(parents=True, exist_ok=True)  # leaves no records folder
+        path = claims / f"{key}.claim"
         with path.open("a+") as fh:
             try:
                 fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)

@@ -238,14 +238,6 @@ def write_results(
     recording's frame rate (kept in estimates.npz for the exports); fit: the fit
     check (metrics.json's ``fit_check``; its per-frame shares in diagnostics.npz)."""
     out.mkdir(parents=True, exist_ok=True)
-
-    def npz(path: Path, **arrays: Any) -> None:
-        def write(tmp: Path) -> None:
-            with tmp.open("wb") as handle:
-                np.savez_compressed(handle, **arrays)
-
-        atomic_write(path, write)
-
     smoothed = result.smoothed
     extra_estimates = {}
     if smoothed is not None:
@@ -253,7 +245,7 @@ def write_results(
             "smoothed_joints": smoothed.joints.astype(np.float32),
             "smoothed_poses": smoothed.poses.astype(np.float32),
         }
-    npz(
+    _write_npz(
         out / "estimates.npz",
         joints=result.joints.astype(np.float32),
         poses=result.poses.astype(np.float32),
@@ -272,9 +264,29 @@ def write_results(
         diagnostics["estimate_log_l"] = result.estimate_log_l
     if result.fit_shares is not None:
         diagnostics["fit_shares"] = result.fit_shares
-    npz(out / "diagnostics.npz", **diagnostics)
+    _write_npz(out / "diagnostics.npz", **diagnostics)
+    _write_estimates_csv(out / "estimates.csv", result, frames)
+    metrics = _run_metrics(result, frames, settings, sharpness, fit)
+    atomic_write(
+        out / "metrics.json", lambda tmp: tmp.write_text(json.dumps(metrics, indent=2) + "\n")
+    )
+    return metrics
 
-    def write_csv(tmp: Path) -> None:
+
+def _write_npz(path: Path, **arrays: Any) -> None:
+    """``arrays`` into a compressed .npz at ``path``, written whole or not at all."""
+
+    def write(tmp: Path) -> None:
+        with tmp.open("wb") as handle:
+            np.savez_compressed(handle, **arrays)
+
+    atomic_write(path, write)
+
+
+def _write_estimates_csv(path: Path, result: TrackResult, frames: np.ndarray) -> None:
+    """run, frame, joint, x, y, z (metres) per estimated joint, written whole or not at all."""
+
+    def write(tmp: Path) -> None:
         with tmp.open("w", newline="") as handle:
             rows = csv.writer(handle)
             rows.writerow(["run", "frame", "joint", "x", "y", "z"])
@@ -284,7 +296,18 @@ def write_results(
                         x, y, z = result.joints[r, t, j]
                         rows.writerow([r, int(frame), name, f"{x:.5f}", f"{y:.5f}", f"{z:.5f}"])
 
-    atomic_write(out / "estimates.csv", write_csv)
+    atomic_write(path, write)
+
+
+def _run_metrics(
+    result: TrackResult,
+    frames: np.ndarray,
+    settings: dict[str, Any],
+    sharpness: float,
+    fit: FitCheck | None,
+) -> dict[str, Any]:
+    """metrics.json's contents: speed, the settings, the error with ground truth, the fit
+    check, the smoothed estimate's figures and the search diagnostic."""
     metrics: dict[str, Any] = {
         "fps": round(result.fps, 3),
         "frames": len(frames),
@@ -299,6 +322,7 @@ def write_results(
         metrics["mean_joint_error_mm_per_run"] = np.round(result.error_mm.mean(axis=1), 2).tolist()
     if fit is not None:
         metrics["fit_check"] = fit.as_dict()
+    smoothed = result.smoothed
     if smoothed is not None:  # beside the filtered estimate, which stays the criterion
         metrics["smooth"] = smoothed.method
         if smoothed.error_mm is not None:
@@ -311,9 +335,6 @@ def write_results(
     search = result.search_diagnostic(sharpness)
     if search is not None:
         metrics.update(search.as_dict())
-    atomic_write(
-        out / "metrics.json", lambda tmp: tmp.write_text(json.dumps(metrics, indent=2) + "\n")
-    )
     return metrics
 
 
