@@ -13,6 +13,7 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import torch
@@ -22,6 +23,7 @@ from torchhmc.body.spec import BodySpec, load_body_spec, parse_body_spec
 from torchhmc.cues.likelihood import CueSettings, Likelihood, check_layers, cue_settings
 from torchhmc.errors import InputError
 from torchhmc.filters.base import ParticleFilter
+from torchhmc.filters.dynamics import RandomWalk
 from torchhmc.filters.registry import make_filter
 from torchhmc.filters.smoothing import Smoothing, parse_smoothing
 from torchhmc.observe.observation import (
@@ -177,12 +179,7 @@ def build_tracker(settings: TrackerSettings, seq: SequenceFolder) -> Tracker:
     observer = observer_for_sequence(
         observe_raw, seq, device=device, source=observe_source, layers=layers
     )
-    background_source = None
-    if observer.segmentation == "background":
-        knobs = check_config(observe_raw, observe_source)
-        background_source = "plates" if seq.has_background else str(knobs["learn_from"])
-        if not seq.has_background and knobs.get("person_segmenter", "none") != "none":
-            background_source += "+segmenter"  # learned outside a person segmenter's masks
+    background_source = _background_source(observer, observe_raw, observe_source, seq)
     # One fit of the truth for the first pose and the search diagnostic; stored when the
     # tracker tracks, so that a run refused below leaves the sequence folder as it was.
     fits = TruthFits(deferred=True)
@@ -215,6 +212,50 @@ def build_tracker(settings: TrackerSettings, seq: SequenceFolder) -> Tracker:
         cues = dataclasses.replace(cues, backend="torch-compile")
     # The cameras the observations are made in (scaled where observe.max_pixels shrinks them).
     likelihood = Likelihood(model, observer.rig or seq.rig, cues)
+    particle_filter = _particle_filter(
+        filter_raw, filter_source, options, settings, model, dynamics, likelihood, fps
+    )
+    return Tracker(
+        model,
+        likelihood,
+        particle_filter,
+        observer,
+        pose,
+        dynamics.std * settings.init_noise,
+        settings.runs,
+        settings.start,
+        fits,
+        background_source,
+        parse_smoothing(settings.smooth, settings.origin),
+    )
+
+
+def _background_source(
+    observer: Observer, observe_raw: dict[str, Any], observe_source: str, seq: SequenceFolder
+) -> str | None:
+    """Where the silhouettes' background came from (Tracker.background_source)."""
+    if observer.segmentation != "background":
+        return None
+    knobs = check_config(observe_raw, observe_source)
+    source = "plates" if seq.has_background else str(knobs["learn_from"])
+    if not seq.has_background and knobs.get("person_segmenter", "none") != "none":
+        source += "+segmenter"  # learned outside a person segmenter's masks
+    return source
+
+
+def _particle_filter(
+    filter_raw: dict[str, Any],
+    filter_source: str,
+    options: dict[str, Any],
+    settings: TrackerSettings,
+    model: BodyModel,
+    dynamics: RandomWalk,
+    likelihood: Likelihood,
+    fps: float,
+) -> ParticleFilter:
+    """The filter group's filter over ``model``'s partitions, its options in the model's
+    units (rates per frame at ``fps``); a filter's own check names the user's file."""
+    walk_raw = filter_raw.get("dynamics", {})
     for key, option in CONVERTED_FILTER_KEYS.items():
         if key in filter_raw:
             options[option] = converted_filter_option(
@@ -226,7 +267,7 @@ def build_tracker(settings: TrackerSettings, seq: SequenceFolder) -> Tracker:
                 scale=settings.dynamics_scale,
                 power=time_power(walk_raw, filter_source),
             )
-    partitions = [torch.tensor(dofs, device=device) for _, dofs in subject.partitions]
+    partitions = [torch.tensor(dofs, device=settings.device) for _, dofs in model.spec.partitions]
     try:
         particle_filter = make_filter(
             str(filter_raw["name"]),
@@ -244,16 +285,4 @@ def build_tracker(settings: TrackerSettings, seq: SequenceFolder) -> Tracker:
             raise
         # A filter's own check names the option; the user's file is the filter group's.
         raise InputError(filter_source, f"filter.{exc.field}", exc.problem) from None
-    return Tracker(
-        model,
-        likelihood,
-        particle_filter,
-        observer,
-        pose,
-        dynamics.std * settings.init_noise,
-        settings.runs,
-        settings.start,
-        fits,
-        background_source,
-        parse_smoothing(settings.smooth, settings.origin),
-    )
+    return particle_filter
