@@ -27,7 +27,7 @@ from pathlib import Path
 import pytest
 from app_runner import run_app
 
-from torchhmc.evaluate.records import ResultsStore
+from torchhmc.evaluate.records import CLAIMS_DIR, ResultsStore
 
 pytestmark = pytest.mark.slow  # each study here starts a process per job
 
@@ -201,8 +201,8 @@ def _records(out: Path) -> set[str]:
 
 def _in_flight(out: Path) -> tuple[str, int] | None:
     """A job that holds its claim and has no record yet: (key, pid of its process)."""
-    for claim in (out / "records").glob(".*.claim"):
-        key = claim.name[1 : -len(".claim")]
+    for claim in (out / CLAIMS_DIR).glob("*.claim"):
+        key = claim.name[: -len(".claim")]
         held = claim.read_text().split()
         if len(held) >= 2 and not (out / "records" / f"{key}.json").exists():
             return key, int(held[1])
@@ -249,8 +249,8 @@ def test_a_job_killed_under_the_engine_resumes_to_the_same_table(
     assert len({e["key"] for e in first}) == len(first)
     # a job of the killed launch that still runs is waited for (its claim)
     store = ResultsStore(out)
-    for claim in (out / "records").glob(".*.claim"):
-        with store.job_claim(claim.name[1 : -len(".claim")]):
+    for claim in (out / CLAIMS_DIR).glob("*.claim"):
+        with store.job_claim(claim.name[: -len(".claim")]):
             pass
     kept = _records(out)
     assert len(kept) >= 2

@@ -8,8 +8,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from torchhmc.evaluate.cell import upgrade_statistics
 from torchhmc.evaluate.blocks import block_seed, block_sizes, join_results, join_search
+from torchhmc.evaluate.cell import upgrade_statistics
 from torchhmc.evaluate.metrics import STATISTICS_VERSION, MetricSettings, study_metrics
 from torchhmc.evaluate.records import ResultsStore
 from torchhmc.evaluate.sequences import RENDERING_SEED_STRIDE, rendering_entry

@@ -37,7 +37,7 @@ from torchhmc.body.spec import BodySpec, parse_body_spec
 from torchhmc.errors import InputError
 from torchhmc.filters.smoothing import parse_smoothing
 from torchhmc.observe.observation import Observation
-from torchhmc.pipeline.fit_check import fit_check, poor_fit_message
+from torchhmc.pipeline.fit_check import FitCheck, fit_check, poor_fit_message
 from torchhmc.pipeline.initial_pose import warn_unseen
 from torchhmc.pipeline.outputs import (
     LiveOutputs,
@@ -46,7 +46,7 @@ from torchhmc.pipeline.outputs import (
     write_run_exports,
 )
 from torchhmc.pipeline.tracker import Tracker, build_tracker
-from torchhmc.pipeline.tracking import FrameRecord
+from torchhmc.pipeline.tracking import FrameRecord, TrackResult
 from torchhmc.resources import CONFIG_PACKAGE
 from torchhmc.sequence.loader import Frame, MissingImages, SequenceFolder, open_sequence
 
@@ -171,18 +171,7 @@ def track_into(
         finally:
             bar.close()
         frames = np.arange(start, start + result.joints.shape[1])
-        fit = None if result.fit_shares is None else fit_check(result.fit_shares, seq.rig.names)
-        poor = None
-        if fit is not None and fit.poor:
-            poor = poor_fit_message(fit, tracker.background_source)
-            log.warning("%s: %s", seq.path, poor)
-        elif fit is not None:
-            log.info(
-                "fit check: ok (%.0f%% of the foreground unexplained, %.0f%% of the model "
-                "outside it)",
-                100 * fit.unexplained_share,
-                100 * fit.outside_share,
-            )
+        fit, poor = _fit_verdict(result, seq, tracker)
         settings = {
             "filter": choices.get("filter"),
             "budget": budget,
@@ -227,7 +216,40 @@ def track_into(
         finally:
             live.close()  # the videos end properly, also when the run was stopped early
         out = staged.commit()
-    if stopped and len(frames) == stop - start:
+    _report(out, frames, stop - start, stopped, metrics, poor, seq)
+
+
+def _fit_verdict(
+    result: TrackResult, seq: SequenceFolder, tracker: Tracker
+) -> tuple[FitCheck | None, str | None]:
+    """The fit check of run 0's estimate (None without one) and, for a poor fit, its
+    one-line message (logged as a warning; the exit is then 2)."""
+    fit = None if result.fit_shares is None else fit_check(result.fit_shares, seq.rig.names)
+    poor = None
+    if fit is not None and fit.poor:
+        poor = poor_fit_message(fit, tracker.background_source)
+        log.warning("%s: %s", seq.path, poor)
+    elif fit is not None:
+        log.info(
+            "fit check: ok (%.0f%% of the foreground unexplained, %.0f%% of the model outside it)",
+            100 * fit.unexplained_share,
+            100 * fit.outside_share,
+        )
+    return fit, poor
+
+
+def _report(
+    out: Path,
+    frames: np.ndarray,
+    asked: int,
+    stopped: Any,
+    metrics: dict[str, Any],
+    poor: str | None,
+    seq: SequenceFolder,
+) -> None:
+    """The run's last words: exit 130 when a stop came (the run kept, complete or partial),
+    exit 2 for a poor fit (the run kept and marked), else one line with the figures."""
+    if stopped and len(frames) == asked:
         print(
             f"interrupted ({stopped.name}) after the last frame: the run is complete in {out}",
             file=sys.stderr,
@@ -235,7 +257,7 @@ def track_into(
         sys.exit(INTERRUPTED_STATUS)
     if stopped:
         print(
-            f"interrupted ({stopped.name}): kept the {len(frames)} of {stop - start} frames done "
+            f"interrupted ({stopped.name}): kept the {len(frames)} of {asked} frames done "
             f"in {out} (metrics.json says partial)",
             file=sys.stderr,
         )
