@@ -29,6 +29,7 @@ from torchhmc.pipeline.fit_check import FitMeter
 from torchhmc.pipeline.search import SearchDiagnostic, search_diagnostic
 from torchhmc.pipeline.smoothing import SmoothedTrack
 from torchhmc.pipeline.truth_fit import TruthFits
+from torchhmc.sequence.format import GroundTruth
 from torchhmc.sequence.loader import Frame, SequenceFolder
 
 #: Seconds a frame runs before a stop request drops it (a normal frame is finished).
@@ -228,6 +229,30 @@ def track(
     loop_seconds = time.perf_counter() - began - warmup
     if not records:
         raise ValueError(f"no frames between {start} and {stop} in {sequence.path}")
+    return _result(
+        records,
+        model,
+        truth,
+        truth_poses is not None,
+        loop_seconds,
+        warmup,
+        shares if fit_meter is not None else None,
+        clouds if keep_clouds else None,
+    )
+
+
+def _result(
+    records: list[FrameRecord],
+    model: BodyModel,
+    truth: GroundTruth | None,
+    scored: bool,
+    loop_seconds: float,
+    warmup: float,
+    shares: list[np.ndarray] | None,
+    clouds: list[tuple[torch.Tensor, torch.Tensor]] | None,
+) -> TrackResult:
+    """The frames' records stacked into a :class:`TrackResult` (the error against
+    ``truth`` where there is one; the search diagnostic's scores when ``scored``)."""
     joints = np.stack([r.joints.numpy() for r in records], axis=1)
     error = None
     if truth is not None:
@@ -236,7 +261,6 @@ def track(
             joints, truth.joints[frames], model.spec.evaluation_joint_names, truth.names
         )
     exps = [r.exponents for r in records]
-    scored = truth_poses is not None
     return TrackResult(
         poses=np.stack([r.poses.numpy() for r in records], axis=1),
         joints=joints,
@@ -252,10 +276,10 @@ def track(
         truth_log_l=np.array([r.truth_log_l for r in records]) if scored else None,
         loop_seconds=loop_seconds,
         warmup_seconds=warmup,
-        fit_shares=np.stack(shares) if fit_meter is not None else None,
+        fit_shares=np.stack(shares) if shares is not None else None,
         clouds=(
             (torch.stack([c[0] for c in clouds]), torch.stack([c[1] for c in clouds]))
-            if keep_clouds
+            if clouds is not None
             else None
         ),
     )
