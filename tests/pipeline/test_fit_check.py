@@ -106,3 +106,9 @@ def test_verdict_and_message() -> None:
     assert "person segmenter's masks" in segmented and "background plates" in segmented
     empty = np.full((4, 3, 3), np.nan)
     assert fit_check(empty, ("a", "b", "c"), thresholds).poor  # nothing seen: not ok
+    # silhouettes with no foreground at all (the person absorbed into the background): the
+    # message says so, never "nan%"
+    absorbed = np.tile([0.0, np.nan, 1.0], (4, 3, 1))
+    said = poor_fit_message(fit_check(absorbed, ("a", "b", "c"), thresholds), "clip")
+    assert "the silhouettes are empty and 100% of the model lies outside" in said
+    assert "nan" not in said

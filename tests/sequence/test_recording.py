@@ -195,6 +195,11 @@ def test_track_a_recording_folder(tmp_path: Path, source: SequenceFolder) -> Non
     data = tmp_path / "recording"
     _write_videos(data, source, list(source.rig.names))
     save_rig(source.rig, data / "Calib.toml")
+    # with plates, as docs/sequences.md asks: three frames learned as a background would
+    # absorb the person, which the fit check refuses (exit 2)
+    (data / "background").mkdir()
+    for c, name in enumerate(source.rig.names):
+        cv2.imwrite(str(data / "background" / f"{name}.png"), source.background()[c])
     pelvis = source.ground_truth.joints[0, 0]
     init = tmp_path / "pose.yaml"
     init.write_text(

@@ -11,8 +11,8 @@
    (:meth:`torchhmc.body.spec.BodySpec.scaled`): stature / the model's
    standing height, kept within ``SCALE_RANGE``.
 3. **Which way and how.** An annealed search over the first frame: particles
-   start from a few standard poses (standing, arms out, a stride, a crouch,
-   ...) at headings drawn all round, the root over the hull with the feet on
+   start from a few standard poses (standing, arms out, one arm up, a stride,
+   a crouch, ...) at headings drawn all round, the root over the hull with the feet on
    the floor; each layer scores them all at once with the tracker's own
    likelihood ((N, D) -> (N,)), tempers the scores so that half survive
    (the exponent by bisection, as the annealed filters do), resamples and
@@ -64,6 +64,16 @@ STANDARD_POSES: dict[str, dict[str, float]] = {
         "r_shoulder_flex": 70.0,
         "l_elbow_flex": 30.0,
         "r_elbow_flex": 30.0,
+    },
+    # one arm at a time: people wave, point and guide with one arm
+    **{
+        f"{side}_arm_{name}": {f"{side}_{dof}": value for dof, value in pose.items()}
+        for side in ("l", "r")
+        for name, pose in (
+            ("out", {"shoulder_abd": 90.0}),
+            ("up", {"shoulder_abd": 160.0}),
+            ("forward", {"shoulder_flex": 70.0, "elbow_flex": 30.0}),
+        )
     },
     "stride_left": {
         "l_hip_flex": 25.0,

@@ -226,8 +226,14 @@ def poor_fit_message(check: FitCheck, background: str | None) -> str:
     """
     u, o = check.unexplained_share, check.outside_share
     worst = check.names[int(np.nanargmax(np.where(np.isnan(check.outside), -1, check.outside)))]
+    # no foreground in any measured frame: nothing to explain (the silhouettes are empty)
+    left = (
+        "the silhouettes are empty"
+        if np.isnan(u)
+        else f"the estimate leaves {u:.0%} of the foreground unexplained"
+    )
     measured = (
-        f"the estimate leaves {u:.0%} of the foreground unexplained and {o:.0%} of the model "
+        f"{left} and {o:.0%} of the model "
         f"lies outside it (medians over {check.frames} frames, mean of the cameras; worst "
         f"camera {worst!r}; thresholds {check.thresholds.unexplained:.0%} and "
         f"{check.thresholds.outside:.0%})"
