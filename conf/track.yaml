@@ -35,6 +35,7 @@ start: 0                      # first frame
 frames: null                  # how many frames (null: to the end)
 smooth: none                  # offline smoothing of the stored particle clouds: none, ffbs (every frame given all of them) or lag:N (given N frames more); reported beside the filtered estimate (docs/tracking.md)
 search_diagnostic: true       # with ground truth: score the truth's pose against the estimate (docs/tracking.md)
+fit_check: true               # measure the estimate against the silhouettes; a poor fit exits 2, the run kept (docs/tracking.md, "Fit check"); false: not measured
 overlay: true                 # overlay videos of the estimate (H.264, one per camera and a mosaic)
 plot: true                    # errors.png: joint error per frame and per joint (with ground truth)
 tensorboard: true             # a TensorBoard log

@@ -136,6 +136,9 @@ def track_app(rec: Path, work: Path, budget: int, frames: int | None) -> tuple[P
         f"budget={budget}",
         "overwrite=true",
         "progress=false",
+        # the first pose is what is measured here: a small search's poor fit is a figure,
+        # not a stop (torchhmc-track's fit check would exit 2)
+        "fit_check=false",
     ]
     if frames is not None:
         command.append(f"frames={frames}")

@@ -217,3 +217,12 @@ def test_any_input_parses_or_is_an_input_error(reader: str) -> None:
 @pytest.mark.parametrize("reader", list(READERS))
 def test_any_input_parses_or_is_an_input_error_at_length(reader: str) -> None:
     _fuzz(reader, 600)
+
+
+def test_a_qualisys_file_declaring_an_unknown_encoding_is_one_input_error(tmp_path: Path) -> None:
+    """What the fuzzer found: an XML declaration naming an encoding Python lacks (LookupError
+    deep in the parser) is refused in one line naming the file, never a traceback."""
+    path = tmp_path / "Calib.qca.txt"
+    path.write_bytes(b"<?xml version='1.0' encoding='SCII'?>\n<calibration/>")
+    with pytest.raises(InputError, match=r"Calib\.qca\.txt.*not valid XML \(unknown encoding"):
+        read_qualisys(path)

@@ -76,7 +76,7 @@ def resolve_data(data: str, spec: BodySpec) -> SequenceFolder:
 
 
 SOURCE = "track"
-FLAGS = ("overlay", "plot", "tensorboard", "progress", "search_diagnostic")
+FLAGS = ("overlay", "plot", "tensorboard", "progress", "search_diagnostic", "fit_check")
 
 
 @hydra_entry
@@ -127,7 +127,7 @@ def track_into(
     or SIGTERM, the frames done are kept (metrics.json: partial) and the exit is 130."""
     start, stop = span
     budget = int(cfg.budget)
-    overlay, plot, tensorboard, progress, diagnose = (bool(cfg[k]) for k in FLAGS)
+    overlay, plot, tensorboard, progress, diagnose, check_fit = (bool(cfg[k]) for k in FLAGS)
     run_dir = staged.path
     save_config(cfg, run_dir)
     live = LiveOutputs(
@@ -164,6 +164,7 @@ def track_into(
                 diagnose,
                 should_stop=lambda: bool(stopped),
                 on_start=bar.reset,  # the bar's clock and rate start with the first frame
+                fit_check=check_fit,
             )
         except BaseException:
             live.close(completed=False)  # no overlay of a run that failed

@@ -535,7 +535,8 @@ def read_qualisys(path: Path, dtype: torch.dtype = torch.float32) -> Rig:
     """
     try:
         root = ElementTree.fromstring(path.read_bytes())
-    except ElementTree.ParseError as exc:
+    except (ElementTree.ParseError, LookupError, ValueError) as exc:
+        # LookupError: an XML declaration naming an encoding Python does not know
         raise CalibrationError(
             path, None, f"not valid XML ({exc}), expected a QTM export"
         ) from None
