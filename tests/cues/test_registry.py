@@ -25,6 +25,7 @@ import yaml
 from torchhmc.cues.backends import BACKENDS
 from torchhmc.cues.likelihood import CueSettings, Likelihood, check_layers, cue_settings
 from torchhmc.cues.registry import Block, Cue, Reads, cue_types, registered
+from torchhmc.cues.silhouette import silhouette_cost_from_counts
 from torchhmc.errors import InputError
 from torchhmc.observe.observation import makeable_layers
 from torchhmc.resources import config_file
@@ -122,10 +123,10 @@ class EdgeInteriorCue(Cue):
         return Reads(interior="edges")
 
     def cost(self, block: Block) -> torch.Tensor:
-        counts = block.interior("edges")
-        seen = counts.seen.to(block.poses.dtype)
-        per_camera = 1.0 - counts.hits.to(seen.dtype) / seen.clamp(min=1.0)
-        return per_camera.mean(-1)
+        counts = block.interior("edges")  # the silhouette cue's formula, on another layer
+        return silhouette_cost_from_counts(
+            counts.seen, counts.hits, block.obs.present, block.poses.dtype
+        )
 
 
 @pytest.mark.parametrize("backend", ["numba", "torch"])
