@@ -21,8 +21,11 @@ demo: $(STAMP)
 	$(VENV)/bin/torchhmc-draw out=outputs/demo/model overwrite=true
 	$(VENV)/bin/torchhmc-track data=default budget=1000 out=outputs/demo/track overwrite=true
 
+# One worker per core (pytest-xdist), a test file per worker so its module fixtures are
+# built once; each worker's pools take one thread, so the workers share the cores
+# rather than oversubscribe them (torchhmc/threads.py reads OMP_NUM_THREADS).
 test: $(STAMP)
-	$(PY) -m pytest -q
+	OMP_NUM_THREADS=1 $(PY) -m pytest -q -n auto --dist loadfile
 
 # The slow tests run with the optional person segmenter (docs/observe.md: the LiteRT
 # runtime, and the mediapipe wheel for its models only, without its dependencies).
