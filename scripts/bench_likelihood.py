@@ -18,7 +18,7 @@ a figure less shaken by other processes on a busy machine).
 
 Usage: python scripts/bench_likelihood.py [--particles 100 1000 ...] [--cameras 3|4]
        [--backend auto|numba|torch|torch-compile] [--no-hidden] [--dual area|samples]
-       [--repeats 5] [--along 5 --across 4] [--cpu-time]
+       [--repeats 5] [--along 5 --across 4] [--placement image|world] [--cpu-time]
 """
 
 from __future__ import annotations
@@ -87,6 +87,7 @@ def run_one(args: argparse.Namespace, particles: int) -> dict:
             "pattern_across": args.across,
             "backend": args.backend,
             "edge": args.edge,
+            "placement": args.placement,
         }
     )
     likelihood = lk.Likelihood(model, rig, settings)
@@ -115,6 +116,7 @@ def run_one(args: argparse.Namespace, particles: int) -> dict:
         "dual_method": settings["dual"].method,
         "backend": args.backend,
         "edge": args.edge,
+        "placement": settings.placement,
         "clock": "cpu" if args.cpu_time else "wall",
         "points_per_cone": args.along * args.across,
         "skin": obs.skin_enabled,
@@ -143,6 +145,12 @@ def main() -> None:
         "--edge", type=float, default=0.0, help="the edge cue's weight (0: the paper's three cues)"
     )
     parser.add_argument(
+        "--placement",
+        choices=("image", "world"),
+        default="image",
+        help="the pattern placed from the projected axis (image) or projected point by point",
+    )
+    parser.add_argument(
         "--cpu-time", action="store_true", help="CPU time per call instead of the wall clock"
     )
     parser.add_argument("--single", action="store_true", help=argparse.SUPPRESS)
@@ -162,6 +170,7 @@ def main() -> None:
         ]
         command += ["--along", str(args.along), "--across", str(args.across)]
         command += ["--backend", args.backend, "--edge", str(args.edge)]
+        command += ["--placement", args.placement]
         command += ["--cpu-time"] * args.cpu_time + ["--no-hidden"] * args.no_hidden
         subprocess.run(command, check=True)
 
