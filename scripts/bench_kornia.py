@@ -1,21 +1,23 @@
 """The torch backend's two kornia candidates, part by part, against the torch code they
 would replace, on bench_likelihood's scene (a rendered walking frame, 3 cameras):
 
-- the mask reads: ``MaskLookup.read`` (kornia's ``remap``, grid_sample nearest, at
-  float32 positions) against integer indexing into the padded buffer (the rule the
-  numba loop keeps: floor(x + 1.5), clamped into the zero border; the torch code
-  before kornia), under the interior sample points and the edge cue's outline points;
-  and kornia's remap at the pixels' own dtype (float64 grids);
-- the projection with distortion of the world-placed sample points: ``Rig.project``
-  (one einsum, the polynomial written out) against kornia's
+- the mask reads under the interior sample points and the edge cue's outline points:
+  ``MaskLookup.read`` (integer indexing into the padded buffer, floor(x + 1.5), the
+  rule the numba loop keeps) against kornia's ``geometry.transform.remap``
+  (grid_sample nearest, zeros outside) on the padded images in float32, at float32
+  positions (the form commit 05d6bed put in the torch backend) and at the pixels'
+  own dtype;
+- the projection with distortion of the world-placed sample points: the rig's code
+  (one einsum, ``camera.rig.distort_to_pixels``) against kornia's
   ``geometry.calibration.distort_points`` on the normalised coordinates (identity
   intrinsics, then K with its skew), and against kornia's chain
   ``linalg.transform_points``, ``camera.project_points``, ``distort_points`` (which
   drops K's skew: the shipped rig has none).
 
-Each pair runs interleaved in one process (``--repeats`` times each, one thread, CPU
-time per call); prints one JSON line per part: the best and median ms of each and
-the median of the per-repeat ratios (kornia / torch).
+Each pair runs interleaved in one process, ``--repeats`` times each, which goes
+first alternating (one thread, CPU time per call); prints one JSON line per part:
+the best and median ms of each, the median and range of the per-repeat ratios
+(kornia / torch), and how many reads differ or how far the pixels are apart.
 
 Usage: OMP_NUM_THREADS=1 python scripts/bench_kornia.py [--particles 1000] [--repeats 15]
 """
@@ -39,35 +41,31 @@ from bench_likelihood import _scene
 
 from torchhmc.body.geometry import project_cones, silhouette_points
 from torchhmc.body.model import BodyModel
-from torchhmc.camera.rig import Rig
+from torchhmc.camera.rig import Rig, distort_to_pixels
 from torchhmc.cues import likelihood as lk
 from torchhmc.cues.edges import outline_points
 from torchhmc.cues.masks import MaskLookup
 
 
-def indexed_read(layer: MaskLookup, pixels: torch.Tensor) -> torch.Tensor:
-    """The torch code before kornia: (..., C, P, 2) -> (..., C, P) uint8 by integer index."""
-    x = (pixels[..., 0] + 1.5).floor().clamp(0, layer.width + 1).long()
-    y = (pixels[..., 1] + 1.5).floor().clamp(0, layer.height + 1).long()
-    cameras = pixels.shape[-3]
-    stride = (layer.height + 2) * (layer.width + 2)
-    base = torch.arange(cameras, device=pixels.device) * stride
-    return layer.flat[base[:, None] + y * (layer.width + 2) + x]
-
-
-def remap_own_dtype(layer: MaskLookup, pixels: torch.Tensor) -> torch.Tensor:
-    """kornia's remap with the grid (and image) in the pixels' dtype."""
+def kornia_read(layer: MaskLookup, pixels: torch.Tensor, image: torch.Tensor) -> torch.Tensor:
+    """(..., C, P, 2) -> (..., C, P) uint8 by kornia's remap of ``image`` (C, 1, H + 2, W + 2),
+    the padded images in the grid's dtype: nearest pixel, zeros outside."""
     *lead, cameras, points, _ = pixels.shape
-    flat = pixels.reshape(-1, cameras, points, 2).transpose(0, 1)
+    flat = pixels.to(image.dtype).reshape(-1, cameras, points, 2).transpose(0, 1)
     sampled = kornia.geometry.transform.remap(
-        layer.image.to(pixels.dtype),
-        flat[..., 0] + 1.0,
+        image,
+        flat[..., 0] + 1.0,  # the padded image's pixel of image pixel (0, 0) is (1, 1)
         flat[..., 1] + 1.0,
         mode="nearest",
         padding_mode="zeros",
-        align_corners=True,
-    )
+        align_corners=True,  # pixel maps: align_corners=True keeps the pixel grid
+    )  # (C, 1, N, P)
     return sampled[:, 0].transpose(0, 1).reshape(*lead, cameras, points).to(torch.uint8)
+
+
+def padded_image(layer: MaskLookup, dtype: torch.dtype) -> torch.Tensor:
+    """(C, 1, H + 2, W + 2) the layer's padded images in ``dtype``."""
+    return layer.flat.reshape(-1, 1, layer.height + 2, layer.width + 2).to(dtype)
 
 
 def kornia_distortion(rig: Rig, points: torch.Tensor) -> torch.Tensor:
@@ -95,8 +93,6 @@ def kornia_chain(rig: Rig, points: torch.Tensor) -> torch.Tensor:
 
 def today_projection(rig: Rig, points: torch.Tensor) -> torch.Tensor:
     """World points (..., C, P, 3), camera c's in row c -> pixels, as body.geometry does."""
-    from torchhmc.camera.rig import distort_to_pixels
-
     cam = torch.einsum("cij,...cpj->...cpi", rig.R, points) + rig.t[:, None, :]
     z = cam[..., 2].clamp(min=1e-6)
     u, v = distort_to_pixels(cam[..., 0] / z, cam[..., 1] / z, rig.K, rig.dist)
@@ -105,14 +101,14 @@ def today_projection(rig: Rig, points: torch.Tensor) -> torch.Tensor:
 
 def pair(name: str, torch_fn: Callable, kornia_fn: Callable, repeats: int, check) -> dict:
     torch_fn(), kornia_fn()  # warm-up
-    ours, theirs = [], []
-    for _ in range(repeats):
-        start = time.process_time()
-        torch_fn()
-        ours.append(time.process_time() - start)
-        start = time.process_time()
-        kornia_fn()
-        theirs.append(time.process_time() - start)
+    ours: list[float] = []
+    theirs: list[float] = []
+    for i in range(repeats):
+        order = [(torch_fn, ours), (kornia_fn, theirs)]
+        for fn, times in order if i % 2 == 0 else order[::-1]:  # either first in turn
+            start = time.process_time()
+            fn()
+            times.append(time.process_time() - start)
     ratios = [k / t for k, t in zip(theirs, ours, strict=True)]
     return {
         "part": name,
@@ -153,25 +149,17 @@ def main() -> None:
                 ("edges", outline.flatten(-3, -2)),
             ):
                 layer = prepared.layers[layer_name]
-                differ = int((indexed_read(layer, pixels) != layer.read(pixels)).sum())
-                check = {"points": pixels[..., 0].numel(), "reads_differ": differ}
-                rows.append(
-                    pair(
-                        f"read {layer_name} {tag} (kornia at float32 positions)",
-                        lambda layer=layer, p=pixels: indexed_read(layer, p),
-                        lambda layer=layer, p=pixels: layer.read(p),
-                        args.repeats,
-                        check,
-                    )
-                )
-                if dtype == torch.float64:
+                grids = [torch.float32] + ([dtype] if dtype != torch.float32 else [])
+                for grid in grids:
+                    image = padded_image(layer, grid)
+                    differ = int((layer.read(pixels) != kornia_read(layer, pixels, image)).sum())
                     rows.append(
                         pair(
-                            f"read {layer_name} {tag} (kornia at float64 positions)",
-                            lambda layer=layer, p=pixels: indexed_read(layer, p),
-                            lambda layer=layer, p=pixels: remap_own_dtype(layer, p),
+                            f"read {layer_name} {tag} (kornia at {str(grid)[6:]} positions)",
+                            lambda layer=layer, p=pixels: layer.read(p),
+                            lambda layer=layer, p=pixels, im=image: kornia_read(layer, p, im),
                             args.repeats,
-                            check,
+                            {"points": pixels[..., 0].numel(), "reads_differ": differ},
                         )
                     )
             starts, ends = m.cone_endpoints(kin)
