@@ -55,8 +55,7 @@ def test_the_torch_backend_projects_as_opencv(
     spec_model = BodyModel.load("cones22")
     model = BodyModel.from_spec(spec_model.spec, device, dtype)
     cams = rig.to(device, dtype)
-    poses64 = _poses(spec_model, 8)
-    poses = poses64.to(device, dtype)
+    poses = _poses(spec_model, 8).to(device, dtype)
     kin = model.forward(poses)
     tolerance = 1e-3 if dtype == torch.float64 else 2e-3
     C = cams.num_cameras
@@ -85,8 +84,8 @@ def test_the_torch_backend_projects_as_opencv(
     np.testing.assert_allclose(got.cpu().double().numpy(), _opencv(rig, world), atol=tolerance)
 
     # the skin points, through the kernel's contract
-    c, (w, h) = C, cams.canvas_size
-    empty = MaskLookup.from_masks(torch.zeros(c, h, w, dtype=torch.uint8, device=device))
+    w, h = cams.canvas_size
+    empty = MaskLookup.from_masks(torch.zeros(C, h, w, dtype=torch.uint8, device=device))
     named = torch.arange(kin.points.shape[-2], device=device)
     scene = SampleScene(
         model,
