@@ -46,7 +46,14 @@ from torchhmc.pipeline.fit_check import FitMeter
 from torchhmc.pipeline.initial_pose import initial_pose, resolve_init
 from torchhmc.pipeline.settings import TrackerSettings
 from torchhmc.pipeline.smoothing import smooth_clouds
-from torchhmc.pipeline.tracking import LONG_FRAME_S, FrameRecord, TrackResult, track
+from torchhmc.pipeline.tracking import (
+    LONG_FRAME_S,
+    FrameRecord,
+    LoopHooks,
+    LoopSettings,
+    TrackResult,
+    track,
+)
 from torchhmc.pipeline.truth_fit import TruthFits
 from torchhmc.resources import config_file
 from torchhmc.sequence.loader import Frame, SequenceFolder
@@ -113,26 +120,23 @@ class Tracker:
             poses = self.fits.poses(seq, self.model.spec)
             reference = None if poses is None else torch.from_numpy(poses).float()
         self.fits.store()  # the run goes ahead: what was fitted is kept for the next
-        result = track(
-            seq,
-            self.model,
-            self.likelihood,
-            self.particle_filter,
-            self.observer,
-            self.prior_mean,
-            self.prior_std,
-            runs,
-            seed,
-            start,
-            stop,
-            on_frame,
-            reference,
-            should_stop,
-            on_start,
-            long_frame_s,
-            FitMeter(self.model, self.likelihood.rig) if fit_check else None,
+        loop = LoopSettings(
+            model=self.model,
+            likelihood=self.likelihood,
+            particle_filter=self.particle_filter,
+            observer=self.observer,
+            prior_mean=self.prior_mean,
+            prior_std=self.prior_std,
+            runs=runs,
+            seed=seed,
+            start=start,
+            stop=stop,
+            truth_poses=reference,
+            long_frame_s=long_frame_s,
+            fit_meter=FitMeter(self.model, self.likelihood.rig) if fit_check else None,
             keep_clouds=self.smoothing.enabled,
         )
+        result = track(seq, loop, LoopHooks(on_frame, should_stop, on_start))
         if self.smoothing.enabled and result.clouds is not None:
             truth = seq.ground_truth
             frames = start + np.arange(result.joints.shape[1])

@@ -21,9 +21,10 @@ import torch
 
 from torchhmc.body.model import BodyModel
 from torchhmc.body.spec import BodySpec
-from torchhmc.cues.likelihood import Likelihood, ScoringInterrupted
+from torchhmc.cues.likelihood import Likelihood, PreparedObservation, ScoringInterrupted
 from torchhmc.filters.base import ParticleFilter
 from torchhmc.filters.rng import seeded_generators
+from torchhmc.filters.state import FilterState
 from torchhmc.observe.observation import Observation, Observer
 from torchhmc.pipeline.fit_check import FitMeter
 from torchhmc.pipeline.search import SearchDiagnostic, search_diagnostic
@@ -113,131 +114,209 @@ class TrackResult:
         )
 
 
-def track(
-    sequence: SequenceFolder,
-    model: BodyModel,
-    likelihood: Likelihood,
-    particle_filter: ParticleFilter,
-    observer: Observer,
-    prior_mean: torch.Tensor,
-    prior_std: torch.Tensor,
-    runs: int,
-    seed: int,
-    start: int = 0,
-    stop: int | None = None,
-    on_frame: Callable[[Frame, Observation, FrameRecord], None] | None = None,
-    truth_poses: torch.Tensor | None = None,
-    should_stop: Callable[[], bool] | None = None,
-    on_start: Callable[[], None] | None = None,
-    long_frame_s: float = LONG_FRAME_S,
-    fit_meter: FitMeter | None = None,
-    keep_clouds: bool = False,
-) -> TrackResult:
-    """Track ``sequence`` frames [start, stop) with ``runs`` independent runs.
+@dataclass(frozen=True)
+class LoopSettings:
+    """What the frame loop tracks with, and how.
 
+    model, likelihood, particle_filter, observer: the tracker's parts;
     prior_mean: (D,) the initial pose (radians, metres), prior_std: (D,) the
-    spread of the initial particles around it. ``on_frame`` sees every frame,
-    its observation and the estimates (for outputs and progress bars).
+    spread of the initial particles around it; runs: R independent runs, their
+    generators seeded from ``seed`` (torchhmc.filters.rng.seeded_generators);
+    start, stop: the video frames [start, stop) tracked (stop None: to the end).
     truth_poses: (F, D) the body model's fit to the ground truth, row f for
     video frame f (see :func:`truth_poses`): each frame then also scores the
     truth's pose and the estimates (two calls of R + 1 poses, outside the
-    budget and the frame's time) for the search diagnostic.
-    The first frame's time leaves out one likelihood call made before its step:
-    the kernel's first call compiles it (numba's JIT on a cold cache, torch.compile),
-    start-up rather than tracking.
-    should_stop: asked after every frame (and its ``on_frame``); True ends the
-    loop there and the result holds the frames done (an interrupted run's work).
-    It is also asked between blocks of likelihood evaluations once a frame has
-    run for ``long_frame_s`` seconds: a frame that long (100 000 runs, say) is
-    then dropped and the loop ends at once, rather than after all of it.
+    budget and the frame's time) for the search diagnostic. long_frame_s: once a
+    frame has run this many seconds, a stop request (LoopHooks.should_stop) drops
+    it at once. fit_meter: measures run 0's estimate against the silhouettes of
+    every ``fit_meter.every``-th frame (outside the frame's time;
+    TrackResult.fit_shares). keep_clouds: keep every frame's final cloud (CPU,
+    float32) in the result, for an offline smoother (torchhmc.pipeline.smoothing).
+    """
+
+    model: BodyModel
+    likelihood: Likelihood
+    particle_filter: ParticleFilter
+    observer: Observer
+    prior_mean: torch.Tensor
+    prior_std: torch.Tensor
+    runs: int
+    seed: int
+    start: int = 0
+    stop: int | None = None
+    truth_poses: torch.Tensor | None = None
+    long_frame_s: float = LONG_FRAME_S
+    fit_meter: FitMeter | None = None
+    keep_clouds: bool = False
+
+
+@dataclass(frozen=True)
+class LoopHooks:
+    """What the frame loop calls out to.
+
+    on_frame: sees every frame, its observation and the estimates (for outputs
+    and progress bars), outside the frame's time. should_stop: asked after every
+    frame (and its ``on_frame``); True ends the loop there and the result holds
+    the frames done (an interrupted run's work). It is also asked between blocks
+    of likelihood evaluations once a frame has run for
+    ``LoopSettings.long_frame_s`` seconds: a frame that long (100 000 runs, say)
+    is then dropped and the loop ends at once, rather than after all of it.
     on_start: called once all start-up is done, just before the first frame's
     step is timed (a progress bar restarts its clock there, so that its rate is
-    the loop's). fit_meter: measures run 0's estimate against the
-    silhouettes of every ``fit_meter.every``-th frame (outside the frame's time;
-    TrackResult.fit_shares).
-    keep_clouds: keep every frame's final cloud (CPU, float32) in the result, for an
-    offline smoother (torchhmc.pipeline.smoothing).
+    the loop's).
     """
-    device = model.device
-    generators = seeded_generators(seed, runs, device)
-    state = particle_filter.init(prior_mean.to(device), prior_std.to(device), generators)
+
+    on_frame: Callable[[Frame, Observation, FrameRecord], None] | None = None
+    should_stop: Callable[[], bool] | None = None
+    on_start: Callable[[], None] | None = None
+
+
+@dataclass
+class _Run:
+    """The loop's running state: the filter's state and generators, the frames done
+    (their records, fit shares and clouds), and the clocks (perf_counter seconds:
+    the loop's start, the current frame's start; the kernel's warm-up)."""
+
+    state: FilterState
+    generators: list[torch.Generator]
+    began: float
+    clock: float
+    warmup: float = 0.0
+    records: list[FrameRecord] = field(default_factory=list)
+    shares: list[np.ndarray] = field(default_factory=list)
+    clouds: list[tuple[torch.Tensor, torch.Tensor]] = field(default_factory=list)
+
+
+def track(
+    sequence: SequenceFolder, loop: LoopSettings, hooks: LoopHooks | None = None
+) -> TrackResult:
+    """Track ``sequence``'s frames [loop.start, loop.stop) with ``loop.runs``
+    independent runs (:class:`LoopSettings`; the callbacks: :class:`LoopHooks`).
+
+    The first frame's time leaves out one likelihood call made before its step:
+    the kernel's first call compiles it (numba's JIT on a cold cache, torch.compile),
+    start-up rather than tracking. A stop inside the first frame raises
+    KeyboardInterrupt (nothing was done); no frame in the range, ValueError.
+    """
+    hooks = hooks or LoopHooks()
+    device = loop.model.device
+    generators = seeded_generators(loop.seed, loop.runs, device)
+    state = loop.particle_filter.init(
+        loop.prior_mean.to(device), loop.prior_std.to(device), generators
+    )
     truth = sequence.ground_truth
-    records: list[FrameRecord] = []
-    shares: list[np.ndarray] = []
-    clouds: list[tuple[torch.Tensor, torch.Tensor]] = []
-    warmup = 0.0
-    began = clock = time.perf_counter()
-
-    def interrupt() -> bool:  # a long frame gives way to a stop request
-        return time.perf_counter() - clock > long_frame_s and bool(should_stop())
-
+    began = time.perf_counter()
+    run = _Run(state, generators, began, began)
     # the shipped masks only where the observer reads them (segmentation: given)
-    for frame in sequence.frames(start, stop, masks=observer.segmentation == "given"):
-        obs = observer.observe(frame)
-        with torch.inference_mode():
-            prepared = likelihood.prepare(obs)
-            # the filter's step may give way to a stop; the diagnostic's scores never do
-            stepped = prepared
-            if should_stop is not None:
-                stepped = dataclasses.replace(prepared, interrupt=interrupt)
-            if not records:  # compile the kernel outside the first frame's time
-                warm = time.perf_counter()
-                likelihood(state.particles[:1, :1], prepared)
-                if on_start is not None:
-                    on_start()
-                warmup = time.perf_counter() - warm
-                clock += warmup
-            try:
-                state = particle_filter.step(state, stepped, generators)
-            except ScoringInterrupted:
-                if not records:  # stopped inside the first frame: nothing was done
-                    raise KeyboardInterrupt("stopped during the first frame") from None
-                break  # this frame is dropped; the frames done are the result
-            poses = state.mmse()  # (R, D)
-            joints = model.joints(poses)  # (R, J, 3)
-            if keep_clouds:
-                clouds.append((state.particles.float().cpu(), state.log_weights.float().cpu()))
-        now = time.perf_counter()
-        estimate_log_l = truth_log_l = None
-        if truth_poses is not None:
-            with torch.inference_mode():
-                both = torch.cat([poses, truth_poses[frame.index].to(poses)[None]])  # (R + 1, D)
-                scores = likelihood(both[None], prepared)[0].cpu()
-            estimate_log_l, truth_log_l = scores[:-1], float(scores[-1])
-        diagnostics = state.diagnostics
-        exponents = getattr(diagnostics, "exponents", None)
-        record = FrameRecord(
-            frame.index,
-            poses.cpu(),
-            joints.cpu(),
-            diagnostics.ess.cpu(),
-            int(diagnostics.likelihood_calls),
-            now - clock,
-            None if exponents is None or exponents.numel() == 0 else exponents.cpu(),
-            estimate_log_l,
-            truth_log_l,
-        )
-        if fit_meter is not None and len(records) % fit_meter.every == 0:
-            shares.append(fit_meter(record.poses[0], obs))
-        clock = time.perf_counter()
-        records.append(record)
-        if on_frame is not None:
-            on_frame(frame, obs, record)
-            clock = time.perf_counter()  # outputs are not the tracker's time
-        if should_stop is not None and should_stop():
+    masks = loop.observer.segmentation == "given"
+    for frame in sequence.frames(loop.start, loop.stop, masks=masks):
+        if not _track_frame(loop, hooks, run, frame):
             break
-    loop_seconds = time.perf_counter() - began - warmup
-    if not records:
-        raise ValueError(f"no frames between {start} and {stop} in {sequence.path}")
+    loop_seconds = time.perf_counter() - run.began - run.warmup
+    if not run.records:
+        raise ValueError(f"no frames between {loop.start} and {loop.stop} in {sequence.path}")
     return _result(
-        records,
-        model,
+        run.records,
+        loop.model,
         truth,
-        truth_poses is not None,
+        loop.truth_poses is not None,
         loop_seconds,
-        warmup,
-        shares if fit_meter is not None else None,
-        clouds if keep_clouds else None,
+        run.warmup,
+        run.shares if loop.fit_meter is not None else None,
+        run.clouds if loop.keep_clouds else None,
+    )
+
+
+def _track_frame(loop: LoopSettings, hooks: LoopHooks, run: _Run, frame: Frame) -> bool:
+    """Observe ``frame``, step the filter, record the estimates into ``run`` and call
+    the hooks; whether the loop goes on (False: a stop, the frame kept unless it was
+    interrupted)."""
+    obs = loop.observer.observe(frame)
+    with torch.inference_mode():
+        prepared = loop.likelihood.prepare(obs)
+        if not _step(loop, hooks, run, prepared):
+            return False  # this frame is dropped; the frames done are the result
+        poses = run.state.mmse()  # (R, D)
+        joints = loop.model.joints(poses)  # (R, J, 3)
+        if loop.keep_clouds:
+            run.clouds.append(
+                (run.state.particles.float().cpu(), run.state.log_weights.float().cpu())
+            )
+    seconds = time.perf_counter() - run.clock
+    scores = _truth_scores(loop, frame.index, poses, prepared)
+    record = _record(run.state, frame.index, poses, joints, seconds, scores)
+    if loop.fit_meter is not None and len(run.records) % loop.fit_meter.every == 0:
+        run.shares.append(loop.fit_meter(record.poses[0], obs))
+    run.clock = time.perf_counter()
+    run.records.append(record)
+    if hooks.on_frame is not None:
+        hooks.on_frame(frame, obs, record)
+        run.clock = time.perf_counter()  # outputs are not the tracker's time
+    return not (hooks.should_stop is not None and hooks.should_stop())
+
+
+def _step(loop: LoopSettings, hooks: LoopHooks, run: _Run, prepared: PreparedObservation) -> bool:
+    """The filter's step on ``prepared`` into ``run.state`` (the first frame's preceded by
+    the kernel's warm-up call and ``on_start``); False where a stop interrupted it."""
+    stepped = prepared  # the filter's step may give way to a stop; the diagnostic's never
+    should_stop = hooks.should_stop
+    if should_stop is not None:
+
+        def interrupt() -> bool:  # a long frame gives way to a stop request
+            return time.perf_counter() - run.clock > loop.long_frame_s and bool(should_stop())
+
+        stepped = dataclasses.replace(prepared, interrupt=interrupt)
+    if not run.records:  # compile the kernel outside the first frame's time
+        warm = time.perf_counter()
+        loop.likelihood(run.state.particles[:1, :1], prepared)
+        if hooks.on_start is not None:
+            hooks.on_start()
+        run.warmup = time.perf_counter() - warm
+        run.clock += run.warmup
+    try:
+        run.state = loop.particle_filter.step(run.state, stepped, run.generators)
+    except ScoringInterrupted:
+        if not run.records:  # stopped inside the first frame: nothing was done
+            raise KeyboardInterrupt("stopped during the first frame") from None
+        return False
+    return True
+
+
+def _truth_scores(
+    loop: LoopSettings, index: int, poses: torch.Tensor, prepared: PreparedObservation
+) -> tuple[torch.Tensor | None, float | None]:
+    """The log-likelihood of the estimates poses (R, D) (R,) and of the truth's pose of
+    video frame ``index`` under ``prepared``, for the search diagnostic; (None, None)
+    without ``loop.truth_poses``."""
+    if loop.truth_poses is None:
+        return None, None
+    with torch.inference_mode():
+        both = torch.cat([poses, loop.truth_poses[index].to(poses)[None]])  # (R + 1, D)
+        scores = loop.likelihood(both[None], prepared)[0].cpu()
+    return scores[:-1], float(scores[-1])
+
+
+def _record(
+    state: FilterState,
+    index: int,
+    poses: torch.Tensor,
+    joints: torch.Tensor,
+    seconds: float,
+    scores: tuple[torch.Tensor | None, float | None],
+) -> FrameRecord:
+    """Video frame ``index``'s record: the MMSE poses (R, D) and joints (R, J, 3), the
+    filter ``state``'s diagnostics, the frame's ``seconds`` and :func:`_truth_scores`."""
+    diagnostics = state.diagnostics
+    exponents = getattr(diagnostics, "exponents", None)
+    return FrameRecord(
+        index,
+        poses.cpu(),
+        joints.cpu(),
+        diagnostics.ess.cpu(),
+        int(diagnostics.likelihood_calls),
+        seconds,
+        None if exponents is None or exponents.numel() == 0 else exponents.cpu(),
+        *scores,
     )
 
 
