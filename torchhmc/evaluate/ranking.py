@@ -182,6 +182,46 @@ def _paired_draws(
     )
 
 
+@dataclass(frozen=True)
+class _CellRanks:
+    """The ranks over a set of (sequence, budget) cells: by the paired intervals of the
+    compared filters' pooled figures when ``paired``, else the mean cell rank strictly."""
+
+    table: Mapping[tuple[str, int], np.ndarray]
+    runs_of: Mapping[tuple[str, int, str], int]
+    compared: tuple[str, ...]
+    draws: Draws | None
+    paired: bool
+    confidence: float
+
+    def figures(self, cells: Sequence[tuple[str, int]]) -> list[Estimate]:
+        """Each compared filter's figure pooled over ``cells``."""
+        assert self.draws is not None
+        draws = self.draws
+        return [
+            pool(
+                [
+                    Estimate(
+                        float(self.table[c][i]), np.asarray(draws[(*c, f)]), self.runs_of[(*c, f)]
+                    )
+                    for c in cells
+                ]
+            )
+            for i, f in enumerate(self.compared)
+        ]
+
+    def ranks(self, cells: Sequence[tuple[str, int]], mean_rank: np.ndarray) -> np.ndarray:
+        """The compared filters' ranks (F,) over ``cells``, ``mean_rank`` (F,) their mean
+        cell rank there."""
+        if self.paired:
+            return interval_ranks(self.figures(cells), self.confidence)
+        return average_ranks(mean_rank)
+
+    def by_name(self, values: np.ndarray) -> dict[str, float]:
+        """(F,) values by the compared filter's name."""
+        return dict(zip(self.compared, values.tolist(), strict=True))
+
+
 def rank_criterion(
     rows: Sequence[Mapping[str, Any]],
     criterion: str,
@@ -201,63 +241,31 @@ def rank_criterion(
     compared = order_filters(r["filter"] for r in rows) if filters is None else tuple(filters)
     sequences = sorted({str(r["sequence"]) for r in rows})
     table, runs_of = _criterion_table(rows, criterion, compared)
+    budgets = {seq: sorted(b for s, b in table if s == seq) for seq in sequences}
     counted = {
-        seq: [
-            b for b in sorted(b for s, b in table if s == seq) if np.isfinite(table[seq, b]).all()
-        ]
-        for seq in sequences
+        seq: [b for b in budgets[seq] if np.isfinite(table[seq, b]).all()] for seq in sequences
     }
     paired = draws is not None and _paired_draws(draws, compared, counted)
-
-    def figures(cells: Sequence[tuple[str, int]]) -> list[Estimate]:
-        """Each compared filter's figure pooled over ``cells``."""
-        assert draws is not None
-        return [
-            pool(
-                [
-                    Estimate(float(table[c][i]), np.asarray(draws[(*c, f)]), runs_of[(*c, f)])
-                    for c in cells
-                ]
-            )
-            for i, f in enumerate(compared)
-        ]
-
-    def ranks_of(cells: Sequence[tuple[str, int]], mean_rank: np.ndarray) -> np.ndarray:
-        """Ranks over ``cells``: by intervals when paired, else the mean cell rank strictly."""
-        if paired:
-            return interval_ranks(figures(cells), confidence)
-        return average_ranks(mean_rank)
-
+    ranker = _CellRanks(table, runs_of, compared, draws, paired, confidence)
     per_sequence: dict[str, dict[str, float]] = {}
     per_sequence_mean: dict[str, dict[str, float]] = {}
-    cells: dict[str, tuple[int, ...]] = {}
-    incomplete: dict[str, tuple[int, ...]] = {}
     all_ranks: list[np.ndarray] = []
-    all_cells: list[tuple[str, int]] = []
     for seq in sequences:
-        budgets = sorted(b for s, b in table if s == seq)
-        full = counted[seq]
-        cells[seq] = tuple(full)
-        incomplete[seq] = tuple(b for b in budgets if b not in full)
-        if not full or not compared:
+        if not counted[seq] or not compared:
             continue
-        ranks = np.stack(
-            [ranks_of([(seq, b)], average_ranks(table[seq, b])) for b in full]
-        )  # (budgets, filters)
-        all_ranks.append(ranks)
-        all_cells += [(seq, b) for b in full]
+        seq_cells = [(seq, b) for b in counted[seq]]
+        ranks = np.stack([ranker.ranks([c], average_ranks(table[c])) for c in seq_cells])
+        all_ranks.append(ranks)  # (budgets, filters)
         mean = ranks.mean(axis=0)
-        per_sequence_mean[seq] = dict(zip(compared, mean.tolist(), strict=True))
-        per_sequence[seq] = dict(
-            zip(compared, ranks_of([(seq, b) for b in full], mean).tolist(), strict=True)
-        )
-
+        per_sequence_mean[seq] = ranker.by_name(mean)
+        per_sequence[seq] = ranker.by_name(ranker.ranks(seq_cells, mean))
     overall: dict[str, float] = {}
     overall_mean: dict[str, float] = {}
     if all_ranks:
+        all_cells = [(seq, b) for seq in sequences if compared for b in counted[seq]]
         mean = np.concatenate(all_ranks).mean(axis=0)
-        overall_mean = dict(zip(compared, mean.tolist(), strict=True))
-        overall = dict(zip(compared, ranks_of(all_cells, mean).tolist(), strict=True))
+        overall_mean = ranker.by_name(mean)
+        overall = ranker.by_name(ranker.ranks(all_cells, mean))
     return CriterionRanking(
         criterion,
         compared,
@@ -265,8 +273,8 @@ def rank_criterion(
         per_sequence_mean,
         overall,
         overall_mean,
-        cells,
-        incomplete,
+        {seq: tuple(counted[seq]) for seq in sequences},
+        {seq: tuple(b for b in budgets[seq] if b not in counted[seq]) for seq in sequences},
         "intervals" if paired else "strict",
     )
 
