@@ -8,7 +8,7 @@ device, so CPU generators can drive a CUDA filter. The global RNG is never used.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import torch
 
@@ -47,8 +47,7 @@ def per_run_rand(
     dtype: torch.dtype = torch.float64,
 ) -> torch.Tensor:
     """Uniforms in [0, 1) of shape (R, *shape), row r drawn from generator r."""
-    rows = [torch.rand(shape, generator=g, device=g.device, dtype=dtype) for g in generators]
-    return torch.stack(rows).to(device)
+    return _per_run(torch.rand, generators, shape, device, dtype)
 
 
 def per_run_randn(
@@ -58,7 +57,19 @@ def per_run_randn(
     dtype: torch.dtype = torch.float32,
 ) -> torch.Tensor:
     """Standard normals of shape (R, *shape), row r drawn from generator r."""
-    rows = [torch.randn(shape, generator=g, device=g.device, dtype=dtype) for g in generators]
+    return _per_run(torch.randn, generators, shape, device, dtype)
+
+
+def _per_run(
+    draw: Callable[..., torch.Tensor],
+    generators: Generators,
+    shape: tuple[int, ...],
+    device: torch.device | str,
+    dtype: torch.dtype,
+) -> torch.Tensor:
+    """``draw`` (torch.rand, torch.randn) of shape (R, *shape): row r drawn by generator r
+    on its own device, the rows stacked and moved to ``device``."""
+    rows = [draw(shape, generator=g, device=g.device, dtype=dtype) for g in generators]
     return torch.stack(rows).to(device)
 
 
