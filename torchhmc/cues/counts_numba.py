@@ -132,6 +132,53 @@ def _project(
 
 
 @_jit(inline="always")
+def _local_rotation(
+    s: int,
+    poses: np.ndarray,
+    rot_dofs: np.ndarray,
+    rot_axes: np.ndarray,
+    const: np.ndarray,
+    local: np.ndarray,
+    sines: np.ndarray,
+    cosines: np.ndarray,
+) -> None:
+    """Segment s's rotation in its parent's frame for a block of poses (D, LANES): the
+    product of its DOFs' axis rotations, written to local (9 LANES,) (row-major 3 x 3,
+    each entry's lanes together); sines and cosines (LANES,) scratch. Products in
+    model._axis_rotations' order."""
+    zero, one = const[ZERO], const[ONE]
+    for a in range(3):
+        for b in range(3):
+            value = one if a == b else zero
+            for lane in range(LANES):
+                local[(3 * a + b) * LANES + lane] = value
+    for k in range(rot_dofs.shape[1]):
+        dof = rot_dofs[s, k]
+        if dof < 0:
+            continue  # an empty slot: the identity (multiplying by it changes no bit)
+        for lane in range(LANES):  # libm calls: no SIMD sine here, kept apart
+            sines[lane] = math.sin(poses[dof, lane])
+            cosines[lane] = math.cos(poses[dof, lane])
+        x, y, z = rot_axes[s, k, 0], rot_axes[s, k, 1], rot_axes[s, k, 2]
+        xx, yy, zz, xy, xz, yz = x * x, y * y, z * z, x * y, x * z, y * z
+        for lane in range(LANES):
+            # Rodrigues: I + sin [a]x + (1 - cos) [a]x^2, as model._axis_rotations
+            sin, one_c = sines[lane], one - cosines[lane]
+            s00, s01, s02 = one - one_c * (yy + zz), -sin * z + one_c * xy, sin * y + one_c * xz
+            s10, s11, s12 = sin * z + one_c * xy, one - one_c * (xx + zz), -sin * x + one_c * yz
+            s20, s21, s22 = -sin * y + one_c * xz, sin * x + one_c * yz, one - one_c * (xx + yy)
+            for a in range(3):  # local = local @ step, row by row
+                l0, l1, l2 = (
+                    local[(3 * a) * LANES + lane],
+                    local[(3 * a + 1) * LANES + lane],
+                    local[(3 * a + 2) * LANES + lane],
+                )
+                local[(3 * a) * LANES + lane] = l0 * s00 + l1 * s10 + l2 * s20
+                local[(3 * a + 1) * LANES + lane] = l0 * s01 + l1 * s11 + l2 * s21
+                local[(3 * a + 2) * LANES + lane] = l0 * s02 + l1 * s12 + l2 * s22
+
+
+@_jit(inline="always")
 def _frames(
     poses: np.ndarray,
     order: np.ndarray,
@@ -149,39 +196,11 @@ def _frames(
 ) -> None:
     """BodyModel.forward for a block of poses (D, LANES): writes rotations
     (S, 9 LANES) (row-major 3 x 3, each entry's lanes together) and origins
-    (S, 3 LANES); local (9 LANES,), sines and cosines (LANES,) scratch. Products in
-    model._axis_rotations' order. Flat rows: constant strides the compiler sees."""
-    zero, one = const[ZERO], const[ONE]
+    (S, 3 LANES); local (9 LANES,), sines and cosines (LANES,) scratch
+    (:func:`_local_rotation`). Flat rows: constant strides the compiler sees."""
+    zero = const[ZERO]
     for s in order:
-        for a in range(3):
-            for b in range(3):
-                value = one if a == b else zero
-                for lane in range(LANES):
-                    local[(3 * a + b) * LANES + lane] = value
-        for k in range(rot_dofs.shape[1]):
-            dof = rot_dofs[s, k]
-            if dof < 0:
-                continue  # an empty slot: the identity (multiplying by it changes no bit)
-            for lane in range(LANES):  # libm calls: no SIMD sine here, kept apart
-                sines[lane] = math.sin(poses[dof, lane])
-                cosines[lane] = math.cos(poses[dof, lane])
-            x, y, z = rot_axes[s, k, 0], rot_axes[s, k, 1], rot_axes[s, k, 2]
-            xx, yy, zz, xy, xz, yz = x * x, y * y, z * z, x * y, x * z, y * z
-            for lane in range(LANES):
-                # Rodrigues: I + sin [a]x + (1 - cos) [a]x^2, as model._axis_rotations
-                sin, one_c = sines[lane], one - cosines[lane]
-                s00, s01, s02 = one - one_c * (yy + zz), -sin * z + one_c * xy, sin * y + one_c * xz
-                s10, s11, s12 = sin * z + one_c * xy, one - one_c * (xx + zz), -sin * x + one_c * yz
-                s20, s21, s22 = -sin * y + one_c * xz, sin * x + one_c * yz, one - one_c * (xx + yy)
-                for a in range(3):  # local = local @ step, row by row
-                    l0, l1, l2 = (
-                        local[(3 * a) * LANES + lane],
-                        local[(3 * a + 1) * LANES + lane],
-                        local[(3 * a + 2) * LANES + lane],
-                    )
-                    local[(3 * a) * LANES + lane] = l0 * s00 + l1 * s10 + l2 * s20
-                    local[(3 * a + 1) * LANES + lane] = l0 * s01 + l1 * s11 + l2 * s21
-                    local[(3 * a + 2) * LANES + lane] = l0 * s02 + l1 * s12 + l2 * s22
+        _local_rotation(s, poses, rot_dofs, rot_axes, const, local, sines, cosines)
         p = parents[s]
         d0, d1, d2 = trans_dofs[s, 0], trans_dofs[s, 1], trans_dofs[s, 2]
         for lane in range(LANES):
@@ -646,6 +665,229 @@ def _edge_sums(
             count[lane] += points if cones[j, OUTLINED * LANES + lane] != zero else zero
 
 
+@_jit(inline="always")
+def _constants(poses: np.ndarray, n_points: int) -> np.ndarray:
+    """The typed constants (CONSTANTS,) in the poses' float type (float32 arithmetic
+    stays float32); INV_POINTS: each of a cone's ``n_points`` stands for 1/K of it."""
+    const = np.empty(CONSTANTS, poses.dtype)
+    const[ZERO], const[HALF], const[ONE], const[TWO], const[PAD] = 0.0, 0.5, 1.0, 2.0, 1.5
+    const[TINY], const[EPS], const[NEAR_Z], const[DEGENERATE] = 1e-12, 1e-6, 1e-6, 1e-9
+    const[INV_POINTS] = 1.0 / n_points
+    return const
+
+
+@_jit(inline="always")
+def _pattern_rows(
+    pattern: np.ndarray, const: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The pattern (K, 2) as along, across and root = sqrt(1 - across^2), each (K,):
+    the front surface sits r root nearer than the axis."""
+    along, across = pattern[:, 0].copy(), pattern[:, 1].copy()
+    root = np.empty(pattern.shape[0], const.dtype)
+    for k in range(pattern.shape[0]):
+        root[k] = math.sqrt(max(const[ONE] - across[k] * across[k], const[ZERO]))
+    return along, across, root
+
+
+@_jit(inline="always")
+def _scored_radii(
+    radius_start: np.ndarray, radius_end: np.ndarray, segments: np.ndarray, const: np.ndarray
+) -> np.ndarray:
+    """Each scored cone's radius at its start and its growth to the end, (2, S'), metres."""
+    radii = np.empty((2, segments.shape[0]), const.dtype)
+    for j in range(segments.shape[0]):
+        radii[0, j] = radius_start[segments[j]]
+        radii[1, j] = radius_end[segments[j]] - radius_start[segments[j]]
+    return radii
+
+
+@_jit(inline="always")
+def _block_frames(
+    poses: np.ndarray,
+    first: int,
+    used: int,
+    order: np.ndarray,
+    parents: np.ndarray,
+    offsets: np.ndarray,
+    rot_dofs: np.ndarray,
+    rot_axes: np.ndarray,
+    trans_dofs: np.ndarray,
+    const: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`_frames` of the block of ``used`` poses from column ``first`` of poses
+    (D, N) (a short last block repeats its last pose in the other lanes): rotations
+    (S, 9 LANES) and origins (S, 3 LANES)."""
+    dtype = poses.dtype
+    lane_poses = np.empty((poses.shape[0], LANES), dtype)
+    for d in range(poses.shape[0]):
+        for lane in range(LANES):
+            lane_poses[d, lane] = poses[d, first + min(lane, used - 1)]
+    rotations = np.empty((rot_dofs.shape[0], 9 * LANES), dtype)
+    origins = np.empty((rot_dofs.shape[0], 3 * LANES), dtype)
+    local = np.empty(9 * LANES, dtype)
+    sines, cosines = np.empty(LANES, dtype), np.empty(LANES, dtype)
+    _frames(lane_poses, order, parents, offsets, rot_dofs, rot_axes, trans_dofs, const,
+            rotations, origins, local, sines, cosines)  # fmt: skip
+    return rotations, origins
+
+
+@_jit(inline="always")
+def _cone_ends(
+    rotations: np.ndarray,
+    origins: np.ndarray,
+    segments: np.ndarray,
+    cone_axes: np.ndarray,
+    cone_lengths: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """BodyModel.cone_endpoints of the scored segments (S',) from the block's frames:
+    starts and ends (S', 3, LANES), metres."""
+    S = segments.shape[0]
+    starts = np.empty((S, 3, LANES), rotations.dtype)
+    ends = np.empty((S, 3, LANES), rotations.dtype)
+    for j in range(S):
+        s = segments[j]
+        for a in range(3):
+            for lane in range(LANES):
+                direction = (
+                    rotations[s, (3 * a) * LANES + lane] * cone_axes[s, 0]
+                    + rotations[s, (3 * a + 1) * LANES + lane] * cone_axes[s, 1]
+                    + rotations[s, (3 * a + 2) * LANES + lane] * cone_axes[s, 2]
+                )
+                starts[j, a, lane] = origins[s, a * LANES + lane]
+                ends[j, a, lane] = origins[s, a * LANES + lane] + direction * cone_lengths[s]
+    return starts, ends
+
+
+@_jit(inline="always")
+def _skin_points(
+    first: int,
+    used: int,
+    rotations: np.ndarray,
+    origins: np.ndarray,
+    skin_segments: np.ndarray,
+    skin_local: np.ndarray,
+    R: np.ndarray,
+    t: np.ndarray,
+    K: np.ndarray,
+    dist: np.ndarray,
+    const: np.ndarray,
+    skin_pixels: np.ndarray,
+    skin_depth: np.ndarray,
+) -> None:
+    """The skin points (P',) of segments skin_segments at skin_local (P', 3), placed as
+    BodyModel.forward from the block's frames and projected into every camera: writes
+    the block's rows of skin_pixels (N, C, P', 2) and skin_depth (N, C, P')."""
+    dtype = rotations.dtype
+    skin_world = np.empty((3, LANES), dtype)
+    skin_u, skin_v, skin_z = np.empty(LANES, dtype), np.empty(LANES, dtype), np.empty(LANES, dtype)
+    for i in range(skin_segments.shape[0]):
+        s, lx, ly, lz = skin_segments[i], skin_local[i, 0], skin_local[i, 1], skin_local[i, 2]
+        for a in range(3):
+            for lane in range(LANES):
+                skin_world[a, lane] = origins[s, a * LANES + lane] + (
+                    rotations[s, (3 * a) * LANES + lane] * lx
+                    + rotations[s, (3 * a + 1) * LANES + lane] * ly
+                    + rotations[s, (3 * a + 2) * LANES + lane] * lz
+                )
+        for c in range(R.shape[0]):
+            _project(R, t, K, dist, c, skin_world[0], skin_world[1], skin_world[2], const,
+                     skin_u, skin_v, skin_z)  # fmt: skip
+            for lane in range(used):
+                skin_pixels[first + lane, c, i, 0] = skin_u[lane]
+                skin_pixels[first + lane, c, i, 1] = skin_v[lane]
+                skin_depth[first + lane, c, i] = skin_z[lane]
+
+
+@_jit(inline="always")
+def _camera_scratch(S: int, n_points: int, n_fractions: int, const: np.ndarray) -> tuple:
+    """A block's scratch for :func:`_camera_counts`, reused from camera to camera: the
+    cone table, one segment's points, hidden flags, world points, culling boxes and
+    test, the sums (seen, hits, area, edge total, edge count; in the float type too:
+    one lane width through every loop), the ends' pixels, and the reads' indices and
+    values (sample points, then outline points)."""
+    dtype = const.dtype
+    return (
+        np.empty((S, CONE_ROWS * LANES), dtype),
+        np.empty((POINT_ROWS, n_points, LANES), dtype),
+        np.empty((n_points, LANES), dtype),
+        np.empty((6, LANES), dtype),
+        np.empty(((n_points + GROUP - 1) // GROUP + 1, 5, LANES), dtype),
+        np.empty(LANES, dtype),
+        np.empty((5, LANES), dtype),
+        np.empty((6, LANES), dtype),
+        np.empty((n_points, LANES), np.int32),
+        np.empty((n_points, LANES), dtype),
+        np.empty((S, 2 * n_fractions, LANES), np.int32),
+        np.empty((S, 2 * n_fractions, LANES), dtype),
+    )
+
+
+@_jit(inline="always")
+def _camera_counts(
+    c: int,
+    first: int,
+    used: int,
+    starts: np.ndarray,
+    ends: np.ndarray,
+    R: np.ndarray,
+    t: np.ndarray,
+    K: np.ndarray,
+    dist: np.ndarray,
+    centres: np.ndarray,
+    radii: np.ndarray,
+    along: np.ndarray,
+    across: np.ndarray,
+    root: np.ndarray,
+    const: np.ndarray,
+    masks: np.ndarray,
+    height: int,
+    width: int,
+    margin: float,
+    flags: tuple[bool, bool, bool, bool],
+    edges: np.ndarray,
+    edge_height: int,
+    edge_width: int,
+    fractions: np.ndarray,
+    scratch: tuple,
+    outputs: tuple,
+) -> None:
+    """Camera c's counts for the block of ``used`` poses from ``first``, cones from
+    starts to ends (S', 3, LANES): the cone table, each segment's points placed (in the
+    image or the world), hidden and counted, the outlines' edge sums; written to the
+    block's rows of outputs (seen, hits, covered, edge_strength, edge_count: (N, C)).
+    flags: (hidden_parts, world_placement, interior_reads, edge_reads);
+    scratch: :func:`_camera_scratch`'s."""
+    hidden_parts, world_placement, interior_reads, edge_reads = flags
+    cones, points, hidden, world, boxes, test = scratch[:6]
+    sums, ends_pixels, point_index, point_values, edge_index, edge_values = scratch[6:]
+    seen, hits, covered, edge_strength, edge_count = outputs
+    S = starts.shape[0]
+    sums[:, :] = const[ZERO]
+    if interior_reads or edge_reads:
+        _cone_table(c, starts, ends, R, t, K, dist, centres, radii, const, ends_pixels, cones)
+    for j in range(S * interior_reads):  # a segment at a time: its points stay in L1
+        if world_placement:
+            _place_in_world(j, c, starts, ends, R, t, K, dist, centres, cones, along,
+                            across, root, radii, const, world, points)  # fmt: skip
+        else:
+            _place_in_image(j, cones, along, across, root, radii, const, points)
+        hidden[:, :] = const[ZERO]
+        if hidden_parts and S > 1:
+            _hide(j, cones, points, radii, margin, const, boxes, test, hidden)
+        _count(points, hidden, masks, c, height, width, const, point_index, point_values,
+               sums[0], sums[1], sums[2])  # fmt: skip
+    if edge_reads:
+        _edge_sums(cones, fractions, edges, c, edge_height, edge_width, const,
+                   edge_index, edge_values, sums[3], sums[4])  # fmt: skip
+    for lane in range(used):
+        n = first + lane
+        seen[n, c], hits[n, c] = np.int32(sums[0, lane]), np.int32(sums[1, lane])
+        covered[n, c] = sums[2, lane]
+        # the integer sum divided once, as cues.edges.edge_sums
+        edge_strength[n, c] = np.float64(sums[3, lane]) / 255.0
+        edge_count[n, c] = np.int32(sums[4, lane])
+
+
 @_jit(parallel=True)
 def sample_counts_loop(
     poses: np.ndarray,
@@ -700,112 +942,27 @@ def sample_counts_loop(
     2), under the outline points at fractions (P,) of each axis. Writes seen,
     hits (N, C) int32, covered (N, C) float64, skin_pixels (N, C, P', 2),
     skin_depth (N, C, P'), edge_strength (N, C) float64 and edge_count (N, C)
-    int32.
+    int32. A block of LANES poses at a time, shared among numba's threads.
     """
-    n_poses, cameras = poses.shape[1], R.shape[0]
-    S, n_points, n_skin = segments.shape[0], pattern.shape[0], skin_segments.shape[0]
-    dtype = poses.dtype
-    const = np.empty(CONSTANTS, dtype)
-    const[ZERO], const[HALF], const[ONE], const[TWO], const[PAD] = 0.0, 0.5, 1.0, 2.0, 1.5
-    const[TINY], const[EPS], const[NEAR_Z], const[DEGENERATE] = 1e-12, 1e-6, 1e-6, 1e-9
-    const[INV_POINTS] = 1.0 / n_points  # the pattern's points per cone: each stands for 1/K
-    along, across = pattern[:, 0].copy(), pattern[:, 1].copy()
-    root = np.empty(n_points, dtype)  # the front surface sits r sqrt(1 - s^2) nearer
-    for k in range(n_points):
-        root[k] = math.sqrt(max(const[ONE] - across[k] * across[k], const[ZERO]))
-    radii = np.empty((2, S), dtype)  # each scored cone's radius at its start and growth
-    for j in range(S):
-        radii[0, j] = radius_start[segments[j]]
-        radii[1, j] = radius_end[segments[j]] - radius_start[segments[j]]
+    n_poses, S = poses.shape[1], segments.shape[0]
+    const = _constants(poses, pattern.shape[0])
+    along, across, root = _pattern_rows(pattern, const)
+    radii = _scored_radii(radius_start, radius_end, segments, const)
+    flags = (hidden_parts, world_placement, interior_reads, edge_reads)
+    outputs = (seen, hits, covered, edge_strength, edge_count)
     for block in numba.prange((n_poses + LANES - 1) // LANES):
         first = block * LANES
         used = min(n_poses, first + LANES) - first
-        lane_poses = np.empty((poses.shape[0], LANES), dtype)
-        for d in range(poses.shape[0]):
-            for lane in range(LANES):  # a short last block repeats its last pose
-                lane_poses[d, lane] = poses[d, first + min(lane, used - 1)]
-        rotations = np.empty((rot_dofs.shape[0], 9 * LANES), dtype)
-        origins = np.empty((rot_dofs.shape[0], 3 * LANES), dtype)
-        local = np.empty(9 * LANES, dtype)
-        sines, cosines = np.empty(LANES, dtype), np.empty(LANES, dtype)
-        starts, ends = np.empty((S, 3, LANES), dtype), np.empty((S, 3, LANES), dtype)
-        cones = np.empty((S, CONE_ROWS * LANES), dtype)
-        points = np.empty((POINT_ROWS, n_points, LANES), dtype)  # one segment's
-        hidden = np.empty((n_points, LANES), dtype)
-        world, boxes, test = (
-            np.empty((6, LANES), dtype),
-            np.empty(((n_points + GROUP - 1) // GROUP + 1, 5, LANES), dtype),
-            np.empty(LANES, dtype),
-        )
-        # the sums in the float type too: one lane width through every loop
-        sums = np.empty((5, LANES), dtype)  # seen, hits, area, edge total, edge count
-        skin_world = np.empty((3, LANES), dtype)
-        ends_pixels = np.empty((6, LANES), dtype)
-        point_index = np.empty((n_points, LANES), np.int32)
-        point_values = np.empty((n_points, LANES), dtype)
-        edge_index = np.empty((S, 2 * fractions.shape[0], LANES), np.int32)
-        edge_values = np.empty((S, 2 * fractions.shape[0], LANES), dtype)
-        skin_u, skin_v, skin_z = (
-            np.empty(LANES, dtype),
-            np.empty(LANES, dtype),
-            np.empty(LANES, dtype),
-        )
-        _frames(lane_poses, order, parents, offsets, rot_dofs, rot_axes, trans_dofs, const,
-                rotations, origins, local, sines, cosines)  # fmt: skip
-        for j in range(S):  # BodyModel.cone_endpoints
-            s = segments[j]
-            for a in range(3):
-                for lane in range(LANES):
-                    direction = (
-                        rotations[s, (3 * a) * LANES + lane] * cone_axes[s, 0]
-                        + rotations[s, (3 * a + 1) * LANES + lane] * cone_axes[s, 1]
-                        + rotations[s, (3 * a + 2) * LANES + lane] * cone_axes[s, 2]
-                    )
-                    starts[j, a, lane] = origins[s, a * LANES + lane]
-                    ends[j, a, lane] = origins[s, a * LANES + lane] + direction * cone_lengths[s]
-        for i in range(n_skin):  # the skin points, as BodyModel.forward
-            s, lx, ly, lz = skin_segments[i], skin_local[i, 0], skin_local[i, 1], skin_local[i, 2]
-            for a in range(3):
-                for lane in range(LANES):
-                    skin_world[a, lane] = origins[s, a * LANES + lane] + (
-                        rotations[s, (3 * a) * LANES + lane] * lx
-                        + rotations[s, (3 * a + 1) * LANES + lane] * ly
-                        + rotations[s, (3 * a + 2) * LANES + lane] * lz
-                    )
-            for c in range(cameras):
-                _project(R, t, K, dist, c, skin_world[0], skin_world[1], skin_world[2], const,
-                         skin_u, skin_v, skin_z)  # fmt: skip
-                for lane in range(used):
-                    skin_pixels[first + lane, c, i, 0] = skin_u[lane]
-                    skin_pixels[first + lane, c, i, 1] = skin_v[lane]
-                    skin_depth[first + lane, c, i] = skin_z[lane]
-        for c in range(cameras):
-            sums[:, :] = const[ZERO]
-            if interior_reads or edge_reads:
-                _cone_table(
-                    c, starts, ends, R, t, K, dist, centres, radii, const, ends_pixels, cones
-                )
-            for j in range(S * interior_reads):  # a segment at a time: its points stay in L1
-                if world_placement:
-                    _place_in_world(j, c, starts, ends, R, t, K, dist, centres, cones, along,
-                                    across, root, radii, const, world, points)  # fmt: skip
-                else:
-                    _place_in_image(j, cones, along, across, root, radii, const, points)
-                hidden[:, :] = const[ZERO]
-                if hidden_parts and S > 1:
-                    _hide(j, cones, points, radii, margin, const, boxes, test, hidden)
-                _count(points, hidden, masks, c, height, width, const, point_index, point_values,
-                       sums[0], sums[1], sums[2])  # fmt: skip
-            if edge_reads:
-                _edge_sums(cones, fractions, edges, c, edge_height, edge_width, const,
-                           edge_index, edge_values, sums[3], sums[4])  # fmt: skip
-            for lane in range(used):
-                n = first + lane
-                seen[n, c], hits[n, c] = np.int32(sums[0, lane]), np.int32(sums[1, lane])
-                covered[n, c] = sums[2, lane]
-                # the integer sum divided once, as cues.edges.edge_sums
-                edge_strength[n, c] = np.float64(sums[3, lane]) / 255.0
-                edge_count[n, c] = np.int32(sums[4, lane])
+        rotations, origins = _block_frames(poses, first, used, order, parents, offsets,
+                                           rot_dofs, rot_axes, trans_dofs, const)  # fmt: skip
+        starts, ends = _cone_ends(rotations, origins, segments, cone_axes, cone_lengths)
+        _skin_points(first, used, rotations, origins, skin_segments, skin_local, R, t, K, dist,
+                     const, skin_pixels, skin_depth)  # fmt: skip
+        scratch = _camera_scratch(S, pattern.shape[0], fractions.shape[0], const)
+        for c in range(R.shape[0]):
+            _camera_counts(c, first, used, starts, ends, R, t, K, dist, centres, radii, along,
+                           across, root, const, masks, height, width, margin, flags, edges,
+                           edge_height, edge_width, fractions, scratch, outputs)  # fmt: skip
 
 
 def _array(x: torch.Tensor, dtype: torch.dtype | None = None) -> np.ndarray:
