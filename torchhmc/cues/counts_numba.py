@@ -732,6 +732,19 @@ def _block_frames(
 
 
 @_jit(inline="always")
+def _rotated(
+    rotations: np.ndarray, s: int, a: int, lane: int, x: float, y: float, z: float
+) -> float:
+    """World axis a of the vector (x, y, z) in segment s's frame, for one lane of the
+    block's rotations (S, 9 LANES): row a of the rotation times the vector."""
+    return (
+        rotations[s, (3 * a) * LANES + lane] * x
+        + rotations[s, (3 * a + 1) * LANES + lane] * y
+        + rotations[s, (3 * a + 2) * LANES + lane] * z
+    )
+
+
+@_jit(inline="always")
 def _cone_ends(
     rotations: np.ndarray,
     origins: np.ndarray,
@@ -748,10 +761,8 @@ def _cone_ends(
         s = segments[j]
         for a in range(3):
             for lane in range(LANES):
-                direction = (
-                    rotations[s, (3 * a) * LANES + lane] * cone_axes[s, 0]
-                    + rotations[s, (3 * a + 1) * LANES + lane] * cone_axes[s, 1]
-                    + rotations[s, (3 * a + 2) * LANES + lane] * cone_axes[s, 2]
+                direction = _rotated(
+                    rotations, s, a, lane, cone_axes[s, 0], cone_axes[s, 1], cone_axes[s, 2]
                 )
                 starts[j, a, lane] = origins[s, a * LANES + lane]
                 ends[j, a, lane] = origins[s, a * LANES + lane] + direction * cone_lengths[s]
@@ -784,10 +795,8 @@ def _skin_points(
         s, lx, ly, lz = skin_segments[i], skin_local[i, 0], skin_local[i, 1], skin_local[i, 2]
         for a in range(3):
             for lane in range(LANES):
-                skin_world[a, lane] = origins[s, a * LANES + lane] + (
-                    rotations[s, (3 * a) * LANES + lane] * lx
-                    + rotations[s, (3 * a + 1) * LANES + lane] * ly
-                    + rotations[s, (3 * a + 2) * LANES + lane] * lz
+                skin_world[a, lane] = origins[s, a * LANES + lane] + _rotated(
+                    rotations, s, a, lane, lx, ly, lz
                 )
         for c in range(R.shape[0]):
             _project(R, t, K, dist, c, skin_world[0], skin_world[1], skin_world[2], const,
