@@ -124,6 +124,10 @@ def test_missing_and_invalid_body_files(tmp_path: Path) -> None:
     bad.write_text("dofs: [unclosed")
     with pytest.raises(BodySpecError, match="not valid YAML"):
         load_body_spec(bad)
+    binary = tmp_path / "binary.yaml"
+    binary.write_bytes(b"dofs: \xff\xfe\x00")  # not UTF-8: one line, not a traceback
+    with pytest.raises(BodySpecError, match="binary.yaml: not a text file, expected YAML"):
+        load_body_spec(binary)
 
 
 def test_pose_from_dict_converts_degrees_and_rejects_unknown(model: BodyModel) -> None:

@@ -16,6 +16,7 @@ from typing import Any, NoReturn
 import yaml
 
 from torchhmc.errors import BodySpecError
+from torchhmc.text_files import parse_text_file
 
 #: The name of the body YAML's `partitions` (the paper's two) among its partition sets.
 DEFAULT_PARTITION_SET = "paper"
@@ -281,11 +282,9 @@ def load_body_spec(path: str | Path) -> BodySpec:
     """Read and check a body model YAML file (see conf/body/cones22.yaml)."""
     path = Path(path)
     try:
-        raw = yaml.safe_load(path.read_text())
+        raw = parse_text_file(path, yaml.safe_load, "YAML", yaml.YAMLError, BodySpecError)
     except FileNotFoundError:
         raise BodySpecError(path, None, "file not found") from None
-    except yaml.YAMLError as exc:
-        raise BodySpecError(path, None, f"not valid YAML ({exc})") from None
     if not isinstance(raw, dict):
         raise BodySpecError(path, None, "expected a mapping at the top level")
     return parse_body_spec(raw, str(path))

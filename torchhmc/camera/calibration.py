@@ -56,6 +56,7 @@ from torchhmc.camera.rig import (
 )
 from torchhmc.errors import CalibrationError
 from torchhmc.resources import config_file
+from torchhmc.text_files import parse_text_file
 
 log = logging.getLogger("torchhmc")
 
@@ -338,12 +339,7 @@ def read_toml(
     ``[metadata] translation_unit``, else mm when the cameras stand
     :data:`MM_SPREAD` units apart or more and m otherwise (logged)."""
     scale = _unit_scale(translation_unit, path, READ_UNITS)
-    try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except UnicodeDecodeError:
-        raise CalibrationError(path, None, "not a text file, expected TOML") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise CalibrationError(path, None, f"not valid TOML ({exc})") from None
+    data = parse_text_file(path, tomllib.loads, "TOML", tomllib.TOMLDecodeError, CalibrationError)
     tables = [(k, v) for k, v in data.items() if isinstance(v, dict) and k != "metadata"]
     if not tables:
         raise CalibrationError(path, None, "no [cam_N] table, expected one per camera")
@@ -666,12 +662,7 @@ def _video_resolution(camera: ElementTree.Element, source: Path, where: str) -> 
 
 def read_rig_yaml(path: Path, dtype: torch.dtype = torch.float32) -> Rig:
     """A rig YAML file (conf/rig/*.yaml): look-at cameras or a pointer to a calibration."""
-    try:
-        raw = yaml.safe_load(path.read_text(encoding="utf-8"))
-    except UnicodeDecodeError:
-        raise CalibrationError(path, None, "not a text file, expected YAML") from None
-    except yaml.YAMLError as exc:
-        raise CalibrationError(path, None, f"not valid YAML ({exc})") from None
+    raw = parse_text_file(path, yaml.safe_load, "YAML", yaml.YAMLError, CalibrationError)
     return rig_from_config(raw, str(path), dtype, base=path.parent)
 
 

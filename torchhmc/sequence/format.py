@@ -30,6 +30,7 @@ import numpy as np
 
 from torchhmc.atomic import StagedFolder, atomic_write
 from torchhmc.errors import SequenceError
+from torchhmc.text_files import parse_text_file
 
 FORMAT_NAME = "torchhmc-sequence"
 FORMAT_VERSION = 1
@@ -89,12 +90,7 @@ def read_metadata(folder: Path) -> dict[str, Any]:
     if not path.is_file():
         hint = unfinished_hint(folder)
         raise SequenceError(folder, METADATA, f"missing: not a complete torchhmc sequence{hint}")
-    try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except UnicodeDecodeError:
-        raise SequenceError(path, None, "not a text file, expected JSON") from None
-    except json.JSONDecodeError as exc:
-        raise SequenceError(path, None, f"not valid JSON ({exc})") from None
+    data = parse_text_file(path, json.loads, "JSON", json.JSONDecodeError, SequenceError)
     if not isinstance(data, dict):
         raise SequenceError(path, None, "expected a JSON object")
     if data.get("format") != FORMAT_NAME:
