@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from torchhmc.errors import InputError, MotionFormatError
-from torchhmc.motion.bvh import UP_AXES, axis_rotations, turn_to_z_up
+from torchhmc.motion.bvh import UP_AXES, axis_rotations, world_positions
 from torchhmc.motion.types import Motion
 
 METRES_PER_INCH = 0.0254
@@ -470,14 +470,9 @@ def read_amc(
         bone = (skeleton.lengths[j] + stretch)[:, None] * skeleton.directions[j]
         bone = bone + np.einsum("ij,tj->ti", frame, shift)
         positions[j] = positions[parent] + np.einsum("tij,tj->ti", rotations[j], bone)
-    with np.errstate(all="ignore"):  # overflow is reported below, as the file's fault
-        world = turn_to_z_up(positions.transpose(1, 0, 2) * metres, up, path)
-    if not np.isfinite(world).all():
-        raise MotionFormatError(
-            path, None, "values not finite or so large that the joint positions overflow"
-        )
+    overflow = "values not finite or so large that the joint positions overflow"
     return Motion(
-        positions=np.ascontiguousarray(world),
+        positions=world_positions(positions, metres, up, path, overflow),
         names=skeleton.names,
         parents=skeleton.parents,
         fps=float(fps),

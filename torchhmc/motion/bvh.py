@@ -67,6 +67,19 @@ def turn_to_z_up(positions: np.ndarray, up: str, source: str | Path) -> np.ndarr
     raise InputError(source, "up", f"unknown up axis {up!r}, expected one of {list(UP_AXES)}")
 
 
+def world_positions(
+    positions: np.ndarray, scale: float, up: str, path: Path, overflow: str
+) -> np.ndarray:
+    """Joint positions (J, T, 3) in a ``up``-up file's units as torchhmc's world,
+    (T, J, 3) metres, C-contiguous (``scale``: metres per file unit); where they are not
+    finite, a MotionFormatError naming ``path`` that says ``overflow``."""
+    with np.errstate(all="ignore"):  # overflow is reported below, as the file's fault
+        world = turn_to_z_up(positions.transpose(1, 0, 2) * scale, up, path)
+    if not np.isfinite(world).all():
+        raise MotionFormatError(path, None, overflow)
+    return np.ascontiguousarray(world)
+
+
 @dataclass
 class _Joint:
     """One joint of the hierarchy while it is being read."""
@@ -330,14 +343,9 @@ def read_bvh(path: str | Path, scale: float = 0.01, up: str = "y") -> Motion:
             positions[index] = positions[joint.parent] + np.einsum(
                 "tij,tj->ti", parent_rotation, translation
             )
-    with np.errstate(all="ignore"):  # overflow is reported below, as the file's fault
-        world = turn_to_z_up(positions.transpose(1, 0, 2) * scale, up, path)
-    if not np.isfinite(world).all():
-        raise MotionFormatError(
-            path, None, "values so large that the joint positions overflow, expected mocap values"
-        )
+    overflow = "values so large that the joint positions overflow, expected mocap values"
     return Motion(
-        positions=np.ascontiguousarray(world),
+        positions=world_positions(positions, scale, up, path, overflow),
         names=tuple(j.name for j in joints),
         parents=tuple(j.parent for j in joints),
         fps=_frame_rate(frame_time),
