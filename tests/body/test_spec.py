@@ -126,7 +126,7 @@ def test_missing_and_invalid_body_files(tmp_path: Path) -> None:
         load_body_spec(bad)
     binary = tmp_path / "binary.yaml"
     binary.write_bytes(b"dofs: \xff\xfe\x00")  # not UTF-8: one line, not a traceback
-    with pytest.raises(BodySpecError, match="binary.yaml: not a text file, expected YAML"):
+    with pytest.raises(BodySpecError, match=r"binary\.yaml: not a text file, expected YAML"):
         load_body_spec(binary)
 
 
