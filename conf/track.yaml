@@ -19,6 +19,7 @@ threads: null                 # threads of every pool (torch, numba, OpenCV); nu
 init: null                    # null: ground_truth where the sequence has truth, else auto; ground_truth (fit to the truth's first frames), file, or auto (found in the images: docs/tracking.md)
 init_file: null               # with init=file: a YAML of DOF values (degrees, metres) or an .npz with `pose`
 init_noise: 1.0               # the initial particles' spread, in units of the dynamics' std
+dynamics_scale: 1.0           # multiplies the filter's dynamics std (and its refine stage's)
 auto_init:                    # init=auto's search for the first pose (docs/tracking.md); the defaults are SearchKnobs' (torchhmc/pipeline/auto_init.py)
   particles: 3000             # particles of the search on the first frame (an integer >= 1)
   layers: 12                  # its annealing layers (an integer >= 1)

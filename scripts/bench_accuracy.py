@@ -52,7 +52,7 @@ def main() -> None:
             choices = {"filter": name, "cues": cues, "observe": "default", "body": "cones22"}
             spec = parse_body_spec(plain(cfg.body, "body"), "conf/body")
             settings = settings_from_config(
-                cfg, choices, spec, args.budget, args.runs, 0, torch.device("cpu")
+                cfg, choices, spec, "script", budget=args.budget, runs=args.runs, start=0
             )
             tracker = build_tracker(settings, seq)
             stop = None if args.frames is None else args.frames

@@ -80,7 +80,7 @@ def main() -> None:
         }
         spec = parse_body_spec(plain(cfg.body, "body"), "conf/body")
         settings = settings_from_config(
-            cfg, choices, spec, args.budget, args.runs, 0, torch.device("cpu")
+            cfg, choices, spec, "script", budget=args.budget, runs=args.runs, start=0, device="cpu"
         )
         tracker = build_tracker(settings, seq)
         tracker.smoothing = methods[0]  # the loop keeps the clouds for a smoother

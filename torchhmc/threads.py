@@ -30,6 +30,8 @@ from __future__ import annotations
 import contextlib
 import os
 
+from torchhmc.field_checks import integer
+
 #: What each OpenMP runtime reads at load to put idle workers to sleep at once.
 #: libgomp (torch's and numba's): no spinning after a parallel region; Intel's
 #: libiomp5 (MKL builds that use it): sleep after 0 ms.
@@ -83,7 +85,7 @@ def set_threads(count: int, torch_count: int | None = None) -> None:
     """
     torch_count = count if torch_count is None else torch_count
     for value in (count, torch_count):
-        if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+        if not integer(minimum=1).accepts(value):
             raise ValueError(f"threads must be a whole number >= 1, got {value!r}")
     import cv2
     import torch

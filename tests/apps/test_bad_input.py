@@ -345,7 +345,12 @@ CASES = [
     Case("device-tpu", "track", _track("device=tpu"), "track: device: got 'tpu'"),
     Case("cues-empty", "track", _track("cues=[]"), "config: cues: is empty or removed"),
     Case("cues-removed", "track", _track("~cues"), "config: cues: is empty or removed"),
-    Case("sharpness-zero", "track", _track("cues.sharpness=0"), "cues.sharpness: got 0.0"),
+    Case(
+        "sharpness-zero",
+        "track",
+        _track("cues.sharpness=0"),
+        "cues.sharpness: got 0, expected a number > 0",
+    ),
     Case(
         "weights-zero",
         "track",
@@ -720,7 +725,7 @@ CASES = [
         "evaluate-auto-init-spread-zero",
         "evaluate",
         ("data={ws}/seq", "out={ws}/study", "runs=2", "auto_init.heading_deg=0"),
-        "evaluate.yaml: auto_init.heading_deg: got 0.0, expected a number > 0",
+        "evaluate.yaml: auto_init.heading_deg: got 0, expected a number > 0",
     ),
     Case(
         "evaluate-seed-times-renderings",

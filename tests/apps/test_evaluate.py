@@ -203,7 +203,7 @@ def test_joblib_runs_jobs_in_parallel_processes(tmp_path: Path) -> None:
     ("args", "message"),
     [
         (("data=nowhere",), "data: 'nowhere' is neither a sequence folder nor a clip"),
-        (("metrics.failure_mm=-1",), "metrics: failure_mm must be > 0"),
+        (("metrics.failure_mm=-1",), "metrics.failure_mm: got -1, expected a number > 0"),
         (("+metrics.colour=1",), "metrics.colour: unknown"),
         (("+sequences.walk_builtin.speed=2",), "sequences.walk_builtin.speed: unknown"),
     ],

@@ -9,7 +9,6 @@ expected, with exit status 2. Output folders follow torchhmc.atomic's policy.
 
 from __future__ import annotations
 
-import math
 import os
 import signal
 import sys
@@ -23,6 +22,7 @@ from typing import Any
 from omegaconf import DictConfig, OmegaConf
 from omegaconf.errors import MissingMandatoryValue, OmegaConfBaseException
 
+from torchhmc import field_checks as fc
 from torchhmc.atomic import StagedFolder, atomic_write
 from torchhmc.errors import InputError
 from torchhmc.resources import config_dir
@@ -162,9 +162,27 @@ def _value(cfg: DictConfig, key: str) -> Any:
         raise InputError("config", key, "must be set on the command line") from None
 
 
-#: The largest ``seed`` an app takes: the run generators are seeded from it times a
-#: million and more (torchhmc.filters.rng), which must stay inside 64 bits.
-MAX_SEED = 2**32 - 1
+#: The largest ``seed`` an app takes (torchhmc.field_checks says why).
+MAX_SEED = fc.MAX_SEED
+
+
+def read(cfg: DictConfig, key: str, source: str, rule: fc.Check) -> Any:
+    """Option ``key`` made its field's type (:meth:`Check.coerce`) and checked by ``rule``,
+    the one way every option is read (torchhmc.field_checks)."""
+    return fc.check(rule, rule.coerce(_value(cfg, key)), source, key)
+
+
+def config_options(cfg: DictConfig, cls: Any, keys: tuple[str, ...]) -> dict[str, Any]:
+    """The options ``keys`` that ``cfg`` sets, for the settings dataclass ``cls``: each made
+    its field's type (a whole float for an integer, an int for a number); ``cls`` checks
+    them when made, so a bad value reaches it as the user wrote it."""
+    rules = fc.schema(cls)
+    values = {}
+    for key in keys:
+        if key in cfg:
+            value = _value(cfg, key)
+            values[key] = rules[key].read(value) if key in rules else value
+    return values
 
 
 def integer(
@@ -180,16 +198,8 @@ def integer(
     value = _value(cfg, key)
     if value is None and optional:
         return None
-    bounds = [f"{op} {b}" for op, b in ((">=", minimum), ("<=", maximum)) if b is not None]
-    expected = "an integer" + (" " + " and ".join(bounds) if bounds else "")
-    if isinstance(value, bool) or not isinstance(value, int):
-        if isinstance(value, float) and value.is_integer():
-            value = int(value)
-        else:
-            raise InputError(source, key, f"got {value!r}, expected {expected}")
-    if (minimum is not None and value < minimum) or (maximum is not None and value > maximum):
-        raise InputError(source, key, f"got {value}, expected {expected}")
-    return value
+    rule = fc.integer(minimum, maximum)
+    return fc.check(rule, rule.coerce(value), source, key)
 
 
 def number(
@@ -203,58 +213,37 @@ def number(
 ) -> Any:
     """Option ``key`` as a finite float, ``>= minimum``, ``> above`` and ``<= maximum``
     where given; None when ``optional`` and unset."""
+
+    def shown(bound: float | None) -> float | None:  # 0.0 reads "0", as the user writes it
+        return int(bound) if bound is not None and float(bound).is_integer() else bound
+
     value = _value(cfg, key)
     if value is None and optional:
         return None
-    bounds = [
-        f"{op} {bound:g}"
-        for op, bound in ((">=", minimum), (">", above), ("<=", maximum))
-        if bound is not None
-    ]
-    expected = "a number" + (" " + " and ".join(bounds) if bounds else "")
-    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
-        raise InputError(source, key, f"got {value!r}, expected {expected}")
-    value = float(value)
-    if (
-        (minimum is not None and value < minimum)
-        or (above is not None and value <= above)
-        or (maximum is not None and value > maximum)
-    ):
-        raise InputError(source, key, f"got {value:g}, expected {expected}")
-    return value
+    rule = fc.number(shown(minimum), shown(maximum), above=shown(above), interval=False)
+    if fc.is_number(value) and not rule.accepts(value):  # out of range: 1e+06, as typed
+        raise InputError(source, key, f"got {float(value):g}, expected {rule.expected}")
+    return fc.check(rule, value, source, key)
 
 
 def flag(cfg: DictConfig, key: str, source: str) -> bool:
     """Option ``key`` as true or false (``yes``, ``1`` and ``abc`` are refused)."""
-    value = _value(cfg, key)
-    if not isinstance(value, bool):
-        raise InputError(source, key, f"got {value!r}, expected true or false")
-    return value
+    return read(cfg, key, source, fc.boolean())
 
 
 def choice(cfg: DictConfig, key: str, source: str, allowed: tuple[str, ...]) -> str:
     """Option ``key``, one of ``allowed``."""
-    value = _value(cfg, key)
-    if not isinstance(value, str) or value not in allowed:
-        raise InputError(source, key, f"got {value!r}, expected one of {list(allowed)}")
-    return value
+    return read(cfg, key, source, fc.one_of(allowed))
 
 
 def text(cfg: DictConfig, key: str, source: str, what: str) -> str:
     """Option ``key`` as a non-empty string (``what`` says what it names)."""
     value = _value(cfg, key)
-    if value is None or isinstance(value, bool) or str(value).strip() in ("", "???"):
+    if value is None or value is True or value is False or str(value).strip() in ("", "???"):
         raise InputError(source, key, f"must be set: {key}={what}")
     if isinstance(value, list | dict | DictConfig) or OmegaConf.is_config(value):
         raise InputError(source, key, f"got {value!r}, expected {what}")
     return str(value)
-
-
-def device_name(cfg: DictConfig, source: str) -> str:
-    """``device=cpu|cuda|cuda:N``, checked against the GPUs that are visible."""
-    from torchhmc.pipeline.config_files import check_device
-
-    return check_device(_value(cfg, "device"), source)
 
 
 def frame_range(

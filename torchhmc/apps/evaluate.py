@@ -10,7 +10,7 @@ scores and records it, or skips a job done before (the study resumes where it st
 from __future__ import annotations
 
 import time
-from dataclasses import asdict
+from dataclasses import fields, replace
 from pathlib import Path
 from typing import Any
 
@@ -19,51 +19,48 @@ from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig
 
 from torchhmc.apps.common import (
-    MAX_SEED,
     apply_threads,
+    config_options,
     discard_launch_record,
-    flag,
     frame_range,
     group_node,
     group_source,
     hydra_entry,
-    integer,
-    number,
     plain,
-    text,
     user_errors_exit,
 )
-from torchhmc.apps.pipeline import device_from_config, search_knobs, settings_from_config
+from torchhmc.apps.pipeline import settings_from_config
 from torchhmc.atomic import check_name, claim_folder
-from torchhmc.body.spec import parse_body_spec
+from torchhmc.body.spec import BodySpec, parse_body_spec
 from torchhmc.errors import InputError
-from torchhmc.evaluate.blocks import block_seed
-from torchhmc.evaluate.cell import Cell, run_cell
-from torchhmc.evaluate.metrics import (
-    MetricSettings,
-)
+from torchhmc.evaluate.cell import run_cell
+from torchhmc.evaluate.job_settings import StudyJob
+from torchhmc.evaluate.metrics import MetricSettings
 from torchhmc.evaluate.progress import job_ended
-from torchhmc.evaluate.records import (
-    ResultsStore,
-    job_key,
-)
+from torchhmc.evaluate.records import ResultsStore, job_key
 from torchhmc.evaluate.sequences import job_inputs, study_sequence
+from torchhmc.field_checks import from_mapping
 from torchhmc.fingerprint import fingerprint, input_identities
 from torchhmc.resources import CONFIG_PACKAGE
 
 SOURCE = "conf/evaluate.yaml"
+#: conf/evaluate.yaml's options that StudyJob takes (tracker and metrics are made apart).
+JOB_OPTIONS = tuple(
+    f.name for f in fields(StudyJob) if f.name not in ("tracker", "metrics", "origin")
+)
 
 
-def metric_settings(raw: dict[str, Any], seed: int) -> MetricSettings:
-    """The ``metrics`` node as :class:`MetricSettings`, errors naming the field."""
-    allowed = set(MetricSettings.__dataclass_fields__) - {"seed"}
-    unknown = sorted(set(raw) - allowed)
-    if unknown:
-        raise InputError(SOURCE, f"metrics.{unknown[0]}", f"unknown; expected {sorted(allowed)}")
-    try:
-        return MetricSettings(**raw, seed=seed)
-    except (TypeError, ValueError) as exc:
-        raise InputError(SOURCE, "metrics", str(exc)) from None
+def study_job(cfg: DictConfig, choices: Any, spec: BodySpec) -> StudyJob:
+    """The job's settings from its config, each checked by the settings themselves."""
+    options = config_options(cfg, StudyJob, JOB_OPTIONS) | {
+        "sequences": plain(cfg.sequences, "sequences")
+    }
+    tracker = settings_from_config(cfg, choices, spec, SOURCE)
+    job = StudyJob(tracker=tracker, **options, origin=SOURCE)
+    metrics = plain(cfg.metrics, "metrics")  # the criteria draw from the job's seed
+    return replace(
+        job, metrics=from_mapping(MetricSettings, metrics, SOURCE, "metrics.", seed=job.seed)
+    )
 
 
 @hydra_entry
@@ -72,137 +69,72 @@ def metric_settings(raw: dict[str, Any], seed: int) -> MetricSettings:
 def main(cfg: DictConfig) -> None:
     started = time.time()
     choices = HydraConfig.get().runtime.choices
-    # Every option is checked, and the study folder claimed, before any work.
-    out = text(cfg, "out", SOURCE, "FOLDER for the results")
-    if cfg.data is None:
-        raise InputError(SOURCE, "data", "no sequence: pick a study= preset or pass data=NAME|DIR")
+    # Every option is checked (by the settings), and the study folder claimed, before any work.
     apply_threads(cfg, SOURCE)
-    data = text(cfg, "data", SOURCE, "a clip's name or a sequence folder")
-    budget = integer(cfg, "budget", SOURCE, minimum=1)
-    runs = integer(cfg, "runs", SOURCE, minimum=1)
-    seed = integer(cfg, "seed", SOURCE, minimum=0, maximum=MAX_SEED)
-    renderings = integer(cfg, "renderings", SOURCE, minimum=1)
-    if renderings > runs:
-        raise InputError(SOURCE, "renderings", f"got {renderings}, expected at most runs={runs}")
-    if block_seed(seed, renderings, renderings - 1) > MAX_SEED:
-        raise InputError(
-            SOURCE,
-            "seed",
-            f"got {seed} with renderings={renderings}, expected seed * renderings "
-            f"<= {MAX_SEED - renderings + 1} (each rendering's runs take seed * renderings + k)",
-        )
-    start = integer(cfg, "start", SOURCE, minimum=0)
-    count = integer(cfg, "frames", SOURCE, minimum=1, optional=True)
-    number(cfg, "init_noise", SOURCE, minimum=0.0)
-    knobs = search_knobs(cfg, SOURCE)
-    dynamics_scale = number(cfg, "dynamics_scale", SOURCE, above=0.0)
-    tensorboard, progress, diagnose = (
-        flag(cfg, k, SOURCE) for k in ("tensorboard", "progress", "search_diagnostic")
-    )
-    label = None
-    if cfg.get("label") is not None:
-        label = check_name(text(cfg, "label", SOURCE, "a name suffix"), SOURCE, "label")
-    device = device_from_config(cfg, SOURCE)
-    clips = plain(cfg.sequences, "sequences")
+    spec = parse_body_spec(group_node(cfg, "body"), group_source("body", choices))
+    job = study_job(cfg, choices, spec)
+    out, data, clips = Path(job.out), job.data, dict(job.sequences)
     filter_cfg = group_node(cfg, "filter")
     filter_name = str(filter_cfg.get("name", choices.get("filter")))
     # the record's file name (a clip or filter name from a user's preset, the label) must
     # stay inside records/: checked before the study folder is claimed
     name = data if data in clips else Path(data).name
-    key = job_key(name, filter_name, budget) + ("" if label is None else f"__{label}")
-    check_name(key, group_source("study", choices), "job", "a job name")
+    key = job_key(name, filter_name, job.tracker.budget) + (
+        "" if job.label is None else f"__{job.label}"
+    )
+    source = group_source("study", choices)
+    check_name(key, source, "job", "a job name")
     # The study folder is used in place and resumed (its jobs add records to it): a new,
     # empty or marked study folder; Hydra's own hydra/ folder for this launch may be there.
     # Checked now; claimed (made and marked) once the job's inputs are checked, or before
     # a clip is rendered into it: a refused job leaves no study marker.
     try:
-        claim_folder(Path(out), "study", allowed=("hydra",), check_only=True)
+        claim_folder(out, "study", allowed=("hydra",), check_only=True)
     except InputError:
-        discard_launch_record(Path(out))  # what Hydra wrote into a folder not ours
+        discard_launch_record(out)  # what Hydra wrote into a folder not ours
         raise
-    spec = parse_body_spec(group_node(cfg, "body"), group_source("body", choices))
-    measure = metric_settings(plain(cfg.metrics, "metrics"), seed)
-    mocap = None if cfg.get("mocap") is None else Path(str(cfg.mocap))
-    # a clip's entry and recording files are checked here
-    reads = job_inputs(data, clips, mocap, group_source("study", choices))
+    mocap = None if job.mocap is None else Path(job.mocap)
+    reads = job_inputs(data, clips, mocap, source)  # a clip's entry and files are checked
 
     def claim() -> ResultsStore:
-        return ResultsStore(claim_folder(Path(out), "study", allowed=("hydra",)))
+        return ResultsStore(claim_folder(out, "study", allowed=("hydra",)))
 
     def rendering(k: int) -> tuple[str, Any, dict[str, Any]]:
-        return study_sequence(
-            data,
-            clips,
-            Path(str(cfg.sequences_dir)),
-            spec,
-            group_source("study", choices),
-            mocap=mocap,
-            rendering=k,
-        )
+        folder = Path(job.sequences_dir)
+        return study_sequence(data, clips, folder, spec, source, mocap=mocap, rendering=k)
 
     store = claim() if data in clips else None  # the clip is rendered inside the study
     _, seq, identity = rendering(0)
     if seq.ground_truth is None:
         raise InputError(seq.path, "ground_truth", "the study needs sequences with ground truth")
-    start, stop = frame_range(start, count, seq.num_frames, SOURCE, seq.path)
+    start, stop = frame_range(job.tracker.start, job.frames, seq.num_frames, SOURCE, seq.path)
     seq.check_truth_covers(start, stop)
     store = store or claim()
-    settings = {
-        "sequence": identity,
-        "filter": filter_cfg,
-        "cues": group_node(cfg, "cues"),
-        "observe": group_node(cfg, "observe"),
-        "body": group_node(cfg, "body"),
-        "metrics": plain(cfg.metrics, "metrics"),
-        **{
-            k: cfg.get(k)
-            for k in ("budget", "runs", "seed", "start", "frames", "init", "init_noise")
-        },
-        "init_file": None if cfg.init_file is None else str(cfg.init_file),
-        "dynamics_scale": dynamics_scale,
-        # Only when set: the fingerprints of studies made before renderings stay the same.
-        **({"renderings": renderings} if renderings > 1 else {}),
-        # Only with init=auto (the one start they change): other studies' fingerprints stay.
-        **({"auto_init": asdict(knobs)} if cfg.init == "auto" else {}),
-    }
-    stamp = fingerprint(settings)
+    groups = {g: group_node(cfg, g) for g in ("filter", "cues", "observe", "body")}
+    settings = job.fingerprint_settings(
+        identity, {**groups, "metrics": plain(cfg.metrics, "metrics")}, cfg
+    )
     # what the job reads, by contents (its settings hold paths): a changed file is refused
+    init_file = job.tracker.init_file
     inputs = input_identities(
-        {**reads, "init_file": None if cfg.init_file is None else Path(str(cfg.init_file))}
+        {**reads, "init_file": None if init_file is None else Path(init_file)}
     )
     sweep = Path(str(HydraConfig.get().sweep.dir))
-    cell = Cell(
-        key=key,
-        name=name,
-        filter_name=filter_name,
-        budget=budget,
-        runs=runs,
-        seed=seed,
-        renderings=renderings,
-        start=start,
-        stop=stop,
-        dynamics_scale=dynamics_scale,
-        label=cfg.label,
-        study=choices.get("study"),
-        device=device,
-        diagnose=diagnose,
-        tensorboard=tensorboard,
-        progress=progress,
-        measure=measure,
-        stamp=stamp,
-        settings=settings,
-        inputs=inputs,
-        source=group_source("study", choices),
-    )
     run_cell(
-        cell,
+        job.cell(
+            (key, name, filter_name),
+            (start, stop),
+            study=choices.get("study"),
+            stamp=fingerprint(settings),
+            settings=settings,
+            inputs=inputs,
+            source=source,
+        ),
         store,
         lambda k: seq if k == 0 else rendering(k)[1],
-        lambda block_runs: settings_from_config(
-            cfg, choices, spec, budget, block_runs, start, device
-        ),
+        lambda block_runs: replace(job.tracker, runs=block_runs),
         lambda status: print(
-            job_ended(store, sweep, key, status, time.time() - started, tensorboard)
+            job_ended(store, sweep, key, status, time.time() - started, job.tensorboard)
         ),
         started,
     )

@@ -32,6 +32,7 @@ from torchhmc.synth.synthesis import (
     LOOPS,
     MAX_FPS,
     MAX_SECONDS,
+    VIDEOS,
     centre_on_floor_area,
     load_clip,
     synthesize,
@@ -58,7 +59,7 @@ def main(cfg: DictConfig) -> None:
     overwrite, centre, progress = (
         flag(cfg, k, SOURCE) for k in ("overwrite", "centre", "progress")
     )
-    video = choice(cfg, "video", SOURCE, ("mp4", "png"))
+    video = choice(cfg, "video", SOURCE, VIDEOS)
     loop = choice(cfg, "loop", SOURCE, LOOPS)
     motion = text(cfg, "motion", SOURCE, "a built-in motion or a .bvh / .amc file")
     skeleton = None if cfg.get("skeleton") is None else text(cfg, "skeleton", SOURCE, "an .asf")

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import logging
 import sys
+from dataclasses import fields
 from pathlib import Path
 from typing import Any
 
@@ -16,26 +17,20 @@ from tqdm import tqdm
 
 from torchhmc.apps.common import (
     INTERRUPTED_STATUS,
-    MAX_SEED,
     apply_threads,
-    flag,
+    config_options,
     frame_range,
     group_node,
     group_source,
     hydra_entry,
-    integer,
-    number,
-    output_option,
     save_config,
     stop_requests,
-    text,
     user_errors_exit,
 )
-from torchhmc.apps.pipeline import device_from_config, search_knobs, settings_from_config
+from torchhmc.apps.pipeline import settings_from_config
 from torchhmc.atomic import PARTIAL, StagedFolder
 from torchhmc.body.spec import BodySpec, parse_body_spec
 from torchhmc.errors import InputError
-from torchhmc.filters.smoothing import parse_smoothing
 from torchhmc.observe.observation import Observation
 from torchhmc.pipeline.fit_check import FitCheck, fit_check, poor_fit_message
 from torchhmc.pipeline.initial_pose import warn_unseen
@@ -45,6 +40,7 @@ from torchhmc.pipeline.outputs import (
     write_results,
     write_run_exports,
 )
+from torchhmc.pipeline.settings import TrackerSettings, TrackRun
 from torchhmc.pipeline.tracker import Tracker, build_tracker
 from torchhmc.pipeline.tracking import FrameRecord, TrackResult
 from torchhmc.resources import CONFIG_PACKAGE
@@ -76,7 +72,8 @@ def resolve_data(data: str, spec: BodySpec) -> SequenceFolder:
 
 
 SOURCE = "track"
-FLAGS = ("overlay", "plot", "tensorboard", "progress", "search_diagnostic", "fit_check")
+#: conf/track.yaml's options that TrackRun takes (the others are TrackerSettings').
+RUN_OPTIONS = tuple(f.name for f in fields(TrackRun) if f.name != "origin")
 
 
 @hydra_entry
@@ -85,31 +82,19 @@ FLAGS = ("overlay", "plot", "tensorboard", "progress", "search_diagnostic", "fit
 def main(cfg: DictConfig) -> None:
     apply_threads(cfg, "track")
     choices = HydraConfig.get().runtime.choices
-    # Every option is checked, and the run folder claimed, before any work.
-    budget = integer(cfg, "budget", SOURCE, minimum=1)
-    runs = integer(cfg, "runs", SOURCE, minimum=1)
-    seed = integer(cfg, "seed", SOURCE, minimum=0, maximum=MAX_SEED)
-    start = integer(cfg, "start", SOURCE, minimum=0)
-    count = integer(cfg, "frames", SOURCE, minimum=1, optional=True)
-    number(cfg, "init_noise", SOURCE, minimum=0.0)
-    parse_smoothing(cfg.smooth, SOURCE)  # read again into the settings below
-    search_knobs(cfg, SOURCE)  # read again into the settings below
-    for key in FLAGS:
-        flag(cfg, key, SOURCE)  # read again as plain bools below
-    data = text(cfg, "data", SOURCE, "FOLDER or a built-in name")
-    device = device_from_config(cfg, SOURCE)
+    # Every option is checked (by the settings themselves), and the run folder claimed,
+    # before any work.
+    run = TrackRun(**config_options(cfg, TrackRun, RUN_OPTIONS), origin=SOURCE)
     spec = parse_body_spec(group_node(cfg, "body"), group_source("body", choices))
-    out, overwrite = output_option(cfg, SOURCE)
-    StagedFolder.check(out, overwrite, kind="track")
-    seq = resolve_data(data, spec)
-    start, stop = frame_range(start, count, seq.num_frames, SOURCE, seq.path)
-    seq.check_truth_covers(start, stop)
-    tracker = build_tracker(
-        settings_from_config(cfg, choices, spec, budget, runs, start, device), seq
-    )
+    settings = settings_from_config(cfg, choices, spec, SOURCE)
+    StagedFolder.check(Path(run.out), run.overwrite, kind="track")
+    seq = resolve_data(run.data, spec)
+    span = frame_range(settings.start, run.frames, seq.num_frames, SOURCE, seq.path)
+    seq.check_truth_covers(*span)
+    tracker = build_tracker(settings, seq)
     warn_unseen(tracker.model, seq.rig, tracker.prior_mean, seq.path)
-    with StagedFolder(out, "track", overwrite) as staged:
-        track_into(staged, cfg, seq, tracker, choices, (start, stop), runs, seed, device)
+    with StagedFolder(Path(run.out), "track", run.overwrite) as staged:
+        track_into(staged, cfg, seq, tracker, str(choices.get("filter")), span, settings, run)
 
 
 def track_into(
@@ -117,33 +102,22 @@ def track_into(
     cfg: DictConfig,
     seq: SequenceFolder,
     tracker: Tracker,
-    choices: Any,
+    filter_name: str,
     span: tuple[int, int],
-    runs: int,
-    seed: int,
-    device: torch.device,
+    settings: TrackerSettings,
+    run: TrackRun,
 ) -> None:
     """Track frames [span) into the staged run folder and swap it into place; on Ctrl-C
     or SIGTERM, the frames done are kept (metrics.json: partial) and the exit is 130."""
     start, stop = span
-    budget = int(cfg.budget)
-    overlay, plot, tensorboard, progress, diagnose, check_fit = (bool(cfg[k]) for k in FLAGS)
-    run_dir = staged.path
-    save_config(cfg, run_dir)
+    save_config(cfg, staged.path)
     live = LiveOutputs(
-        run_dir,
-        tracker.model,
-        seq.rig,
-        seq.fps,
-        seq.ground_truth,
-        overlay,
-        tensorboard,
-        tracker.likelihood.settings,
-    )
+        staged.path, tracker.model, seq.rig, seq.fps, seq.ground_truth,
+        run.overlay, run.tensorboard, tracker.likelihood.settings,
+    )  # fmt: skip
     bar = tqdm(
-        total=stop - start, desc=f"track {seq.path.name}", unit="frame", disable=not progress
+        total=stop - start, desc=f"track {seq.path.name}", unit="frame", disable=not run.progress
     )
-
     missing = MissingImages(seq.rig.names)
 
     def on_frame(frame: Frame, obs: Observation, record: FrameRecord) -> None:
@@ -156,15 +130,15 @@ def track_into(
         try:
             result = tracker.track(
                 seq,
-                runs,
-                seed,
+                settings.runs,
+                run.seed,
                 start,
                 stop,
                 on_frame,
-                diagnose,
+                run.search_diagnostic,
                 should_stop=lambda: bool(stopped),
                 on_start=bar.reset,  # the bar's clock and rate start with the first frame
-                fit_check=check_fit,
+                fit_check=run.fit_check,
             )
         except BaseException:
             live.close(completed=False)  # no overlay of a run that failed
@@ -173,43 +147,23 @@ def track_into(
             bar.close()
         frames = np.arange(start, start + result.joints.shape[1])
         fit, poor = _fit_verdict(result, seq, tracker)
-        settings = {
-            "filter": choices.get("filter"),
-            "budget": budget,
-            "particles": tracker.particle_filter.n,
-            "sequence": str(seq.path),
-            "seed": seed,
-            "device": str(device),
-            "smooth": str(tracker.smoothing),
-            # a stop asked after the last frame leaves a complete run
-            "partial": bool(stopped) and len(frames) < stop - start,
-            "missing_images": missing.counts,
-        }
+        # a stop asked after the last frame leaves a complete run
+        partial = bool(stopped) and len(frames) < stop - start
+        record = _run_record(filter_name, settings, run, tracker, seq, partial, missing)
         missing.report(seq.path)
         if stopped:
-            settings |= {"stopped_by": stopped.name, "frames_asked": stop - start}
+            record |= {"stopped_by": stopped.name, "frames_asked": stop - start}
         try:
-            metrics = write_results(
-                run_dir,
-                result,
-                tracker.model,
-                frames,
-                settings,
-                tracker.likelihood.settings.sharpness,
-                seq.fps,
-                fit,
+            metrics = _write_outputs(
+                staged.path, run.plot, result, frames, record, fit, seq, tracker
             )
-            if plot:
-                title = f"{seq.path.name}, {choices.get('filter')}"
-                write_error_plot(run_dir, result, frames, seq.ground_truth, title)
-            write_run_exports(run_dir, result, tracker.model, frames, seq.fps)
             live.finish(
                 {
-                    "filter": str(choices.get("filter")),
-                    "budget": budget,
+                    "filter": filter_name,
+                    "budget": settings.budget,
                     "sequence": seq.path.name,
-                    "runs": runs,
-                    "seed": seed,
+                    "runs": settings.runs,
+                    "seed": run.seed,
                 },
                 result.fps,
                 metrics.get("mean_joint_error_mm"),
@@ -218,6 +172,58 @@ def track_into(
             live.close()  # the videos end properly, also when the run was stopped early
         out = staged.commit()
     _report(out, frames, stop - start, stopped, metrics, poor, seq)
+
+
+def _run_record(
+    filter_name: str,
+    settings: TrackerSettings,
+    run: TrackRun,
+    tracker: Tracker,
+    seq: SequenceFolder,
+    partial: bool,
+    missing: MissingImages,
+) -> dict[str, Any]:
+    """What metrics.json records of the run's settings."""
+    return {
+        "filter": filter_name,
+        "budget": settings.budget,
+        "particles": tracker.particle_filter.n,
+        "sequence": str(seq.path),
+        "seed": run.seed,
+        "device": str(torch.device(settings.device)),
+        "smooth": str(tracker.smoothing),
+        "partial": partial,
+        "missing_images": missing.counts,
+    }
+
+
+def _write_outputs(
+    folder: Path,
+    plot: bool,
+    result: TrackResult,
+    frames: np.ndarray,
+    record: dict[str, Any],
+    fit: FitCheck | None,
+    seq: SequenceFolder,
+    tracker: Tracker,
+) -> dict[str, Any]:
+    """The run's results (metrics.json, with ``record``), its error plot (with ``plot``)
+    and its exports, into the staged run folder; returns the metrics."""
+    metrics = write_results(
+        folder,
+        result,
+        tracker.model,
+        frames,
+        record,
+        tracker.likelihood.settings.sharpness,
+        seq.fps,
+        fit,
+    )
+    if plot:
+        title = f"{seq.path.name}, {record['filter']}"
+        write_error_plot(folder, result, frames, seq.ground_truth, title)
+    write_run_exports(folder, result, tracker.model, frames, seq.fps)
+    return metrics
 
 
 def _fit_verdict(

@@ -16,6 +16,7 @@ from typing import Any, NoReturn
 import yaml
 
 from torchhmc.errors import BodySpecError
+from torchhmc.field_checks import is_number
 
 #: The name of the body YAML's `partitions` (the paper's two) among its partition sets.
 DEFAULT_PARTITION_SET = "paper"
@@ -328,10 +329,7 @@ def _parse_dofs(raw: list[Any], source: str) -> list[Dof]:
         limits = _need(entry, key, source, where)
         if not (isinstance(limits, list | tuple) and len(limits) == 2):
             raise BodySpecError(source, f"{where}{key}", "expected [lower, upper]")
-        if not all(
-            isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
-            for v in limits
-        ):
+        if not all(is_number(v) for v in limits):
             raise BodySpecError(source, f"{where}{key}", f"got {limits!r}, expected two numbers")
         lower, upper = float(limits[0]), float(limits[1])
         if lower > upper:

@@ -15,13 +15,14 @@ measure the same share:
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import ClassVar
 
 import torch
 
 from torchhmc.body.geometry import ConeImages, cone_images, cover
 from torchhmc.cues.registry import Block, Cue, Reads, register
+from torchhmc.field_checks import checked, one_of
 
 #: How the dual cue measures coverage (conf/cues ``dual_method``).
 DUAL_METHODS = ("area", "samples")
@@ -92,7 +93,7 @@ class DualCue(Cue):
     name: ClassVar[str] = "dual"
     flat: ClassVar[dict[str, str]] = {"dual_method": "method"}
     weight: float = 1.0
-    method: str = field(default="area", metadata={"choices": DUAL_METHODS})
+    method: str = checked(one_of(DUAL_METHODS), "area")
 
     def layers(self) -> frozenset[str]:
         return frozenset({"silhouette" if self.method == "area" else "foreground_samples"})

@@ -45,6 +45,7 @@ from torchhmc.cues.registry import (
     parse_cue,
 )
 from torchhmc.errors import InputError
+from torchhmc.field_checks import boolean, check_fields, checked, integer, number, one_of
 from torchhmc.observe.observation import LAYERS, Observation
 
 
@@ -61,13 +62,16 @@ class CueSettings:
     :func:`cue_settings`, which checks every value."""
 
     cues: tuple[Cue, ...] = field(default_factory=default_cues)
-    sharpness: float = field(default=30.0, metadata={"positive": True})
-    pattern_along: int = 5
-    pattern_across: int = 4
-    hidden_parts: bool = True
-    placement: str = field(default="image", metadata={"choices": PLACEMENTS})
-    block: int = 1024
-    backend: str = field(default="auto", metadata={"choices": BACKEND_NAMES})
+    sharpness: float = checked(number(above=0), 30.0)
+    pattern_along: int = checked(integer(minimum=1), 5)
+    pattern_across: int = checked(integer(minimum=1), 4)
+    hidden_parts: bool = checked(boolean(), True)
+    placement: str = checked(one_of(PLACEMENTS), "image")
+    block: int = checked(integer(minimum=1), 1024)
+    backend: str = checked(one_of(BACKEND_NAMES), "auto")
+
+    def __post_init__(self) -> None:
+        check_fields(self, None, "cues.")
 
     def __getitem__(self, name: str) -> Cue:
         """The cue called ``name`` (a KeyError if these settings have none)."""

@@ -7,8 +7,9 @@ A cue is a frozen dataclass deriving from :class:`Cue`, registered with
   1.0, knob: ...}`` sets any knob; ``flat`` maps the older flat keys such as
   ``dual_method`` to its knobs);
 - its settings, as its dataclass fields (``weight`` first; 0 turns it off),
-  checked once where they enter (:func:`parse_cue`: type, range, ``choices``
-  and ``positive`` in a field's metadata);
+  checked once where they enter (:func:`parse_cue`: the check a field declares
+  with ``torchhmc.field_checks.checked``, else one from its default's type,
+  :func:`knob_rule`);
 - the observation layers it needs (:meth:`Cue.layers`, names in
   torchhmc.observe.observation.LAYERS), which the tracker asks the observer for;
 - the kernel reads it needs (:meth:`Cue.reads`, a :class:`Reads`: the interior
@@ -28,16 +29,16 @@ kernel's reads").
 from __future__ import annotations
 
 import importlib
-import math
 from collections.abc import Iterator, Mapping
 from contextlib import contextmanager
-from dataclasses import MISSING, dataclass, fields
+from dataclasses import MISSING, Field, dataclass, fields
 from typing import TYPE_CHECKING, Any, ClassVar
 
 import torch
 
 from torchhmc.body.geometry import ProjectedAxes, project_axes
 from torchhmc.errors import InputError
+from torchhmc.field_checks import Check, boolean, check, integer, number, rule_of
 
 if TYPE_CHECKING:
     from torchhmc.body.model import Kinematics
@@ -149,32 +150,24 @@ def default_cues() -> tuple[Cue, ...]:
     return tuple(cls() for cls in cue_types().values())
 
 
-def check_value(spec: Any, value: Any, source: str, key: str) -> Any:
-    """A knob's value checked against its dataclass field ``spec``: bools are
-    true/false, ints >= 1, floats finite and >= 0 (> 0 with ``positive`` in the
-    field's metadata), strings one of the metadata's ``choices``. Returns the
-    value in the field's type; a bad one is an InputError naming ``key``."""
+def knob_rule(spec: Field[Any]) -> Check:
+    """A knob's check: the one its field declares (``checked(...)``, torchhmc.field_checks),
+    else one from its default's type: true/false for a bool, an integer >= 1 for an
+    int, a number >= 0 for a float (a weight)."""
+    rule = rule_of(spec)
+    if rule is not None:
+        return rule
     default = spec.default if spec.default is not MISSING else spec.default_factory()
-    kind, meta = type(default), spec.metadata
-    if "choices" in meta:
-        if value not in meta["choices"]:
-            raise InputError(source, key, f"got {value!r}, expected one of {list(meta['choices'])}")
-        return value
-    if kind is bool:
-        if not isinstance(value, bool):
-            raise InputError(source, key, f"got {value!r}, expected true or false")
-        return value
-    if kind is int:
-        if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-            raise InputError(source, key, f"got {value!r}, expected an integer >= 1")
-        return int(value)
-    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
-        raise InputError(source, key, f"got {value!r}, expected a number >= 0")
-    if meta.get("positive") and value <= 0:
-        raise InputError(source, key, f"got {float(value)}, expected a number > 0")
-    if value < 0:
-        raise InputError(source, key, f"got {value!r}, expected a number >= 0")
-    return float(value)
+    if type(default) is bool:
+        return boolean()
+    return integer(minimum=1) if isinstance(default, int) else number(minimum=0)
+
+
+def check_value(spec: Field[Any], value: Any, source: str, key: str) -> Any:
+    """A knob's value checked by its :func:`knob_rule`, in the field's type; a bad one
+    is an InputError naming ``key``."""
+    rule = knob_rule(spec)
+    return check(rule, rule.coerce(value), source, key)
 
 
 def parse_cue(cls: type[Cue], given: Mapping[str, tuple[Any, str]], source: str) -> Cue:

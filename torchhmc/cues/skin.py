@@ -2,12 +2,13 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import ClassVar
 
 import torch
 
 from torchhmc.cues.registry import Block, Cue, Reads, register
+from torchhmc.field_checks import checked, number, one_of
 
 #: What the skin cue does with a head or hand that another part hides in a camera:
 #: "score" it as if seen (the form the study ran), or "skip" it (docs/cues.md).
@@ -65,8 +66,8 @@ class SkinCue(Cue):
     }
     weight: float = 0.5
     # a head or hand this far (pixels) from every blob costs 1
-    max_distance_px: float = field(default=40.0, metadata={"positive": True})
-    hidden: str = field(default="score", metadata={"choices": SKIN_HIDDEN})
+    max_distance_px: float = checked(number(above=0), 40.0)
+    hidden: str = checked(one_of(SKIN_HIDDEN), "score")
 
     def layers(self) -> frozenset[str]:
         return frozenset({"skin_blobs"})

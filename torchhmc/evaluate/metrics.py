@@ -56,6 +56,8 @@ from statistics import NormalDist
 
 import numpy as np
 
+from torchhmc.field_checks import check_fields, checked, integer, number
+
 #: The statistics' version, kept in every record: 2 = dispersion with R - 1, the bias with
 #: its noise floor removed (RMS over frames and joints), the bootstrap draws kept. A study
 #: resumed over records of an older version recomputes their criteria (torchhmc-evaluate).
@@ -77,22 +79,16 @@ class MetricSettings:
     confidence: the interval's coverage.
     """
 
-    failure_mm: float = 100.0
-    pck_mm: float = 150.0
-    lost_mm: float = 250.0
-    lost_min_frames: int = 25
-    bootstrap: int = 1000
-    confidence: float = 0.95
-    seed: int = 0
+    failure_mm: float = checked(number(above=0), 100.0)
+    pck_mm: float = checked(number(above=0), 150.0)
+    lost_mm: float = checked(number(above=0), 250.0)
+    lost_min_frames: int = checked(integer(minimum=1), 25)
+    bootstrap: int = checked(integer(minimum=1), 1000)
+    confidence: float = checked(number(above=0, below=1), 0.95)
+    seed: int = checked(integer(minimum=0), 0)
 
     def __post_init__(self) -> None:
-        for name in ("failure_mm", "pck_mm", "lost_mm"):
-            if not getattr(self, name) > 0:
-                raise ValueError(f"{name} must be > 0 mm, got {getattr(self, name)}")
-        if self.lost_min_frames < 1 or self.bootstrap < 1:
-            raise ValueError("lost_min_frames and bootstrap must be >= 1")
-        if not 0 < self.confidence < 1:
-            raise ValueError(f"confidence must be in (0, 1), got {self.confidence}")
+        check_fields(self, None, "metrics.")
 
 
 @dataclass(frozen=True)

@@ -25,7 +25,6 @@ from torchhmc.body.spec import BodySpec
 from torchhmc.errors import InputError
 from torchhmc.sequence.loader import SequenceFolder, open_sequence
 from torchhmc.synth.clips import LATER_FIELDS, ClipRequest, render_clip
-from torchhmc.synth.synthesis import LOOPS
 
 #: The recordings' folder when ``mocap`` is not given: ../shared/data/mocap beside the repository.
 SHARED_MOCAP = Path(__file__).resolve().parents[2].parent / "shared" / "data" / "mocap"
@@ -51,15 +50,10 @@ def clip_entry(name: str, raw: Mapping[str, Any], source: str) -> dict[str, Any]
             f"unknown; expected one of {list(CLIP_FIELDS)}",
         )
     entry = {**CLIP_FIELDS, **raw}
-    if not entry["motion"]:
-        raise InputError(source, f"sequences.{name}.motion", "missing: a recording or a motion")
-    for key in ("seconds", "fps"):
-        if not float(entry[key]) > 0:
-            raise InputError(source, f"sequences.{name}.{key}", f"got {entry[key]}, expected > 0")
-    if entry["loop"] not in LOOPS:
-        raise InputError(
-            source, f"sequences.{name}.loop", f"got {entry['loop']!r}, expected one of {LOOPS}"
-        )
+    try:
+        ClipRequest(**entry)  # every field checked by the request's own schema
+    except InputError as exc:
+        raise InputError(source, f"sequences.{name}.{exc.field}", exc.problem) from None
     return entry
 
 

@@ -39,6 +39,7 @@ from typing import Any, Literal
 import torch
 
 from torchhmc.errors import InputError
+from torchhmc.field_checks import check, integer, number, one_of
 from torchhmc.filters.annealing_moves import (
     adaptive_diffusion,
     cross_over,
@@ -59,10 +60,6 @@ from torchhmc.filters.state import (
 
 Diffusion = Literal["fixed", "adaptive"]
 DIFFUSIONS = ("fixed", "adaptive")
-
-
-def _is_number(value: object) -> bool:
-    return not isinstance(value, bool) and isinstance(value, int | float) and math.isfinite(value)
 
 
 class APF(ParticleFilter):
@@ -93,20 +90,15 @@ class APF(ParticleFilter):
         crossover_parts: Sequence[Sequence[int] | torch.Tensor] | None = None,
     ) -> None:
         super().__init__(dynamics, likelihood, partitions, resampler, n, runs, noise=noise)
-        if isinstance(layers, bool) or not isinstance(layers, int) or layers < 1:
-            raise InputError("filter", "layers", f"got {layers!r}, expected an integer >= 1")
-        for key, value, ok, expected in (
-            ("survival", survival, lambda v: 0.0 < v < 1.0, "a number in (0, 1)"),
-            ("noise_decay", noise_decay, lambda v: 0.0 < v <= 1.0, "a number in (0, 1]"),
-            ("diffusion_scale", diffusion_scale, lambda v: v > 0.0, "a number > 0"),
-            ("crossover", crossover, lambda v: 0.0 <= v <= 1.0, "a number in [0, 1]"),
+        for key, rule, value in (
+            ("layers", integer(minimum=1), layers),
+            ("survival", number(above=0, below=1), survival),
+            ("noise_decay", number(above=0, maximum=1), noise_decay),
+            ("diffusion_scale", number(above=0), diffusion_scale),
+            ("crossover", number(0, 1), crossover),
+            ("diffusion", one_of(DIFFUSIONS), diffusion),
         ):
-            if not _is_number(value) or not ok(value):
-                raise InputError("filter", key, f"got {value!r}, expected {expected}")
-        if diffusion not in DIFFUSIONS:
-            raise InputError(
-                "filter", "diffusion", f"got {diffusion!r}, expected one of {list(DIFFUSIONS)}"
-            )
+            check(rule, value, "filter", key)
         self.layers = layers
         self.survival = float(survival)
         self.noise_decay = float(noise_decay)

@@ -27,7 +27,7 @@ import abc
 
 import torch
 
-from torchhmc.errors import InputError
+from torchhmc.field_checks import check, integer
 from torchhmc.filters.dynamics import RandomWalk
 from torchhmc.filters.resampling import gather_particles
 from torchhmc.filters.rng import Generators, per_run_randn
@@ -102,8 +102,7 @@ class SobolNoise(NoiseSource):
     """
 
     def __init__(self, seed: int = 0) -> None:
-        if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-            raise InputError("filter", "sobol_seed", f"got {seed!r}, expected an integer >= 0")
+        check(integer(minimum=0), seed, "filter", "sobol_seed")
         self.seed = seed
         self._sequences: dict[int, RandomisedSobol] = {}
 

@@ -54,6 +54,7 @@ from typing import Any
 import torch
 
 from torchhmc.errors import InputError
+from torchhmc.field_checks import check, integer, number, numbers
 from torchhmc.filters.annealing_moves import temper
 from torchhmc.filters.base import LogLikelihoodFn, ParticleFilter
 from torchhmc.filters.dynamics import RandomWalk
@@ -97,24 +98,15 @@ class PartitionedAnnealed(ParticleFilter):
         reseed: float = 0.0,
     ) -> None:
         super().__init__(dynamics, likelihood, partitions, resampler, n, runs, noise=noise)
-        for key, value, ok, expected in (
-            ("layers", layers, lambda v: v >= 1 and v == int(v), "an integer >= 1"),
-            ("survival", survival, lambda v: 0.0 < v < 1.0, "a number in (0, 1)"),
-            ("noise_decay", noise_decay, lambda v: 0.0 < v <= 1.0, "a number in (0, 1]"),
-            ("exponent", exponent, lambda v: math.isfinite(v) and v > 0, "a number > 0"),
-            ("reseed", reseed, lambda v: 0.0 <= v < 1.0, "a number in [0, 1)"),
+        for key, rule, value in (
+            ("layers", integer(minimum=1, expected="an integer >= 1"), integer().coerce(layers)),
+            ("survival", number(above=0, below=1), survival),
+            ("noise_decay", number(above=0, maximum=1), noise_decay),
+            ("exponent", number(above=0), exponent),
+            ("reseed", number(0, below=1), reseed),
+            ("scales", numbers(positive=True), scales),
         ):
-            if isinstance(value, bool) or not isinstance(value, int | float) or not ok(value):
-                raise InputError("filter", key, f"got {value!r}, expected {expected}")
-        if (
-            isinstance(scales, str)
-            or not isinstance(scales, Sequence)
-            or not scales
-            or any(
-                isinstance(v, bool) or not isinstance(v, int | float) or not v > 0 for v in scales
-            )
-        ):
-            raise InputError("filter", "scales", f"got {scales!r}, expected a list of numbers > 0")
+            check(rule, value, "filter", key)
         self.layers = int(layers)
         self.survival = float(survival)
         self.noise_decay = float(noise_decay)

@@ -6,9 +6,8 @@ import logging
 from dataclasses import replace
 from pathlib import Path
 
-import numpy as np
-
 from torchhmc.errors import InputError
+from torchhmc.field_checks import number
 from torchhmc.motion.asf_amc import read_amc
 from torchhmc.motion.bvh import read_bvh, turn_to_z_up
 from torchhmc.motion.layout import infer_units
@@ -90,6 +89,6 @@ def _read_bvh_in_metres(path: Path, skeleton: str | Path | None, scale: float | 
             log.info("%s: no unit in the file: %s (scale=... overrides)", path, note)
         unit = guessed_unit if unit is None else unit
         up = guessed_up if up is None else up
-    if isinstance(unit, bool) or not np.isfinite(unit) or not unit > 0:
+    if not number(above=0).accepts(unit):
         raise InputError(path, "scale", f"{unit!r}, expected metres per file unit > 0")
     return replace(raw, positions=turn_to_z_up(raw.positions * float(unit), up, path))

@@ -3,12 +3,12 @@
 from __future__ import annotations
 
 import math
-import numbers
 from dataclasses import replace
 
 import numpy as np
 
 from torchhmc.errors import InputError
+from torchhmc.field_checks import number
 from torchhmc.motion.types import Motion
 
 
@@ -31,10 +31,10 @@ def resample(motion: Motion, fps: float, first: int = 0, count: int | None = Non
     first + count - 1 are made (the clip, so memory follows the clip and not
     the recording's length); the same numbers as those rows of the whole.
     """
-    # numbers.Real takes numpy scalars too, and keeps "30" (a string) out
-    rate = float(fps) if isinstance(fps, numbers.Real) else math.nan
-    if isinstance(fps, bool) or not math.isfinite(rate) or rate <= 0:
+    # numpy scalars pass too; "30" (a string) and True do not
+    if not number(above=0).accepts(fps):
         raise InputError(motion.source, "fps", f"{fps!r}, expected frames per second > 0")
+    rate = float(fps)
     positions = motion.positions
     if motion.num_frames < 2:
         return replace(motion, positions=positions.copy(), fps=rate)

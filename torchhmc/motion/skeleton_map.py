@@ -26,6 +26,7 @@ import numpy as np
 import yaml
 
 from torchhmc.errors import InputError
+from torchhmc.field_checks import is_number, number
 from torchhmc.motion.layout import infer_skeleton_map
 from torchhmc.motion.types import Motion
 from torchhmc.resources import config_dir, config_file
@@ -69,12 +70,7 @@ def _terms(value: Any, source: str | None, field: str) -> list[tuple[str, float]
     if isinstance(value, Mapping) and value:
         terms = []
         for name, weight in value.items():
-            if (
-                not isinstance(name, str)
-                or isinstance(weight, bool)
-                or not isinstance(weight, (int, float))
-                or not np.isfinite(weight)
-            ):
+            if not isinstance(name, str) or not is_number(weight):
                 raise InputError(
                     source, f"{field}.{name}", f"{weight!r}, expected a finite number weight"
                 )
@@ -114,7 +110,7 @@ def load_skeleton_map(name_or_path: str | Path) -> dict[str, Any]:
         _terms(value, str(path), f"joints.{name}")
     if "scale" in data:
         scale = data["scale"]
-        if isinstance(scale, bool) or not isinstance(scale, (int, float)) or not scale > 0:
+        if not number(above=0).accepts(scale):
             raise InputError(path, "scale", f"{scale!r}, expected metres per file unit > 0")
     if "up" in data and data["up"] not in ("y", "z"):
         raise InputError(path, "up", f"{data['up']!r}, expected 'y' or 'z'")

@@ -37,6 +37,16 @@ import yaml
 
 from torchhmc.camera.rig import Rig, canvas_size
 from torchhmc.errors import InputError
+from torchhmc.field_checks import (
+    Check,
+    boolean,
+    check_mapping,
+    integer,
+    number,
+    one_of,
+    pair,
+    satisfies,
+)
 from torchhmc.observe.background import MODELS, BackgroundModel, SegmentKnobs
 from torchhmc.observe.clip_background import learn_clip_background, learn_outside_person
 from torchhmc.observe.edges import EdgeKnobs, edge_maps
@@ -364,94 +374,63 @@ def _outside_images(sizes: Sequence[tuple[int, int]]) -> np.ndarray | None:
     return outside
 
 
-# kind, lowest, highest allowed value (inclusive).
-_RULES: dict[str, tuple[str, Any, Any]] = {
-    "segmentation": ("choice", ("auto", *SEGMENTATIONS), None),
-    "learn_frames": ("int", 1, 100_000),
-    "learn_from": ("choice", LEARN_FROM, None),
-    "learn_refine": ("bool", None, None),
-    "person_segmenter": ("choice", PERSON_SEGMENTERS, None),
-    "person_widen_px": ("int", 0, 101),
-    "model": ("choice", MODELS, None),
-    "threshold": ("float", 0.1, 200.0),
-    "noise_sigma": ("float", 0.1, 100.0),
-    "chroma_threshold": ("float", 0.0, 200.0),
-    "shadow_min_ratio": ("float", 0.0, 1.0),
-    "gain_compensation": ("bool", None, None),
-    "mog2_var_threshold": ("float", 0.1, 10_000.0),
-    "mog2_learning_rate": ("float", 0.0, 1.0),
-    "open_px": ("int", 0, 101),
-    "close_px": ("int", 0, 101),
-    "hole_area": ("float", 0.0, 1e8),
-    "min_area": ("float", 0.0, 1e8),
-    "skin": ("bool", None, None),
-    "skin_y": ("range", 0, 255),
-    "skin_cr": ("range", 0, 255),
-    "skin_cb": ("range", 0, 255),
-    "skin_in_foreground": ("bool", None, None),
-    "skin_open_px": ("int", 0, 101),
-    "min_blob_area": ("float", 0.0, 1e8),
-    "max_blobs": ("int", 1, 256),
-    "edges": ("bool", None, None),
-    "edge_dilate_px": ("int", 0, 101),
-    "edge_blur_px": ("float", 0.0, 50.0),
-    "edge_percentile": ("float", 1.0, 100.0),
-    "num_samples": ("int", 1, 10_000_000),
-    "seed": ("int", 0, 2**31 - 1),
-    "max_pixels": ("pixels", MIN_PIXELS, 10**9),
+def _pixels(lo: int, hi: int) -> Check:
+    """``max_pixels``: 0 (full resolution) or an integer in [lo, hi]."""
+    rule = integer(lo, hi)
+    return satisfies(
+        lambda v: integer(0, 0).accepts(v) or rule.accepts(v),
+        f"0 (full resolution) or an integer in [{lo}, {hi}]",
+        int,
+    )
+
+
+def _count(lo: int, hi: int) -> Check:
+    return integer(lo, hi, interval=True)
+
+
+#: Every observe knob's check (conf/observe/default.yaml holds the defaults).
+RULES: dict[str, Check] = {
+    "segmentation": one_of(("auto", *SEGMENTATIONS)),
+    "learn_frames": _count(1, 100_000),
+    "learn_from": one_of(LEARN_FROM),
+    "learn_refine": boolean(),
+    "person_segmenter": one_of(PERSON_SEGMENTERS),
+    "person_widen_px": _count(0, 101),
+    "model": one_of(MODELS),
+    "threshold": number(0.1, 200.0),
+    "noise_sigma": number(0.1, 100.0),
+    "chroma_threshold": number(0.0, 200.0),
+    "shadow_min_ratio": number(0.0, 1.0),
+    "gain_compensation": boolean(),
+    "mog2_var_threshold": number(0.1, 10_000.0),
+    "mog2_learning_rate": number(0.0, 1.0),
+    "open_px": _count(0, 101),
+    "close_px": _count(0, 101),
+    "hole_area": number(0.0, 1e8),
+    "min_area": number(0.0, 1e8),
+    "skin": boolean(),
+    "skin_y": pair(0, 255, integers=True),
+    "skin_cr": pair(0, 255, integers=True),
+    "skin_cb": pair(0, 255, integers=True),
+    "skin_in_foreground": boolean(),
+    "skin_open_px": _count(0, 101),
+    "min_blob_area": number(0.0, 1e8),
+    "max_blobs": _count(1, 256),
+    "edges": boolean(),
+    "edge_dilate_px": _count(0, 101),
+    "edge_blur_px": number(0.0, 50.0),
+    "edge_percentile": number(1.0, 100.0),
+    "num_samples": _count(1, 10_000_000),
+    "seed": _count(0, 2**31 - 1),
+    "max_pixels": _pixels(MIN_PIXELS, 10**9),
 }
-KNOBS: tuple[str, ...] = tuple(_RULES)
-
-
-def _is_int(value: Any) -> bool:
-    # bool is an int in Python; ``true`` for a count is a typo worth reporting.
-    return isinstance(value, int) and not isinstance(value, bool)
-
-
-def _check(key: str, value: Any, source: str) -> Any:
-    kind, lo, hi = _RULES[key]
-    field = f"observe.{key}"
-    if kind == "choice":
-        if value not in lo:
-            raise InputError(source, field, f"got {value!r}, expected one of {list(lo)}")
-        return value
-    if kind == "bool":
-        if not isinstance(value, bool):
-            raise InputError(source, field, f"got {value!r}, expected true or false")
-        return value
-    if kind == "int":
-        if not _is_int(value) or not lo <= value <= hi:
-            raise InputError(source, field, f"got {value!r}, expected an integer in [{lo}, {hi}]")
-        return int(value)
-    if kind == "pixels":
-        if not _is_int(value) or not (value == 0 or lo <= value <= hi):
-            raise InputError(
-                source,
-                field,
-                f"got {value!r}, expected 0 (full resolution) or an integer in [{lo}, {hi}]",
-            )
-        return int(value)
-    if kind == "float":
-        number = _is_int(value) or isinstance(value, float)
-        if not number or not math.isfinite(value) or not lo <= value <= hi:
-            raise InputError(source, field, f"got {value!r}, expected a number in [{lo}, {hi}]")
-        return float(value)
-    if (
-        not isinstance(value, list | tuple)
-        or len(value) != 2
-        or not all(_is_int(v) for v in value)
-        or not lo <= value[0] <= value[1] <= hi
-    ):
-        raise InputError(
-            source, field, f"got {value!r}, expected [lo, hi], integers, {lo} <= lo <= hi <= {hi}"
-        )
-    return (int(value[0]), int(value[1]))
+KNOBS: tuple[str, ...] = tuple(RULES)
 
 
 def _shipped_defaults() -> dict[str, Any]:
     path = config_file("observe", "default")
     raw = yaml.safe_load(Path(path).read_text())
-    return {key: _check(key, value, str(path)) for key, value in raw.items()}
+    return check_mapping(RULES, raw, str(path), "observe.")
 
 
 def check_config(cfg: Mapping[str, Any], source: str = DEFAULT_SOURCE) -> dict[str, Any]:
@@ -462,13 +441,8 @@ def check_config(cfg: Mapping[str, Any], source: str = DEFAULT_SOURCE) -> dict[s
     """
     if not isinstance(cfg, Mapping):
         raise InputError(source, "observe", f"got {type(cfg).__name__}, expected a mapping")
-    for key in cfg:
-        if key not in _RULES:
-            raise InputError(
-                source, f"observe.{key}", f"unknown key, expected one of {list(KNOBS)}"
-            )
     values = _shipped_defaults()
-    values.update({key: _check(key, value, source) for key, value in cfg.items()})
+    values.update(check_mapping(RULES, cfg, source, "observe."))
     return values
 
 

@@ -32,7 +32,7 @@ from __future__ import annotations
 import logging
 import math
 from collections.abc import Callable
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 
 import numpy as np
 import torch
@@ -42,6 +42,7 @@ from torchhmc.body.spec import BodySpec
 from torchhmc.camera.rig import Rig
 from torchhmc.cues.likelihood import CueSettings, Likelihood, PreparedObservation
 from torchhmc.errors import InputError
+from torchhmc.field_checks import check_fields, checked, integer, number
 from torchhmc.filters.annealing_moves import temper
 from torchhmc.filters.dynamics import RandomWalk
 from torchhmc.filters.resampling import multinomial
@@ -115,6 +116,11 @@ KNOBS_NAME = "auto_init"
 AUTO_INIT_LAYERS = frozenset({"silhouette", "skin_blobs"})
 
 
+#: The knobs' checks: a count, a first layer's spread.
+COUNT = integer(minimum=1)
+SPREAD = number(above=0)
+
+
 @dataclass(frozen=True)
 class SearchKnobs:
     """The annealed searches. particles, layers: of the global search on the first
@@ -130,38 +136,21 @@ class SearchKnobs:
     ``auto_init.<knob>`` (the name of the block in conf/ and in TrackerSettings).
     """
 
-    particles: int = 3000
-    layers: int = 12
-    twin_particles: int = 2000
-    twin_layers: int = 8
-    follow_particles: int = 600
-    follow_layers: int = 5
-    position_m: float = 0.05
-    tilt_deg: float = 5.0
-    heading_deg: float = 20.0
-    limbs_deg: float = 15.0
-    shrink: float = 0.8
+    particles: int = checked(COUNT, 3000)
+    layers: int = checked(COUNT, 12)
+    twin_particles: int = checked(COUNT, 2000)
+    twin_layers: int = checked(COUNT, 8)
+    follow_particles: int = checked(COUNT, 600)
+    follow_layers: int = checked(COUNT, 5)
+    position_m: float = checked(SPREAD, 0.05)
+    tilt_deg: float = checked(SPREAD, 5.0)
+    heading_deg: float = checked(SPREAD, 20.0)
+    limbs_deg: float = checked(SPREAD, 15.0)
+    # a spread that grows would never settle
+    shrink: float = checked(number(above=0, below=1, interval=False), 0.8)
 
     def __post_init__(self) -> None:
-        for knob in fields(self):
-            value = getattr(self, knob.name)
-            if isinstance(knob.default, int):  # the counts
-                good = not isinstance(value, bool) and isinstance(value, int) and value >= 1
-                expected = "an integer >= 1"
-            else:
-                below_one = knob.name == "shrink"  # a spread that grows would never settle
-                good = (
-                    not isinstance(value, bool)
-                    and isinstance(value, int | float)
-                    and math.isfinite(value)
-                    and value > 0
-                    and (value < 1 or not below_one)
-                )
-                expected = "a number > 0 and < 1" if below_one else "a number > 0"
-            if not good:
-                raise InputError(
-                    None, f"{KNOBS_NAME}.{knob.name}", f"got {value!r}, expected {expected}"
-                )
+        check_fields(self, None, f"{KNOBS_NAME}.")
 
 
 @dataclass(frozen=True)

@@ -7,7 +7,6 @@ name is the same mapping the Hydra apps compose from it.
 
 from __future__ import annotations
 
-import math
 import re
 from collections.abc import Mapping
 from pathlib import Path
@@ -16,6 +15,7 @@ from typing import Any
 import yaml
 
 from torchhmc.errors import InputError
+from torchhmc.field_checks import is_number
 from torchhmc.resources import config_file
 
 
@@ -38,11 +38,7 @@ def pose_values(values: Any, source: str | Path, field: str = "") -> dict[str, f
     if not isinstance(values, dict):
         raise InputError(source, field or None, "expected a mapping of DOF name to value")
     for name, value in values.items():
-        if (
-            isinstance(value, bool)
-            or not isinstance(value, int | float)
-            or not math.isfinite(value)
-        ):
+        if not is_number(value):
             raise InputError(
                 source,
                 f"{field}.{name}" if field else str(name),

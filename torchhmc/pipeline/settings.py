@@ -10,13 +10,24 @@ BodySpec. Groups are read and checked when the tracker is built
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from torchhmc.errors import InputError
+from torchhmc.field_checks import (
+    MAX_SEED,
+    boolean,
+    check_fields,
+    checked,
+    instance_of,
+    integer,
+    number,
+    one_of,
+    optional,
+    required,
+)
 from torchhmc.filters.smoothing import parse_smoothing
 from torchhmc.pipeline.auto_init import SearchKnobs
 from torchhmc.pipeline.config_files import check_device
@@ -50,60 +61,67 @@ class TrackerSettings:
     """
 
     filter: Group = "partitioned_annealed"
-    budget: int = 1000
-    runs: int = 1
+    budget: int = checked(integer(minimum=1), 1000)
+    runs: int = checked(integer(minimum=1), 1)
     cues: Any = "all_edges"  # a Group or a torchhmc.cues.likelihood.CueSettings
     observe: Group = "default"
     body: Any = "cones22"  # a Group or a torchhmc.body.spec.BodySpec
-    start: int = 0
-    init: str | None = None
-    init_file: str | Path | None = None
-    auto_init: SearchKnobs = field(default_factory=SearchKnobs)
-    init_noise: float = 1.0
-    dynamics_scale: float = 1.0
-    device: str = "cpu"
-    compile: bool = False
-    smooth: Any = "none"  # a str or a torchhmc.filters.smoothing.Smoothing
+    start: int = checked(integer(minimum=0), 0)
+    init: str | None = checked(optional(one_of(INIT_MODES)), None)
+    init_file: str | Path | None = checked(optional(instance_of((str, Path), "a path")), None)
+    auto_init: SearchKnobs = checked(
+        instance_of(SearchKnobs, "a torchhmc.pipeline.auto_init.SearchKnobs"),
+        default_factory=SearchKnobs,
+    )
+    init_noise: float = checked(number(minimum=0), 1.0)
+    dynamics_scale: float = checked(number(above=0), 1.0)
+    device: str = "cpu"  # checked in __post_init__ against the visible GPUs
+    compile: bool = checked(boolean(), False)
+    smooth: Any = "none"  # read by parse_smoothing in __post_init__
     sources: Mapping[str, str] = field(default_factory=dict)
     origin: str = "settings"
 
     def __post_init__(self) -> None:
-        for key, minimum in (("budget", 1), ("runs", 1), ("start", 0)):
-            value = getattr(self, key)
-            if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
-                raise InputError(
-                    self.origin, key, f"got {value!r}, expected an integer >= {minimum}"
-                )
-        for key, positive in (("init_noise", False), ("dynamics_scale", True)):
-            value = getattr(self, key)
-            if (
-                isinstance(value, bool)
-                or not isinstance(value, int | float)
-                or not math.isfinite(value)
-                or value < 0
-                or (positive and value == 0)
-            ):
-                bound = "> 0" if positive else ">= 0"
-                raise InputError(self.origin, key, f"got {value!r}, expected a number {bound}")
-        if self.init is not None and self.init not in INIT_MODES:
-            raise InputError(
-                self.origin,
-                "init",
-                f"got {self.init!r}, expected one of {list(INIT_MODES)} or null",
-            )
+        check_fields(self, self.origin)
         if self.init == "file" and self.init_file is None:
             raise InputError(
                 self.origin,
                 "init_file",
                 "init=file needs init_file=PATH (YAML of DOF values or .npz)",
             )
-        if not isinstance(self.auto_init, SearchKnobs):
-            raise InputError(
-                self.origin,
-                "auto_init",
-                f"got {self.auto_init!r}, expected a torchhmc.pipeline.auto_init.SearchKnobs",
-            )
-        if not isinstance(self.compile, bool):
-            raise InputError(self.origin, "compile", f"got {self.compile!r}, expected a bool")
+        # the GPU asked for must be there, the smoother's spelling read: their own messages
         check_device(str(self.device), self.origin)
         parse_smoothing(self.smooth, self.origin)
+
+
+#: A seed a user gives (the run generators' streams: torchhmc.filters.rng).
+SEED = integer(minimum=0, maximum=MAX_SEED)
+#: ``threads``: every pool's size (null: the cores this process may use; torchhmc.threads).
+THREADS = optional(integer(minimum=1))
+
+
+@dataclass(frozen=True)
+class TrackRun:
+    """What one ``torchhmc-track`` run does beyond the tracker's settings (conf/track.yaml's
+    other options, by the same names): data, the sequence folder or built-in name; out,
+    the run folder (overwrite: replace one torchhmc made); seed, the runs' random
+    streams; frames, how many from ``start`` (None: to the end); threads, the pools'
+    size (None: the cores); search_diagnostic, fit_check, overlay, plot, tensorboard,
+    progress: what is measured and written (docs/tracking.md)."""
+
+    data: str = checked(required("data", "FOLDER or a built-in name"), "default")
+    out: str = checked(required("out", "FOLDER"), "outputs/track")
+    overwrite: bool = checked(boolean(), False)
+    seed: int = checked(SEED, 0)
+    frames: int | None = checked(optional(integer(minimum=1)), None)
+    threads: int | None = checked(THREADS, None)
+    search_diagnostic: bool = checked(boolean(), True)
+    fit_check: bool = checked(boolean(), True)
+    overlay: bool = checked(boolean(), True)
+    plot: bool = checked(boolean(), True)
+    tensorboard: bool = checked(boolean(), True)
+    progress: bool = checked(boolean(), True)
+    origin: str = "settings"
+
+    def __post_init__(self) -> None:
+        check_fields(self, self.origin)

@@ -9,7 +9,6 @@ seconds (``_s``), grey levels of an 8-bit image, or plain factors.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any
@@ -17,6 +16,7 @@ from typing import Any
 import yaml
 
 from torchhmc.errors import InputError
+from torchhmc.field_checks import Check, boolean, check, integer, number, pair
 from torchhmc.resources import config_file
 
 Range = tuple[float, float]
@@ -77,65 +77,34 @@ class RenderKnobs:
     fps: float
 
 
-# kind, lowest, highest allowed value (inclusive). "range" is a [lo, hi] pair of floats, lo <= hi.
-_RULES: dict[str, tuple[str, float, float]] = {
-    "radii_variation": ("float", 0.0, 0.3),
-    "cross_section_aspect": ("range", 0.3, 1.0),
-    "shirt_widening": ("range", 0.8, 2.0),
-    "trousers_widening": ("range", 0.8, 2.0),
-    "hair": ("bool", 0.0, 0.0),
-    "hair_volume": ("range", 1.0, 1.4),
-    "skin_luma": ("range", 70.0, 220.0),
-    "ambient": ("float", 0.0, 1.0),
-    "room_margin_m": ("float", 0.5, 50.0),
-    "wall_height_m": ("float", 2.0, 20.0),
-    "texture_contrast": ("float", 0.0, 1.0),
-    "texture_scale_m": ("float", 0.01, 10.0),
-    "floor_tile_m": ("float", 0.0, 10.0),
-    "distractors": ("int", 0, 50),
-    "distractor_size_m": ("range", 0.05, 3.0),
-    "shadow_strength": ("float", 0.0, 1.0),
-    "shadow_softness": ("float", 0.01, 1.0),
-    "shadow_scale": ("float", 0.1, 5.0),
-    "noise_sigma": ("float", 0.0, 50.0),
-    "drift_amplitude": ("float", 0.0, 0.5),
-    "drift_period_s": ("float", 0.1, 1e6),
-    "fps": ("float", 0.1, 1000.0),
+#: Every knob's check (the ranges inclusive; a range knob is a [lo, hi] pair, lo <= hi).
+RULES: dict[str, Check] = {
+    "radii_variation": number(0.0, 0.3),
+    "cross_section_aspect": pair(0.3, 1.0),
+    "shirt_widening": pair(0.8, 2.0),
+    "trousers_widening": pair(0.8, 2.0),
+    "hair": boolean(),
+    "hair_volume": pair(1.0, 1.4),
+    "skin_luma": pair(70.0, 220.0),
+    "ambient": number(0.0, 1.0),
+    "room_margin_m": number(0.5, 50.0),
+    "wall_height_m": number(2.0, 20.0),
+    "texture_contrast": number(0.0, 1.0),
+    "texture_scale_m": number(0.01, 10.0),
+    "floor_tile_m": number(0.0, 10.0),
+    "distractors": integer(0, 50, interval=True),
+    "distractor_size_m": pair(0.05, 3.0),
+    "shadow_strength": number(0.0, 1.0),
+    "shadow_softness": number(0.01, 1.0),
+    "shadow_scale": number(0.1, 5.0),
+    "noise_sigma": number(0.0, 50.0),
+    "drift_amplitude": number(0.0, 0.5),
+    "drift_period_s": number(0.1, 1000000.0),
+    "fps": number(0.1, 1000.0),
 }
-KNOBS: tuple[str, ...] = tuple(_RULES)
+KNOBS: tuple[str, ...] = tuple(RULES)
 _META = ("name", "description", "base")
 _MAX_BASE_DEPTH = 8
-
-
-def _is_number(value: Any) -> bool:
-    # bool is an int in Python; "true" for a number is a typo worth reporting.
-    return isinstance(value, int | float) and not isinstance(value, bool)
-
-
-def _check_knob(key: str, value: Any, source: Path) -> Any:
-    kind, lo, hi = _RULES[key]
-    if kind == "bool":
-        if not isinstance(value, bool):
-            raise InputError(source, key, f"got {value!r}, expected true or false")
-        return value
-    if kind == "int":
-        if not (isinstance(value, int) and not isinstance(value, bool)) or not lo <= value <= hi:
-            raise InputError(source, key, f"got {value!r}, expected an integer in [{lo}, {hi}]")
-        return int(value)
-    if kind == "float":
-        if not _is_number(value) or not math.isfinite(value) or not lo <= value <= hi:
-            raise InputError(source, key, f"got {value!r}, expected a number in [{lo}, {hi}]")
-        return float(value)
-    if (
-        not isinstance(value, list | tuple)
-        or len(value) != 2
-        or not all(_is_number(v) and math.isfinite(v) for v in value)
-        or not lo <= value[0] <= value[1] <= hi
-    ):
-        raise InputError(
-            source, key, f"got {value!r}, expected [lo, hi] with {lo} <= lo <= hi <= {hi}"
-        )
-    return (float(value[0]), float(value[1]))
 
 
 def _read(path: Path, depth: int) -> dict[str, Any]:
@@ -156,7 +125,7 @@ def _checked(raw: Any, path: Path, depth: int) -> dict[str, Any]:
     if not isinstance(raw, dict):
         raise InputError(path, None, f"got {type(raw).__name__}, expected a mapping of knobs")
     for key in raw:
-        if key not in _RULES and key not in _META:
+        if key not in RULES and key not in _META:
             raise InputError(path, str(key), f"unknown key, expected one of {[*_META, *KNOBS]}")
     values: dict[str, Any] = {}
     if "base" in raw:
@@ -170,8 +139,8 @@ def _checked(raw: Any, path: Path, depth: int) -> dict[str, Any]:
         values = _read(config_file("preset", str(base)), depth + 1)
     values["name"] = str(raw.get("name", path.stem))
     for key, value in raw.items():
-        if key in _RULES:
-            values[key] = _check_knob(key, value, path)
+        if key in RULES:
+            values[key] = check(RULES[key], RULES[key].coerce(value), path, key)
     return values
 
 

@@ -22,6 +22,7 @@ import numpy as np
 from torchhmc.camera.calibration import load_rig
 from torchhmc.camera.rig import Rig, canvas_size
 from torchhmc.errors import SequenceError
+from torchhmc.field_checks import number
 from torchhmc.sequence import format as fmt
 
 log = logging.getLogger("torchhmc")
@@ -331,7 +332,7 @@ def _open_torchhmc(path: Path) -> SequenceFolder:
         else None
     )
     fps = meta["fps"]
-    if isinstance(fps, bool) or not isinstance(fps, int | float) or not 0 < fps < 1e4:
+    if not number(above=0, below=1e4).accepts(fps):
         raise SequenceError(path / fmt.METADATA, "fps", f"got {fps!r}, expected a number > 0")
     return SequenceFolder(
         path=path,

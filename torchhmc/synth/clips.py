@@ -27,10 +27,22 @@ from typing import Any
 from torchhmc.body.spec import BodySpec
 from torchhmc.camera.calibration import load_rig
 from torchhmc.errors import InputError
+from torchhmc.field_checks import (
+    MAX_SEED,
+    boolean,
+    check_fields,
+    checked,
+    integer,
+    number,
+    one_of,
+    optional,
+    required,
+    text,
+)
 from torchhmc.fingerprint import fingerprint
 from torchhmc.render.presets import load_preset
 from torchhmc.sequence.loader import SequenceFolder, open_sequence
-from torchhmc.synth.synthesis import centre_on_floor_area, load_clip, synthesize
+from torchhmc.synth.synthesis import LOOPS, VIDEOS, centre_on_floor_area, load_clip, synthesize
 
 log = logging.getLogger("torchhmc")
 
@@ -60,20 +72,24 @@ class ClipRequest:
     ``mp4`` or ``png``; fit_fps: the rate of the stored body-model fit (0: none).
     """
 
-    motion: str
-    skeleton: str | None = None
-    skeleton_map: str = "auto"
-    start: float = 0.0
-    clip: float | None = None
-    seconds: float = 10.0
-    loop: str = "none"
-    fps: float = 25.0
-    preset: str = "clean"
-    rig: str = "trinocular"
-    seed: int = 0
-    centre: bool = True
-    video: str = "mp4"
-    fit_fps: float = 5.0
+    motion: str = checked(required("motion", "a recording or a motion"))
+    skeleton: str | None = checked(optional(text("a path")), None)
+    skeleton_map: str = checked(text("auto, a conf/joint_map name or a path"), "auto")
+    start: float = checked(number(minimum=0), 0.0)
+    clip: float | None = checked(optional(number(above=0)), None)
+    seconds: float = checked(number(above=0), 10.0)
+    loop: str = checked(one_of(LOOPS), "none")
+    fps: float = checked(number(above=0), 25.0)
+    preset: str = checked(text("a preset name or a path"), "clean")
+    rig: str = checked(text("a rig name or a calibration file"), "trinocular")
+    seed: int = checked(integer(minimum=0, maximum=MAX_SEED), 0)
+    centre: bool = checked(boolean(), True)
+    video: str = checked(one_of(VIDEOS), "mp4")
+    fit_fps: float = checked(number(minimum=0), 5.0)
+
+    def __post_init__(self) -> None:
+        # checked, never changed: the stamp hashes the values as given
+        check_fields(self, None)
 
     def stamp(self) -> str:
         """The request's fingerprint: the hash of its fields as given (an int stays an int);

@@ -158,6 +158,8 @@ def _clip_bounds(
 
 
 LOOPS = ("none", "pingpong")
+#: How a rendered sequence stores its frames: H.264 videos or PNG files.
+VIDEOS = ("mp4", "png")
 
 
 def play_back_and_forth(joints: np.ndarray, frames: int) -> np.ndarray:
