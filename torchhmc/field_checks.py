@@ -11,12 +11,11 @@ the same checks by :func:`check_mapping`, and a single value by :func:`check`.
 
 A check is a :class:`Check`: what it expects (the words of the message), whether
 a value passes (:meth:`Check.accepts`) and the value in the field's type
-(:meth:`Check.convert`: an integer stays an int, a number becomes a float for a
-mapping's reader). A bool is never a number here: ``true`` for a count is a typo
-worth reporting. A config value read from Hydra may spell an integer as a whole float
-(``particles=1e3``): :meth:`Check.coerce` takes it; a value that passes is then
-made the field's type (:meth:`Check.convert`: an int given for a number becomes a
-float), and one that fails is reported as the user wrote it.
+(:meth:`Check.convert`: an int for an integer, a float for a number). A bool is
+never a number here: ``true`` for a count is a typo worth reporting. A config
+value read from Hydra may spell an integer as a whole float (``particles=1e3``):
+:meth:`Check.coerce` takes it; a value that passes is then made the field's type
+(:meth:`Check.read`), and one that fails is reported as the user wrote it.
 """
 
 from __future__ import annotations
@@ -24,6 +23,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Mapping
 from dataclasses import MISSING, Field, field, fields
+from numbers import Integral, Real
 from typing import Any
 
 from torchhmc.errors import InputError
@@ -89,15 +89,14 @@ class Check:
 
 
 def _is_int(value: Any) -> bool:
-    return isinstance(value, int) and not isinstance(value, bool)
+    """An integer (numpy's too; never a bool)."""
+    return isinstance(value, Integral) and not isinstance(value, bool)
 
 
 def is_number(value: Any) -> bool:
     """A finite real number (an int or a float, numpy's too; never a bool)."""
-    import numbers
-
     return (
-        isinstance(value, numbers.Real)
+        isinstance(value, Real)
         and not isinstance(value, bool)
         and type(value).__name__ != "bool_"
         and math.isfinite(value)
