@@ -30,12 +30,14 @@ from __future__ import annotations
 import contextlib
 import os
 
-from torchhmc.field_checks import integer
+from torchhmc.field_checks import integer, optional
 
 #: What each OpenMP runtime reads at load to put idle workers to sleep at once.
 #: libgomp (torch's and numba's): no spinning after a parallel region; Intel's
 #: libiomp5 (MKL builds that use it): sleep after 0 ms.
 QUIET_WAITING = {"OMP_WAIT_POLICY": "PASSIVE", "KMP_BLOCKTIME": "0"}
+#: The ``threads`` option's check: every pool's size, or null (the cores this process may use).
+THREADS = optional(integer(minimum=1))
 
 
 def available_cores() -> int:

@@ -26,7 +26,7 @@ from torchhmc import field_checks as fc
 from torchhmc.atomic import StagedFolder, atomic_write
 from torchhmc.errors import InputError
 from torchhmc.resources import config_dir
-from torchhmc.threads import default_threads, set_threads
+from torchhmc.threads import THREADS, default_threads, set_threads
 
 #: Exit status of a run stopped by Ctrl-C or SIGTERM (128 + SIGINT, the shell's convention).
 INTERRUPTED_STATUS = 130
@@ -514,7 +514,7 @@ def apply_threads(cfg: DictConfig, app: str) -> int:
     """Size the process's thread pools from the ``threads`` option (null: the cores
     this process may use, or ``OMP_NUM_THREADS`` where set) and return the count;
     see :mod:`torchhmc.threads`."""
-    asked = integer(cfg, "threads", app, minimum=1, optional=True)
+    asked = read(cfg, "threads", app, THREADS)
     count = default_threads() if asked is None else asked
     set_threads(count, torch_threads(cfg, count))
     return count

@@ -32,7 +32,8 @@ from torchhmc.field_checks import (
     optional,
     required,
 )
-from torchhmc.pipeline.settings import SEED, THREADS, TrackerSettings
+from torchhmc.pipeline.settings import SEED, TrackerSettings
+from torchhmc.threads import THREADS
 
 #: ``data``: what the job tracks (unset: it has nothing to track).
 _DATA = required(

@@ -32,6 +32,7 @@ from torchhmc.filters.smoothing import parse_smoothing
 from torchhmc.pipeline.auto_init import SearchKnobs
 from torchhmc.pipeline.config_files import check_device
 from torchhmc.pipeline.initial_pose import INIT_MODES
+from torchhmc.threads import THREADS
 
 #: A config group's value: a shipped name, a user's YAML file, or its mapping.
 Group = str | Path | Mapping[str, Any]
@@ -96,8 +97,6 @@ class TrackerSettings:
 
 #: A seed a user gives (the run generators' streams: torchhmc.filters.rng).
 SEED = integer(minimum=0, maximum=MAX_SEED)
-#: ``threads``: every pool's size (null: the cores this process may use; torchhmc.threads).
-THREADS = optional(integer(minimum=1))
 
 
 @dataclass(frozen=True)
