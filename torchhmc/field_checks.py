@@ -327,3 +327,7 @@ def from_mapping(
         return cls(**values, **given)
     except InputError as exc:  # named by the config's origin, as the other options
         raise InputError(origin, exc.field, exc.problem) from None
+
+
+#: A seed a user gives (the runs' streams, a clip's person and scene): 0 .. MAX_SEED.
+SEED = integer(minimum=0, maximum=MAX_SEED)

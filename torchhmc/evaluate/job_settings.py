@@ -24,6 +24,7 @@ from torchhmc.evaluate.cell import Cell
 from torchhmc.evaluate.metrics import MetricSettings
 from torchhmc.field_checks import (
     MAX_SEED,
+    SEED,
     boolean,
     check_fields,
     checked,
@@ -32,7 +33,7 @@ from torchhmc.field_checks import (
     optional,
     required,
 )
-from torchhmc.pipeline.settings import SEED, TrackerSettings
+from torchhmc.pipeline.settings import TrackerSettings
 from torchhmc.threads import THREADS
 
 #: ``data``: what the job tracks (unset: it has nothing to track).

@@ -17,7 +17,7 @@ from typing import Any
 
 from torchhmc.errors import InputError
 from torchhmc.field_checks import (
-    MAX_SEED,
+    SEED,
     boolean,
     check_fields,
     checked,
@@ -93,10 +93,6 @@ class TrackerSettings:
         # the GPU asked for must be there, the smoother's spelling read: their own messages
         check_device(str(self.device), self.origin)
         parse_smoothing(self.smooth, self.origin)
-
-
-#: A seed a user gives (the run generators' streams: torchhmc.filters.rng).
-SEED = integer(minimum=0, maximum=MAX_SEED)
 
 
 @dataclass(frozen=True)

@@ -28,11 +28,10 @@ from torchhmc.body.spec import BodySpec
 from torchhmc.camera.calibration import load_rig
 from torchhmc.errors import InputError
 from torchhmc.field_checks import (
-    MAX_SEED,
+    SEED,
     boolean,
     check_fields,
     checked,
-    integer,
     number,
     one_of,
     optional,
@@ -82,7 +81,7 @@ class ClipRequest:
     fps: float = checked(number(above=0), 25.0)
     preset: str = checked(text("a preset name or a path"), "clean")
     rig: str = checked(text("a rig name or a calibration file"), "trinocular")
-    seed: int = checked(integer(minimum=0, maximum=MAX_SEED), 0)
+    seed: int = checked(SEED, 0)
     centre: bool = checked(boolean(), True)
     video: str = checked(one_of(VIDEOS), "mp4")
     fit_fps: float = checked(number(minimum=0), 5.0)
