@@ -25,7 +25,7 @@ start: 0                      # first frame
 frames: null                  # how many frames (null: to the end)
 init: ground_truth            # the first pose: fitted to the first frames of the truth (auto: found in the images, searched as auto_init says)
 init_file: null
-auto_init:                    # with init=auto: the search for the first pose (docs/tracking.md); the defaults are SearchKnobs' (torchhmc/pipeline/auto_init.py)
+auto_init:                    # with init=auto: the search for the first pose (docs/tracking.md); the defaults are SearchKnobs' (torchhmc/initial_pose/auto_search.py)
   particles: 3000             # particles of the search on the first frame (an integer >= 1)
   layers: 12                  # its annealing layers (an integer >= 1)
   twin_particles: 2000        # particles of the second search, from the best pose turned by 180 degrees

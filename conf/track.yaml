@@ -20,7 +20,7 @@ init: null                    # null: ground_truth where the sequence has truth,
 init_file: null               # with init=file: a YAML of DOF values (degrees, metres) or an .npz with `pose`
 init_noise: 1.0               # the initial particles' spread, in units of the dynamics' std
 dynamics_scale: 1.0           # multiplies the filter's dynamics std (and its refine stage's)
-auto_init:                    # init=auto's search for the first pose (docs/tracking.md); the defaults are SearchKnobs' (torchhmc/pipeline/auto_init.py)
+auto_init:                    # init=auto's search for the first pose (docs/tracking.md); the defaults are SearchKnobs' (torchhmc/initial_pose/auto_search.py)
   particles: 3000             # particles of the search on the first frame (an integer >= 1)
   layers: 12                  # its annealing layers (an integer >= 1)
   twin_particles: 2000        # particles of the second search, from the best pose turned by 180 degrees

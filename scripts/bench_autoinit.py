@@ -103,7 +103,7 @@ def joint_errors(joints: np.ndarray, names: tuple[str, ...], truth, frames: np.n
 def first_pose(rec: Path, truth, start: int) -> dict[str, float]:
     """init=auto in the library: the first pose's root and joint errors (mm) and time."""
     from torchhmc.body.model import BodyModel
-    from torchhmc.pipeline.auto_init import standing_height
+    from torchhmc.initial_pose.auto_search import standing_height
     from torchhmc.pipeline.settings import TrackerSettings
     from torchhmc.pipeline.tracker import build_tracker
     from torchhmc.sequence.loader import open_sequence

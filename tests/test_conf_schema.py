@@ -23,8 +23,8 @@ from torchhmc.cues.likelihood import SHARED
 from torchhmc.cues.registry import cue_types
 from torchhmc.evaluate.job_settings import StudyJob
 from torchhmc.evaluate.metrics import MetricSettings
+from torchhmc.initial_pose.auto_search import SearchKnobs
 from torchhmc.observe.observation import RULES as OBSERVE_RULES
-from torchhmc.pipeline.auto_init import SearchKnobs
 from torchhmc.pipeline.settings import TrackerSettings, TrackRun
 
 CONF = Path(__file__).resolve().parents[1] / "conf"

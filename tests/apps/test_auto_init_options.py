@@ -22,8 +22,8 @@ from torchhmc.body.model import BodyModel
 from torchhmc.camera.calibration import load_rig
 from torchhmc.errors import InputError
 from torchhmc.fingerprint import fingerprint
-from torchhmc.pipeline import initial_pose
-from torchhmc.pipeline.auto_init import SearchKnobs
+from torchhmc.initial_pose import choice
+from torchhmc.initial_pose.auto_search import SearchKnobs
 from torchhmc.resources import config_dir
 from torchhmc.sequence import format as fmt
 from torchhmc.sequence.writer import SequenceWriter
@@ -69,7 +69,7 @@ def received(monkeypatch: pytest.MonkeyPatch) -> list[SearchKnobs]:
         calls.append(knobs)
         raise InputError("recorder", "init", "stopped before the search")
 
-    monkeypatch.setattr(initial_pose, "auto_initial_pose", record)
+    monkeypatch.setattr(choice, "auto_initial_pose", record)
     return calls
 
 

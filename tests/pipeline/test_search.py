@@ -54,8 +54,8 @@ def test_the_truths_fit_covers_every_truth_frame_and_is_handed_out_as_a_copy(
 ) -> None:
     from types import SimpleNamespace
 
+    from torchhmc.initial_pose.truth_fit import TruthFits
     from torchhmc.pipeline.tracking import truth_poses
-    from torchhmc.pipeline.truth_fit import TruthFits
 
     monkeypatch.setenv("TORCHHMC_CACHE", str(tmp_path / "user-cache"))
     spec = model.spec

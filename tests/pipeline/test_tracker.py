@@ -9,9 +9,9 @@ import sys
 import pytest
 import yaml
 
+from torchhmc.config_files import group_values
 from torchhmc.errors import InputError
 from torchhmc.pipeline import SearchKnobs, TrackerSettings
-from torchhmc.pipeline.config_files import group_values
 from torchhmc.pipeline.tracker import body_spec
 from torchhmc.resources import config_dir
 

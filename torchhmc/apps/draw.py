@@ -26,8 +26,8 @@ from torchhmc.body.model import BodyModel
 from torchhmc.body.spec import BodySpec, parse_body_spec
 from torchhmc.camera.calibration import rig_from_config
 from torchhmc.camera.rig import Rig
+from torchhmc.config_files import pose_values
 from torchhmc.cues.likelihood import CueSettings
-from torchhmc.pipeline.config_files import pose_values
 from torchhmc.resources import CONFIG_PACKAGE
 from torchhmc.viz.draw import blank_views, draw_cones, tile_views, write_png
 

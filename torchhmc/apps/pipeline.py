@@ -14,7 +14,7 @@ from omegaconf import DictConfig
 from torchhmc.apps.common import config_options, group_node, group_source, plain
 from torchhmc.body.spec import BodySpec
 from torchhmc.field_checks import from_mapping
-from torchhmc.pipeline.auto_init import KNOBS_NAME, SearchKnobs
+from torchhmc.initial_pose.auto_search import KNOBS_NAME, SearchKnobs
 from torchhmc.pipeline.settings import TrackerSettings
 
 

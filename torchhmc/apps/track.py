@@ -31,9 +31,9 @@ from torchhmc.apps.pipeline import settings_from_config
 from torchhmc.atomic import PARTIAL, StagedFolder
 from torchhmc.body.spec import BodySpec, parse_body_spec
 from torchhmc.errors import InputError
+from torchhmc.initial_pose.choice import warn_unseen
 from torchhmc.observe.observation import Observation
 from torchhmc.pipeline.fit_check import FitCheck, fit_check, poor_fit_message
-from torchhmc.pipeline.initial_pose import warn_unseen
 from torchhmc.pipeline.outputs import (
     LiveOutputs,
     write_error_plot,

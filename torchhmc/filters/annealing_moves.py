@@ -5,7 +5,7 @@ of Deutscher and Reid's annealed particle filter beyond a fixed random walk.
   exponent beta (R,) found by bisection (:func:`find_exponent`) so that a given
   share of the particles survives (:func:`survival_rate`). The one annealing
   step of APF, PARTITIONED ANNEALED (on a partition's likelihood increment) and
-  the automatic initialisation (:mod:`torchhmc.pipeline.auto_init`); their moves
+  the automatic initialisation (:mod:`torchhmc.initial_pose.auto_search`); their moves
   are the one random walk, :meth:`torchhmc.filters.dynamics.RandomWalk.move`.
 - **Adaptive diffusion** ("soft partitioning"): a layer's children are moved by
   Gaussian noise whose covariance is ``scale`` times the covariance of the

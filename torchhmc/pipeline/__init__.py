@@ -8,13 +8,12 @@ Hydra, and the search diagnostic that judges it.
 
 settings.py (TrackerSettings), tracker.py (Tracker, build_tracker),
 filter_config.py (conf/filter's options, random walk, refine stage),
-initial_pose.py, config_files.py (plain YAML and shipped groups by name),
 tracking.py (the frame loop), outputs.py (the run folder), writer.py (the
-thread that writes the per-frame outputs beside the loop), truth_fit.py (the
-fit of the ground truth, once per sequence, stored beside it), progress.py
-(what the long start-up steps say), search.py (the search diagnostic). The
-names below load on first use, so that torchhmc.pipeline.tracking can import
-torchhmc.pipeline.search without a cycle.
+thread that writes the per-frame outputs beside the loop), search.py (the
+search diagnostic). The first pose (init: ground_truth, file, auto) and the
+truth fit are the stage below, torchhmc.initial_pose; SearchKnobs and
+TruthFits are re-exported here. The names below load on first use, so that
+torchhmc.pipeline.tracking can import torchhmc.pipeline.search without a cycle.
 """
 
 from __future__ import annotations
@@ -24,10 +23,10 @@ from typing import Any
 
 _EXPORTS = {
     "TrackerSettings": "torchhmc.pipeline.settings",
-    "SearchKnobs": "torchhmc.pipeline.auto_init",
+    "SearchKnobs": "torchhmc.initial_pose.auto_search",
     "Tracker": "torchhmc.pipeline.tracker",
     "build_tracker": "torchhmc.pipeline.tracker",
-    "TruthFits": "torchhmc.pipeline.truth_fit",
+    "TruthFits": "torchhmc.initial_pose.truth_fit",
 }
 
 __all__ = list(_EXPORTS)

@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from torchhmc.config_files import check_device
 from torchhmc.errors import InputError
 from torchhmc.field_checks import (
     SEED,
@@ -29,9 +30,8 @@ from torchhmc.field_checks import (
     required,
 )
 from torchhmc.filters.smoothing import parse_smoothing
-from torchhmc.pipeline.auto_init import SearchKnobs
-from torchhmc.pipeline.config_files import check_device
-from torchhmc.pipeline.initial_pose import INIT_MODES
+from torchhmc.initial_pose.auto_search import SearchKnobs
+from torchhmc.initial_pose.choice import INIT_MODES
 from torchhmc.threads import THREADS
 
 #: A config group's value: a shipped name, a user's YAML file, or its mapping.
@@ -46,9 +46,9 @@ class TrackerSettings:
     one tensor; start: the frame tracking starts at (the initial pose is fitted
     there); init: ``ground_truth``, ``file`` (with ``init_file``, a YAML of
     DOF values in degrees and metres, or an .npz with ``pose``), ``auto`` (found
-    in the images: torchhmc.pipeline.auto_init) or None (``ground_truth`` where
+    in the images: torchhmc.initial_pose.auto_search) or None (``ground_truth`` where
     the sequence has ground truth, else ``auto``); auto_init: the search of
-    ``init=auto``, a :class:`torchhmc.pipeline.auto_init.SearchKnobs` (its
+    ``init=auto``, a :class:`torchhmc.initial_pose.auto_search.SearchKnobs` (its
     particles, layers and spreads, each checked when made); init_noise:
     the initial particles' spread in units of the dynamics' std;
     dynamics_scale: multiplies the filter's random walk (and refine stage);
@@ -71,7 +71,7 @@ class TrackerSettings:
     init: str | None = checked(optional(one_of(INIT_MODES)), None)
     init_file: str | Path | None = checked(optional(instance_of((str, Path), "a path")), None)
     auto_init: SearchKnobs = checked(
-        instance_of(SearchKnobs, "a torchhmc.pipeline.auto_init.SearchKnobs"),
+        instance_of(SearchKnobs, "a torchhmc.initial_pose.auto_search.SearchKnobs"),
         default_factory=SearchKnobs,
     )
     init_noise: float = checked(number(minimum=0), 1.0)

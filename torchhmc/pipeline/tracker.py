@@ -20,12 +20,16 @@ import torch
 
 from torchhmc.body.model import BodyModel
 from torchhmc.body.spec import BodySpec, load_body_spec, parse_body_spec
+from torchhmc.config_files import group_values
 from torchhmc.cues.likelihood import CueSettings, Likelihood, check_layers, cue_settings
 from torchhmc.errors import InputError
 from torchhmc.filters.base import ParticleFilter
 from torchhmc.filters.dynamics import RandomWalk
 from torchhmc.filters.registry import make_filter
 from torchhmc.filters.smoothing import Smoothing, parse_smoothing
+from torchhmc.initial_pose.auto_search import AUTO_INIT_LAYERS
+from torchhmc.initial_pose.choice import initial_pose, resolve_init
+from torchhmc.initial_pose.truth_fit import TruthFits
 from torchhmc.observe.observation import (
     Observation,
     Observer,
@@ -33,8 +37,6 @@ from torchhmc.observe.observation import (
     makeable_layers,
     observer_for_sequence,
 )
-from torchhmc.pipeline.auto_init import AUTO_INIT_LAYERS
-from torchhmc.pipeline.config_files import group_values
 from torchhmc.pipeline.filter_config import (
     CONVERTED_FILTER_KEYS,
     converted_filter_option,
@@ -43,7 +45,6 @@ from torchhmc.pipeline.filter_config import (
     time_power,
 )
 from torchhmc.pipeline.fit_check import FitMeter
-from torchhmc.pipeline.initial_pose import initial_pose, resolve_init
 from torchhmc.pipeline.settings import TrackerSettings
 from torchhmc.pipeline.smoothing import smooth_clouds
 from torchhmc.pipeline.tracking import (
@@ -54,7 +55,6 @@ from torchhmc.pipeline.tracking import (
     TrackResult,
     track,
 )
-from torchhmc.pipeline.truth_fit import TruthFits
 from torchhmc.resources import config_file
 from torchhmc.sequence.loader import Frame, SequenceFolder
 
@@ -67,7 +67,7 @@ class Tracker:
     initial particles' spread; runs: the independent runs the filter was built
     for; start: the frame the prior belongs to; fits: the truth fits of this tracker
     (the initial pose's and the search diagnostic's are one, computed once per
-    sequence and body and kept beside the sequence: torchhmc.pipeline.truth_fit);
+    sequence and body and kept beside the sequence: torchhmc.initial_pose.truth_fit);
     background_source: where the silhouettes' background came from: "plates", or the
     frames it was learned from ("clip", "start"; "+segmenter" where it was learned
     outside a person segmenter's masks); None for the sequence's own masks;

@@ -25,11 +25,11 @@ from torchhmc.cues.likelihood import Likelihood, PreparedObservation, ScoringInt
 from torchhmc.filters.base import ParticleFilter
 from torchhmc.filters.rng import seeded_generators
 from torchhmc.filters.state import FilterState
+from torchhmc.initial_pose.truth_fit import TruthFits
 from torchhmc.observe.observation import Observation, Observer
 from torchhmc.pipeline.fit_check import FitMeter
 from torchhmc.pipeline.search import SearchDiagnostic, search_diagnostic
 from torchhmc.pipeline.smoothing import SmoothedTrack
-from torchhmc.pipeline.truth_fit import TruthFits
 from torchhmc.sequence.format import GroundTruth
 from torchhmc.sequence.loader import Frame, SequenceFolder
 
@@ -373,7 +373,7 @@ def truth_poses(
     The fit is the model's best pose for the truth (torchhmc.motion.retarget),
     the reference the search diagnostic scores the estimates against. It takes
     seconds, so it is made once per sequence and body and kept beside the
-    sequence (``fits``: :class:`torchhmc.pipeline.truth_fit.TruthFits`; None: a
+    sequence (``fits``: :class:`torchhmc.initial_pose.truth_fit.TruthFits`; None: a
     new one, which reads that file)."""
     poses = (fits or TruthFits()).poses(sequence, spec)
     return None if poses is None else torch.from_numpy(poses).float()

@@ -47,9 +47,9 @@ from torchhmc.filters.annealing_moves import temper
 from torchhmc.filters.dynamics import RandomWalk
 from torchhmc.filters.resampling import multinomial
 from torchhmc.filters.rng import per_run_randn
+from torchhmc.initial_pose.progress import counted
 from torchhmc.observe.hull import HullEstimate, locate_person
 from torchhmc.observe.observation import Observation, Observer
-from torchhmc.pipeline.progress import counted
 from torchhmc.sequence.loader import SequenceFolder
 
 log = logging.getLogger("torchhmc")

@@ -1,6 +1,6 @@
 """The tracker's start: the subject's body and the first pose, fitted to the ground
 truth (``init="ground_truth"``), read from a file (``init="file"``) or found in
-the images alone (``init="auto"``, :mod:`torchhmc.pipeline.auto_init`). Left
+the images alone (``init="auto"``, :mod:`torchhmc.initial_pose.auto_search`). Left
 unset (None), it is ``ground_truth`` for a sequence with ground truth (the
 studies) and ``auto`` for one without (a user's recording), said in one
 logged line (:func:`resolve_init`)."""
@@ -17,13 +17,13 @@ import torch
 from torchhmc.body.model import BodyModel
 from torchhmc.body.spec import BodySpec
 from torchhmc.camera.rig import Rig
+from torchhmc.config_files import pose_values, read_yaml
 from torchhmc.cues.likelihood import CueSettings
 from torchhmc.errors import InputError
+from torchhmc.initial_pose.auto_search import SearchKnobs, auto_initial_pose
+from torchhmc.initial_pose.truth_fit import TruthFits
 from torchhmc.motion.retarget import subject_from_recording
 from torchhmc.observe.observation import Observer
-from torchhmc.pipeline.auto_init import SearchKnobs, auto_initial_pose
-from torchhmc.pipeline.config_files import pose_values, read_yaml
-from torchhmc.pipeline.truth_fit import TruthFits
 from torchhmc.sequence.loader import SequenceFolder
 
 log = logging.getLogger("torchhmc")
@@ -65,14 +65,14 @@ def initial_pose(
     ``ground_truth``: the body sized to the sequence's recorded joints and the
     pose of frame ``start`` in that body's fit to the whole ground truth, the
     fit the search diagnostic scores too (``fits``, stored beside the sequence:
-    :mod:`torchhmc.pipeline.truth_fit`; None: a new :class:`TruthFits`);
+    :mod:`torchhmc.initial_pose.truth_fit`; None: a new :class:`TruthFits`);
     ``file``: ``spec`` itself and the pose in ``init_file``, a YAML of DOF values
     (degrees, metres) or an .npz holding ``pose`` (D,) in radians and metres;
     ``auto``: ``spec`` scaled
     to the silhouettes' height and the pose searched in the first frames, seen
     through ``observer``, scored with ``cues`` and searched with ``knobs`` (None:
-    the defaults, :class:`torchhmc.pipeline.auto_init.SearchKnobs`)
-    (:func:`torchhmc.pipeline.auto_init.auto_initial_pose`); None: as
+    the defaults, :class:`torchhmc.initial_pose.auto_search.SearchKnobs`)
+    (:func:`torchhmc.initial_pose.auto_search.auto_initial_pose`); None: as
     :func:`resolve_init` says. ``source`` names the settings in errors about
     ``init`` and ``init_file``.
     """

@@ -14,8 +14,8 @@ import pytest
 import torch
 
 from torchhmc.body.model import BodyModel
-from torchhmc.pipeline import truth_fit
-from torchhmc.pipeline.truth_fit import CACHE_FOLDER, TruthFits, fit_fingerprint, fit_truth
+from torchhmc.initial_pose import truth_fit
+from torchhmc.initial_pose.truth_fit import CACHE_FOLDER, TruthFits, fit_fingerprint, fit_truth
 
 
 def _clip(folder: Path, model: BodyModel, frames: int = 4, shift: float = 0.0) -> SimpleNamespace:
@@ -145,7 +145,7 @@ def test_a_stored_fit_never_imports_the_optimiser(
         "from pathlib import Path\n"
         "import numpy as np\n"
         "from torchhmc.body.model import BodyModel\n"
-        "from torchhmc.pipeline.truth_fit import TruthFits\n"
+        "from torchhmc.initial_pose.truth_fit import TruthFits\n"
         "model = BodyModel.load('cones22')\n"
         f"joints = np.load({str(tmp_path / 'joints.npy')!r})\n"
         "truth = SimpleNamespace(joints=joints, names=model.spec.evaluation_joint_names,\n"

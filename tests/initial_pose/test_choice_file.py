@@ -9,7 +9,7 @@ import pytest
 
 from torchhmc.body.model import BodyModel
 from torchhmc.errors import InputError
-from torchhmc.pipeline.initial_pose import initial_pose
+from torchhmc.initial_pose.choice import initial_pose
 
 
 def test_a_pose_outside_the_limits_is_clamped_and_said(
@@ -50,7 +50,7 @@ def test_a_camera_that_cannot_see_the_person_is_said(caplog: pytest.LogCaptureFi
 
     from torchhmc.camera.calibration import load_rig
     from torchhmc.camera.rig import Rig
-    from torchhmc.pipeline.initial_pose import warn_unseen
+    from torchhmc.initial_pose.choice import warn_unseen
 
     model = BodyModel.load("cones22")
     rig = load_rig("trinocular")

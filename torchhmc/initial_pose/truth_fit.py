@@ -35,7 +35,7 @@ import torch
 from torchhmc.atomic import atomic_write
 from torchhmc.body.spec import BodySpec
 from torchhmc.fingerprint import fingerprint
-from torchhmc.pipeline.progress import busy
+from torchhmc.initial_pose.progress import busy
 from torchhmc.sequence.loader import SequenceFolder
 
 log = logging.getLogger("torchhmc")

@@ -18,16 +18,16 @@ from torchhmc.body.model import BodyModel
 from torchhmc.camera.calibration import load_rig
 from torchhmc.cues.likelihood import CueSettings, Likelihood
 from torchhmc.errors import InputError
-from torchhmc.observe.hull import locate_person, rig_centre
-from torchhmc.observe.observation import Observer, observer_for_sequence
-from torchhmc.pipeline.auto_init import (
+from torchhmc.initial_pose.auto_search import (
     SearchKnobs,
     anneal,
     auto_initial_pose,
     face_votes,
     standing_height,
 )
-from torchhmc.pipeline.initial_pose import resolve_init
+from torchhmc.initial_pose.choice import resolve_init
+from torchhmc.observe.hull import locate_person, rig_centre
+from torchhmc.observe.observation import Observer, observer_for_sequence
 from torchhmc.pipeline.settings import TrackerSettings
 from torchhmc.sequence.loader import open_sequence
 
@@ -129,7 +129,7 @@ def walk(tmp_path_factory: pytest.TempPathFactory):
 def test_auto_init_finds_a_rendered_walker(walk, monkeypatch: pytest.MonkeyPatch) -> None:
     from contextlib import contextmanager
 
-    from torchhmc.pipeline import auto_init
+    from torchhmc.initial_pose import auto_search
 
     shown: dict[str, int] = {}
 
@@ -142,7 +142,7 @@ def test_auto_init_finds_a_rendered_walker(walk, monkeypatch: pytest.MonkeyPatch
 
         yield count
 
-    monkeypatch.setattr(auto_init, "counted", counted)
+    monkeypatch.setattr(auto_search, "counted", counted)
     seq = open_sequence(walk.path)
     spec = BodyModel.load("cones22").spec
     found = auto_initial_pose(spec, seq, observer_for_sequence({}, seq), CueSettings(), knobs=SMALL)
