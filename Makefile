@@ -21,11 +21,14 @@ demo: $(STAMP)
 	$(VENV)/bin/torchhmc-draw out=outputs/demo/model overwrite=true
 	$(VENV)/bin/torchhmc-track data=default budget=1000 out=outputs/demo/track overwrite=true
 
-# One worker per core (pytest-xdist), a test file per worker so its module fixtures are
-# built once; each worker's pools take one thread, so the workers share the cores
-# rather than oversubscribe them (torchhmc/threads.py reads OMP_NUM_THREADS).
+# One worker per core (pytest-xdist), at most four (each holds torch, numba and its
+# test scenes: a large machine must not run out of memory), a test file per worker so
+# its module fixtures are built once; each worker's pools take one thread, so the
+# workers share the cores rather than oversubscribe them (torchhmc/threads.py reads
+# OMP_NUM_THREADS).
+TEST_WORKERS ?= $(shell $(PYTHON) -c "import os; n = len(os.sched_getaffinity(0)) if hasattr(os, 'sched_getaffinity') else os.cpu_count() or 1; print(min(4, n))")
 test: $(STAMP)
-	OMP_NUM_THREADS=1 $(PY) -m pytest -q -n auto --dist loadfile
+	OMP_NUM_THREADS=1 $(PY) -m pytest -q -n $(TEST_WORKERS) --dist loadfile
 
 # The slow tests run with the optional person segmenter (docs/observe.md: the LiteRT
 # runtime, and the mediapipe wheel for its models only, without its dependencies).
