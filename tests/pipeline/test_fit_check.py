@@ -104,6 +104,16 @@ def test_verdict_and_message() -> None:
     )
     segmented = poor_fit_message(check, "clip+segmenter")
     assert "person segmenter's masks" in segmented and "background plates" in segmented
+    # one camera off while the mean over cameras passes: poor, that camera named
+    one_off = good.copy()
+    one_off[:, 1, 2] = 0.6  # camera b: 60% of the model off its silhouette; mean 0.27
+    lenient = FitThresholds(unexplained=0.5, outside=0.3, worst_outside=0.7)
+    assert not fit_check(one_off, ("a", "b", "c"), lenient).poor
+    check = fit_check(one_off, ("a", "b", "c"), FitThresholds(0.5, 0.3, worst_outside=0.5))
+    assert check.outside_share < 0.3 and check.poor
+    assert check.as_dict()["worst_camera"] == "b" and check.worst_outside_share == 0.6
+    said = poor_fit_message(check, "plates")
+    assert "in camera 'b' the model lies off the silhouette" in said and "\n" not in said
     empty = np.full((4, 3, 3), np.nan)
     assert fit_check(empty, ("a", "b", "c"), thresholds).poor  # nothing seen: not ok
     # silhouettes with no foreground at all (the person absorbed into the background): the

@@ -16,8 +16,10 @@ foreground and a model off it (outside high); a model lost beside the person
 leaves both high; a model that covers a part of a larger silhouette (a body too
 small, another person) leaves the foreground unexplained. Over the run, each
 camera's median over the frames measured; the run's figures are the mean of
-those over the cameras. A run is **poor** when either exceeds its threshold (:data:`THRESHOLDS`,
-set on tuning runs by the rule in docs/tracking.md, "Fit check"); the tracker
+those over the cameras. A run is **poor** when either exceeds its threshold, or when the
+worst camera's outside share exceeds its own (one camera where the model lies off the
+silhouette, which the mean over cameras hides) (:data:`THRESHOLDS`, set on tuning runs
+by the rule in docs/tracking.md, "Fit check"); the tracker
 then says so in one line naming the likely cause and the fix
 (:func:`poor_fit_message`), and torchhmc-track marks metrics.json and exits 2.
 """
@@ -48,14 +50,16 @@ FIRST_FRAMES = 5
 class FitThresholds:
     """A run is poor when the mean over cameras of the per-camera median share of the
     foreground left unexplained exceeds ``unexplained``, or that of the model's points
-    outside the foreground exceeds ``outside`` (shares in [0, 1])."""
+    outside the foreground exceeds ``outside``, or the largest of the per-camera
+    outside shares exceeds ``worst_outside`` (shares in [0, 1])."""
 
     unexplained: float
     outside: float
+    worst_outside: float = 1.0
 
 
 #: Set by the rule written before the tuning runs (docs/tracking.md, "Fit check").
-THRESHOLDS = FitThresholds(unexplained=0.337, outside=0.54)
+THRESHOLDS = FitThresholds(unexplained=0.337, outside=0.54, worst_outside=0.58)
 
 
 class FitMeter:
@@ -154,10 +158,22 @@ class FitCheck:
         return _mean(self.outside)
 
     @property
+    def worst_outside_share(self) -> float:
+        """The largest per-camera outside share (NaN where no camera measured one)."""
+        finite = self.outside[np.isfinite(self.outside)]
+        return float(finite.max()) if len(finite) else float("nan")
+
+    @property
+    def worst_camera(self) -> str:
+        """The camera of :attr:`worst_outside_share` (the first where none measured)."""
+        return self.names[int(np.nanargmax(np.where(np.isnan(self.outside), -1, self.outside)))]
+
+    @property
     def poor(self) -> bool:
-        """Either share above its threshold (a camera-less run, NaN, counts as poor)."""
-        u, o = self.unexplained_share, self.outside_share
-        return not (u <= self.thresholds.unexplained and o <= self.thresholds.outside)
+        """A share above its threshold (a camera-less run, NaN, counts as poor)."""
+        u, o, w = self.unexplained_share, self.outside_share, self.worst_outside_share
+        t = self.thresholds
+        return not (u <= t.unexplained and o <= t.outside and w <= t.worst_outside)
 
     def as_dict(self) -> dict[str, Any]:
         """metrics.json's ``fit_check`` entry."""
@@ -172,6 +188,8 @@ class FitCheck:
             "verdict": "poor" if self.poor else "ok",
             "unexplained_share": _rounded(self.unexplained_share),
             "outside_share": _rounded(self.outside_share),
+            "worst_outside_share": _rounded(self.worst_outside_share),
+            "worst_camera": self.worst_camera,
             "unexplained_per_camera": rounded(self.unexplained),
             "outside_per_camera": rounded(self.outside),
             "foreground_share_first": _rounded(self.foreground_first),
@@ -179,6 +197,7 @@ class FitCheck:
             "thresholds": {
                 "unexplained": self.thresholds.unexplained,
                 "outside": self.thresholds.outside,
+                "worst_outside": self.thresholds.worst_outside,
             },
         }
 
@@ -224,8 +243,7 @@ def poor_fit_message(check: FitCheck, background: str | None) -> str:
     the recording it was learned from ("clip", "start", with "+segmenter" where it was
     learned outside a person segmenter's masks), or None (the sequence's own masks).
     """
-    u, o = check.unexplained_share, check.outside_share
-    worst = check.names[int(np.nanargmax(np.where(np.isnan(check.outside), -1, check.outside)))]
+    u, o, t = check.unexplained_share, check.outside_share, check.thresholds
     # no foreground in any measured frame: nothing to explain (the silhouettes are empty)
     left = (
         "the silhouettes are empty"
@@ -235,8 +253,8 @@ def poor_fit_message(check: FitCheck, background: str | None) -> str:
     measured = (
         f"{left} and {o:.0%} of the model "
         f"lies outside it (medians over {check.frames} frames, mean of the cameras; worst "
-        f"camera {worst!r}; thresholds {check.thresholds.unexplained:.0%} and "
-        f"{check.thresholds.outside:.0%})"
+        f"camera {check.worst_camera!r}, {check.worst_outside_share:.0%} outside; thresholds "
+        f"{t.unexplained:.0%}, {t.outside:.0%} and {t.worst_outside:.0%} for one camera)"
     )
     segmenter = (
         "a person segmenter (observe.person_segmenter=pose, the segment extra: docs/observe.md)"
@@ -261,12 +279,21 @@ def poor_fit_message(check: FitCheck, background: str | None) -> str:
             "record background plates (background/CAM.png, or a short clip of the empty scene "
             f"background/CAM.mp4: docs/sequences.md), or use {segmenter}"
         )
-    elif u > check.thresholds.unexplained and o <= check.thresholds.outside:
+    elif u > t.unexplained and o <= t.outside and check.worst_outside_share <= t.worst_outside:
         cause = (
             "the model covers only part of the silhouettes (another person, a moving object, "
             "a body too small)"
         )
         fix = f"start= at a frame where the person is seen alone and whole, or {segmenter}"
+    elif u <= t.unexplained and o <= t.outside:  # only the worst camera's share is over
+        cause = (
+            f"in camera {check.worst_camera!r} the model lies off the silhouette while the "
+            "other cameras fit (that camera's silhouettes or calibration, or a track lost there)"
+        )
+        fix = (
+            f"check camera {check.worst_camera!r}'s calibration and plate (the overlay shows its "
+            "silhouette and the model), or start= at a frame where the person is seen whole"
+        )
     else:
         cause = "the model is far from the silhouettes (a wrong first pose, or the track was lost)"
         fix = (
