@@ -21,11 +21,8 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from hydra import compose, initialize_config_module
 
-from torchhmc.apps.common import plain
-from torchhmc.apps.pipeline import settings_from_config
-from torchhmc.body.spec import parse_body_spec
+from torchhmc.apps.pipeline import composed_settings
 from torchhmc.pipeline.tracker import build_tracker
 from torchhmc.sequence.loader import open_sequence
 
@@ -44,15 +41,8 @@ def main() -> None:
         seq = open_sequence(path)
         for name in args.filters.split(","):
             overrides = [f"data={path}", f"filter={name}", *args.override]
-            with initialize_config_module("torchhmc.conf", version_base="1.3"):
-                cfg = compose("track", overrides=overrides)
-            cues = next(
-                (o.split("=", 1)[1] for o in args.override if o.startswith("cues=")), "all_edges"
-            )
-            choices = {"filter": name, "cues": cues, "observe": "default", "body": "cones22"}
-            spec = parse_body_spec(plain(cfg.body, "body"), "conf/body")
-            settings = settings_from_config(
-                cfg, choices, spec, "script", budget=args.budget, runs=args.runs, start=0
+            settings = composed_settings(
+                overrides, "script", budget=args.budget, runs=args.runs, start=0
             )
             tracker = build_tracker(settings, seq)
             stop = None if args.frames is None else args.frames

@@ -26,11 +26,8 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from hydra import compose, initialize_config_module
 
-from torchhmc.apps.common import plain
-from torchhmc.apps.pipeline import settings_from_config
-from torchhmc.body.spec import parse_body_spec
+from torchhmc.apps.pipeline import composed_settings
 from torchhmc.evaluate.paired import Estimate, paired_difference
 from torchhmc.filters.smoothing import parse_smoothing
 from torchhmc.pipeline.smoothing import smooth_clouds
@@ -69,18 +66,8 @@ def main() -> None:
     for path in args.sequences:
         seq = open_sequence(path)
         overrides = [f"data={path}", f"filter={args.filter}", *args.override]
-        with initialize_config_module("torchhmc.conf", version_base="1.3"):
-            cfg = compose("track", overrides=overrides)
-        cues = next((o.split("=", 1)[1] for o in args.override if o.startswith("cues=")), None)
-        choices = {
-            "filter": args.filter,
-            "cues": cues or "all_edges",
-            "observe": "default",
-            "body": "cones22",
-        }
-        spec = parse_body_spec(plain(cfg.body, "body"), "conf/body")
-        settings = settings_from_config(
-            cfg, choices, spec, "script", budget=args.budget, runs=args.runs, start=0, device="cpu"
+        settings = composed_settings(
+            overrides, "script", budget=args.budget, runs=args.runs, start=0, device="cpu"
         )
         tracker = build_tracker(settings, seq)
         tracker.smoothing = methods[0]  # the loop keeps the clouds for a smoother

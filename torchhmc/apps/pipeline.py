@@ -7,12 +7,14 @@ from those plain settings; only this module reads the config.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Any
 
+from hydra import compose, initialize_config_module
 from omegaconf import DictConfig
 
 from torchhmc.apps.common import config_options, group_node, group_source, plain
-from torchhmc.body.spec import BodySpec
+from torchhmc.body.spec import BodySpec, parse_body_spec
 from torchhmc.field_checks import from_mapping
 from torchhmc.initial_pose.auto_search import KNOBS_NAME, SearchKnobs
 from torchhmc.pipeline.settings import TrackerSettings
@@ -62,3 +64,15 @@ def settings_from_config(
         **{**config_options(cfg, TrackerSettings, TRACKER_OPTIONS), **given},
         origin=origin,
     )
+
+
+def composed_settings(overrides: Sequence[str], origin: str, **given: Any) -> TrackerSettings:
+    """The tracker's settings that ``torchhmc-track OVERRIDES...`` would read, composed
+    outside an app (Hydra's compose API: scripts, notebooks); ``given`` replaces options.
+    The groups are named by the choices the composition made (``cues=all``,
+    ``observe=...``), as in a Hydra run."""
+    with initialize_config_module("torchhmc.conf", version_base="1.3"):
+        cfg = compose("track", overrides=list(overrides), return_hydra_config=True)
+    choices = dict(cfg.hydra.runtime.choices)
+    spec = parse_body_spec(group_node(cfg, "body"), group_source("body", choices))
+    return settings_from_config(cfg, choices, spec, origin, **given)
