@@ -61,7 +61,7 @@ def _study(name: str, *overrides: str) -> dict:
     return OmegaConf.to_container(cfg, resolve=False)
 
 
-@pytest.mark.parametrize("study", ["paper", "paper_pingpong", "tune"])
+@pytest.mark.parametrize("study", ["paper", "paper_pingpong", "tune", "full"])
 def test_study_clips_resolve_from_any_folder(
     study: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
@@ -143,48 +143,98 @@ def test_study_paper_runs_from_a_temporary_folder(tmp_path: Path) -> None:
     assert f"is not in mocap={tmp_path}, expected the folder of the recordings" in wrong.stderr
 
 
-#: The paper grid's motion classes (docs/study.md, "The recordings"): clip -> class.
-PAPER_CLASSES = {
-    "walking": "walking",
-    "walking_cmu": "walking",
-    "arm_waving": "arm waving",
-    "arm_raising": "arm waving",
-    "pointing": "pointing",
-    "fitness": "fitness",
+#: The graded grids' motion classes (docs/study.md, "The recordings", "The full data"):
+#: clip -> class, and how many recordings each class takes.
+GRID_CLASSES = {
+    "paper": {
+        "walking": "walking",
+        "walking_cmu": "walking",
+        "arm_waving": "arm waving",
+        "arm_raising": "arm waving",
+        "pointing": "pointing",
+        "fitness": "fitness",
+    },
+    "full": {
+        "walking": "walking",
+        "walking_cmu": "walking",
+        "walking_turn_tired": "walking",
+        "walking_turn_elderly": "walking",
+        "arm_waving": "arm waving",
+        "arm_waving_youthful": "arm waving",
+        "arm_waving_bye": "arm waving",
+        "pointing": "pointing",
+        "pointing_feminine": "pointing",
+        "pointing_old": "pointing",
+        "fitness": "fitness",
+        "fitness_13_31": "fitness",
+        "fitness_13_29": "fitness",
+    },
+}
+GRID_COUNTS = {
+    "paper": {"walking": 2, "arm waving": 2, "pointing": 1, "fitness": 1},
+    "full": {"walking": 4, "arm waving": 3, "pointing": 3, "fitness": 3},
 }
 
 
-def test_the_paper_grid_plays_each_recording_once_forward() -> None:
-    """study=paper: every clip is a stretch of its recording played once (no back and forth,
-    no ``clip`` shorter than the sequence), inside the recording; walking and arm waving
-    take two recordings each (all the shared data has); the sweep covers every clip."""
+@pytest.mark.parametrize("study", sorted(GRID_CLASSES))
+def test_a_graded_grid_plays_each_recording_once_forward(study: str) -> None:
+    """study=paper and study=full: every clip is a stretch of its recording played once
+    (no back and forth, no ``clip`` shorter than the sequence), inside the recording, with
+    a seed of its own; each class takes the recordings GRID_COUNTS says (full: every
+    class at least two, all the shared data has); the sweep covers every clip; the full
+    grid's clips that the paper grid has are the same entries (they render alike)."""
     if not SHARED.is_dir():
         pytest.skip(f"shared mocap data absent: {SHARED}")
-    from torchhmc.motion.readers import read_motion
-    from torchhmc.motion.resample import resampled_length
-
-    cfg = _study("paper")
-    clips = cfg["sequences"]
-    assert set(clips) == set(PAPER_CLASSES)
     from omegaconf import OmegaConf
 
+    from torchhmc.motion.readers import read_motion
+    from torchhmc.motion.resample import resampled_length
     from torchhmc.resources import config_file
 
-    preset = OmegaConf.load(config_file("study", "paper"))
+    cfg = _study(study)
+    clips = cfg["sequences"]
+    assert set(clips) == set(GRID_CLASSES[study])
+    preset = OmegaConf.load(config_file("study", study))
     assert preset.hydra.sweeper.params.data.split(",") == list(clips)
     assert cfg["renderings"] == 3 and cfg["runs"] % cfg["renderings"] == 0
     files: dict[str, set[str]] = {}
+    seeds = [raw["seed"] for raw in clips.values()]
+    assert len(set(seeds)) == len(seeds)
     for name, raw in clips.items():
-        entry = clip_entry(name, raw, "paper.yaml")
+        entry = clip_entry(name, raw, f"{study}.yaml")
         assert entry["loop"] == "none" and entry["clip"] is None, name
-        found = clip_files(name, entry, None, "paper.yaml")
+        found = clip_files(name, entry, None, f"{study}.yaml")
         motion = read_motion(Path(str(found["motion"])), skeleton=found["skeleton"])
         recorded = resampled_length(motion, float(entry["fps"])) / float(entry["fps"])
         assert entry["start"] + entry["seconds"] <= recorded + 1e-6, (name, recorded)
-        files.setdefault(PAPER_CLASSES[name], set()).add(str(entry["motion"]))
-    assert {c: len(f) for c, f in files.items()} == {
-        "walking": 2,
-        "arm waving": 2,
-        "pointing": 1,
-        "fitness": 1,
-    }
+        files.setdefault(GRID_CLASSES[study][name], set()).add(str(entry["motion"]))
+    assert {c: len(f) for c, f in files.items()} == GRID_COUNTS[study]
+    if study == "full":
+        paper = _study("paper")["sequences"]
+        for name in set(paper) & set(clips):
+            assert clips[name] == paper[name], name
+
+
+def test_the_full_grid_takes_whole_takes() -> None:
+    """study=full plays each recording over its whole length (within a frame at 15 fps,
+    whole exercises for fitness by the labels' last frame) but the two paper walks, which
+    leave the floor."""
+    if not SHARED.is_dir():
+        pytest.skip(f"shared mocap data absent: {SHARED}")
+    import json
+
+    from torchhmc.motion.readers import read_motion
+    from torchhmc.motion.resample import resampled_length
+
+    for name, raw in _study("full")["sequences"].items():
+        if name in ("walking", "walking_cmu"):
+            continue
+        entry = clip_entry(name, raw, "full.yaml")
+        found = clip_files(name, entry, None, "full.yaml")
+        motion = read_motion(Path(str(found["motion"])), skeleton=found["skeleton"])
+        recorded = resampled_length(motion, 15.0) / 15.0
+        assert entry["start"] == 0 and recorded - entry["seconds"] < 0.1 + 1e-6, name
+        labels = Path(str(found["motion"])).with_suffix(".segments.json")
+        if labels.is_file():  # the last exercise ends inside the clip's last frame
+            last = json.loads(labels.read_text())["segments"][-1]["amc_frames_120fps"][1]
+            assert last / 120.0 - entry["seconds"] < 0.1, name
