@@ -9,7 +9,8 @@ survival: 0.5               # survival rate of the tempered layers (with layers 
 noise_decay: 0.7071         # random-walk std factor per layer (sqrt(0.5), with layers >= 2)
 scales: [0.7, 2.0]          # children's std factors, in turn: search near and far at once (tuned)
 exponent: 2.5               # the stage weights' tempering: likelihood factor ^ 2.5 (tuned)
-reseed: 0.0                 # share of each limb DOF redrawn uniformly within its limits per frame (a jump proposal that brings back a lost limb; 0: off)
+reseed: 0.02                # share redrawn per frame, a jump proposal that brings back a lost limb (tuned; 0: off) ...
+reseed_from: standard_poses # ... of each limb stage's children, the whole limb set to its part of one of init=auto's standard poses; limits: of each limb DOF, uniformly within its limits (docs/filters.md)
 refine_stage:               # a last stage scored on the whole body, moving these DOFs (in the
   root_rz: 48.0             # dynamics' units, deg or m per sqrt(s)): the heading, which the
                             # torso stage cannot see (tuned); `~filter.refine_stage` leaves it out

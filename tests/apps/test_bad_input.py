@@ -384,6 +384,12 @@ CASES = [
     ),
     Case("cue-backend", "track", _track("cues.backend=gpu"), "cues.backend: got 'gpu'"),
     Case(
+        "filter-reseed-from",
+        "track",
+        _track("filter.reseed_from=hull"),
+        "filter.reseed_from: got 'hull', expected one of ['limits', 'standard_poses']",
+    ),
+    Case(
         "cue-layer-missing",
         "track",
         _track("observe.edges=false"),

@@ -236,6 +236,53 @@ def test_partitioned_annealed_reseed_finds_a_limb_the_walk_lost() -> None:
     assert ((means[0.05] - 2.0).abs() < 0.2).all()
 
 
+#: Two poses of the toy whose second partition (DOFs 2, 3) the reseed may take.
+TOY_POSES = torch.tensor([[0.0, 0.0, 2.0, 2.0], [0.0, 0.0, -0.5, 1.0]])
+
+
+def test_partitioned_annealed_reseed_from_poses_sets_the_whole_limb() -> None:
+    """reseed 0.2 from two poses, a walk too small to see, flat weights: in the second
+    partition a share 0.2 of the children take one of the poses' values for both of its
+    DOFs at once (not each on its own), each pose about half of them; the first partition
+    (the root's) is never redrawn."""
+    flt = FILTERS["partitioned_annealed"](
+        _box_walk(1e-6), _flat, PARTITIONS, "systematic", 20000, 2, layers=1, reseed=0.2,
+        reseed_poses=TOY_POSES,
+    )  # fmt: skip
+    gens = make_generators(0, 2)
+    state = flt.init(torch.zeros(4), torch.zeros(4), gens)
+    x = flt.step(state, None, gens).particles  # (R, N, 4)
+    redrawn = x.abs() > 1e-3
+    assert not redrawn[..., :2].any()
+    assert torch.equal(redrawn[..., 2], redrawn[..., 3])  # the limb as one
+    assert abs(float(redrawn[..., 2].double().mean()) - 0.2) < 0.01
+    limb = x[..., 2:][redrawn[..., 2]]  # (J, 2)
+    near = (limb[:, None, :] - TOY_POSES[None, :, 2:]).abs().amax(-1) < 1e-3  # (J, 2)
+    assert bool(near.any(-1).all())
+    assert abs(float(near[:, 0].double().mean()) - 0.5) < 0.03
+
+
+def test_partitioned_annealed_reseed_from_poses_finds_a_limb_at_a_pose() -> None:
+    """The bump test's lost limb (3 units off, walk std 0.02), reseed 0.02 from poses: with
+    a pose near the bump among them the filter is on the bump within ten frames; with only
+    the other pose it stays off (the draw goes to the poses, not anywhere in the limits)."""
+    start = torch.tensor([0.0, 0.0, -1.0, -1.0])
+    means = {}
+    for name, poses in (("near", TOY_POSES + torch.tensor([0.0, 0.0, 0.1, -0.1])),
+                        ("other", TOY_POSES[1:])):  # fmt: skip
+        flt = FILTERS["partitioned_annealed"](
+            _box_walk(0.02), _bump, PARTITIONS, "systematic", 400, 2, layers=1, reseed=0.02,
+            reseed_poses=poses,
+        )  # fmt: skip
+        gens = make_generators(3, 2)
+        state = flt.init(start, torch.full((4,), 0.02), gens)
+        for _ in range(10):
+            state = flt.step(state, None, gens)
+        means[name] = state.mmse()[..., 2:]  # (R, 2)
+    assert ((means["near"] - 2.0).abs() < 0.2).all()
+    assert ((means["other"] - 2.0).abs() > 1.0).all()
+
+
 @pytest.mark.parametrize(
     ("option", "value", "words"),
     [
@@ -249,6 +296,8 @@ def test_partitioned_annealed_reseed_finds_a_limb_the_walk_lost() -> None:
         ("refine_std", [0.1, -0.1, 0.0, 0.0], "refine_std: got"),
         ("refine_std", [0.1, 0.1], "expected 4 finite numbers"),
         ("refine_std", "wide", "expected numbers"),
+        ("reseed_poses", torch.zeros(3), "reseed_poses: got shape \\(3,\\), expected \\(K, 4\\)"),
+        ("reseed_poses", torch.zeros(0, 4), "expected \\(K, 4\\) poses, K >= 1"),
     ],
 )
 def test_partitioned_annealed_refuses_bad_options(option: str, value: Any, words: str) -> None:

@@ -214,3 +214,17 @@ def test_every_shipped_filter_yaml_names_its_noise_sources_options() -> None:
             assert raw.get(option) == defaults[option].default, (path.name, option)
             checked += 1
     assert checked == 2  # qrs and partitioned_qrs: sobol_seed
+
+
+def test_reseed_from_names_the_reseed_source(model: BodyModel) -> None:
+    """conf/filter's reseed_from: `limits` is the uniform draw (no poses), `standard_poses`
+    init=auto's standard poses of the body (K, D) in the model's dtype; anything else one
+    line naming the key."""
+    from torchhmc.initial_pose.auto_search import STANDARD_POSES, standard_poses
+
+    assert converted_filter_option("reseed_from", "limits", model, "f.yaml", fps=25.0) is None
+    poses = converted_filter_option("reseed_from", "standard_poses", model, "f.yaml", fps=25.0)
+    assert poses.shape == (len(STANDARD_POSES), model.num_dofs) and poses.dtype == model.lower.dtype
+    torch.testing.assert_close(poses, standard_poses(model.spec))
+    with pytest.raises(InputError, match=r"filter\.reseed_from: got 'hull', expected one of"):
+        converted_filter_option("reseed_from", "hull", model, "f.yaml", fps=25.0)

@@ -96,6 +96,7 @@ class PartitionedAnnealed(ParticleFilter):
         exponent: float = 1.0,
         refine_std: Sequence[float] | torch.Tensor | None = None,
         reseed: float = 0.0,
+        reseed_poses: torch.Tensor | None = None,
     ) -> None:
         super().__init__(dynamics, likelihood, partitions, resampler, n, runs, noise=noise)
         for key, rule, value in (
@@ -112,6 +113,16 @@ class PartitionedAnnealed(ParticleFilter):
         self.noise_decay = float(noise_decay)
         self.exponent = float(exponent)
         self.reseed = float(reseed)
+        self.reseed_poses: torch.Tensor | None = None
+        if reseed_poses is not None:
+            poses = torch.as_tensor(reseed_poses, dtype=dynamics.std.dtype, device=dynamics.std.device)
+            if poses.ndim != 2 or poses.shape[-1] != dynamics.dim or poses.shape[0] < 1:
+                raise InputError(
+                    "filter",
+                    "reseed_poses",
+                    f"got shape {tuple(poses.shape)}, expected (K, {dynamics.dim}) poses, K >= 1",
+                )
+            self.reseed_poses = poses
         # Child i moves with std x scales[i % S]: parents' children are contiguous after
         # resampling, so a parent with several children searches near and far at once.
         pattern = torch.tensor(
@@ -148,9 +159,13 @@ class PartitionedAnnealed(ParticleFilter):
             for layer in range(self.layers):
                 parents = self._parents(log_w, gens)
                 scale = self.child_scale * self.noise_decay**layer
-                x = self._children(x, parents, dofs, gens, scale)
+                moved = self._children(x, parents, dofs, gens, scale)
                 if m > 0 and layer == 0 and self.reseed > 0:
-                    x = self._reseed(x, dofs, gens)
+                    if self.reseed_poses is None:
+                        moved = self._reseed(moved, dofs, gens)
+                    else:
+                        moved = self._reseed_from_poses(moved, x, parents, dofs, gens)
+                x = moved
                 if base is not None:
                     base = torch.gather(base, 1, parents)
                 log_l = self._evaluate(x, observation, m)
@@ -195,6 +210,35 @@ class PartitionedAnnealed(ParticleFilter):
         x = x.clone()
         x[..., dofs] = torch.where(redraw, fresh, x[..., dofs])
         return x
+
+
+    def _reseed_from_poses(
+        self,
+        moved: torch.Tensor,
+        previous: torch.Tensor,
+        parents: torch.Tensor,
+        dofs: torch.Tensor,
+        gens: Generators,
+    ) -> torch.Tensor:
+        """moved (R, N, D) with, for a share ``reseed`` of the children (each on its own),
+        the partition's ``dofs`` set to one of the distinct configurations that
+        ``reseed_poses`` give them (drawn uniformly) plus the child's own walk step (its
+        value minus its parent's, in ``previous`` (R, N_prev, D) by ``parents`` (R, N)),
+        within the limits: a jump of the whole limb to a pose people take (an arm raised,
+        a leg straight), near which the walk then searches."""
+        assert self.reseed_poses is not None
+        targets = torch.unique(self.reseed_poses[:, dofs], dim=0)  # (K, |dofs|)
+        shape = (self.n, 1)
+        redraw = per_run_rand(gens, shape, moved.device, moved.dtype) < self.reseed  # (R, N, 1)
+        pick = per_run_rand(gens, shape, moved.device, moved.dtype) * targets.shape[0]
+        chosen = targets[pick.long().clamp(max=targets.shape[0] - 1).squeeze(-1)]  # (R, N, |dofs|)
+        index = parents.unsqueeze(-1).expand(-1, -1, len(dofs))
+        step = moved[..., dofs] - torch.gather(previous[..., dofs], 1, index)
+        lower, upper = self.dynamics.lower[dofs], self.dynamics.upper[dofs]
+        fresh = torch.minimum(torch.maximum(chosen + step, lower), upper)
+        moved = moved.clone()
+        moved[..., dofs] = torch.where(redraw, fresh, moved[..., dofs])
+        return moved
 
 
 def refine_stage_wanted(refine_std: Sequence[float] | torch.Tensor | None) -> bool:

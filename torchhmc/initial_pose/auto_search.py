@@ -191,7 +191,7 @@ def _pose_spread(spec: BodySpec, knobs: SearchKnobs) -> torch.Tensor:
     return torch.tensor(std, dtype=torch.float32)
 
 
-def _standard_poses(spec: BodySpec) -> torch.Tensor:
+def standard_poses(spec: BodySpec) -> torch.Tensor:
     """(K, D) the standard poses of this body, feet on the floor, root at x = y = 0."""
     poses = torch.tensor(
         [
@@ -260,7 +260,7 @@ def _first_particles(
 ) -> torch.Tensor:
     """(N, D) the search's start: a standard pose each, over the hull's centre, at a
     heading drawn all round (or ``heading`` +- the heading spread), jittered."""
-    poses = _standard_poses(spec)
+    poses = standard_poses(spec)
     pick = torch.randint(len(poses), (n,), generator=generator)
     x = poses[pick].clone()
     root = spec.root_segment.translation

@@ -61,7 +61,13 @@ COMMON_FILTER_KEYS = ("name", "resampler", "limit_mode", "dynamics", "layers", "
 #: conf/filter keys turned into the constructor option named here by
 #: :func:`converted_filter_option` (a rate per second into a per-frame std, a body
 #: partition set's name into DOF index lists); allowed where the filter takes it.
-CONVERTED_FILTER_KEYS = {"refine_stage": "refine_std", "crossover_parts": "crossover_parts"}
+CONVERTED_FILTER_KEYS = {
+    "refine_stage": "refine_std",
+    "crossover_parts": "crossover_parts",
+    "reseed_from": "reseed_poses",
+}
+#: conf/filter ``reseed_from``: what PARTITIONED ANNEALED's reseed draws a limb from.
+RESEED_SOURCES = ("limits", "standard_poses")
 
 
 def filter_options(raw: dict[str, Any], source: str) -> dict[str, Any]:
@@ -99,7 +105,25 @@ def converted_filter_option(
     :func:`crossover_parts_from_config`."""
     if key == "crossover_parts":
         return crossover_parts_from_config(raw, model, source)
+    if key == "reseed_from":
+        return reseed_poses_from_config(raw, model, source)
     return refine_std_from_config(raw, model, source, fps=fps, scale=scale, power=power)
+
+
+def reseed_poses_from_config(raw: Any, model: BodyModel, source: str) -> torch.Tensor | None:
+    """PARTITIONED ANNEALED's ``reseed_poses`` from conf/filter's ``reseed_from``:
+    ``limits`` (None: each DOF redrawn uniformly within its limits) or ``standard_poses``
+    (init=auto's standard poses of the body, (K, D) in the model's dtype and device: a
+    limb redrawn whole to its part of one of them)."""
+    if raw not in RESEED_SOURCES:
+        raise InputError(
+            source, "filter.reseed_from", f"got {raw!r}, expected one of {list(RESEED_SOURCES)}"
+        )
+    if raw == "limits":
+        return None
+    from torchhmc.initial_pose.auto_search import standard_poses
+
+    return standard_poses(model.spec).to(device=model.device, dtype=model.lower.dtype)
 
 
 def crossover_parts_from_config(raw: Any, model: BodyModel, source: str) -> list[list[int]]:
