@@ -11,5 +11,6 @@ hidden_parts: true           # closed-form hidden part removal for the sample po
 placement: image             # sample points placed in the image from the projected axis, or world (3D)
 dual_method: area            # area (fast, from the model's points) or samples (silhouette pixels)
 skin_hidden: score           # a head or hand another part hides: score (as seen) or skip (docs/cues.md)
+silhouette_beyond_image: outside  # a sample point beyond the image: outside the silhouette (the paper's form) or unseen (left out; docs/cues.md)
 block: 1024                  # poses per block (bounds memory; 30 000 particles stay under 1 GB)
 backend: auto                # the sample-counts kernel: auto (numba on CPU, else torch), numba, torch, torch-compile

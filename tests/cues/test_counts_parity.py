@@ -26,7 +26,7 @@ import dataclasses
 import pytest
 import torch
 
-from torchhmc.body.geometry import project_axes
+from torchhmc.body.geometry import ProjectedCones, project_axes, project_cones
 from torchhmc.body.model import BodyModel
 from torchhmc.cues.backends import BACKENDS, select_backend
 from torchhmc.cues.counts import SampleCounts, SampleScene
@@ -209,14 +209,16 @@ def _cameras(counts: SampleCounts, index: slice) -> SampleCounts:
 def _assert_same_counts(got: SampleCounts, want: SampleCounts, exact: bool) -> None:
     _assert_same_edge_sums(got, want, exact)
     seen, hits, covered = got.seen.cpu(), got.hits.cpu(), got.covered.cpu()
+    framed = got.framed.cpu()
+    assert framed.shape == seen.shape and framed.dtype == torch.int32
     if not want.seen.any():  # no sample points placed (edges_only)
-        assert not seen.any() and not hits.any() and not covered.any()
+        assert not seen.any() and not hits.any() and not covered.any() and not framed.any()
         return
     # the poses differ: the counts are not all alike
     assert (want.seen * 1000 + want.hits).unique().numel() > 10
     # A point within rounding of a pixel border or of an occluder's outline may land
     # either side: a stray point or two per (pose, camera) at most, and rarely.
-    for mine, ref in ((seen, want.seen), (hits, want.hits)):
+    for mine, ref in ((seen, want.seen), (hits, want.hits), (framed, want.framed)):
         assert (mine - ref).abs().max() <= (1 if exact else 2)
         assert (mine != ref).float().mean() <= (0.005 if exact else 0.03)
     same = (seen == want.seen) & (hits == want.hits)
@@ -273,7 +275,36 @@ def test_the_scenes_exercise_the_hard_cases(cases: dict[str, Case]) -> None:
         assert (expected[name].edge_strength * 255).unique().numel() > 10, name
     assert not expected["edges_only"].seen.any()
     assert torch.equal(edge_count["edges_only"], edge_count["perturbed"])
+    # framed: the visible points inside the image, by hand from the projected points
+    # (round to the nearest pixel, inside [0, W - 1] x [0, H - 1]); fewer than seen only
+    # where the bodies leave the images
+    for name in ("perturbed", "border"):
+        case = cases[name]
+        axes = _projected(case)
+        layer = case.scene.layers["silhouette"]
+        u = torch.floor(axes.sample_pixels[..., 0] + 0.5)
+        v = torch.floor(axes.sample_pixels[..., 1] + 0.5)
+        inside = (u >= 0) & (u <= layer.width - 1) & (v >= 0) & (v <= layer.height - 1)
+        by_hand = (axes.visible & inside).flatten(-2).sum(-1).to(torch.int32)
+        assert torch.equal(expected[name].framed, by_hand), name
+    assert torch.equal(expected["perturbed"].framed, seen["perturbed"])
+    assert (expected["border"].framed < seen["border"]).any()
     assert torch.equal(expected["edges_only"].edge_strength, expected["perturbed"].edge_strength)
+
+
+def _projected(case: Case) -> ProjectedCones:
+    """The case's cones projected as the scene places its sample points (float64)."""
+    sc = case.scene
+    return project_cones(
+        sc.model,
+        sc.model.forward(case.poses),
+        sc.rig,
+        sc.pattern,
+        margin=sc.margin,
+        segments=sc.segments,
+        hidden_parts=sc.hidden_parts,
+        placement=sc.placement,
+    )
 
 
 def test_the_selection_rule() -> None:

@@ -96,7 +96,9 @@ class SampleCounts:
     points of the cones that have outlines (cues.edges.outline_points' valid),
     summed as integers and divided by 255 (so in [0, 1] units per point);
     edge_count: (..., C) int32, how many points those are (2 ``edge_points``
-    per such cone). Both 0 where the scene has no edge maps.
+    per such cone). Both 0 where the scene has no edge maps. framed: (..., C)
+    int32, the visible sample points that fall inside the image (seen less those
+    beyond its border, which no pixel observes).
     """
 
     seen: torch.Tensor
@@ -106,6 +108,7 @@ class SampleCounts:
     skin_depth: torch.Tensor
     edge_strength: torch.Tensor
     edge_count: torch.Tensor
+    framed: torch.Tensor
 
 
 class CountsBackend(Protocol):

@@ -588,13 +588,16 @@ def _count(
     seen: np.ndarray,
     hits: np.ndarray,
     area: np.ndarray,
+    framed: np.ndarray,
 ) -> None:
     """Per lane: the visible points (POINT_ROWS, K, LANES) of a segment (in front of
     camera c, not hidden), those on its silhouette (MaskLookup.lookup) and the image
-    area they stand for, added to seen, hits and area (LANES,), in the poses' float
-    type (whole numbers stay exact far beyond a pattern's points). index (K, LANES)
-    int32 and values (K, LANES) float scratch; hidden (K, LANES) 0 or 1."""
-    zero, one = const[ZERO], const[ONE]
+    area they stand for, added to seen, hits and area (LANES,), and the visible points
+    inside the image (the pixel MaskLookup reads is not its border) added to framed,
+    in the poses' float type (whole numbers stay exact far beyond a pattern's points).
+    index (K, LANES) int32 and values (K, LANES) float scratch; hidden (K, LANES) 0 or 1."""
+    zero, one, pad = const[ZERO], const[ONE], const[PAD]
+    x_end, y_end = one * (width + 1), one * (height + 1)
     base = np.int32(c * (height + 2) * (width + 2))
     n_points, lanes = hidden.shape
     for k in range(n_points):
@@ -607,8 +610,12 @@ def _count(
         for lane in range(lanes):  # floats and selects, no branch: SIMD lanes
             visible = one - hidden[k, lane] if points[DEPTH, k, lane] > zero else zero
             on = visible if values[k, lane] != zero else zero
+            # floor(x + pad) in [1, width]: the reads' own test (NaN is outside)
+            x, y = points[QX, k, lane] + pad, points[QY, k, lane] + pad
+            inside = (x >= one) & (x < x_end) & (y >= one) & (y < y_end)
             seen[lane] += visible
             hits[lane] += on
+            framed[lane] += visible if inside else zero
             # a select, not a product: an area can overflow to inf
             area[lane] += points[AREA, k, lane] if on != zero else zero
 
@@ -811,7 +818,7 @@ def _skin_points(
 def _camera_scratch(S: int, n_points: int, n_fractions: int, const: np.ndarray) -> tuple:
     """A block's scratch for :func:`_camera_counts`, reused from camera to camera: the
     cone table, one segment's points, hidden flags, world points, culling boxes and
-    test, the sums (seen, hits, area, edge total, edge count; in the float type too:
+    test, the sums (seen, hits, area, edge total, edge count, framed; in the float type too:
     one lane width through every loop), the ends' pixels, and the reads' indices and
     values (sample points, then outline points)."""
     dtype = const.dtype
@@ -822,7 +829,7 @@ def _camera_scratch(S: int, n_points: int, n_fractions: int, const: np.ndarray) 
         np.empty((6, LANES), dtype),
         np.empty(((n_points + GROUP - 1) // GROUP + 1, 5, LANES), dtype),
         np.empty(LANES, dtype),
-        np.empty((5, LANES), dtype),
+        np.empty((6, LANES), dtype),
         np.empty((6, LANES), dtype),
         np.empty((n_points, LANES), np.int32),
         np.empty((n_points, LANES), dtype),
@@ -863,13 +870,13 @@ def _camera_counts(
     """Camera c's counts for the block of ``used`` poses from ``first``, cones from
     starts to ends (S', 3, LANES): the cone table, each segment's points placed (in the
     image or the world), hidden and counted, the outlines' edge sums; written to the
-    block's rows of outputs (seen, hits, covered, edge_strength, edge_count: (N, C)).
+    block's rows of outputs (seen, hits, covered, edge_strength, edge_count, framed: (N, C)).
     flags: (hidden_parts, world_placement, interior_reads, edge_reads);
     scratch: :func:`_camera_scratch`'s."""
     hidden_parts, world_placement, interior_reads, edge_reads = flags
     cones, points, hidden, world, boxes, test = scratch[:6]
     sums, ends_pixels, point_index, point_values, edge_index, edge_values = scratch[6:]
-    seen, hits, covered, edge_strength, edge_count = outputs
+    seen, hits, covered, edge_strength, edge_count, framed = outputs
     S = starts.shape[0]
     sums[:, :] = const[ZERO]
     if interior_reads or edge_reads:
@@ -884,7 +891,7 @@ def _camera_counts(
         if hidden_parts and S > 1:
             _hide(j, cones, points, radii, margin, const, boxes, test, hidden)
         _count(points, hidden, masks, c, height, width, const, point_index, point_values,
-               sums[0], sums[1], sums[2])  # fmt: skip
+               sums[0], sums[1], sums[2], sums[5])  # fmt: skip
     if edge_reads:
         _edge_sums(cones, fractions, edges, c, edge_height, edge_width, const,
                    edge_index, edge_values, sums[3], sums[4])  # fmt: skip
@@ -895,6 +902,7 @@ def _camera_counts(
         # the integer sum divided once, as cues.edges.edge_sums
         edge_strength[n, c] = np.float64(sums[3, lane]) / 255.0
         edge_count[n, c] = np.int32(sums[4, lane])
+        framed[n, c] = np.int32(sums[5, lane])
 
 
 @_jit(parallel=True)
@@ -938,6 +946,7 @@ def sample_counts_loop(
     skin_depth: np.ndarray,
     edge_strength: np.ndarray,
     edge_count: np.ndarray,
+    framed: np.ndarray,
 ) -> None:
     """Every pose's counts per camera.
 
@@ -950,15 +959,15 @@ def sample_counts_loop(
     edges, the edge maps' MaskLookup buffer of (C, edge_height + 2, edge_width +
     2), under the outline points at fractions (P,) of each axis. Writes seen,
     hits (N, C) int32, covered (N, C) float64, skin_pixels (N, C, P', 2),
-    skin_depth (N, C, P'), edge_strength (N, C) float64 and edge_count (N, C)
-    int32. A block of LANES poses at a time, shared among numba's threads.
+    skin_depth (N, C, P'), edge_strength (N, C) float64, edge_count (N, C)
+    int32 and framed (N, C) int32. A block of LANES poses at a time, shared among numba's threads.
     """
     n_poses, S = poses.shape[1], segments.shape[0]
     const = _constants(poses, pattern.shape[0])
     along, across, root = _pattern_rows(pattern, const)
     radii = _scored_radii(radius_start, radius_end, segments, const)
     flags = (hidden_parts, world_placement, interior_reads, edge_reads)
-    outputs = (seen, hits, covered, edge_strength, edge_count)
+    outputs = (seen, hits, covered, edge_strength, edge_count, framed)
     for block in numba.prange((n_poses + LANES - 1) // LANES):
         first = block * LANES
         used = min(n_poses, first + LANES) - first
@@ -1060,6 +1069,7 @@ class NumbaBackend:
         skin_depth = np.empty((n, C, P), columns.dtype)
         edge_strength = np.empty((n, C), np.float64)
         edge_count = np.empty((n, C), np.int32)
+        framed = np.empty((n, C), np.int32)
         # the scene's named layers: the interior one under the sample points, the outline
         # one under the outline points; a layer not read is a one-byte stand-in that
         # keeps the loop's types
@@ -1097,6 +1107,7 @@ class NumbaBackend:
                 skin_depth,
                 edge_strength,
                 edge_count,
+                framed,
             )
 
         def back(a: np.ndarray, *tail: int) -> torch.Tensor:
@@ -1110,4 +1121,5 @@ class NumbaBackend:
             back(skin_depth, P),
             back(edge_strength),
             back(edge_count),
+            back(framed),
         )

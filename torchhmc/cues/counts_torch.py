@@ -42,15 +42,18 @@ def tensor_counts(poses: torch.Tensor, scene: SampleScene, dense: bool = False) 
             placement=scene.placement,
             dense=dense,
         )
-        inside = interior.lookup(axes.sample_pixels.flatten(-3, -2)).reshape(axes.visible.shape)
+        pixels = axes.sample_pixels.flatten(-3, -2)
+        inside = interior.lookup(pixels).reshape(axes.visible.shape)
         on = inside & axes.visible
+        in_image = interior.inside(pixels).reshape(axes.visible.shape)
         areas = sample_areas(axes.axis_pixels, axes.radius_pixels, scene.pattern)
         # where, not a product: points far behind a camera can have overflowing areas
         covered = torch.where(on, areas, torch.zeros_like(areas)).flatten(-2).sum(-1)
         seen = axes.visible.flatten(-2).sum(-1).to(torch.int32)
         hits = on.flatten(-2).sum(-1).to(torch.int32)
+        framed = (axes.visible & in_image).flatten(-2).sum(-1).to(torch.int32)
     else:
-        seen = hits = torch.zeros(*lead, C, dtype=torch.int32, device=poses.device)
+        seen = hits = framed = torch.zeros(*lead, C, dtype=torch.int32, device=poses.device)
         covered = torch.zeros(*lead, C, dtype=torch.float64, device=poses.device)
     if outline is not None:
         if axes is None:
@@ -70,6 +73,7 @@ def tensor_counts(poses: torch.Tensor, scene: SampleScene, dense: bool = False) 
         skin_depth=skin_depth,
         edge_strength=edge_strength,
         edge_count=edge_count,
+        framed=framed,
     )
 
 

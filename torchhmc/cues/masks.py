@@ -32,6 +32,13 @@ class MaskLookup:
         """pixels: (..., C, P, 2) (x right, y down) -> (..., C, P) bool, False outside the image."""
         return self.read(pixels).bool()
 
+    def inside(self, pixels: torch.Tensor) -> torch.Tensor:
+        """pixels: (..., C, P, 2) -> (..., C, P) bool, whether :meth:`read` reads a pixel
+        of the image (not its border: a point beyond the image, which no pixel observes;
+        NaN is beyond)."""
+        x, y = pixels[..., 0] + 1.5, pixels[..., 1] + 1.5
+        return (x >= 1) & (x < self.width + 1) & (y >= 1) & (y < self.height + 1)
+
     def read(self, pixels: torch.Tensor) -> torch.Tensor:
         """pixels: (..., C, P, 2) -> (..., C, P) the stored uint8 values (0 outside the
         image): a mask's 0/1, or an edge map's strength (torchhmc.observe.edges)."""

@@ -8,6 +8,12 @@ from typing import ClassVar
 import torch
 
 from torchhmc.cues.registry import Block, Cue, Reads, register
+from torchhmc.field_checks import checked, one_of
+
+#: What a sample point beyond the image's border counts as (conf/cues
+#: ``silhouette_beyond_image``): ``outside`` the silhouette (the paper's form: a
+#: read there is 0), or ``unseen`` (left out of the camera's share, as a hidden point).
+BEYOND_IMAGE = ("outside", "unseen")
 
 
 def silhouette_cost_from_counts(
@@ -29,10 +35,14 @@ def silhouette_cost_from_counts(
 @dataclass(frozen=True)
 class SilhouetteCue(Cue):
     """The silhouette cue (conf/cues ``silhouette: weight``): the interior sample
-    points read under the silhouette layer."""
+    points read under the silhouette layer. ``beyond_image`` (:data:`BEYOND_IMAGE`):
+    whether a point beyond the image's border counts as outside the silhouette or is
+    left out (a leg below a near camera's frame is not evidence against the pose)."""
 
     name: ClassVar[str] = "silhouette"
+    flat: ClassVar[dict[str, str]] = {"silhouette_beyond_image": "beyond_image"}
     weight: float = 1.0
+    beyond_image: str = checked(one_of(BEYOND_IMAGE), "outside")
 
     def layers(self) -> frozenset[str]:
         return frozenset({"silhouette"})
@@ -42,6 +52,5 @@ class SilhouetteCue(Cue):
 
     def cost(self, block: Block) -> torch.Tensor:
         counts = block.interior("silhouette")
-        return silhouette_cost_from_counts(
-            counts.seen, counts.hits, block.obs.present, block.poses.dtype
-        )
+        seen = counts.framed if self.beyond_image == "unseen" else counts.seen
+        return silhouette_cost_from_counts(seen, counts.hits, block.obs.present, block.poses.dtype)
