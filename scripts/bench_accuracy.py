@@ -67,8 +67,7 @@ def main() -> None:
                 "per_run_mm": [round(float(v), 2) for v in per_joint.mean(axis=(1, 2)) * 1000.0],
                 # the mean error of each quarter of the frames (drift: the last over the first)
                 "quarters_mm": [
-                    round(float(q.mean()) * 1000.0, 1)
-                    for q in np.array_split(per_joint, 4, axis=1)
+                    round(float(q.mean()) * 1000.0, 1) for q in np.array_split(per_joint, 4, axis=1)
                 ],
                 "failure_rate": round(float((per_joint > 0.1).mean()), 3),
                 **search.as_dict(),

@@ -5,8 +5,6 @@ from __future__ import annotations
 
 import dataclasses
 
-import torch
-
 from torchhmc.cues.likelihood import CueSettings, Likelihood, cue_settings
 from torchhmc.cues.masks import MaskLookup
 

@@ -115,7 +115,8 @@ class PartitionedAnnealed(ParticleFilter):
         self.reseed = float(reseed)
         self.reseed_poses: torch.Tensor | None = None
         if reseed_poses is not None:
-            poses = torch.as_tensor(reseed_poses, dtype=dynamics.std.dtype, device=dynamics.std.device)
+            like = dynamics.std
+            poses = torch.as_tensor(reseed_poses, dtype=like.dtype, device=like.device)
             if poses.ndim != 2 or poses.shape[-1] != dynamics.dim or poses.shape[0] < 1:
                 raise InputError(
                     "filter",
@@ -210,7 +211,6 @@ class PartitionedAnnealed(ParticleFilter):
         x = x.clone()
         x[..., dofs] = torch.where(redraw, fresh, x[..., dofs])
         return x
-
 
     def _reseed_from_poses(
         self,
