@@ -124,6 +124,13 @@ class PartitionedAnnealed(ParticleFilter):
                     f"got shape {tuple(poses.shape)}, expected (K, {dynamics.dim}) poses, K >= 1",
                 )
             self.reseed_poses = poses
+        # each partition's distinct configurations of the reseed's poses (K_m, |dofs|),
+        # found once (torch.unique waits for the device)
+        self._reseed_targets = (
+            None
+            if self.reseed_poses is None
+            else [torch.unique(self.reseed_poses[:, d], dim=0) for d in self.partitions]
+        )
         # Child i moves with std x scales[i % S]: parents' children are contiguous after
         # resampling, so a parent with several children searches near and far at once.
         pattern = torch.tensor(
@@ -165,7 +172,7 @@ class PartitionedAnnealed(ParticleFilter):
                     if self.reseed_poses is None:
                         moved = self._reseed(moved, dofs, gens)
                     else:
-                        moved = self._reseed_from_poses(moved, x, parents, dofs, gens)
+                        moved = self._reseed_from_poses(moved, x, parents, m, gens)
                 x = moved
                 if base is not None:
                     base = torch.gather(base, 1, parents)
@@ -217,17 +224,17 @@ class PartitionedAnnealed(ParticleFilter):
         moved: torch.Tensor,
         previous: torch.Tensor,
         parents: torch.Tensor,
-        dofs: torch.Tensor,
+        m: int,
         gens: Generators,
     ) -> torch.Tensor:
         """moved (R, N, D) with, for a share ``reseed`` of the children (each on its own),
-        the partition's ``dofs`` set to one of the distinct configurations that
+        partition m's DOFs set to one of the distinct configurations that
         ``reseed_poses`` give them (drawn uniformly) plus the child's own walk step (its
         value minus its parent's, in ``previous`` (R, N_prev, D) by ``parents`` (R, N)),
         within the limits: a jump of the whole limb to a pose people take (an arm raised,
         a leg straight), near which the walk then searches."""
-        assert self.reseed_poses is not None
-        targets = torch.unique(self.reseed_poses[:, dofs], dim=0)  # (K, |dofs|)
+        assert self._reseed_targets is not None
+        dofs, targets = self.partitions[m], self._reseed_targets[m]  # targets (K, |dofs|)
         shape = (self.n, 1)
         redraw = per_run_rand(gens, shape, moved.device, moved.dtype) < self.reseed  # (R, N, 1)
         pick = per_run_rand(gens, shape, moved.device, moved.dtype) * targets.shape[0]

@@ -26,6 +26,7 @@ from torchhmc.body.model import BodyModel
 from torchhmc.errors import InputError
 from torchhmc.filters.dynamics import RandomWalk
 from torchhmc.filters.registry import FILTERS
+from torchhmc.initial_pose.auto_search import standard_poses
 
 #: conf/filter's `dynamics` keys: the random walk's std per second of motion.
 DYNAMICS_KEYS = ("translation_m_per_s", "root_rotation_deg_per_s", "rotation_deg_per_s")
@@ -121,8 +122,6 @@ def reseed_poses_from_config(raw: Any, model: BodyModel, source: str) -> torch.T
         )
     if raw == "limits":
         return None
-    from torchhmc.initial_pose.auto_search import standard_poses
-
     return standard_poses(model.spec).to(device=model.device, dtype=model.lower.dtype)
 
 
