@@ -45,6 +45,23 @@ _DATA = required(
 #: The tracker's options a job's fingerprint holds as the config gave them (so that the
 #: fingerprints of studies made before stay the same).
 FINGERPRINT_OPTIONS = ("budget", "runs", "seed", "start", "frames", "init", "init_noise")
+#: Config keys added after studies were recorded, by group, with the value that does what
+#: the group did before the key existed: at that value a key is left out of the job's
+#: fingerprint, so a study made before it resumes (and its records pair) as it was.
+LATER_GROUP_KEYS: dict[str, dict[str, Any]] = {
+    "cues": {"silhouette_beyond_image": "outside"},
+    "filter": {"reseed_from": "limits"},
+}
+
+
+def _without_later_keys(groups: Mapping[str, Any]) -> dict[str, Any]:
+    """``groups`` with each :data:`LATER_GROUP_KEYS` key left out where it has its old value."""
+    out = dict(groups)
+    for group, keys in LATER_GROUP_KEYS.items():
+        node = out.get(group)
+        if isinstance(node, Mapping):
+            out[group] = {k: v for k, v in node.items() if k not in keys or keys[k] != v}
+    return out
 
 
 @dataclass(frozen=True)
@@ -110,12 +127,13 @@ class StudyJob:
         self, identity: Any, groups: Mapping[str, Any], options: Mapping[str, Any]
     ) -> dict[str, Any]:
         """What the job's record is stamped with: the sequence's ``identity``, the config
-        ``groups`` (filter, cues, observe, body, metrics as plain dicts) and the tracker's
-        ``options`` as the config gave them (:data:`FINGERPRINT_OPTIONS`)."""
+        ``groups`` (filter, cues, observe, body, metrics as plain dicts; a key added since
+        studies were recorded left out at its old value, :data:`LATER_GROUP_KEYS`) and the
+        tracker's ``options`` as the config gave them (:data:`FINGERPRINT_OPTIONS`)."""
         tracker = self.tracker
         return {
             "sequence": identity,
-            **groups,
+            **_without_later_keys(groups),
             **{k: options.get(k) for k in FINGERPRINT_OPTIONS},
             "init_file": None if tracker.init_file is None else str(tracker.init_file),
             "dynamics_scale": float(tracker.dynamics_scale),
