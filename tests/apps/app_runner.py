@@ -47,7 +47,8 @@ def run_app(module: str, *args: str, cwd: Path | None = None) -> Finished:
         if cwd is not None:
             os.chdir(cwd)
         with redirect_stdout(out), redirect_stderr(err):
-            main()
+            returned = main()  # an argparse app returns its status; a Hydra app exits
+        code = returned if isinstance(returned, int) else 0
     except SystemExit as exc:  # the apps' status 2, Hydra's 1 on an error it reports
         code = exc.code if isinstance(exc.code, int) else int(exc.code is not None)
     finally:

@@ -238,6 +238,78 @@ def test_the_report_of_a_study(study: Path) -> None:
     assert f"{rmse:.1f}" in text
 
 
+def test_an_archived_study_reports_the_same_and_resumes_without_tracking(
+    study: Path, tmp_path: Path
+) -> None:
+    """torchhmc-report --archive: the records without their estimates, a fraction of the
+    size; the archive's report says what the study's says, and a study folder seeded with
+    the archive's records skips every job (their fingerprints match) with the same table."""
+    import shutil
+
+    from torchhmc.apps.report import main as report
+
+    archive = tmp_path / "archive"
+    assert report([str(study), "--archive", str(archive)]) == 0
+    assert report([str(study), "--archive", str(archive)]) == 0  # again: nothing to add
+    names = sorted(p.name for p in (archive / "records").iterdir())
+    assert names == sorted(p.name for p in (study / "records").iterdir())
+    key = "walk_builtin__partitioned_qrs__b60"
+    with (
+        np.load(archive / "records" / f"{key}.npz") as kept,
+        np.load(study / "records" / f"{key}.npz") as whole,
+    ):
+        assert "estimates" not in kept.files and "ess" not in kept.files
+        assert set(kept.files) == set(whole.files) - {"estimates", "ess"}
+        np.testing.assert_array_equal(kept["draws_rmse_mm"], whole["draws_rmse_mm"])
+    assert (archive / "records" / f"{key}.json").read_bytes() == (
+        study / "records" / f"{key}.json"
+    ).read_bytes()
+    assert report([str(archive)]) == 0
+    ours, theirs = (
+        [x for x in (f / "report.md").read_text().splitlines() if f.name not in x]
+        for f in (study, archive)
+    )  # the line naming the folder aside
+    assert ours == theirs and len(ours) > 20
+    resumed = tmp_path / "resumed"
+    shutil.copytree(archive, resumed)
+    again = _evaluate(resumed, *GRID)
+    assert again.returncode == 0, again.stderr[-3000:]
+    assert again.stdout.count("done before, skipped") == 4
+    assert _table(resumed) == _table(study)
+    # an archived record of older statistics has no estimates to recompute them from
+    path = resumed / "records" / f"{key}.json"
+    record = json.loads(path.read_text())
+    record.pop("statistics")
+    path.write_text(json.dumps(record))
+    old = _evaluate(resumed, *GRID)
+    assert old.returncode == 2 and f"{key}.npz: estimates: an archived record" in old.stderr
+
+
+def test_an_archive_never_takes_a_job_of_other_settings(study: Path, tmp_path: Path) -> None:
+    from torchhmc.apps.report import main as report
+
+    archive = tmp_path / "archive"
+    assert report([str(study), "--archive", str(archive)]) == 0
+    key = "walk_builtin__condensation__b30"
+    path = archive / "records" / f"{key}.json"
+    record = json.loads(path.read_text())
+    record["fingerprint"] = "another"
+    path.write_text(json.dumps(record))
+    (archive / "records" / "walk_builtin__qrs__b30.json").unlink(missing_ok=True)
+    before = {p.name: p.read_bytes() for p in (archive / "records").iterdir()}
+    done = run_app("torchhmc.apps.report", str(study), "--archive", str(archive))
+    assert done.returncode == 2
+    assert f"{key}.json: fingerprint: archived with other settings" in done.stderr
+    assert len(done.stderr.strip().splitlines()) == 1
+    assert {p.name: p.read_bytes() for p in (archive / "records").iterdir()} == before
+    users = tmp_path / "users"
+    users.mkdir()
+    (users / "notes.txt").write_text("mine")
+    done = run_app("torchhmc.apps.report", str(study), "--archive", str(users))
+    assert done.returncode == 2 and "archive: exists, is not empty" in done.stderr
+    assert sorted(p.name for p in users.iterdir()) == ["notes.txt"]
+
+
 @pytest.mark.slow
 def test_records_of_older_statistics_are_recomputed_not_retracked(
     study: Path, tmp_path: Path

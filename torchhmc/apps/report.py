@@ -1,4 +1,5 @@
-"""``torchhmc-report RESULTS_DIR``: plots, tables and ranking in RESULTS_DIR/report.md."""
+"""``torchhmc-report RESULTS_DIR [--archive ARCHIVE_DIR]``: plots, tables and ranking in
+RESULTS_DIR/report.md; with --archive the records kept small too (torchhmc.evaluate.archive)."""
 
 from __future__ import annotations
 
@@ -7,6 +8,7 @@ import sys
 from pathlib import Path
 
 from torchhmc.errors import InputError
+from torchhmc.evaluate.archive import archive_study
 from torchhmc.evaluate.records import ResultsStore
 from torchhmc.evaluate.report import write_report
 
@@ -29,8 +31,20 @@ def main(argv: list[str] | None = None) -> int:
         type=Path,
         help="the study's results folder, holding results.csv",
     )
+    parser.add_argument(
+        "--archive",
+        metavar="ARCHIVE_DIR",
+        type=Path,
+        help="also copy the records, without their estimates, into ARCHIVE_DIR/records/: a "
+        "results folder small enough for version control, which this command reads and a "
+        "study resumes from (docs/study.md, 'Keeping a long study')",
+    )
     args = parser.parse_args(argv)
     try:
+        if args.archive is not None:
+            count = archive_study(args.results_dir, args.archive)
+            added, there = count.added, count.already
+            print(f"archived {added} records into {args.archive} ({there} already there)")
         if (args.results_dir / "records").is_dir():
             # the table from every record, for jobs that ended without rewriting it
             ResultsStore(args.results_dir).aggregate()

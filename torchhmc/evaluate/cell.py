@@ -97,6 +97,13 @@ def upgrade_statistics(
     assert record is not None
     with np.load(store.records_dir / f"{key}.npz") as data:
         arrays = {k: data[k] for k in data.files}
+    if "estimates" not in arrays:
+        raise InputError(
+            store.records_dir / f"{key}.npz",
+            "estimates",
+            "an archived record (torchhmc.evaluate.archive) made by older statistics, with no "
+            "estimates to recompute them from; delete its .json and .npz to redo the job",
+        )
     index = [names.index(n) for n in record["joint_names"]]
     estimates = arrays["estimates"].astype(np.float64)
     metrics = study_metrics(estimates, truth[arrays["frames"]][:, index], measure)
