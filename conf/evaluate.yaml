@@ -37,6 +37,7 @@ auto_init:                    # with init=auto: the search for the first pose (d
   heading_deg: 20.0           # of the heading, degrees (> 0)
   limbs_deg: 15.0             # of every other rotation (limbs, neck, head), degrees (> 0)
   shrink: 0.8                 # the spread's factor per layer (> 0 and < 1)
+  face_frames: 5              # of the first second's 5 observations, how many the face's skin blobs vote on the heading in (an integer >= 1)
 init_noise: 1.0               # the initial particles' spread, in units of the dynamics' std
 dynamics_scale: 1.0           # multiplies the filter's dynamics std (the tuning sweep's knob)
 label: null                   # a suffix of the job's name, for sweeps over other settings

@@ -32,6 +32,7 @@ auto_init:                    # init=auto's search for the first pose (docs/trac
   heading_deg: 20.0           # of the heading, degrees (> 0)
   limbs_deg: 15.0             # of every other rotation (limbs, neck, head), degrees (> 0)
   shrink: 0.8                 # the spread's factor per layer (> 0 and < 1)
+  face_frames: 5              # of the first second's 5 observations, how many the face's skin blobs vote on the heading in (an integer >= 1)
 start: 0                      # first frame
 frames: null                  # how many frames (null: to the end)
 smooth: none                  # offline smoothing of the stored particle clouds: none, ffbs (every frame given all of them) or lag:N (given N frames more); reported beside the filtered estimate (docs/tracking.md)

@@ -3,8 +3,11 @@ fingerprint as it was at the value that keeps the old behaviour, so those studie
 
 from __future__ import annotations
 
+from dataclasses import asdict
+
 from torchhmc.evaluate.job_settings import LATER_GROUP_KEYS, StudyJob
 from torchhmc.fingerprint import fingerprint
+from torchhmc.initial_pose.auto_search import SearchKnobs
 from torchhmc.pipeline.settings import TrackerSettings
 
 #: The paper's cues as studies before the key recorded them (conf/cues/all.yaml then).
@@ -29,3 +32,21 @@ def test_a_later_key_at_its_old_value_leaves_the_fingerprint() -> None:
     )
     # any other key still counts
     assert _stamp({**OLD_CUES, "skin": 0.6}) != before
+
+
+def test_init_autos_face_frames_at_one_is_the_fingerprint_of_before() -> None:
+    """auto_init.face_frames (added 2026-12-24) at 1, the first frame's vote as before, leaves
+    an init=auto job's fingerprint as it was; the new default, 5, changes it (another search)."""
+
+    def stamp(knobs: SearchKnobs, drop_face_frames: bool = False) -> str:
+        tracker = TrackerSettings(init="auto", auto_init=knobs)
+        settings = StudyJob(tracker=tracker, out="study", data="walking").fingerprint_settings(
+            {"clip": "walking"}, {"cues": OLD_CUES}, {"budget": 100}
+        )
+        if drop_face_frames:  # the knobs as a record made before the key holds them
+            settings["auto_init"] = {k: v for k, v in asdict(knobs).items() if k != "face_frames"}
+        return fingerprint(settings)
+
+    old = SearchKnobs(face_frames=1)
+    assert stamp(old) == stamp(old, drop_face_frames=True)
+    assert stamp(SearchKnobs()) != stamp(old, drop_face_frames=True)

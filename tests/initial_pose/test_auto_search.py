@@ -245,6 +245,53 @@ def test_without_plates_no_silhouette_names_plates(walk, tmp_path) -> None:
     assert "background/CAM.png" in message and "person segmenter" in message
 
 
+def test_the_face_votes_over_the_frames_face_frames_asks_for(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """Two headings of a person who stays in place (no walk): the first frame's skin blobs
+    favour the wrong one (+3 against -3), the four later frames the right one (+2 against
+    -2 each). Voting on the first frame alone picks the wrong heading; on all five frames
+    (each heading's pose followed to them) the right one; and the followed pose, not the
+    first one, is what a later frame's vote sees."""
+    from types import SimpleNamespace
+
+    from torchhmc.initial_pose import auto_search
+
+    spec = BodyModel.load("cones22").spec
+    h = spec.root_heading_dof
+    right, wrong = torch.zeros(len(spec.dof_names)), torch.zeros(len(spec.dof_names))
+    wrong[h] = math.pi
+    seen: list[tuple[float, int]] = []
+
+    def votes(model, pose: torch.Tensor, obs: int, rig) -> float:
+        seen.append((float(pose[h]), obs))
+        facing_right = abs(float(pose[h])) < 1.0
+        if obs == 0:
+            return -3.0 if facing_right else 3.0
+        return 2.0 if facing_right else -2.0
+
+    def follow(start: torch.Tensor, frame: int, layers: int, widen: float):
+        return start[0] + 0.01 * frame, 0.0  # the followed pose moves a little each frame
+
+    monkeypatch.setattr(auto_search, "face_votes", votes)
+    likelihood = SimpleNamespace(model=None, rig=None)
+    candidates = [(right, 0.0), (wrong, 0.0)]
+
+    def choose(face_frames: int) -> int:
+        knobs = dataclasses.replace(SMALL, face_frames=face_frames)
+        return auto_search._choose_heading(
+            candidates, likelihood, [None] * 5, [0, 1, 2, 3, 4], spec, knobs, follow, [(0, 0)]
+        )
+
+    assert choose(1) == 1
+    assert choose(5) == 0
+    assert choose(9) == 0  # more than the first second holds: all five
+    # the later frames' votes read each heading's pose as followed to that frame
+    assert (pytest.approx(0.06), 3) in seen and (pytest.approx(math.pi + 0.10), 4) in seen
+    with pytest.raises(InputError, match=r"auto_init\.face_frames"):
+        SearchKnobs(face_frames=0)
+
+
 @pytest.mark.slow
 def test_auto_init_with_the_default_search(walk) -> None:
     """The default knobs: the first pose within 120 mm of the truth, heading within 30 deg."""

@@ -51,6 +51,8 @@ FINGERPRINT_OPTIONS = ("budget", "runs", "seed", "start", "frames", "init", "ini
 LATER_GROUP_KEYS: dict[str, dict[str, Any]] = {
     "cues": {"silhouette_beyond_image": "outside"},
     "filter": {"reseed_from": "limits"},
+    # init=auto's knobs (in the fingerprint with init=auto only): the first frame's vote
+    "auto_init": {"face_frames": 1},
 }
 
 
@@ -140,7 +142,11 @@ class StudyJob:
             # Only when set: the fingerprints of studies made before renderings stay the same.
             **({"renderings": self.renderings} if self.renderings > 1 else {}),
             # Only with init=auto (the one start they change): other studies' fingerprints stay.
-            **({"auto_init": asdict(tracker.auto_init)} if tracker.init == "auto" else {}),
+            **(
+                _without_later_keys({"auto_init": asdict(tracker.auto_init)})
+                if tracker.init == "auto"
+                else {}
+            ),
         }
 
     def cell(self, names: tuple[str, str, str], span: tuple[int, int], **record: Any) -> Cell:

@@ -126,7 +126,9 @@ class SearchKnobs:
     """The annealed searches. particles, layers: of the global search on the first
     frame; twin_particles, twin_layers: of the search from the best pose turned by
     180 degrees; follow_particles, follow_layers: of each later frame's search
-    from the previous frame's pose (comparing the two headings). The first
+    from the previous frame's pose (comparing the two headings); face_frames: how many
+    of the first second's observations (of ``SIZE_FRAMES``) the face's skin blobs
+    vote in, each heading's pose as followed to that frame (1: the first frame). The first
     layer's spread: metres for the root's position, degrees for the root's tilt,
     the heading and the limbs; it shrinks by ``shrink`` per layer.
 
@@ -148,6 +150,7 @@ class SearchKnobs:
     limbs_deg: float = checked(SPREAD, 15.0)
     # a spread that grows would never settle
     shrink: float = checked(number(above=0, below=1, interval=False), 0.8)
+    face_frames: int = checked(COUNT, 5)
 
     def __post_init__(self) -> None:
         check_fields(self, None, f"{KNOBS_NAME}.")
@@ -374,7 +377,16 @@ def auto_initial_pose(
     what = f"init=auto: searching the first pose at frame {start} ({cost} likelihood evaluations)"
     with counted(what, cost, unit="eval") as progress:
         pose, log_l = _search(
-            subject, hull, hulls, likelihood, prepared, first, knobs, spread, generator, progress
+            subject,
+            hull,
+            hulls,
+            likelihood,
+            prepared,
+            observations,
+            knobs,
+            spread,
+            generator,
+            progress,
         )
     log.info(
         "init=auto: root at (%.2f, %.2f, %.2f) m from the silhouettes' hull, stature "
@@ -407,7 +419,7 @@ def _search(
     hulls: list[HullEstimate | None],
     likelihood: Likelihood,
     prepared: list[PreparedObservation],
-    first: Observation,
+    observations: list[Observation],
     knobs: SearchKnobs,
     spread: torch.Tensor,
     generator: torch.Generator,
@@ -447,7 +459,7 @@ def _search(
     if len(candidates) > 1:
         walked = [(h_.centre[0], h_.centre[1]) for h_ in hulls if h_ is not None]
         choice = _choose_heading(
-            candidates, likelihood, prepared, first, subject, knobs, search, walked
+            candidates, likelihood, prepared, observations, subject, knobs, search, walked
         )
     pose, log_l = candidates[choice]
     if h is not None:
@@ -487,7 +499,7 @@ def _choose_heading(
     candidates: list[tuple[torch.Tensor, float]],
     likelihood: Likelihood,
     prepared: list[PreparedObservation],
-    first: Observation,
+    observations: list[Observation],
     subject: BodySpec,
     knobs: SearchKnobs,
     search: Callable[..., tuple[torch.Tensor, float]],
@@ -496,17 +508,23 @@ def _choose_heading(
     """The index of the better of two headings: the way the person walks where the
     hull's centre (``walked``: (x, y) per frame over the first second, metres)
     travels at least ``WALK_M``; else the face's skin blobs where they tell
-    (:func:`face_votes`); else the summed log-likelihood of each followed over
-    the first frames (a knee bends one way only)."""
+    (:func:`face_votes`, summed over the first ``knobs.face_frames`` observations with
+    each heading's pose followed to them: one frame's blob can come and go with a small
+    move of the head); else the summed log-likelihood of each followed over the first
+    frames (a knee bends one way only)."""
     h = subject.root_heading_dof
-    votes = [face_votes(likelihood.model, c[0], first, likelihood.rig) for c in candidates]
-    totals = []
+    voting = min(knobs.face_frames, len(observations))
+    votes, totals = [], []
     for found, score in candidates:
         total, previous = score, found
+        vote = face_votes(likelihood.model, found, observations[0], likelihood.rig)
         for frame in range(1, len(prepared)):
             start_set = previous[None].expand(knobs.follow_particles, -1)
             previous, frame_log_l = search(start_set, frame, knobs.follow_layers, 2.0)
             total += frame_log_l
+            if frame < voting:
+                vote += face_votes(likelihood.model, previous, observations[frame], likelihood.rig)
+        votes.append(vote)
         totals.append(total)
     # People walk forwards: a hull that travels far enough over the first second
     # tells the heading best (the face is a few pixels across at 5 m).
