@@ -6,6 +6,9 @@
 # Where silhouettes come from: "background" (a background model learned
 # from the sequence's background plates, or from its first frames when it
 # has none), "given" (the sequence's own foreground masks, e.g. bodytrack's FG*),
+# "person" (no background: the person segmenter's mask of every frame and camera,
+# for a recording without plates whose person never leaves their spot or shares
+# the scene with others; the segment extra, 60-300 ms per image: docs/observe.md),
 # or "auto": "given" for a sequence that has its own masks (bodytrack's FG*,
 # with one logged line), else "background" (a rendered sequence's masks are
 # ground truth, never observed).

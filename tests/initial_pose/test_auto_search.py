@@ -243,6 +243,14 @@ def test_without_plates_no_silhouette_names_plates(walk, tmp_path) -> None:
     assert "\n" not in message and ": init: auto: no silhouette in camera" in message
     assert "a person who does not move is absorbed into a background learned" in message
     assert "background/CAM.png" in message and "person segmenter" in message
+    assert "observe.segmentation=person" in message
+    # silhouettes from the person segmenter: the message says it found no one, no background
+    blind.segmentation = "person"
+    with pytest.raises(InputError) as error:
+        auto_initial_pose(BodyModel.load("cones22").spec, seq, blind, CueSettings(), knobs=SMALL)
+    message = str(error.value)
+    assert "the person segmenter (observe.segmentation=person) found no one" in message
+    assert "absorbed" not in message and "\n" not in message
 
 
 def test_the_face_votes_over_the_frames_face_frames_asks_for(

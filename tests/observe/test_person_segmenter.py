@@ -220,3 +220,103 @@ def test_frames_the_detector_is_unsure_of_take_the_surest_crop(tmp_path: Path) -
         for found, true in zip(segmenter.masks(images[:, c]), truth[:, c], strict=True)
     ]
     assert len(scores) == 18 and min(scores) > 0.85, np.round(scores, 3)
+
+
+class _Followed:
+    """A segmenter stand-in for FollowedMasks: it finds the person (the true mask) in a
+    frame whose image it knows when it is given a crop (``hint``) or the frame is one the
+    detector is sure of (``sure``); it records the hints it was given."""
+
+    def __init__(self, images: np.ndarray, masks: np.ndarray, sure: set[bytes]) -> None:
+        self._masks = {im.tobytes(): m for im, m in zip(images, masks, strict=True)}
+        self.sure = sure
+        self.hints: list[object] = []
+
+    def followed(self, image: np.ndarray, hint: np.ndarray | None = None):
+        self.hints.append(None if hint is None else hint.tobytes())
+        key = image.tobytes()
+        if key in self.sure:
+            return self._masks[key].astype(np.float32), np.frombuffer(key[:8], np.uint8)
+        if hint is not None:
+            return self._masks[key].astype(np.float32), hint
+        return np.zeros(image.shape[:2], np.float32), None
+
+    def surest(self, images: np.ndarray) -> np.ndarray | None:
+        found = [im.tobytes() for im in images if im.tobytes() in self.sure]
+        return np.frombuffer(found[0][:8], np.uint8) if found else None
+
+
+def test_silhouettes_from_the_segmenter_on_every_frame_follow_the_person() -> None:
+    """observe.segmentation=person: each camera's silhouette is the segmenter's mask of that
+    frame, no background learned. A frame the detector is unsure of is cropped where the
+    camera last found the person, the first of them where the surest of the frames given
+    at the start put them; a camera with no image stays empty."""
+    from torchhmc.observe.observation import Observer
+    from torchhmc.observe.person_segmenter import FollowedMasks
+
+    images, masks = standing_person()
+    flat, flat_masks = images.reshape(-1, *images.shape[2:]), masks.reshape(-1, *masks.shape[2:])
+    # camera 0: sure only of frame 2; cameras 1 and 2: sure of every frame
+    sure = {images[2, 0].tobytes()} | {
+        images[i, c].tobytes() for i in range(FRAMES) for c in (1, 2)
+    }
+    stand_in = _Followed(flat, flat_masks, sure)
+    sizes = [(SIZE[1], SIZE[0])] * 3
+    person = FollowedMasks(stand_in, sizes, images, np.ones(images.shape[:2], bool))  # type: ignore[arg-type]
+    observer = Observer(segmentation="person", person=person, skin=None, edges=None)
+    present = np.ones(3, bool)
+    for i in range(FRAMES):
+        silhouette = observer.observe(Frame(i, images[i], present, None, None)).silhouette
+        np.testing.assert_array_equal(silhouette.numpy(), masks[i])
+    primed = images[2, 0].tobytes()[:8]
+    # camera 0's first hint is the surest frame's crop, then the crop it was last found in
+    assert stand_in.hints[0] == primed and all(h == primed for h in stand_in.hints[::3])
+    # without the start frames camera 0 finds no one until its sure frame, then follows
+    bare = Observer(
+        segmentation="person", person=FollowedMasks(stand_in, sizes), skin=None, edges=None
+    )  # type: ignore[arg-type]
+    found = [
+        bool(bare.observe(Frame(i, images[i], present, None, None)).silhouette[0].any())
+        for i in range(FRAMES)
+    ]
+    assert found == [False, False, True, True, True]
+    gone = observer.observe(Frame(9, images[0], np.array([True, False, True]), None, None))
+    assert not gone.silhouette[1].any() and gone.silhouette[0].any()
+    with pytest.raises(InputError, match=r"observe\.segmentation: 'person' needs a person"):
+        Observer(segmentation="person", skin=None, edges=None)
+
+
+def test_silhouettes_from_the_segmenter_need_the_extra(monkeypatch: pytest.MonkeyPatch) -> None:
+    """observe.segmentation=person without the segment extra: one line naming the option;
+    no background is learned for it (nothing to learn from is no error)."""
+    from torchhmc.camera.calibration import load_rig
+
+    assert check_config({"segmentation": "person"})["segmentation"] == "person"
+    monkeypatch.setattr(person_segmenter, "model_files", lambda: None)
+    rig = load_rig("trinocular")
+    with pytest.raises(InputError) as info:
+        observer_from_config({"segmentation": "person"}, None, True, rig=rig)
+    message = str(info.value)
+    assert info.value.field == "observe.segmentation" and "\n" not in message
+    assert "'person' needs the segment extra" in message and "torchhmc[segment]" in message
+
+
+@pytest.mark.slow
+def test_silhouettes_from_the_segmenter_on_a_hard_recording_without_plates(
+    tmp_path: Path,
+) -> None:
+    """observe.segmentation=person on the hard clip without its plates (camera 0 sees the
+    person from the side with an arm up; its detector is unsure of 4 of 6 frames): every
+    frame of every camera within IoU 0.85 of the true masks, no background learned."""
+    _needs_extra()
+    _render(tmp_path / "wave", "hard", 1)
+    shutil.rmtree(tmp_path / "wave" / "background")
+    recording = open_sequence(tmp_path / "wave")
+    observer = observer_for_sequence({"segmentation": "person"}, recording)
+    assert observer.background is None
+    scores = [
+        iou(observer.observe(frame).silhouette[c].numpy(), np.asarray(frame.masks[c], bool))
+        for frame in recording.frames()
+        for c in range(recording.rig.num_cameras)
+    ]
+    assert len(scores) == 18 and min(scores) > 0.85, np.round(scores, 3)

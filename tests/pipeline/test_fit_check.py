@@ -102,8 +102,12 @@ def test_verdict_and_message() -> None:
     assert (
         "plates" not in poor_fit_message(check, "plates").split("likely cause")[1].split("fix")[0]
     )
+    assert "observe.segmentation=person" in clip  # the mode a rule chose (docs/observe.md)
     segmented = poor_fit_message(check, "clip+segmenter")
     assert "person segmenter's masks" in segmented and "background plates" in segmented
+    every_frame = poor_fit_message(check, "segmenter")  # observe.segmentation=person
+    assert "masks of each frame" in every_frame and "background plates" in every_frame
+    assert "absorbed" not in every_frame
     # one camera off while the mean over cameras passes: poor, that camera named
     one_off = good.copy()
     one_off[:, 1, 2] = 0.6  # camera b: 60% of the model off its silhouette; mean 0.27

@@ -295,17 +295,27 @@ PLATES_FIX = (
     "a person who does not move is absorbed into a background learned from the recording: "
     "record background plates (background/CAM.png, or a short clip of the empty scene "
     "background/CAM.mp4: docs/sequences.md), or use a person segmenter "
-    "(observe.person_segmenter=pose, the segment extra: docs/observe.md)"
+    "(observe.segmentation=person, the segment extra: docs/observe.md)"
 )
 
 
-def _check_views(obs: Observation, rig: Rig, seq: SequenceFolder, plates: bool) -> None:
+def _check_views(
+    obs: Observation, rig: Rig, seq: SequenceFolder, plates: bool, segmenter: bool = False
+) -> None:
     """Every camera with an image at the first frame must show someone; without plates
-    (``plates`` False) the message names them as the fix for a person who stays in place."""
+    (``plates`` False) the message names them as the fix for a person who stays in place;
+    with silhouettes from the person segmenter (``segmenter``) it says the segmenter found
+    no one there."""
     for c, name in enumerate(rig.names):
         if bool(obs.present[c]) and not bool(obs.silhouette[c].any()):
             hint = "move start=, or give init=file init_file=PATH"
-            if not plates:
+            if segmenter:
+                hint = (
+                    "the person segmenter (observe.segmentation=person) found no one there: "
+                    "move start= to a frame where the camera sees the person whole, record "
+                    "background plates, or give init=file init_file=PATH"
+                )
+            elif not plates:
                 hint = f"{PLATES_FIX}; or move start=, or give init=file init_file=PATH"
             raise InputError(
                 seq.path,
@@ -334,7 +344,7 @@ def auto_initial_pose(
     first = observations[0]
     rig = observer.rig or seq.rig  # the cameras the observations are made in
     plates = seq.has_background or seq.has_foreground_masks  # a person is seen however still
-    _check_views(first, rig, seq, plates)
+    _check_views(first, rig, seq, plates, getattr(observer, "segmentation", None) == "person")
     hulls = [locate_person(o.silhouette, o.present, rig) for o in observations]
     hull = hulls[0]
     if hull is None:

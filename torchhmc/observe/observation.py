@@ -50,14 +50,14 @@ from torchhmc.field_checks import (
 from torchhmc.observe.background import MODELS, BackgroundModel, SegmentKnobs
 from torchhmc.observe.clip_background import learn_clip_background, learn_outside_person
 from torchhmc.observe.edges import EdgeKnobs, edge_maps
-from torchhmc.observe.person_segmenter import PERSON_SEGMENTERS, PoseSegmenter
+from torchhmc.observe.person_segmenter import PERSON_SEGMENTERS, FollowedMasks, PoseSegmenter
 from torchhmc.observe.skin import SkinBlobs, SkinDetector, SkinKnobs
 from torchhmc.resources import config_file
 from torchhmc.sequence.loader import Frame, SequenceFolder
 
 logger = logging.getLogger("torchhmc")
 
-SEGMENTATIONS = ("background", "given")
+SEGMENTATIONS = ("background", "given", "person")
 #: Which frames a background model without plates learns from (``observe.learn_from``).
 LEARN_FROM = ("clip", "start")
 DEFAULT_SOURCE = "conf/observe/default.yaml"
@@ -137,7 +137,8 @@ class Observer:
     """Makes an :class:`Observation` of each :class:`Frame`.
 
     segmentation: "background" (silhouettes from ``background``, a learned
-    :class:`BackgroundModel`) or "given" (the frame's own masks). skin: the
+    :class:`BackgroundModel`), "given" (the frame's own masks) or "person" (the person
+    segmenter's mask of every frame, ``person``: a :class:`FollowedMasks`). skin: the
     skin detector's knobs, or None for no skin cue. num_samples: M, the
     foreground samples per camera. seed: the samples of frame ``index``
     come from a generator seeded with (seed, index), so they do not depend
@@ -164,6 +165,7 @@ class Observer:
         divisor: int = 1,
         segmentation: str = "background",
         background: BackgroundModel | None = None,
+        person: FollowedMasks | None = None,
         skin: SkinKnobs | None = SkinKnobs(),  # noqa: B008 (frozen, so sharing it is safe)
         num_samples: int = 500,
         seed: int = 0,
@@ -184,9 +186,16 @@ class Observer:
                 "'background' needs background plates or frames to learn from, expected "
                 "a BackgroundModel (or segmentation 'given' for a sequence with masks)",
             )
+        if segmentation == "person" and person is None:
+            raise InputError(
+                source,
+                "observe.segmentation",
+                "'person' needs a person segmenter, expected a FollowedMasks",
+            )
         if num_samples < 1:
             raise InputError(source, "observe.num_samples", f"got {num_samples}, expected >= 1")
         self.segmentation = segmentation
+        self.person = person
         self.rig = rig
         if divisor < 1 or (divisor > 1 and rig is None):
             raise ValueError(f"divisor {divisor}, expected 1, or an integer >= 1 with a rig")
@@ -230,6 +239,9 @@ class Observer:
                 )
             silhouette = np.array(self._fit(frame.masks), bool)
             silhouette[~present] = False
+        elif self.segmentation == "person":
+            assert self.person is not None
+            silhouette = self.person.segment(images, present)
         else:
             assert self.background is not None
             present &= self.background.ready
@@ -453,7 +465,7 @@ def _background_model(
     divisor: int,
     source: str,
 ) -> BackgroundModel | None:
-    """The background model segmentation "background" uses (None for "given"): from the
+    """The background model segmentation "background" uses (None for "given", "person"): from the
     plates, or learned from the frames (outside a person segmenter's masks, or refined
     with the other cameras' hulls, or plainly), the images fitted to the observation's
     cameras ``seen`` (reduced by ``divisor``). k: the checked knobs."""
@@ -540,6 +552,23 @@ def observer_from_config(
             k["max_pixels"],
         )
     model = _background_model(k, background, seen, divisor, source)
+    person = None
+    if k["segmentation"] == "person":
+        if k["person_segmenter"] != "none":
+            logger.info(
+                "observe: silhouettes from the person segmenter on every frame "
+                "(observe.segmentation=person), so observe.person_segmenter is unused"
+            )
+        if rig is None:
+            raise InputError(
+                source, "observe.segmentation", "'person' needs the cameras, expected a rig"
+            )
+        segmenter = PoseSegmenter(source=source, option="observe.segmentation", name="person")
+        frames = present = None
+        if isinstance(background, Sequence) and len(background) > 0:  # where to look first
+            frames = np.stack([fit_images(f.images, seen.image_sizes, divisor) for f in background])
+            present = np.stack([np.asarray(f.present, bool) for f in background])
+        person = FollowedMasks(segmenter, list(seen.image_sizes), frames, present)
     skin = None
     if k["skin"]:
         skin = SkinKnobs(
@@ -559,6 +588,7 @@ def observer_from_config(
         divisor=divisor,
         segmentation=k["segmentation"],
         background=model,
+        person=person,
         skin=skin,
         num_samples=k["num_samples"],
         seed=k["seed"],
@@ -593,7 +623,10 @@ def observer_for_sequence(
             )
     cfg = {**cfg, "segmentation": k["segmentation"]}
     background: np.ndarray | list[Frame] | None = None
-    if k["segmentation"] == "background":
+    if k["segmentation"] == "person":  # no background; frames to find the person in first
+        indices = learning_frames(sequence.num_frames, k["learn_frames"], k["learn_from"])
+        background = list(sequence.frames_at(indices))
+    elif k["segmentation"] == "background":
         background = sequence.background()
         if background is None:
             indices = learning_frames(sequence.num_frames, k["learn_frames"], k["learn_from"])

@@ -4,7 +4,9 @@ For a recording without background plates in which the person never leaves their
 spot, a background learned from the clip keeps the person in it (each pixel's
 median is the person). This segmenter says, per frame and camera, where the
 person is, so that the background is learned from the rest of the image
-(:func:`torchhmc.observe.clip_background.learn_outside_person`).
+(:func:`torchhmc.observe.clip_background.learn_outside_person`,
+``observe.person_segmenter``), or so that its masks are the silhouettes of every
+frame (:class:`FollowedMasks`, ``observe.segmentation: person``).
 
 The models are the ``.tflite`` files the ``mediapipe`` 0.10.14 wheel ships
 (Apache 2.0; docs/observe.md), read from its installed files without importing
@@ -123,14 +125,20 @@ class PoseSegmenter:
     """The person's mask in one image at a time, from MediaPipe's pose models.
 
     threads: LiteRT's CPU threads per model. Raises :class:`InputError` naming
-    ``observe.person_segmenter`` and the extra where the models or the runtime
-    are not installed. One segmenter serves one thread.
+    ``option`` (the setting that asked for it, its value ``name``) and the extra where
+    the models or the runtime are not installed. One segmenter serves one thread.
     """
 
-    def __init__(self, threads: int = 1, source: str = "conf/observe/default.yaml") -> None:
-        why = missing()
+    def __init__(
+        self,
+        threads: int = 1,
+        source: str = "conf/observe/default.yaml",
+        option: str = "observe.person_segmenter",
+        name: str = "pose",
+    ) -> None:
+        why = missing(option, name)
         if why is not None:
-            raise InputError(source, "observe.person_segmenter", why)
+            raise InputError(source, option, why)
         from ai_edge_litert.interpreter import Interpreter
 
         files = model_files()
@@ -176,6 +184,13 @@ class PoseSegmenter:
         """(H, W) float32 in [0, 1]: how sure the model is that each pixel of ``image``
         (H, W, 3) uint8 BGR is the person; all 0 where none is found. ``hint``: the
         keypoints (4, 2) to crop by where the detector is unsure (:meth:`masks`)."""
+        return self.followed(image, hint)[0]
+
+    def followed(
+        self, image: np.ndarray, hint: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray | None]:
+        """:meth:`probability`, and the keypoints (4, 2) of the crop the person was found
+        in (None where nobody was): the next frame's ``hint`` (:class:`FollowedMasks`)."""
         rgb = np.ascontiguousarray(image[..., ::-1])
         score, keypoints = self.detect(rgb)
         crops = [keypoints] if score >= MIN_SCORE else []
@@ -192,25 +207,31 @@ class PoseSegmenter:
         detection among them puts the person."""
         rgbs = [np.ascontiguousarray(image[..., ::-1]) for image in images]
         found = [self.detect(rgb) for rgb in rgbs]
-        scores = np.array([score for score, _ in found])
-        surest = int(np.argmax(scores)) if len(found) else 0
-        hint = found[surest][1] if len(found) and scores[surest] >= MIN_SCORE else None
+        surest, hint = _surest(found)
         out = np.zeros(np.shape(images)[:3], bool)
         for i, (rgb, (score, keypoints)) in enumerate(zip(rgbs, found, strict=True)):
             crops = [keypoints] if score >= MIN_SCORE else []
             if hint is not None and i != surest:
                 crops.append(hint)
-            out[i] = self._first_present(rgb, crops) > THRESHOLD
+            out[i] = self._first_present(rgb, crops)[0] > THRESHOLD
         return out
 
-    def _first_present(self, rgb: np.ndarray, crops: list[np.ndarray]) -> np.ndarray:
+    def surest(self, images: np.ndarray) -> np.ndarray | None:
+        """The keypoints (4, 2) of the surest detection in one camera's frames (N, H, W, 3)
+        uint8 BGR, None where none is sure (a person who stays in place is found there)."""
+        return _surest([self.detect(np.ascontiguousarray(im[..., ::-1])) for im in images])[1]
+
+    def _first_present(
+        self, rgb: np.ndarray, crops: list[np.ndarray]
+    ) -> tuple[np.ndarray, np.ndarray | None]:
         """(H, W) float32: the person probability from the first of ``crops`` (keypoints
-        (4, 2), pixels) in which the presence flag finds the person; all 0 if none."""
+        (4, 2), pixels) in which the presence flag finds the person, and those keypoints;
+        all 0 and None if none."""
         for keypoints in crops:
             probability = self._segment(rgb, keypoints)
             if probability is not None:
-                return probability
-        return np.zeros(rgb.shape[:2], np.float32)
+                return probability, keypoints
+        return np.zeros(rgb.shape[:2], np.float32), None
 
     def _segment(self, rgb: np.ndarray, keypoints: np.ndarray) -> np.ndarray | None:
         """(H, W) float32: the landmark model's person probability in ``rgb`` (H, W, 3)
@@ -241,6 +262,64 @@ class PoseSegmenter:
             borderMode=cv2.BORDER_CONSTANT,
             borderValue=0.0,
         )
+
+
+def _surest(found: list[tuple[float, np.ndarray]]) -> tuple[int, np.ndarray | None]:
+    """The index of the surest of detections ``found`` (score, keypoints) and its keypoints,
+    None where it is under :data:`MIN_SCORE` or there is none."""
+    if not found:
+        return 0, None
+    best = int(np.argmax([score for score, _ in found]))
+    return best, (found[best][1] if found[best][0] >= MIN_SCORE else None)
+
+
+class FollowedMasks:
+    """Silhouettes from the person segmenter on every frame (``observe.segmentation:
+    person``): per camera, the person's mask in each frame, cropped where the detector
+    puts them or, where it is unsure or its crop is empty, where this camera last found
+    them (MediaPipe's video mode follows the person the same way).
+
+    segmenter: a :class:`PoseSegmenter` (or anything with its ``followed`` and ``surest``);
+    sizes: each camera's (width, height) at the top-left of the canvas; frames (N, C, H,
+    W, 3) uint8 BGR with present (N, C): frames spread over the clip whose surest
+    detection per camera is the first crop to fall back on (a camera whose first frame
+    the detector is unsure of). Frames must come in order for the following to help;
+    any order gives masks.
+    """
+
+    def __init__(
+        self,
+        segmenter: PoseSegmenter,
+        sizes: list[tuple[int, int]],
+        frames: np.ndarray | None = None,
+        present: np.ndarray | None = None,
+    ) -> None:
+        self.segmenter = segmenter
+        self.sizes = list(sizes)
+        self._last: list[np.ndarray | None] = [None] * len(self.sizes)
+        if frames is not None:
+            seen = np.ones(frames.shape[:2], bool) if present is None else np.asarray(present)
+            for cam, (w, h) in enumerate(self.sizes):
+                stack = frames[seen[:, cam], cam, :h, :w]
+                if len(stack):
+                    self._last[cam] = segmenter.surest(stack)
+
+    def segment(self, images: np.ndarray, present: np.ndarray) -> np.ndarray:
+        """(C, H, W) bool: the person in each camera's image of ``images`` (C, H, W, 3)
+        uint8 BGR where ``present`` (C,) is True; False elsewhere and off each camera's
+        own size."""
+        out = np.zeros(images.shape[:3], bool)
+        # One camera at a time: the models take one image per call (batch 1), and each
+        # camera follows its own crop.
+        for cam, (w, h) in enumerate(self.sizes):
+            if not present[cam]:
+                continue
+            image = np.ascontiguousarray(images[cam, :h, :w])
+            probability, found = self.segmenter.followed(image, self._last[cam])
+            if found is not None:
+                self._last[cam] = found
+            out[cam, :h, :w] = probability > THRESHOLD
+        return out
 
 
 def _crop_transform(hips: np.ndarray, above_head: np.ndarray) -> np.ndarray:

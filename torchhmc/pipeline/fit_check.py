@@ -241,7 +241,8 @@ def poor_fit_message(check: FitCheck, background: str | None) -> str:
 
     background: where the silhouettes' background came from: "plates", the frames of
     the recording it was learned from ("clip", "start", with "+segmenter" where it was
-    learned outside a person segmenter's masks), or None (the sequence's own masks).
+    learned outside a person segmenter's masks), "segmenter" (no background: the person
+    segmenter's mask of every frame), or None (the sequence's own masks).
     """
     u, o, t = check.unexplained_share, check.outside_share, check.thresholds
     # no foreground in any measured frame: nothing to explain (the silhouettes are empty)
@@ -257,9 +258,21 @@ def poor_fit_message(check: FitCheck, background: str | None) -> str:
         f"{t.unexplained:.0%}, {t.outside:.0%} and {t.worst_outside:.0%} for one camera)"
     )
     segmenter = (
-        "a person segmenter (observe.person_segmenter=pose, the segment extra: docs/observe.md)"
+        "the person segmenter on every frame (observe.segmentation=person, the segment extra: "
+        "docs/observe.md)"
     )
-    if background is not None and background.endswith("+segmenter"):
+    if background == "segmenter":
+        cause = (
+            "the person segmenter's masks of each frame (observe.segmentation=person) leave "
+            "silhouettes the model does not explain (limbs the segmenter missed or a pose the "
+            "search did not find)"
+        )
+        fix = (
+            "record background plates (background/CAM.png, or a short clip of the empty scene "
+            "background/CAM.mp4: docs/sequences.md), or start= at a frame where the person is "
+            "seen alone and whole"
+        )
+    elif background is not None and background.endswith("+segmenter"):
         cause = (
             "the background learned outside the person segmenter's masks leaves silhouettes "
             "the model does not explain (limbs the segmenter missed, other people)"

@@ -70,7 +70,8 @@ class Tracker:
     sequence and body and kept beside the sequence: torchhmc.initial_pose.truth_fit);
     background_source: where the silhouettes' background came from: "plates", or the
     frames it was learned from ("clip", "start"; "+segmenter" where it was learned
-    outside a person segmenter's masks); None for the sequence's own masks;
+    outside a person segmenter's masks); "segmenter" for the person segmenter's mask of
+    every frame (no background); None for the sequence's own masks;
     smoothing: the offline smoother run over the clouds once the frames are tracked
     (the result's ``smoothed``; torchhmc.pipeline.smoothing).
     """
@@ -237,7 +238,10 @@ def build_tracker(settings: TrackerSettings, seq: SequenceFolder) -> Tracker:
 def _background_source(
     observer: Observer, observe_raw: dict[str, Any], observe_source: str, seq: SequenceFolder
 ) -> str | None:
-    """Where the silhouettes' background came from (Tracker.background_source)."""
+    """Where the silhouettes' background came from (Tracker.background_source);
+    "segmenter" for silhouettes from the person segmenter on every frame."""
+    if observer.segmentation == "person":
+        return "segmenter"
     if observer.segmentation != "background":
         return None
     knobs = check_config(observe_raw, observe_source)
