@@ -525,7 +525,9 @@ def observer_from_config(
 
     background: what segmentation "background" learns from: plates
     (C, H, W, 3) uint8 BGR, or frames of the sequence (a list of
-    :class:`Frame`); ignored for "given". colour: False for grey sources.
+    :class:`Frame`); ignored for "given"; for "person", frames whose surest detection
+    per camera is where the segmenter looks first (:class:`FollowedMasks`; needs
+    ``rig`` and the segment extra). colour: False for grey sources.
     rig: the sequence's cameras; with frames and ``learn_refine``, the
     background is learned again with the person masked out by the other
     cameras (:func:`torchhmc.observe.clip_background.learn_clip_background`);
