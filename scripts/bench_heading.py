@@ -1,15 +1,18 @@
 """init=auto's front/back choice, measured: is the first pose facing the way the person faces?
 
-    python scripts/bench_heading.py --work DIR [--face-frames 1 5] [--conditions plates segmenter]
+    python scripts/bench_heading.py --work DIR [--face-frames 1 5]
+        [--conditions plates segmenter person]
         [--clips NAME=MOTION:START:SECONDS:PRESET:SEED ...]
 
 Each clip is rendered once with ``torchhmc-synth`` (25 fps) into ``WORK/NAME/seq`` and
 made a bare recording (scripts/bench_fit_check.py's ``recording``: the three videos and
 the calibration, no truth, no masks), with its plates (condition ``plates``) or without
-them and with the person segmenter (``segmenter``: ``observe.person_segmenter=pose``, the
-segment extra). For each ``face_frames`` (auto_init's knob) the library's init=auto finds
-the first pose (TrackerSettings(init="auto"): the same search torchhmc-track runs), and
-its facing is compared with the withheld truth's at the first frame. Facing: the
+them and with the person segmenter (the segment extra): ``segmenter``, the background
+learned outside its masks (``observe.person_segmenter=pose``), or ``person``, its masks
+as the silhouettes (``observe.segmentation=person``). For each ``face_frames``
+(auto_init's knob) the library's init=auto finds the first pose
+(TrackerSettings(init="auto"): the same search torchhmc-track runs), and its facing
+is compared with the withheld truth's at the first frame. Facing: the
 horizontal normal of the mean of the hips' and the shoulders' left-to-right vectors,
 the same function on the estimate's joints and on the truth's, so no axis convention
 enters. Prints one JSON line per clip, condition and face_frames: the angle between the
@@ -52,6 +55,14 @@ TUNING = (
     "jacks=jumping_jacks:0:3:hard:39",
     "armwave25=arm_waving:0:10:clean:9",
 )
+
+
+#: Each condition's observe settings (the recording has plates only for "plates").
+CONDITIONS: dict[str, dict[str, str]] = {
+    "plates": {},
+    "segmenter": {"person_segmenter": "pose"},
+    "person": {"segmentation": "person"},
+}
 
 
 def facing(joints: np.ndarray, names: tuple[str, ...]) -> np.ndarray:
@@ -106,7 +117,7 @@ def main() -> None:
     parser.add_argument("--work", type=Path, default=ROOT / "outputs" / "bench_heading")
     parser.add_argument("--face-frames", type=int, nargs="+", default=[1, 5])
     parser.add_argument(
-        "--conditions", nargs="+", default=["plates", "segmenter"], choices=["plates", "segmenter"]
+        "--conditions", nargs="+", default=["plates", "segmenter"], choices=list(CONDITIONS)
     )
     parser.add_argument("--clips", nargs="+", default=list(TUNING))
     args = parser.parse_args()
@@ -117,7 +128,7 @@ def main() -> None:
         for condition in args.conditions:
             plates = condition == "plates"
             rec = recording(seq, args.work / name / f"rec_{condition}", plates)
-            observe = {} if plates else {"person_segmenter": "pose"}
+            observe = CONDITIONS[condition]
             count += 1
             for face_frames in args.face_frames:
                 try:
