@@ -247,6 +247,7 @@ def test_an_archived_study_reports_the_same_and_resumes_without_tracking(
     import shutil
 
     from torchhmc.apps.report import main as report
+    from torchhmc.evaluate.archive import DROPPED
 
     archive = tmp_path / "archive"
     assert report([str(study), "--archive", str(archive)]) == 0
@@ -259,7 +260,8 @@ def test_an_archived_study_reports_the_same_and_resumes_without_tracking(
         np.load(study / "records" / f"{key}.npz") as whole,
     ):
         assert "estimates" not in kept.files and "ess" not in kept.files
-        assert set(kept.files) == set(whole.files) - {"estimates", "ess"}
+        assert set(kept.files) == set(whole.files) - set(DROPPED)
+        assert {"estimate_log_l", "truth_log_l"} <= set(DROPPED)
         np.testing.assert_array_equal(kept["draws_rmse_mm"], whole["draws_rmse_mm"])
     assert (archive / "records" / f"{key}.json").read_bytes() == (
         study / "records" / f"{key}.json"

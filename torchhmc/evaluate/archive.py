@@ -4,11 +4,11 @@ A long grid (``study=full``: 390 jobs, hours of job time) outlives one sitting
 of the machine that runs it. Its records are what the report and the paired
 statistics read, so an archive of them lets later sittings carry on and anyone
 remake the report without tracking again. A job's full record is its JSON and
-an .npz whose bulk is the estimates (R, T, J, 3) and the ESS (T, R, S); neither
-the report (torchhmc.evaluate.report), the claims nor the paired differences
-read those: they read the JSON's metrics and the bootstrap draws. The archive
-keeps each job's JSON as it is and its .npz without :data:`DROPPED`, about 55 kB
-a job against 280 kB to 3 MB.
+an .npz whose bulk is the estimates (R, T, J, 3) and the ESS (T, R, S); the
+report (torchhmc.evaluate.report), the claims and the paired differences read
+neither: they read the JSON's metrics and the bootstrap draws. The archive
+keeps each job's JSON as it is and its .npz without :data:`DROPPED` (the
+search diagnostic's raw scores too), 50-90 kB a job against 0.3-3 MB.
 
 An archive folder is itself a study folder (marked as one, with ``records/``):
 ``torchhmc-report`` reads it, and a copy of it is a study folder the study resumes
@@ -28,9 +28,11 @@ from torchhmc.atomic import atomic_write, claim_folder
 from torchhmc.errors import InputError
 from torchhmc.evaluate.records import ResultsStore
 
-#: The arrays an archived record leaves out: the estimates (R, T, J, 3) m and the ESS
-#: (T, R, S), the bulk of a record, read by nothing that makes the report or the claims.
-DROPPED = ("estimates", "ess")
+#: The arrays an archived record leaves out, the bulk of a record, read by nothing that
+#: makes the report or the claims: the estimates (R, T, J, 3) m, the ESS (T, R, S), and
+#: the search diagnostic's raw scores truth_log_l (T,) or (K, T) and estimate_log_l (R, T)
+#: (its figures are in the record's JSON).
+DROPPED = ("estimates", "ess", "truth_log_l", "estimate_log_l")
 
 
 @dataclass(frozen=True)
