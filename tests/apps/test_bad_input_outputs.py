@@ -132,9 +132,11 @@ def test_the_first_signal_asks_to_stop_the_second_stops_at_once() -> None:
     assert signal.getsignal(signal.SIGINT) is before
 
 
-SYNTH = ("seconds=4", "fit_fps=0", "progress=false")
-# A budget that keeps the 100 frames tracking for several seconds on one thread (at 60
-# the whole run was over, interpreter shutdown and all, before the signal came).
+SYNTH = ("seconds=8", "fit_fps=0", "progress=false")
+# A budget and a length that keep the 200 frames tracking well past the signal on one
+# thread (at 60 the whole run was over, interpreter shutdown and all, before the signal
+# came; 100 frames at 2000 were 93 done after the 4 s on a quiet machine, and all of them
+# on a quicker one).
 TRACK = ("budget=2000", "progress=false")
 
 
@@ -171,7 +173,7 @@ def test_an_interrupted_track_keeps_the_frames_done(tmp_path: Path, sig: signal.
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["partial"] is True and metrics["stopped_by"] == sig.name
     done = metrics["frames"]
-    assert 1 <= done < metrics["frames_asked"] == 100
+    assert 1 <= done < metrics["frames_asked"] == 200
     estimates = np.load(out / "estimates.npz")
     assert estimates["joints"].shape[1] == done
     np.testing.assert_array_equal(estimates["frames"], np.arange(done))
