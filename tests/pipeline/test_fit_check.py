@@ -105,6 +105,7 @@ def test_verdict_and_message() -> None:
     assert "observe.segmentation=person" in clip  # the mode a rule chose (docs/observe.md)
     segmented = poor_fit_message(check, "clip+segmenter")
     assert "person segmenter's masks" in segmented and "background plates" in segmented
+    assert "observe.segmentation=person" in segmented.split("fix:")[1]
     every_frame = poor_fit_message(check, "segmenter")  # observe.segmentation=person
     assert "masks of each frame" in every_frame and "background plates" in every_frame
     assert "absorbed" not in every_frame

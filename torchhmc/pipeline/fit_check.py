@@ -278,9 +278,9 @@ def poor_fit_message(check: FitCheck, background: str | None) -> str:
             "the model does not explain (limbs the segmenter missed, other people)"
         )
         fix = (
-            "record background plates (background/CAM.png, or a short clip of the empty scene "
-            "background/CAM.mp4: docs/sequences.md), or start= at a frame where the person is "
-            "seen alone and whole"
+            f"use {segmenter}, record background plates (background/CAM.png, or a short "
+            "clip of the empty scene background/CAM.mp4: docs/sequences.md), or start= at a "
+            "frame where the person is seen alone and whole"
         )
     elif background not in (None, "plates"):
         cause = (
