@@ -9,7 +9,11 @@ truth (``poses``) and their log-likelihoods under ``{case}/{backend}/{partition}
 for conf/cues/all_edges.yaml (the default), all.yaml, all.yaml with the dual cue
 by samples and hidden skin points skipped, and all_edges.yaml placed in the world
 without hidden part removal. The rendering is deterministic, so the poses'
-scores must come out the same to the last bit.
+scores must come out the same to the last bit, or within a few float32 steps: on the
+machine of 2026-12-24 one or two of the 48 poses (partition 1, a different one from run
+to run, in either backend) came out one step (4e-6 nats of 87) off the stored score,
+where a vectorised sum's order follows the arrays' alignment; any change of a formula
+moves them by far more.
 """
 
 from __future__ import annotations
@@ -55,7 +59,10 @@ def test_the_likelihood_is_mains_to_the_bit(scene, case: str, backend: str) -> N
         want = expected[f"{case}/{backend}/{partition}"]
         got = likelihood(expected["poses"], obs, partition=partition)
         assert want.unique().numel() > 40  # the poses score differently: a real check
-        assert torch.equal(got, want), (case, backend, partition)
+        # within a few float32 steps (rtol 2.5e-7: 2-3 steps of a score of 30-100 nats)
+        torch.testing.assert_close(
+            got, want, rtol=2.5e-7, atol=0.0, msg=str((case, backend, partition))
+        )
 
 
 def test_the_shipped_cues_are_registered_in_order() -> None:
