@@ -458,6 +458,16 @@ def check_config(cfg: Mapping[str, Any], source: str = DEFAULT_SOURCE) -> dict[s
     return values
 
 
+def _stacked(
+    frames: Sequence[Frame], seen: Rig | None, divisor: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """``frames``' images (N, C, H, W, 3) uint8, fitted to the observation's cameras
+    ``seen`` (reduced by ``divisor``), and their present flags (N, C) bool."""
+    images = [f.images if seen is None else fit_images(f.images, seen.image_sizes, divisor)
+              for f in frames]  # fmt: skip
+    return np.stack(images), np.stack([np.asarray(f.present, bool) for f in frames])
+
+
 def _background_model(
     k: dict[str, Any],
     background: np.ndarray | Sequence[Frame] | None,
@@ -492,8 +502,7 @@ def _background_model(
                 logger.info("observe: background plates, so observe.person_segmenter is unused")
             model = BackgroundModel.from_plates(fit(background), knobs, sizes=sizes)
         elif background is not None and len(background) > 0:
-            images = np.stack([fit(f.images) for f in background])
-            present = np.stack([np.asarray(f.present, bool) for f in background])
+            images, present = _stacked(background, seen, divisor)
             if segmenter is not None:
                 model = learn_outside_person(
                     images, present, segmenter, knobs, sizes, k["person_widen_px"]
@@ -568,8 +577,7 @@ def observer_from_config(
         segmenter = PoseSegmenter(source=source, option="observe.segmentation", name="person")
         frames = present = None
         if isinstance(background, Sequence) and len(background) > 0:  # where to look first
-            frames = np.stack([fit_images(f.images, seen.image_sizes, divisor) for f in background])
-            present = np.stack([np.asarray(f.present, bool) for f in background])
+            frames, present = _stacked(background, seen, divisor)
         person = FollowedMasks(segmenter, list(seen.image_sizes), frames, present)
     skin = None
     if k["skin"]:
