@@ -29,7 +29,9 @@ def jobs() -> list:
 
 
 def test_the_archive_is_whole_and_slim(jobs) -> None:
-    assert len(jobs) >= 13 * 6  # budget 100 of the five and torchhmc's own, every clip
+    cells = {(r["sequence"], r["filter"], int(r["budget"])) for r, _ in jobs}
+    assert len(cells) == len(jobs) == 13 * 6 * 5  # every clip, filter and budget once
+    assert {b for _, _, b in cells} == {100, 200, 500, 1000, 2000}
     for record, draws in jobs:
         assert set(draws) == set(CRITERIA), record["key"]
         assert all(len(d) == 1000 for d in draws.values()), record["key"]
