@@ -202,6 +202,29 @@ def test_every_backend_gives_the_reference_counts(
         _assert_same_counts(got, want, exact=dtype == torch.float64)
 
 
+@pytest.mark.parametrize("dtype", DTYPE_PARAMS)
+def test_compiling_ahead_makes_the_version_every_scene_runs(
+    cases: dict[str, Case], dtype: torch.dtype
+) -> None:
+    """``make test`` compiles the numba loop ahead on a blank scene
+    (counts_numba.compile_ahead): every scene here then runs that same machine code, no
+    second version of the loop (a blank scene of other argument types would leave the
+    workers compiling again, a minute each)."""
+    from torchhmc.cues import counts_numba
+
+    if counts_numba.numba is None:
+        pytest.skip("numba is not installed")
+    loop = counts_numba.sample_counts_loop
+    counts_numba.compile_ahead(dtype)
+    ahead = set(loop.signatures)
+    for case in cases.values():
+        scene = _moved(case.scene, torch.device("cpu"), dtype)
+        BACKENDS["numba"].counts(case.poses.to(dtype), scene)
+    assert set(loop.signatures) == ahead
+    assert sum(str(sig[0].dtype) == str(dtype).split(".")[-1] for sig in ahead) == 1
+    assert counts_numba.main(["float16"]) == 2
+
+
 def _cameras(counts: SampleCounts, index: slice) -> SampleCounts:
     return SampleCounts(*(getattr(counts, f.name)[:, index] for f in dataclasses.fields(counts)))
 

@@ -1123,3 +1123,82 @@ class NumbaBackend:
             back(edge_count),
             back(framed),
         )
+
+
+def compile_ahead(dtype: torch.dtype = torch.float32) -> None:
+    """Compile the loop's machine code for poses of ``dtype`` (float32 or float64), or
+    load it from numba's disk cache, by one call on a blank scene (the shipped body,
+    the trinocular rig, empty layers). The first call in a process pays this: about a
+    minute per dtype on one core when nothing is cached; the code is the same for
+    every scene of that dtype, so ``make test`` compiles it once (:func:`main`) before
+    its test workers start, rather than once in each of them."""
+    from torchhmc.body.geometry import stratified_pattern
+    from torchhmc.body.model import BodyModel
+    from torchhmc.camera.calibration import load_rig
+
+    if numba is None:
+        return
+    model = BodyModel.load("cones22", dtype=dtype)
+    rig = load_rig("trinocular").to("cpu", dtype)
+    width, height = rig.canvas_size
+    blank = MaskLookup.from_masks(torch.zeros(rig.num_cameras, height, width, dtype=torch.uint8))
+    scene = SampleScene(
+        model,
+        rig,
+        stratified_pattern(4, 3, dtype),
+        torch.arange(model.num_segments),
+        torch.tensor(model.spec.skin_points, dtype=torch.long),
+        {"silhouette": blank, "edges": blank},
+        interior_layer="silhouette",
+        outline_layer="edges",
+    )
+    NumbaBackend().counts(model.neutral[None], scene)
+
+
+def _cached_dtypes() -> set[str] | None:
+    """The pose dtypes ("float32", "float64") whose machine code numba's disk cache holds
+    for this source (a stale index reads as empty), or None where it cannot tell
+    (numba's cache layout is not the one read here)."""
+    try:
+        index = sample_counts_loop._cache._cache_file._load_index()
+        return {str(key[0][0].dtype) for key in index}  # key[0]: the argument types
+    except Exception:  # numba's internals: a reading that fails tells nothing
+        return None
+
+
+def main(names: list[str]) -> int:
+    """``python -m torchhmc.cues.counts_numba [float32] [float64]``: compile each dtype's
+    version (default float32), each in a process of its own at the same time; then any
+    version a concurrent write of numba's cache index lost is compiled here. Nothing is
+    compiled where the cache already holds every version asked for this source."""
+    import subprocess
+    import sys
+
+    names = names or ["float32"]
+    dtypes = [getattr(torch, name, None) for name in names]
+    if any(d not in (torch.float32, torch.float64) for d in dtypes):
+        print(f"counts_numba: got {names}, expected float32 and/or float64", file=sys.stderr)
+        return 2
+    if numba is None:
+        return 0
+    cached = _cached_dtypes()
+    if cached is not None and set(names) <= cached:
+        return 0
+    if len(dtypes) == 1:
+        compile_ahead(dtypes[0])
+        return 0
+    command = [sys.executable, "-m", "torchhmc.cues.counts_numba"]
+    children = [subprocess.Popen([*command, name]) for name in names]
+    if any(child.wait() for child in children):
+        return 1
+    cached = _cached_dtypes()
+    for name, dtype in zip(names, dtypes, strict=True):
+        if cached is not None and name not in cached:
+            compile_ahead(dtype)
+    return 0
+
+
+if __name__ == "__main__":
+    import sys
+
+    sys.exit(main(sys.argv[1:]))
