@@ -1,5 +1,5 @@
 # torchhmc-synth: a synthetic multi-camera sequence from a mocap file or a
-# built-in motion (walking, arm_waving, pointing, jumping_jacks).
+# built-in motion (walking, arm_waving, pointing, jumping_jacks, bending).
 #   torchhmc-synth motion=walking out=outputs/seq/walking
 #   torchhmc-synth motion=../shared/data/mocap/cmu/13_30.amc skeleton=../shared/data/mocap/cmu/01.asf \
 #       out=outputs/seq/fitness preset=hard seconds=20 start=2

@@ -21,13 +21,32 @@ def test_builtin_motions_stay_in_view_and_within_limits(model: BodyModel, name: 
         np.abs(pelvis[:, 0]).max() <= 1.0 and np.abs(pelvis[:, 1]).max() <= 0.75
     )  # central region
     assert motion.positions[..., 2].min() > 0.0  # above the floor
-    assert (motion.joint("head_top")[:, 2] > motion.joint("l_ankle")[:, 2] + 1.3).all()
+    if name != "bending":  # standing upright
+        assert (motion.joint("head_top")[:, 2] > motion.joint("l_ankle")[:, 2] + 1.3).all()
     poses = builtin_poses(model.spec, name, 8.0, 25.0)
     lower, upper = model.lower.double().numpy(), model.upper.double().numpy()
     assert ((poses >= lower - 1e-9) & (poses <= upper + 1e-9)).all()
     # it moves: some joint travels at least 30 cm over the clip
     travel = np.linalg.norm(motion.positions.max(0) - motion.positions.min(0), axis=-1)
     assert travel.max() > 0.3
+
+
+def _from_vertical(vectors: np.ndarray) -> np.ndarray:
+    """(T, 3) -> (T,) degrees between each vector and the vertical."""
+    return np.degrees(np.arccos(vectors[:, 2] / np.linalg.norm(vectors, axis=-1)))
+
+
+def test_bending_leans_the_torso_and_keeps_the_legs_upright(model: BodyModel) -> None:
+    """The joints, not the DOFs: the pelvis-to-thorax line leans past 55 degrees from the
+    vertical at the deepest bends and comes back within 10, the hip-to-ankle lines stay
+    within 15 degrees of it, the head stays above the hips."""
+    motion = builtin_motion(model.spec, "bending", seconds=5.0, fps=25.0, seed=2)
+    torso = _from_vertical(motion.joint("thorax") - motion.joint("pelvis"))
+    assert torso.max() > 55.0 and torso.min() < 10.0
+    for side in ("l", "r"):
+        leg = _from_vertical(motion.joint(f"{side}_hip") - motion.joint(f"{side}_ankle"))
+        assert leg.max() < 15.0
+    assert (motion.joint("head_top")[:, 2] > motion.joint("l_hip")[:, 2]).all()
 
 
 def test_builtin_subjects_differ_from_the_tracker_model(model: BodyModel) -> None:

@@ -106,11 +106,35 @@ def _jumping_jacks(t: np.ndarray) -> Curves:
     }
 
 
+def _bending(t: np.ndarray) -> Curves:
+    """Bending forward from the hips to 60 degrees and up again every 2.5 s (the torso's
+    lean up to 75 degrees per second), the legs kept upright, the arms hanging, the body
+    turning slowly and swaying to the sides."""
+    lean = 60 * (0.5 - 0.5 * np.cos(2 * np.pi * t / 2.5))
+    return {
+        "root_rz": 30 * np.sin(2 * np.pi * t / 11),
+        "root_rx": 4 + lean,
+        "root_ry": 8 * np.sin(2 * np.pi * t / 4),
+        "neck_flex": 5 + 0.3 * lean,
+        "l_hip_flex": lean,  # the pelvis leans with the torso: the thighs stay upright
+        "r_hip_flex": lean,
+        "l_knee_flex": 5 + lean / 6,
+        "r_knee_flex": 5 + lean / 6,
+        "l_shoulder_flex": 0.9 * lean,  # the arms hang towards the floor
+        "r_shoulder_flex": 0.9 * lean,
+        "l_shoulder_abd": 8 + 0 * t,
+        "r_shoulder_abd": 8 + 0 * t,
+        "l_elbow_flex": 10 + 0 * t,
+        "r_elbow_flex": 10 + 0 * t,
+    }
+
+
 BUILTIN_MOTIONS: dict[str, Callable[[np.ndarray], Curves]] = {
     "walking": _walking,
     "arm_waving": _arm_waving,
     "pointing": _pointing,
     "jumping_jacks": _jumping_jacks,
+    "bending": _bending,
 }
 
 
