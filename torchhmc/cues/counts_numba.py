@@ -1193,7 +1193,7 @@ def main(names: list[str]) -> int:
         return 1
     cached = _cached_dtypes()
     for name, dtype in zip(names, dtypes, strict=True):
-        if cached is not None and name not in cached:
+        if cached and name not in cached:  # none cached at all: numba cannot cache here
             compile_ahead(dtype)
     return 0
 
