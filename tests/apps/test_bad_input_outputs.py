@@ -352,7 +352,7 @@ def test_an_interrupted_synth_leaves_nothing(tmp_path: Path, sig: signal.Signals
             "-m",
             "torchhmc.apps.synth",
             f"out={out}",
-            "seconds=8",
+            "seconds=40",  # 1000 frames: still rendering when the signal comes, however quick
             "fit_fps=0",
             "progress=false",
         ],
@@ -366,6 +366,7 @@ def test_an_interrupted_synth_leaves_nothing(tmp_path: Path, sig: signal.Signals
     while not (partial / "calibration").exists() and time.time() < deadline:
         time.sleep(0.2)
     time.sleep(1.0)
+    assert run.poll() is None, "synth finished before the signal: render a longer clip"
     run.send_signal(sig)
     _, stderr = run.communicate(timeout=300)
     lines = [line for line in stderr.splitlines() if line.strip()]
