@@ -225,6 +225,18 @@ def test_compiling_ahead_makes_the_version_every_scene_runs(
     assert counts_numba.main(["float16"]) == 2
 
 
+def test_a_compile_is_said_once_before_it_starts() -> None:
+    """The backend's first call for a dtype that is neither loaded nor cached says that
+    numba compiles (a minute of silence otherwise); loaded, cached or unreadable: nothing."""
+    from torchhmc.cues.counts_numba import compile_note
+
+    said = compile_note("float32", set(), {"float64"})
+    assert said is not None and "compiling the numba kernel for float32" in said
+    assert compile_note("float32", {"float32"}, set()) is None
+    assert compile_note("float32", set(), {"float32"}) is None
+    assert compile_note("float32", set(), None) is None
+
+
 def _cameras(counts: SampleCounts, index: slice) -> SampleCounts:
     return SampleCounts(*(getattr(counts, f.name)[:, index] for f in dataclasses.fields(counts)))
 

@@ -31,6 +31,7 @@ is sized for the calling thread (torchhmc.threads.set_threads sizes it once).
 
 from __future__ import annotations
 
+import logging
 import math
 import weakref
 from typing import Any
@@ -46,6 +47,8 @@ try:
     import numba
 except ImportError:  # the torch backend serves
     numba = None
+
+log = logging.getLogger("torchhmc")
 
 #: Fast-math flags: reassociation, contraction, reciprocals, no signed zeros; not
 #: ``nnan``/``ninf``, under which a NaN pixel's clamps could be optimised away.
@@ -1043,6 +1046,7 @@ class NumbaBackend:
 
     def __init__(self) -> None:
         self._tables = _Tables()
+        self._noted: set[str] = set()  # the pose dtypes whose compile was looked at
 
     def serves(self, device: torch.device, dtype: torch.dtype, grad: bool) -> str | None:
         if numba is None:
@@ -1058,6 +1062,13 @@ class NumbaBackend:
     def counts(self, poses: torch.Tensor, scene: SampleScene) -> SampleCounts:
         model, rig = scene.model, scene.rig
         dtype = poses.dtype
+        name = str(dtype).split(".")[-1]
+        if name not in self._noted:  # once per dtype: a minute of silence otherwise
+            self._noted.add(name)
+            loaded = {str(sig[0].dtype) for sig in sample_counts_loop.signatures}
+            note = compile_note(name, loaded, _cached_dtypes())
+            if note:
+                log.info(note)
         lead, C = poses.shape[:-1], rig.num_cameras
         # a pose per column: the loop's lanes are poses
         columns = _array(poses.reshape(-1, poses.shape[-1]).T)
@@ -1153,6 +1164,18 @@ def compile_ahead(dtype: torch.dtype = torch.float32) -> None:
         outline_layer="edges",
     )
     NumbaBackend().counts(model.neutral[None], scene)
+
+
+def compile_note(name: str, loaded: set[str], cached: set[str] | None) -> str | None:
+    """The line said before the loop's first call for poses of dtype ``name`` when numba
+    will compile it (neither ``loaded`` in this process nor ``cached`` on disk; None:
+    the cache cannot be read, so nothing is said), else None."""
+    if name in loaded or cached is None or name in cached:
+        return None
+    return (
+        f"likelihood: compiling the numba kernel for {name} poses, once (about a minute on "
+        "one core; numba's cache keeps it for later runs)"
+    )
 
 
 def _cached_dtypes() -> set[str] | None:
