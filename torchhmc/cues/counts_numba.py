@@ -33,6 +33,8 @@ from __future__ import annotations
 
 import logging
 import math
+import subprocess
+import sys
 import weakref
 from typing import Any
 
@@ -1046,7 +1048,7 @@ class NumbaBackend:
 
     def __init__(self) -> None:
         self._tables = _Tables()
-        self._noted: set[str] = set()  # the pose dtypes whose compile was looked at
+        self._noted: set[torch.dtype] = set()  # the pose dtypes whose compile was looked at
 
     def serves(self, device: torch.device, dtype: torch.dtype, grad: bool) -> str | None:
         if numba is None:
@@ -1062,11 +1064,10 @@ class NumbaBackend:
     def counts(self, poses: torch.Tensor, scene: SampleScene) -> SampleCounts:
         model, rig = scene.model, scene.rig
         dtype = poses.dtype
-        name = str(dtype).split(".")[-1]
-        if name not in self._noted:  # once per dtype: a minute of silence otherwise
-            self._noted.add(name)
+        if dtype not in self._noted:  # once per dtype: a minute of silence otherwise
+            self._noted.add(dtype)
             loaded = {str(sig[0].dtype) for sig in sample_counts_loop.signatures}
-            note = compile_note(name, loaded, _cached_dtypes())
+            note = compile_note(str(dtype).split(".")[-1], loaded, _cached_dtypes())
             if note:
                 log.info(note)
         lead, C = poses.shape[:-1], rig.num_cameras
@@ -1194,9 +1195,6 @@ def main(names: list[str]) -> int:
     version (default float32), each in a process of its own at the same time; then any
     version a concurrent write of numba's cache index lost is compiled here. Nothing is
     compiled where the cache already holds every version asked for this source."""
-    import subprocess
-    import sys
-
     names = names or ["float32"]
     dtypes = [getattr(torch, name, None) for name in names]
     if any(d not in (torch.float32, torch.float64) for d in dtypes):
@@ -1222,6 +1220,4 @@ def main(names: list[str]) -> int:
 
 
 if __name__ == "__main__":
-    import sys
-
     sys.exit(main(sys.argv[1:]))

@@ -458,14 +458,19 @@ def check_config(cfg: Mapping[str, Any], source: str = DEFAULT_SOURCE) -> dict[s
     return values
 
 
+def _fitted(images: np.ndarray, seen: Rig | None, divisor: int) -> np.ndarray:
+    """Images (C, H, W, 3) uint8 (or plates) fitted to the observation's cameras ``seen``
+    (reduced by ``divisor``); as they are without a rig."""
+    return images if seen is None else fit_images(images, seen.image_sizes, divisor)
+
+
 def _stacked(
     frames: Sequence[Frame], seen: Rig | None, divisor: int
 ) -> tuple[np.ndarray, np.ndarray]:
-    """``frames``' images (N, C, H, W, 3) uint8, fitted to the observation's cameras
-    ``seen`` (reduced by ``divisor``), and their present flags (N, C) bool."""
-    images = [f.images if seen is None else fit_images(f.images, seen.image_sizes, divisor)
-              for f in frames]  # fmt: skip
-    return np.stack(images), np.stack([np.asarray(f.present, bool) for f in frames])
+    """``frames``' images (N, C, H, W, 3) uint8, fitted as :func:`_fitted`, and their
+    present flags (N, C) bool."""
+    images = np.stack([_fitted(f.images, seen, divisor) for f in frames])
+    return images, np.stack([np.asarray(f.present, bool) for f in frames])
 
 
 def _background_model(
@@ -479,9 +484,6 @@ def _background_model(
     plates, or learned from the frames (outside a person segmenter's masks, or refined
     with the other cameras' hulls, or plainly), the images fitted to the observation's
     cameras ``seen`` (reduced by ``divisor``). k: the checked knobs."""
-
-    def fit(images: np.ndarray) -> np.ndarray:
-        return images if seen is None else fit_images(images, seen.image_sizes, divisor)
 
     model = None
     segmenter = None
@@ -500,7 +502,8 @@ def _background_model(
         if isinstance(background, np.ndarray):
             if segmenter is not None:
                 logger.info("observe: background plates, so observe.person_segmenter is unused")
-            model = BackgroundModel.from_plates(fit(background), knobs, sizes=sizes)
+            plates = _fitted(background, seen, divisor)
+            model = BackgroundModel.from_plates(plates, knobs, sizes=sizes)
         elif background is not None and len(background) > 0:
             images, present = _stacked(background, seen, divisor)
             if segmenter is not None:
