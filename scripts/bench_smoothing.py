@@ -1,18 +1,21 @@
 """Offline smoothing against the filtered estimate: per clip, paired, one tracking per clip.
 
     python scripts/bench_smoothing.py SEQ_DIR [SEQ_DIR ...] [--budget 1000] [--runs 3] \
-        [--smooth ffbs lag:5] [--inflation 0.5 1 2] [--frames N] [--seed 0] [--draws 2000] \
-        [--save DIR]
+        [--smooth ffbs lag:5 passes:2] [--inflation 0.5 1 2] [--frames N] [--seed 0] \
+        [--draws 2000] [--save DIR]
 
 Each sequence is tracked once as ``torchhmc-track`` would (the default tracker unless
 ``--override`` says otherwise, no outputs written), keeping the clouds; every method of
 ``--smooth`` then smooths the same clouds, so the smoothed and the filtered estimates
-are paired run by run and frame by frame. One JSON line per (sequence, method):
-filtered and smoothed mean joint error (mm), their paired difference with a 95 %
-interval from a circular block bootstrap over frames (blocks of one second; the runs'
-mean error per frame, the same resampled frames for both, through
-torchhmc.evaluate.paired), the per-run paired differences, and the backward pass's
-time per frame. Figures in docs/benchmarks.md ("Offline smoothing").
+are paired run by run and frame by frame. One ``passes:K`` among them tracks the
+frames K - 1 more times (backwards first, torchhmc.pipeline.passes) after that same
+forward run, at the transition's own std (``--inflation`` is for the others).
+One JSON line per (sequence, method): filtered and smoothed mean joint error (mm),
+their paired difference with a 95 % interval from a circular block bootstrap over
+frames (blocks of one second; the runs' mean error per frame, the same resampled frames
+for both, through torchhmc.evaluate.paired), the per-run paired differences, and the
+smoother's time (with passes:K, the passes' too) and likelihood calls per frame.
+Figures in docs/benchmarks.md ("Offline smoothing").
 """
 
 from __future__ import annotations
@@ -63,6 +66,9 @@ def main() -> None:
     )
     args = parser.parse_args()
     methods = [parse_smoothing(m, "--smooth") for m in args.smooth]
+    passes = [m for m in methods if m.method == "passes"]
+    if len(passes) > 1:
+        parser.error("--smooth: at most one passes:K (each tracks the frames again)")
     for path in args.sequences:
         seq = open_sequence(path)
         overrides = [f"data={path}", f"filter={args.filter}", *args.override]
@@ -70,7 +76,7 @@ def main() -> None:
             overrides, "script", budget=args.budget, runs=args.runs, start=0, device="cpu"
         )
         tracker = build_tracker(settings, seq)
-        tracker.smoothing = methods[0]  # the loop keeps the clouds for a smoother
+        tracker.smoothing = passes[0] if passes else methods[0]  # the loop keeps the clouds
         began = time.perf_counter()
 
         def progress(
@@ -83,7 +89,8 @@ def main() -> None:
         result = tracker.track(
             seq, args.runs, args.seed, 0, args.frames, on_frame=progress, diagnose=False
         )
-        track_s = time.perf_counter() - began
+        track_s = time.perf_counter() - began  # with passes:K, the later passes too
+        forward_s = track_s - (result.smoothed.seconds if passes and result.smoothed else 0.0)
         assert result.error_mm is not None and result.clouds is not None
         filtered = result.error_mm  # (R, T)
         frames = np.arange(filtered.shape[1])
@@ -96,17 +103,21 @@ def main() -> None:
             "cloud_particles": result.clouds[0].numpy(),
             "cloud_log_weights": result.clouds[1].numpy(),
         }
-        for method, inflation in ((m, c) for m in methods for c in args.inflation):
-            smoothed = smooth_clouds(
-                *result.clouds,
-                tracker.particle_filter,
-                tracker.model,
-                method,
-                seq.ground_truth,
-                frames,
-                inflation,
-            )
-            assert smoothed.error_mm is not None
+        runs_of = [(m, c) for m in methods if m.method != "passes" for c in args.inflation]
+        for method, inflation in [*runs_of, *((m, 1.0) for m in passes)]:
+            if method.method == "passes":
+                smoothed = result.smoothed  # tracked again by the tracker itself
+            else:
+                smoothed = smooth_clouds(
+                    *result.clouds,
+                    tracker.particle_filter,
+                    tracker.model,
+                    method,
+                    seq.ground_truth,
+                    frames,
+                    inflation,
+                )
+            assert smoothed is not None and smoothed.error_mm is not None
             f_frame, s_frame = filtered.mean(0), smoothed.error_mm.mean(0)  # (T,)
             a = Estimate(float(s_frame.mean()), s_frame[index].mean(1), blocks)
             b = Estimate(float(f_frame.mean()), f_frame[index].mean(1), blocks)
@@ -130,7 +141,9 @@ def main() -> None:
                     smoothed.error_mm.mean(1) - filtered.mean(1), 1
                 ).tolist(),
                 "smoothing_ms_per_frame": round(1e3 * smoothed.seconds / len(frames), 2),
+                "smoothing_calls_per_frame": round(smoothed.likelihood_calls_per_frame, 1),
                 "track_s": round(track_s, 1),
+                "forward_s": round(forward_s, 1),
                 "transition_std": np.round(smoothed.std, 4).tolist(),
                 "machine": f"{platform.machine()}, {torch.get_num_threads()} threads",
             }

@@ -12,7 +12,9 @@ from app_runner import run_app
 from test_track import sequence  # noqa: F401  (the module's rendered walk)
 
 from torchhmc.errors import InputError
-from torchhmc.pipeline import TrackerSettings
+from torchhmc.observe.observation import Observation
+from torchhmc.pipeline import TrackerSettings, build_tracker
+from torchhmc.sequence.loader import Frame, open_sequence
 
 RUN = ("progress=false", "budget=60", "runs=2", "frames=5", "seed=1", "overlay=false")
 QUIET = ("plot=false", "tensorboard=false", "search_diagnostic=false")
@@ -62,12 +64,14 @@ def test_smooth_adds_the_smoothed_estimate_beside_the_filtered_one(
     np.testing.assert_allclose(trc_joints, run0[..., [1, 2, 0]] * 1e3, atol=1e-2)
 
 
+@pytest.mark.parametrize("method", ["ffbs", "passes:2"])
 def test_smoothing_leaves_the_filtered_estimate_as_it_was(
     sequence: Path,  # noqa: F811
     tmp_path: Path,
+    method: str,
 ) -> None:
-    plain, smoothed = tmp_path / "plain", tmp_path / "ffbs"
-    for out, extra in ((plain, ()), (smoothed, ("smooth=ffbs",))):
+    plain, smoothed = tmp_path / "plain", tmp_path / "smoothed"
+    for out, extra in ((plain, ()), (smoothed, (f"smooth={method}",))):
         args = (f"data={sequence}", *RUN, *QUIET, f"out={out}", *extra)
         done = run_app("torchhmc.apps.track", *args)
         assert done.returncode == 0, done.stderr
@@ -75,6 +79,9 @@ def test_smoothing_leaves_the_filtered_estimate_as_it_was(
     b = json.loads((smoothed / "metrics.json").read_text())
     assert a["mean_joint_error_mm"] == b["mean_joint_error_mm"] and a["smooth"] == "none"
     assert "smoothed_mean_joint_error_mm" not in a
+    assert b["smooth"] == method and b["smoothed_mean_joint_error_mm"] > 0
+    # passes:K counts what its later passes spent; the smoothers of one pass spend nothing
+    assert ("smoothing_likelihood_calls_per_frame" in b) == method.startswith("passes")
     joints = np.load(plain / "estimates.npz")["joints"]
     assert np.array_equal(np.load(smoothed / "estimates.npz")["joints"], joints)
     assert not (plain / "export" / "smoothed").exists()
@@ -98,3 +105,54 @@ def test_tracker_settings_check_smooth() -> None:
     with pytest.raises(InputError) as caught:
         TrackerSettings(smooth="lag:-3")
     assert caught.value.source == "settings" and caught.value.field == "smooth"
+
+
+def test_passes_track_again_backwards_and_smooth_over_every_pass(
+    sequence: Path,  # noqa: F811
+) -> None:
+    """smooth=passes:3 from Python: the frames are observed forwards, backwards, then
+    forwards again, each pass starting where the last one ended; the filtered estimate
+    is the single pass's; the passes' calls are counted (each later pass: its steps and
+    N to score its cloud, the first backward pass N more for the forward run's)."""
+    frames = 5
+    plain = build_tracker(TrackerSettings(budget=60, runs=2), open_sequence(sequence))
+    alone = plain.track(open_sequence(sequence), seed=1, stop=frames, diagnose=False)
+    settings = TrackerSettings(budget=60, runs=2, smooth="passes:3")
+    seq = open_sequence(sequence)
+    tracker = build_tracker(settings, seq)
+    seen: list[int] = []
+    observe = tracker.observer.observe
+
+    def spy(frame: Frame) -> Observation:
+        seen.append(frame.index)
+        return observe(frame)
+
+    tracker.observer.observe = spy  # type: ignore[method-assign]
+    progress: list[tuple[int, int]] = []
+    result = tracker.track(
+        seq, seed=1, stop=frames, diagnose=False, on_pass_frame=lambda *a: progress.append(a)
+    )
+    forward = list(range(frames))
+    assert seen == forward + forward[::-1] + forward
+    assert progress == [(k, 2 * frames) for k in range(1, 2 * frames + 1)]
+    np.testing.assert_array_equal(result.joints, alone.joints)  # the filtered run unchanged
+    smoothed = result.smoothed
+    assert smoothed is not None and smoothed.method == "passes:3"
+    n, step_calls = tracker.particle_filter.n, int(result.calls[-1])
+    want = 2 * step_calls * (frames - 1) / frames + 3 * n
+    assert smoothed.likelihood_calls_per_frame == pytest.approx(want)
+    assert smoothed.joints.shape == result.joints.shape
+    assert not np.allclose(smoothed.joints, result.joints)
+
+
+def test_a_stop_during_the_passes_keeps_the_filtered_run(sequence: Path) -> None:  # noqa: F811
+    seq = open_sequence(sequence)
+    tracker = build_tracker(TrackerSettings(budget=60, runs=1, smooth="passes:2"), seq)
+    asked = {"n": 0}
+
+    def should_stop() -> bool:  # asked after each of the 4 forward frames, then in the passes
+        asked["n"] += 1
+        return asked["n"] > 6
+
+    result = tracker.track(seq, stop=4, diagnose=False, should_stop=should_stop)
+    assert result.joints.shape[1] == 4 and result.smoothed is None

@@ -27,6 +27,7 @@ from torchhmc.filters.smoothing import (
     Smoothing,
     Transition,
     filter_transition,
+    grid_log_weights,
     parse_smoothing,
     smooth_log_weights,
     weighted_mean,
@@ -212,13 +213,24 @@ def test_the_smoothers_walk_follows_the_written_rule() -> None:
 
 @pytest.mark.parametrize(
     ("value", "want"),
-    [("none", "none"), ("ffbs", "ffbs"), ("lag:5", "lag:5"), ("LAG:12", "lag:12"), (None, "none")],
+    [
+        ("none", "none"),
+        ("ffbs", "ffbs"),
+        ("lag:5", "lag:5"),
+        ("LAG:12", "lag:12"),
+        (None, "none"),
+        ("passes:2", "passes:2"),
+        ("Passes:3", "passes:3"),
+    ],
 )
 def test_smooth_values_are_read(value: object, want: str) -> None:
     assert str(parse_smoothing(value, "track")) == want
 
 
-@pytest.mark.parametrize("value", ["lag:0", "lag:", "lag:2.5", "fixed", "ffbs ", 3, True, "lag:-1"])
+@pytest.mark.parametrize(
+    "value",
+    ["lag:0", "lag:", "lag:2.5", "fixed", "ffbs ", 3, True, "lag:-1", "passes:1", "passes:two"],
+)
 def test_bad_smooth_values_are_one_line_errors(value: object) -> None:
     if value == "ffbs ":  # surrounding blanks are forgiven
         assert str(parse_smoothing(value, "track")) == "ffbs"
@@ -227,6 +239,7 @@ def test_bad_smooth_values_are_one_line_errors(value: object) -> None:
         parse_smoothing(value, "track")
     message = str(caught.value)
     assert message.startswith("track: smooth: got") and "lag:N" in message and "\n" not in message
+    assert "passes:K" in message
 
 
 def test_the_fast_backward_sum_is_the_exact_one(toy: dict, monkeypatch: pytest.MonkeyPatch) -> None:
@@ -239,3 +252,57 @@ def test_the_fast_backward_sum_is_the_exact_one(toy: dict, monkeypatch: pytest.M
     monkeypatch.setattr(smoothing, "FAST_PATH_FLOOR", float("inf"))
     exact = smooth_log_weights(x, log_w, _transition(), Smoothing("ffbs"))
     assert torch.allclose(fast.exp(), exact.exp(), atol=1e-12)
+
+
+def _path_marginals(
+    x: np.ndarray, log_l: np.ndarray, q: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """The oracle of the passes' smoother: every path through the points x (T, M, D) of
+    one run enumerated, its probability prod_t p(y_t | x_t) prod_t N(x_t; x_{t-1}, q^2)
+    (the first frame's points equally likely before their likelihood), and the marginals
+    (T, M) of the points and the filtering ones (given frames up to t) summed from them."""
+    frames, m = log_l.shape
+    paths = np.array(np.meshgrid(*[np.arange(m)] * frames, indexing="ij")).reshape(frames, -1).T
+    log_p = np.zeros(len(paths))
+    for t in range(frames):
+        log_p += log_l[t, paths[:, t]]
+        if t > 0:
+            step = x[t, paths[:, t]] - x[t - 1, paths[:, t - 1]]  # (P, D)
+            log_p += (-0.5 * (step / q) ** 2 - np.log(q * math.sqrt(2 * math.pi))).sum(-1)
+    smoothed, filtered = np.zeros((frames, m)), np.zeros((frames, m))
+    for t in range(frames):
+        # given frames up to t: the paths' prefix probabilities, summed over the rest
+        prefix = np.zeros(len(paths))
+        for u in range(t + 1):
+            prefix += log_l[u, paths[:, u]]
+            if u > 0:
+                step = x[u, paths[:, u]] - x[u - 1, paths[:, u - 1]]
+                prefix += (-0.5 * (step / q) ** 2 - np.log(q * math.sqrt(2 * math.pi))).sum(-1)
+        # each prefix appears m ** (frames - t - 1) times among the paths: the same factor
+        for i in range(m):
+            smoothed[t, i] = np.exp(log_p[paths[:, t] == i] - log_p.max()).sum()
+            filtered[t, i] = np.exp(prefix[paths[:, t] == i] - prefix.max()).sum()
+    return filtered / filtered.sum(1, keepdims=True), smoothed / smoothed.sum(1, keepdims=True)
+
+
+def test_the_passes_smoother_is_the_point_models_forward_backward_pass() -> None:
+    """grid_log_weights and the backward recursion (passes:K) against every path of a
+    small hidden Markov model on the passes' points summed by hand: 5 frames, 4 points,
+    2 runs, 2 DOFs. Mutants tried (2026-12-25; the largest gap in a marginal): the
+    emission left out of the forward recursion 0.72, the previous frame's weights left
+    out of it 0.39, passes:K left out of the backward recursion (the grid's filtering
+    weights returned) 0.53; correct: below 1e-12."""
+    rng = np.random.default_rng(4)
+    frames, m, runs = 5, 4, 2
+    q = np.array([0.3, 0.5])
+    x = np.cumsum(rng.normal(size=(frames, runs, m, 2)) * 0.4, axis=0)
+    log_l = rng.normal(size=(frames, runs, m)) * 2.0
+    big = torch.full((2,), 1e3, dtype=torch.float64)
+    transition = Transition(torch.tensor(q), -big, big, "clamp")
+    support, emission = torch.tensor(x), torch.tensor(log_l)
+    filtered = grid_log_weights(support, emission, transition)
+    smoothed = smooth_log_weights(support, filtered, transition, Smoothing("passes", passes=2))
+    for r in range(runs):
+        want_filtered, want_smoothed = _path_marginals(x[:, r], log_l[:, r], q)
+        np.testing.assert_allclose(filtered[:, r].exp().numpy(), want_filtered, atol=1e-12)
+        np.testing.assert_allclose(smoothed[:, r].exp().numpy(), want_smoothed, atol=1e-12)

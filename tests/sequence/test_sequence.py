@@ -79,6 +79,22 @@ def test_round_trip(tmp_path: Path, rig: Rig, video: str) -> None:
         np.testing.assert_array_equal(frame.images, full.images)
 
 
+@pytest.mark.parametrize("block", [1, 4, 6, 50, None])
+def test_frames_backwards_are_the_frames_last_first(tmp_path: Path, rig: Rig, block: int) -> None:
+    """Decoded by blocks of ``block`` frames, handed out last first: the same images and
+    masks as the forward stream's, in the reverse order, also for a sub-range."""
+    _write(tmp_path / "seq", rig, "mp4", count=7)
+    seq = open_sequence(tmp_path / "seq")
+    forward = list(seq.frames())
+    backward = list(seq.frames_backwards(block=block))
+    assert [f.index for f in backward] == list(range(6, -1, -1))
+    for frame in backward:
+        np.testing.assert_array_equal(frame.images, forward[frame.index].images)
+        np.testing.assert_array_equal(frame.masks, forward[frame.index].masks)
+    part = [f.index for f in seq.frames_backwards(2, 5, masks=False, block=block)]
+    assert part == [4, 3, 2]
+
+
 def test_refuses_to_overwrite_and_leaves_nothing_half_done(tmp_path: Path, rig: Rig) -> None:
     _write(tmp_path / "seq", rig, "png")
     before = (tmp_path / "seq" / "metadata.json").read_text()

@@ -119,6 +119,22 @@ def track_into(
         total=stop - start, desc=f"track {seq.path.name}", unit="frame", disable=not run.progress
     )
     missing = MissingImages(seq.rig.names)
+    # smooth=passes:K tracks the frames again (backwards first): a bar of its own
+    passes_bar = tqdm(
+        total=0, desc=f"smooth {tracker.smoothing}", unit="frame", disable=True, leave=False
+    )
+
+    def on_pass_frame(done: int, total: int) -> None:
+        nonlocal passes_bar
+        if done == 1:
+            bar.close()  # the forward run is over
+            passes_bar = tqdm(
+                total=total,
+                desc=f"smooth {tracker.smoothing}",
+                unit="frame",
+                disable=not run.progress,
+            )
+        passes_bar.update()
 
     def on_frame(frame: Frame, obs: Observation, record: FrameRecord) -> None:
         missing.add(frame)
@@ -139,12 +155,14 @@ def track_into(
                 should_stop=lambda: bool(stopped),
                 on_start=bar.reset,  # the bar's clock and rate start with the first frame
                 fit_check=run.fit_check,
+                on_pass_frame=on_pass_frame,
             )
         except BaseException:
             live.close(completed=False)  # no overlay of a run that failed
             raise
         finally:
             bar.close()
+            passes_bar.close()
         frames = np.arange(start, start + result.joints.shape[1])
         fit, poor = _fit_verdict(result, seq, tracker)
         # a stop asked after the last frame leaves a complete run

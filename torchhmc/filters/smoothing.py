@@ -22,6 +22,15 @@ lag, which keeps the L latest in memory), then one log-sum-exp over it per
 backward step (one step per frame, L per frame for the fixed lag). All in log
 space and float64; no loop over particles, a loop over frames.
 
+With more than one tracking pass (``passes:K``, torchhmc.pipeline.passes) the support
+of frame t is the union of every pass's final cloud there, each point weighed by its
+full likelihood: a discrete hidden Markov model on those points, whose filtering
+weights come from :func:`grid_log_weights` (the forward recursion
+``a_t^i ~ p(y_t | x_t^i) sum_j a_{t-1}^j f(x_t^i | x_{t-1}^j)``) and whose smoothed
+weights from the same backward recursion as above: with the grid's own filtering
+weights it is that model's forward-backward pass (Rabiner's, written as the marginal
+smoother), so a pose the second pass found and the first missed can carry the estimate.
+
 The transition density (:class:`Transition`) is the filter's per-frame random
 walk per DOF with its joint limits: Gaussian inside them; with ``clamp`` a
 DOF sitting at a limit has the probability mass the clamp put there
@@ -48,7 +57,7 @@ from torchhmc.errors import InputError
 from torchhmc.filters.base import ParticleFilter
 from torchhmc.filters.state import normalise_log_weights
 
-SmoothingMethod = Literal["none", "ffbs", "lag"]
+SmoothingMethod = Literal["none", "ffbs", "lag", "passes"]
 
 #: Elements of the (rows, N, D) temporary the density builds at most at once.
 CHUNK_ELEMENTS = 4_000_000
@@ -57,25 +66,31 @@ CHUNK_ELEMENTS = 4_000_000
 @dataclass(frozen=True)
 class Smoothing:
     """What offline smoothing to do: ``none``, ``ffbs`` (every frame given all of
-    them) or ``lag`` (frame t given frames up to t + ``lag``, lag >= 1)."""
+    them), ``lag`` (frame t given frames up to t + ``lag``, lag >= 1) or ``passes``
+    (``passes`` >= 2 tracking passes, forwards and backwards in turn, and every frame
+    given all of them over the union of their clouds: torchhmc.pipeline.passes)."""
 
     method: SmoothingMethod = "none"
     lag: int = 0
+    passes: int = 1
 
     @property
     def enabled(self) -> bool:
         return self.method != "none"
 
     def __str__(self) -> str:
-        return f"lag:{self.lag}" if self.method == "lag" else self.method
+        if self.method == "lag":
+            return f"lag:{self.lag}"
+        return f"passes:{self.passes}" if self.method == "passes" else self.method
 
 
 def parse_smoothing(value: object, source: str | None = None, key: str = "smooth") -> Smoothing:
-    """A :class:`Smoothing` from ``none``, ``ffbs`` or ``lag:N`` (N an integer >= 1),
-    or a Smoothing itself; anything else is an InputError naming ``source`` and ``key``."""
+    """A :class:`Smoothing` from ``none``, ``ffbs``, ``lag:N`` (N an integer >= 1) or
+    ``passes:K`` (K an integer >= 2), or a Smoothing itself; anything else is an
+    InputError naming ``source`` and ``key``."""
     if isinstance(value, Smoothing):
         return value
-    expected = "expected none, ffbs or lag:N (N an integer >= 1)"
+    expected = "expected none, ffbs, lag:N (N an integer >= 1) or passes:K (K an integer >= 2)"
     if value is None or value is False:
         return Smoothing()
     if not isinstance(value, str):
@@ -87,6 +102,10 @@ def parse_smoothing(value: object, source: str | None = None, key: str = "smooth
         digits = text[4:].strip()
         if digits.isdigit() and int(digits) >= 1:
             return Smoothing("lag", int(digits))
+    if text.startswith("passes:"):
+        digits = text[7:].strip()
+        if digits.isdigit() and int(digits) >= 2:
+            return Smoothing("passes", passes=int(digits))
     raise InputError(source, key, f"got {value!r}, {expected}")
 
 
@@ -291,14 +310,15 @@ def smooth_log_weights(
 
     Memory: the frame pairs' log-densities and their exp-scaled copies, 2 R N^2
     float64 each, for up to PAIR_ELEMENTS / (R N^2) pairs at once (128 MB), plus
-    the lag's L with ``lag:L``."""
+    the lag's L with ``lag:L``. ``passes:K`` smooths as ``ffbs`` does (its clouds
+    are the passes' union and its weights :func:`grid_log_weights`)."""
     frames = particles.shape[0]
     filtered = log_weights.double()
     out = filtered.clone()
     if not smoothing.enabled or frames < 2:
         return out
     pairs = _FramePairs(particles, filtered, transition)
-    if smoothing.method == "ffbs":
+    if smoothing.method in ("ffbs", "passes"):
         for t in range(frames - 2, -1, -1):
             log_f, log_den, top, e = pairs[t]
             out[t] = backward_step(filtered[t], out[t + 1], log_f, log_den, (top, e))
@@ -313,6 +333,23 @@ def smooth_log_weights(
             w = backward_step(filtered[s], w, log_f, log_den, (top, e))
         out[t] = w
         pairs.drop_from(t + lag - 1)  # frame t - 1's window ends at t - 1 + lag
+    return out
+
+
+def grid_log_weights(
+    support: torch.Tensor, log_likelihood: torch.Tensor, transition: Transition
+) -> torch.Tensor:
+    """The filtering log-weights (T, R, M) float64, normalised, of the hidden Markov
+    model whose states at frame t are the M points support[t] (T, R, M, D) and whose
+    emission is their log-likelihood (T, R, M): ``a_0 ~ p(y_0 | x_0)`` (every point of
+    the first frame equally likely before it), then the module docstring's forward
+    recursion, one frame pair's (M, M) log-density at a time."""
+    log_l = log_likelihood.double()
+    out = torch.empty_like(log_l)
+    out[0] = normalise_log_weights(log_l[0])
+    for t in range(1, support.shape[0]):
+        log_f = transition.log_density(support[t], support[t - 1])  # (R, M, M)
+        out[t] = normalise_log_weights(log_l[t] + predictive_log_density(out[t - 1], log_f))
     return out
 
 

@@ -9,7 +9,8 @@
 - metrics.json: fps, likelihood_calls_per_frame, mean_joint_error_mm (with ground truth),
   the search diagnostic (cue_fault_share, search_gap_nats; torchhmc.pipeline.search),
   the fit check (fit_check: verdict ok or poor; torchhmc.pipeline.fit_check),
-  with ``smooth``: smoothed_mean_joint_error_mm[_per_run], smoothing_ms_per_frame, ...
+  with ``smooth``: smoothed_mean_joint_error_mm[_per_run], smoothing_ms_per_frame
+  (smoothing_likelihood_calls_per_frame for passes:K), ...
 - errors.png: joint error per frame and per joint (with ground truth)
 - export/: joints.trc, joints.c3d, motion.bvh, joints.json (torchhmc.export); with
   ``smooth``, the same four of the smoothed estimate in export/smoothed/
@@ -332,6 +333,10 @@ def _run_metrics(
             ).tolist()
         metrics["smoothing_seconds"] = round(smoothed.seconds, 3)
         metrics["smoothing_ms_per_frame"] = round(1e3 * smoothed.seconds / len(frames), 3)
+        if smoothed.likelihood_calls_per_frame:  # passes:K tracks the frames again
+            metrics["smoothing_likelihood_calls_per_frame"] = round(
+                smoothed.likelihood_calls_per_frame, 1
+            )
     search = result.search_diagnostic(sharpness)
     if search is not None:
         metrics.update(search.as_dict())

@@ -21,6 +21,7 @@ from torchhmc.filters.smoothing import (
     Smoothing,
     Transition,
     filter_transition,
+    grid_log_weights,
     smooth_log_weights,
     weighted_mean,
 )
@@ -31,10 +32,12 @@ from torchhmc.sequence.format import GroundTruth
 class SmoothedTrack:
     """The smoothed estimate of a run.
 
-    method: ``ffbs`` or ``lag:L``; poses: (R, T, D) radians and metres; joints:
+    method: ``ffbs``, ``lag:L`` or ``passes:K``; poses: (R, T, D) radians and metres; joints:
     (R, T, J, 3) metres (the evaluation joints); error_mm: (R, T) mean joint error
-    per run and frame with ground truth; seconds: wall time of the backward pass;
-    std: (D,) the transition's per-frame std it used (radians, metres).
+    per run and frame with ground truth; seconds: wall time of the backward pass (with
+    ``passes:K``, the later passes' tracking too); std: (D,) the transition's per-frame
+    std it used (radians, metres); likelihood_calls_per_frame: per run, what the later
+    passes of ``passes:K`` spent (0 for the smoothers of one pass's clouds).
     """
 
     method: str
@@ -43,6 +46,7 @@ class SmoothedTrack:
     error_mm: np.ndarray | None
     seconds: float
     std: np.ndarray
+    likelihood_calls_per_frame: float = 0.0
 
     @property
     def mean_joint_error_mm(self) -> float | None:
@@ -51,24 +55,32 @@ class SmoothedTrack:
 
 def smooth_clouds(
     particles: torch.Tensor,
-    log_weights: torch.Tensor,
+    log_weights: torch.Tensor | None,
     particle_filter: ParticleFilter,
     model: BodyModel,
     smoothing: Smoothing,
     truth: GroundTruth | None = None,
     frames: np.ndarray | None = None,
     inflation: float = 1.0,
+    log_likelihood: torch.Tensor | None = None,
 ) -> SmoothedTrack:
     """The smoothed estimate from the clouds: particles (T, R, N, D) and normalised
     log-weights (T, R, N) of every frame, the filter that made them (its walk is the
     transition: :func:`torchhmc.filters.smoothing.filter_transition`), the model for
     the joints; with ``truth`` and the video ``frames`` (T,), the joint error too;
-    ``inflation`` multiplies the transition's std (1 in the tracker)."""
+    ``inflation`` multiplies the transition's std (1 in the tracker). ``passes:K``
+    reads the points' ``log_likelihood`` (T, R, N) instead of ``log_weights`` (None:
+    the clouds are the union of the passes', torchhmc.pipeline.passes)."""
     from torchhmc.pipeline.tracking import joint_error_mm  # tracking imports this module
 
     began = time.perf_counter()
     transition = _on_cpu(filter_transition(particle_filter, inflation))
     with torch.inference_mode():
+        if smoothing.method == "passes":
+            if log_likelihood is None:
+                raise ValueError("passes:K smooths by the points' log-likelihood, none given")
+            log_weights = grid_log_weights(particles, log_likelihood, transition)
+        assert log_weights is not None
         log_w = smooth_log_weights(particles, log_weights, transition, smoothing)
         poses = weighted_mean(particles.double(), log_w).to(particles.dtype)  # (T, R, D)
         poses = poses.transpose(0, 1).contiguous()  # (R, T, D)

@@ -11,6 +11,7 @@ these settings; nothing here reads Hydra or OmegaConf objects.
 from __future__ import annotations
 
 import dataclasses
+import functools
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -45,6 +46,7 @@ from torchhmc.pipeline.filter_config import (
     time_power,
 )
 from torchhmc.pipeline.fit_check import FitMeter
+from torchhmc.pipeline.passes import more_passes
 from torchhmc.pipeline.settings import TrackerSettings
 from torchhmc.pipeline.smoothing import smooth_clouds
 from torchhmc.pipeline.tracking import (
@@ -101,6 +103,7 @@ class Tracker:
         on_start: Callable[[], None] | None = None,
         long_frame_s: float = LONG_FRAME_S,
         fit_check: bool = True,
+        on_pass_frame: Callable[[int, int], None] | None = None,
     ) -> TrackResult:
         """:func:`torchhmc.pipeline.tracking.track` of ``seq`` frames [start, stop) with
         this tracker (``runs`` and ``start`` default to the built ones); with ground truth and
@@ -109,7 +112,9 @@ class Tracker:
         a stop drops a frame still running after ``long_frame_s`` seconds; ``fit_check``
         measures run 0's estimate against the silhouettes (torchhmc.pipeline.fit_check);
         with the tracker's ``smoothing``, the result's ``smoothed`` holds the smoothed
-        estimate (and ``clouds`` the clouds it was made from)."""
+        estimate (and ``clouds`` the forward run's clouds); ``passes:K`` tracks the frames
+        K - 1 more times first (torchhmc.pipeline.passes; ``on_pass_frame(done, total)``
+        after each of their frames; a stop there leaves ``smoothed`` None)."""
         runs = self.runs if runs is None else runs
         if runs != self.runs:
             raise InputError(
@@ -138,13 +143,34 @@ class Tracker:
             keep_clouds=self.smoothing.enabled,
         )
         result = track(seq, loop, LoopHooks(on_frame, should_stop, on_start))
-        if self.smoothing.enabled and result.clouds is not None:
-            truth = seq.ground_truth
-            frames = start + np.arange(result.joints.shape[1])
-            if truth is not None and frames.max() >= len(truth.joints):
-                truth = None
-            result.smoothed = smooth_clouds(
-                *result.clouds, self.particle_filter, self.model, self.smoothing, truth, frames
+        if not self.smoothing.enabled or result.clouds is None:
+            return result
+        truth = seq.ground_truth
+        frames = start + np.arange(result.joints.shape[1])
+        if truth is not None and frames.max() >= len(truth.joints):
+            truth = None
+        smooth = functools.partial(
+            smooth_clouds,
+            particle_filter=self.particle_filter,
+            model=self.model,
+            smoothing=self.smoothing,
+            truth=truth,
+            frames=frames,
+        )
+        if self.smoothing.method != "passes":
+            result.smoothed = smooth(*result.clouds)
+            return result
+        if should_stop is not None and should_stop():
+            return result  # stopped: the frames done stand, not tracked again
+        passes = more_passes(
+            seq, loop, result.clouds, self.smoothing.passes, should_stop, on_pass_frame
+        )
+        if passes is not None:
+            smoothed = smooth(passes.particles, None, log_likelihood=passes.log_likelihood)
+            result.smoothed = dataclasses.replace(
+                smoothed,
+                seconds=smoothed.seconds + passes.seconds,
+                likelihood_calls_per_frame=passes.likelihood_calls_per_frame,
             )
         return result
 

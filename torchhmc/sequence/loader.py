@@ -51,6 +51,10 @@ class Frame:
 #: metadata["format"] of a PARSEC bodytrack folder.
 BODYTRACK_FORMAT = "parsec-bodytrack"
 
+#: The images SequenceFolder.frames_backwards holds at once (decoded blocks): 256 MB is
+#: 90 frames of three VGA cameras, 10 of four portrait HD ones.
+BACKWARD_BLOCK_BYTES = 256 * 2**20
+
 
 @dataclass(frozen=True)
 class SequenceFolder:
@@ -147,6 +151,13 @@ class SequenceFolder:
         """Frames ``start`` .. ``stop - 1``, decoded one instant at a time. ``masks``:
         read the shipped foreground and skin masks (False: Frame.masks and .skin are
         None, two image reads per camera and frame saved where nothing looks at them)."""
+        return self._frames(start, stop, masks, set(), set())
+
+    def _frames(
+        self, start: int, stop: int | None, masks: bool, missing: set[int], warned: set[int]
+    ) -> Iterator[Frame]:
+        """:meth:`frames`, warning only about the cameras not yet in ``missing`` (no
+        image) and ``warned`` (a flat image), which it adds to."""
         stop = self.num_frames if stop is None else min(stop, self.num_frames)
         sizes = self.rig.image_sizes
         width, height = self.rig.canvas_size
@@ -154,8 +165,6 @@ class SequenceFolder:
             _open_video(source, start) if isinstance(source, Path) else None
             for source in self._images
         ]
-        warned: set[int] = set()
-        missing: set[int] = set()
         try:
             for index in range(start, stop):
                 images = np.zeros((len(sizes), height, width, 3), np.uint8)
@@ -203,6 +212,26 @@ class SequenceFolder:
             for capture in captures:
                 if capture is not None:
                     capture.release()
+
+    def frames_backwards(
+        self, start: int = 0, stop: int | None = None, masks: bool = True, block: int | None = None
+    ) -> Iterator[Frame]:
+        """Frames ``stop - 1`` down to ``start``: videos decode only forwards, so blocks
+        of ``block`` frames are decoded with :meth:`frames` (a seek to each block's
+        first frame), last block first, and handed out last frame first. ``block``
+        None: as many frames as fit in BACKWARD_BLOCK_BYTES of images (at least 1)."""
+        stop = self.num_frames if stop is None else min(stop, self.num_frames)
+        if block is None:
+            width, height = self.rig.canvas_size
+            frame_bytes = len(self.rig.image_sizes) * width * height * 3
+            block = max(1, BACKWARD_BLOCK_BYTES // max(1, frame_bytes))
+        if block < 1:
+            raise ValueError(f"block {block}, expected an integer >= 1")
+        end, missing, warned = stop, set[int](), set[int]()  # each camera warned once
+        while end > start:
+            first = max(start, end - block)
+            yield from reversed(list(self._frames(first, end, masks, missing, warned)))
+            end = first
 
     def frames_at(self, indices: Sequence[int]) -> Iterator[Frame]:
         """The frames ``indices`` (ascending, unique, each in [0, num_frames)), decoded
