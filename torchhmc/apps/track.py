@@ -275,8 +275,11 @@ def _report(
     """The run's last words: exit 130 when a stop came (the run kept, complete or partial),
     exit 2 for a poor fit (the run kept and marked), else one line with the figures."""
     if stopped and len(frames) == asked:
+        # a stop during smooth=passes:K's later passes drops them, not the tracked frames
+        unsmoothed = metrics.get("smooth", "none") != "none" and "smoothing_seconds" not in metrics
         print(
-            f"interrupted ({stopped.name}) after the last frame: the run is complete in {out}",
+            f"interrupted ({stopped.name}) after the last frame: the run is complete in {out}"
+            + (f", not smoothed ({metrics['smooth']} was stopped)" if unsmoothed else ""),
             file=sys.stderr,
         )
         sys.exit(INTERRUPTED_STATUS)
