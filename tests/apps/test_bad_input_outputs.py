@@ -484,3 +484,43 @@ def test_a_stop_after_the_last_frame_leaves_a_complete_run(
     assert "interrupted (SIGTERM) after the last frame: the run is complete" in done.stderr
     metrics = json.loads((tmp_path / "run" / "metrics.json").read_text())
     assert metrics["partial"] is False and metrics["frames"] == 3
+
+
+@pytest.mark.slow
+def test_a_stop_during_the_smoothing_passes_keeps_the_tracked_run(tmp_path: Path) -> None:
+    """smooth=passes:K: Ctrl-C once the frames are tracked and the passes run keeps the
+    whole filtered run (not partial), says it is not smoothed, and writes no smoothed
+    estimate; exit 130."""
+    env = {**os.environ, "OMP_NUM_THREADS": "1", "NUMBA_NUM_THREADS": "1"}
+    seq, out = tmp_path / "seq", tmp_path / "run"
+    made = subprocess.run(
+        [sys.executable, "-m", "torchhmc.apps.synth", "motion=walking", f"out={seq}",
+         "seconds=2", "fit_fps=0", "progress=false"],
+        capture_output=True, text=True, env=env, timeout=600,
+    )  # fmt: skip
+    assert made.returncode == 0, made.stderr
+    run = subprocess.Popen(
+        [sys.executable, "-m", "torchhmc.apps.track", f"data={seq}", f"out={out}",
+         "budget=200", "smooth=passes:60", "overlay=false", "tensorboard=false"],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env,
+    )  # fmt: skip
+    assert run.stderr is not None
+    seen = b""
+    deadline = time.time() + 300
+    while b"smooth passes:60" not in seen and time.time() < deadline:
+        chunk = os.read(run.stderr.fileno(), 4096)  # the progress bars, as they come
+        if not chunk:
+            break
+        seen += chunk
+    assert b"smooth passes:60" in seen, seen[-2000:]
+    run.send_signal(signal.SIGINT)
+    _, rest = run.communicate(timeout=300)
+    stderr = (seen + rest).decode(errors="replace")
+    assert run.returncode == 130, stderr[-2000:]
+    assert "after the last frame" in stderr and "not smoothed (passes:60 was stopped)" in stderr
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["partial"] is False and metrics["stopped_by"] == "SIGINT"
+    assert metrics["smooth"] == "passes:60" and "smoothed_mean_joint_error_mm" not in metrics
+    estimates = np.load(out / "estimates.npz")
+    assert estimates["joints"].shape[1] == 50 and "smoothed_joints" not in estimates.files
+    assert not (out / "export" / "smoothed").exists()

@@ -51,9 +51,10 @@ class Frame:
 #: metadata["format"] of a PARSEC bodytrack folder.
 BODYTRACK_FORMAT = "parsec-bodytrack"
 
-#: The images SequenceFolder.frames_backwards holds at once (decoded blocks): 256 MB is
-#: 90 frames of three VGA cameras, 10 of four portrait HD ones.
-BACKWARD_BLOCK_BYTES = 256 * 2**20
+#: The images SequenceFolder.frames_backwards holds at once (decoded blocks): 512 MB is
+#: 194 frames of three VGA cameras, 21 of four portrait HD ones. Each block's seek decodes
+#: from the keyframe before it, so the larger the blocks, the less is decoded twice.
+BACKWARD_BLOCK_BYTES = 512 * 2**20
 
 
 @dataclass(frozen=True)
