@@ -113,7 +113,8 @@ def test_passes_track_again_backwards_and_smooth_over_every_pass(
     """smooth=passes:3 from Python: the frames are observed forwards, backwards, then
     forwards again, each pass starting where the last one ended; the filtered estimate
     is the single pass's; the passes' calls are counted (each later pass: its steps and
-    N to score its cloud, the first backward pass N more for the forward run's)."""
+    N to score its cloud on every frame but its first, where the cloud is the previous
+    pass's, the first backward pass N more a frame for the forward run's)."""
     frames = 5
     plain = build_tracker(TrackerSettings(budget=60, runs=2), open_sequence(sequence))
     alone = plain.track(open_sequence(sequence), seed=1, stop=frames, diagnose=False)
@@ -139,7 +140,7 @@ def test_passes_track_again_backwards_and_smooth_over_every_pass(
     smoothed = result.smoothed
     assert smoothed is not None and smoothed.method == "passes:3"
     n, step_calls = tracker.particle_filter.n, int(result.calls[-1])
-    want = 2 * step_calls * (frames - 1) / frames + 3 * n
+    want = 2 * (step_calls + n) * (frames - 1) / frames + n
     assert smoothed.likelihood_calls_per_frame == pytest.approx(want)
     assert smoothed.joints.shape == result.joints.shape
     assert not np.allclose(smoothed.joints, result.joints)

@@ -120,9 +120,7 @@ def track_into(
     )
     missing = MissingImages(seq.rig.names)
     # smooth=passes:K tracks the frames again (backwards first): a bar of its own
-    passes_bar = tqdm(
-        total=0, desc=f"smooth {tracker.smoothing}", unit="frame", disable=True, leave=False
-    )
+    passes_bar: tqdm | None = None
 
     def on_pass_frame(done: int, total: int) -> None:
         nonlocal passes_bar
@@ -134,6 +132,7 @@ def track_into(
                 unit="frame",
                 disable=not run.progress,
             )
+        assert passes_bar is not None
         passes_bar.update()
 
     def on_frame(frame: Frame, obs: Observation, record: FrameRecord) -> None:
@@ -162,7 +161,8 @@ def track_into(
             raise
         finally:
             bar.close()
-            passes_bar.close()
+            if passes_bar is not None:
+                passes_bar.close()
         frames = np.arange(start, start + result.joints.shape[1])
         fit, poor = _fit_verdict(result, seq, tracker)
         # a stop asked after the last frame leaves a complete run

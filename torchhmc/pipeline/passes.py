@@ -11,7 +11,8 @@ directions; a limb the forward run lost at frame t is often held by a pass that 
 to t from the other side, where it was still clear.
 
 Cost per pass and frame, per run: the filter's own budget (its step) and N calls that
-score its cloud (2N in the first backward pass, which also scores the forward run's).
+score its cloud, but on its first frame, where its cloud is the previous pass's, scored
+already; the first backward pass also scores the forward run's cloud, N calls a frame.
 """
 
 from __future__ import annotations
@@ -90,13 +91,6 @@ def more_passes(
             observation = loop.observer.observe(frame)
             with torch.inference_mode():
                 prepared = loop.likelihood.prepare(observation)
-                if t != begin:
-                    state = loop.particle_filter.step(state, prepared, generators)
-                    calls += state.diagnostics.likelihood_calls
-                particles[t] = state.particles.float().cpu()
-                log_w[t] = state.log_weights.float().cpu()
-                score[t] = loop.likelihood(state.particles, prepared).double().cpu()
-                calls += n
                 if k == 1:  # the forward run's cloud, in the same prepared frame
                     scores[0][t] = (
                         loop.likelihood(forward[t].to(std.device, std.dtype), prepared)
@@ -104,6 +98,15 @@ def more_passes(
                         .cpu()
                     )
                     calls += n
+                if t == begin:  # the previous pass's cloud there, scored already
+                    score[t] = scores[-1][t]
+                else:
+                    state = loop.particle_filter.step(state, prepared, generators)
+                    calls += state.diagnostics.likelihood_calls
+                    score[t] = loop.likelihood(state.particles, prepared).double().cpu()
+                    calls += n
+                particles[t] = state.particles.float().cpu()
+                log_w[t] = state.log_weights.float().cpu()
             done += 1
             if on_frame is not None:
                 on_frame(done, total)
