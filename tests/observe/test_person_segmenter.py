@@ -74,6 +74,48 @@ def test_standing_person_is_learned_outside_the_mask() -> None:
         assert iou(absorbed[cam], masks[0, cam]) < 0.1
 
 
+def test_the_share_of_the_person_the_learned_silhouettes_hold() -> None:
+    """``person_held``: a still person in their own colours is held whole; one whose
+    trousers are a darker copy of the floor (what the shadow test looks for) over the
+    floor filled in under them loses the legs: the share is the trunk's part of the
+    person (a hand count: 800 of 1440 pixels), and a camera where the segmenter found
+    nobody has none (NaN)."""
+    images, masks = standing_person()
+    present = np.ones(images.shape[:2], bool)
+    whole = TrueMasks(images.reshape(-1, *images.shape[2:]), masks.reshape(-1, *masks.shape[2:]))
+    held = learn_outside_person(images, present, whole, SegmentKnobs(), widen_px=5).person_held
+    assert held is not None and held.min() > 0.95, held
+    h, w, frames = 120, 160, 8
+    floor = np.array([110.0, 125.0, 140.0], np.float32)
+    rng = np.random.default_rng(3)
+    trunk = np.zeros((h, w), bool)
+    trunk[20:60, 70:90] = True  # 800 pixels in their own colour
+    legs = np.zeros((h, w), bool)
+    legs[60:100, 72:88] = True  # 640 pixels, 0.55 x the floor
+    stack = np.empty((frames, 2, h, w, 3), np.uint8)
+    for i in range(frames):
+        image = np.broadcast_to(floor, (h, w, 3)).copy()
+        image[trunk] = (40.0, 160.0, 60.0)
+        image[legs] = 0.55 * floor
+        image += rng.normal(0.0, 2.0, image.shape).astype(np.float32)
+        stack[i, :] = np.clip(image, 0, 255).astype(np.uint8)
+    person = np.broadcast_to(trunk | legs, (frames, h, w))
+
+    class OneCamera:  # finds the person in camera 0's frames, nobody in camera 1's
+        calls = 0
+
+        def masks(self, images: np.ndarray) -> np.ndarray:
+            self.calls += 1
+            return person if self.calls == 1 else np.zeros_like(person)
+
+    model = learn_outside_person(
+        stack, np.ones((frames, 2), bool), OneCamera(), SegmentKnobs(), widen_px=5
+    )
+    assert model.person_held is not None
+    assert model.person_held[0] == pytest.approx(800 / 1440, abs=0.04), model.person_held
+    assert np.isnan(model.person_held[1])
+
+
 def test_a_pixel_uncovered_in_some_frames_learns_from_those() -> None:
     images, masks = standing_person()
     present = np.ones(images.shape[:2], bool)

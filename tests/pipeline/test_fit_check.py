@@ -127,3 +127,70 @@ def test_verdict_and_message() -> None:
     said = poor_fit_message(fit_check(absorbed, ("a", "b", "c"), thresholds), "clip")
     assert "the silhouettes are empty and 100% of the model lies outside" in said
     assert "nan" not in said
+
+
+def test_silhouettes_that_lose_the_segmenters_person_make_a_poor_run() -> None:
+    """A background learned outside a person segmenter's masks whose silhouettes hold
+    too little of the person it found: poor even where the estimate fits those
+    silhouettes, the message names what they lost and the two fixes; a share at or
+    above the threshold, none measured (NaN) or no such background (None) leave the
+    verdict to the other figures."""
+    thresholds = FitThresholds(unexplained=0.5, outside=0.3, person_held=0.8)
+    fits = np.tile([0.05, 0.2, 0.1], (10, 3, 1))
+    names = ("a", "b", "c")
+    lost = fit_check(fits, names, thresholds, person_held=np.array([0.95, 0.5, 0.6]))
+    assert lost.person_held_share == pytest.approx(0.6833, abs=1e-3)
+    assert lost.poor and lost.as_dict()["verdict"] == "poor"
+    assert lost.as_dict()["person_held_per_camera"] == {"a": 0.95, "b": 0.5, "c": 0.6}
+    said = poor_fit_message(lost, "clip+segmenter")
+    assert "\n" not in said and "hold 68% of the person the segmenter finds" in said
+    assert "observe.segmentation=person" in said.split("fix:")[1]
+    assert "background plates" in said.split("fix:")[1]
+    held = fit_check(fits, names, thresholds, person_held=np.array([0.95, 0.8, 0.7]))
+    assert held.person_held_share == pytest.approx(0.8167, abs=1e-3) and not held.poor
+    unmeasured = fit_check(fits, names, thresholds, person_held=np.full(3, np.nan))
+    assert not unmeasured.poor and unmeasured.as_dict()["person_held_share"] is None
+    plain = fit_check(fits, names, thresholds)
+    assert not plain.poor and plain.as_dict()["person_held_per_camera"] is None
+
+
+def test_the_tracker_reads_the_backgrounds_hold_on_the_person(
+    caplog: pytest.LogCaptureFixture,
+) -> None:
+    """torchhmc-track's verdict takes the observer's background's ``person_held``: a
+    run whose shares fit is poor with the learned background's hold below the shipped
+    threshold, and ok above it or without it; the tracker warns before tracking only
+    below it."""
+    import logging
+    from types import SimpleNamespace
+
+    from torchhmc.apps.track import _fit_verdict
+    from torchhmc.pipeline.fit_check import THRESHOLDS
+    from torchhmc.pipeline.tracker import _warn_person_lost
+
+    seq = SimpleNamespace(path="REC", rig=SimpleNamespace(names=("a", "b", "c")))
+    result = SimpleNamespace(fit_shares=np.tile([0.05, 0.2, 0.1], (10, 3, 1)))
+    low = np.full(3, THRESHOLDS.person_held - 0.05)
+    high = np.full(3, THRESHOLDS.person_held + 0.05)
+
+    def tracker(held: np.ndarray | None) -> SimpleNamespace:
+        background = SimpleNamespace(person_held=held)
+        return SimpleNamespace(
+            observer=SimpleNamespace(background=background), background_source="clip+segmenter"
+        )
+
+    with caplog.at_level(logging.WARNING, logger="torchhmc"):
+        fit, poor = _fit_verdict(result, seq, tracker(low))
+        assert fit is not None and fit.poor and poor is not None
+        assert "of the person the segmenter finds" in poor
+        for held in (high, None):
+            fit, poor = _fit_verdict(result, seq, tracker(held))
+            assert fit is not None and not fit.poor and poor is None
+        caplog.clear()
+        _warn_person_lost(tracker(low).observer, seq)
+        assert len(caplog.records) == 1 and "REC: observe: the silhouettes" in caplog.text
+        caplog.clear()
+        _warn_person_lost(tracker(high).observer, seq)
+        _warn_person_lost(tracker(None).observer, seq)
+        _warn_person_lost(SimpleNamespace(background=None), seq)
+        assert not caplog.records

@@ -249,7 +249,12 @@ def _fit_verdict(
 ) -> tuple[FitCheck | None, str | None]:
     """The fit check of run 0's estimate (None without one) and, for a poor fit, its
     one-line message (logged as a warning; the exit is then 2)."""
-    fit = None if result.fit_shares is None else fit_check(result.fit_shares, seq.rig.names)
+    held = getattr(tracker.observer.background, "person_held", None)
+    fit = (
+        None
+        if result.fit_shares is None
+        else fit_check(result.fit_shares, seq.rig.names, person_held=held)
+    )
     poor = None
     if fit is not None and fit.poor:
         poor = poor_fit_message(fit, tracker.background_source)

@@ -240,6 +240,11 @@ class BackgroundModel:
     them). ``ready`` (C,) bool tells which cameras have a model; a camera
     without one, like an absent camera, gets an all-False mask. The model
     keeps work buffers between calls, so one model serves one thread.
+    ``person_held``: (C,) for a model learned outside a person segmenter's masks
+    (:func:`torchhmc.observe.clip_background.learn_outside_person`): per camera, the
+    share of the person the segmenter found in the learning frames that this model's
+    own silhouettes of those frames hold (the median over the frames; NaN where it
+    found nobody); None for any other model.
     """
 
     def __init__(
@@ -250,6 +255,7 @@ class BackgroundModel:
         sizes: Sequence[tuple[int, int]] | None = None,
     ) -> None:
         self._cameras = list(cameras)
+        self.person_held: np.ndarray | None = None
         self.image_size = image_size
         #: each camera's own (width, height) at the top-left of the image_size canvas
         self.sizes = tuple(sizes) if sizes is not None else (image_size,) * len(self._cameras)

@@ -259,14 +259,17 @@ def learn_outside_person(
     )
     begun = time.perf_counter()
     cameras: list[StatisticalCamera | None] = []
+    found_person: list[np.ndarray | None] = []  # per camera (N_c, h, w): its present frames
     with tqdm(total=n * c, desc="background", unit="image", leave=False, disable=None) as bar:
         for cam, (w, h) in enumerate(sizes):
             stack = images[present[:, cam], cam, :h, :w]
             if len(stack) == 0:
                 cameras.append(None)
+                found_person.append(None)
                 bar.update(n)
                 continue
             person = np.asarray(segmenter.masks(np.ascontiguousarray(stack)), bool)
+            found_person.append(person)
             covered = np.empty(stack.shape[:3], bool)
             for i in range(len(stack)):
                 covered[i] = cv2.dilate(person[i].view(np.uint8), widen) > 0
@@ -290,8 +293,44 @@ def learn_outside_person(
                     len(stack) - found,
                     len(stack),
                 )
-    log.info("background: learned in %.1f s", time.perf_counter() - begun)
-    return BackgroundModel(cameras, (canvas_w, canvas_h), knobs, sizes)
+    model = BackgroundModel(cameras, (canvas_w, canvas_h), knobs, sizes)
+    held = model.person_held = person_held(model, images, present, found_person)
+    log.info(
+        "background: learned in %.1f s; its silhouettes of the learning frames hold %s of "
+        "the person the segmenter finds",
+        time.perf_counter() - begun,
+        ", ".join("-" if np.isnan(v) else f"{v:.0%}" for v in held),
+    )
+    return model
+
+
+def person_held(
+    model: BackgroundModel,
+    images: np.ndarray,
+    present: np.ndarray,
+    person: Sequence[np.ndarray | None],
+) -> np.ndarray:
+    """(C,) per camera, the median over the learning frames images (N, C, H, W, 3) uint8,
+    present (N, C) bool, of the share of the segmenter's mask of the person (``person``:
+    per camera (N_c, h, w) bool over its present frames, or None) that ``model``'s own
+    silhouette of the same frame holds; NaN where the segmenter found nobody. A person
+    who stays in place and whose still limbs the learned background keeps (or its
+    shadow test drops) leaves a low share: the silhouettes lack what the segmenter sees."""
+    n, c = present.shape
+    shares: list[list[float]] = [[] for _ in range(c)]
+    seen = np.zeros(c, np.int64)  # each camera's next row in ``person``
+    for i in range(n):
+        silhouettes = model.segment(images[i], present[i])
+        for cam in range(c):  # a handful of cameras, once per learning frame
+            if not present[i, cam] or person[cam] is None:
+                continue
+            mask = person[cam][seen[cam]]
+            seen[cam] += 1
+            h, w = mask.shape
+            area = int(mask.sum())
+            if area:
+                shares[cam].append(float((silhouettes[cam, :h, :w] & mask).sum()) / area)
+    return np.array([float(np.median(v)) if v else float("nan") for v in shares])
 
 
 def _outside_person(stack: np.ndarray, keep: np.ndarray, knobs: SegmentKnobs) -> StatisticalCamera:

@@ -19,8 +19,13 @@ camera's median over the frames measured; the run's figures are the mean of
 those over the cameras. A run is **poor** when either exceeds its threshold, or when the
 worst camera's outside share exceeds its own (one camera where the model lies off the
 silhouette, which the mean over cameras hides) (:data:`THRESHOLDS`, set on tuning runs
-by the rule in docs/tracking.md, "Fit check"); the tracker
-then says so in one line naming the likely cause and the fix
+by the rule in docs/tracking.md, "Fit check"). For silhouettes from a background learned
+outside a person segmenter's masks, a fourth figure needs no estimate: the share of the
+person the segmenter found in the learning frames that the learned background's own
+silhouettes of those frames hold (``person_held``, mean over cameras); a run whose
+silhouettes lack a still person's limbs is poor however well the model fits them
+(its threshold set by the rule in docs/benchmarks.md, "The person the silhouettes
+hold"). The tracker then says so in one line naming the likely cause and the fix
 (:func:`poor_fit_message`), and torchhmc-track marks metrics.json and exits 2.
 """
 
@@ -51,15 +56,20 @@ class FitThresholds:
     """A run is poor when the mean over cameras of the per-camera median share of the
     foreground left unexplained exceeds ``unexplained``, or that of the model's points
     outside the foreground exceeds ``outside``, or the largest of the per-camera
-    outside shares exceeds ``worst_outside`` (shares in [0, 1])."""
+    outside shares exceeds ``worst_outside``, or, for silhouettes from a background
+    learned outside a person segmenter's masks, the mean over cameras of the share of
+    the person the segmenter found that they hold is below ``person_held`` (shares in
+    [0, 1]; :attr:`torchhmc.observe.background.BackgroundModel.person_held`)."""
 
     unexplained: float
     outside: float
     worst_outside: float = 1.0
+    person_held: float = 0.0
 
 
-#: Set by the rule written before the tuning runs (docs/tracking.md, "Fit check").
-THRESHOLDS = FitThresholds(unexplained=0.337, outside=0.54, worst_outside=0.58)
+#: Set by the rules written before the tuning runs (docs/tracking.md, "Fit check";
+#: person_held: docs/benchmarks.md, "The person the silhouettes hold").
+THRESHOLDS = FitThresholds(unexplained=0.337, outside=0.54, worst_outside=0.58, person_held=0.613)
 
 
 class FitMeter:
@@ -140,7 +150,9 @@ class FitMeter:
 class FitCheck:
     """The run's fit (module docstring). unexplained, outside: (C,) per camera the
     median over frames; foreground_first: the foreground's mean share of the image
-    over the first frames; frames: how many frames were measured."""
+    over the first frames; frames: how many frames were measured; person_held: (C,)
+    the learned background's hold on the person the segmenter found (None where the
+    silhouettes did not come from such a background)."""
 
     names: tuple[str, ...]
     unexplained: np.ndarray
@@ -148,6 +160,18 @@ class FitCheck:
     foreground_first: float
     frames: int
     thresholds: FitThresholds
+    person_held: np.ndarray | None = None
+
+    @property
+    def person_held_share(self) -> float:
+        """The mean over cameras of :attr:`person_held` (NaN without it)."""
+        return float("nan") if self.person_held is None else _mean(self.person_held)
+
+    @property
+    def person_lost(self) -> bool:
+        """The silhouettes hold too little of the person the segmenter found."""
+        held = self.person_held_share
+        return bool(np.isfinite(held) and held < self.thresholds.person_held)
 
     @property
     def unexplained_share(self) -> float:
@@ -173,7 +197,8 @@ class FitCheck:
         """A share above its threshold (a camera-less run, NaN, counts as poor)."""
         u, o, w = self.unexplained_share, self.outside_share, self.worst_outside_share
         t = self.thresholds
-        return not (u <= t.unexplained and o <= t.outside and w <= t.worst_outside)
+        fits = u <= t.unexplained and o <= t.outside and w <= t.worst_outside
+        return not fits or self.person_lost
 
     def as_dict(self) -> dict[str, Any]:
         """metrics.json's ``fit_check`` entry."""
@@ -194,10 +219,15 @@ class FitCheck:
             "outside_per_camera": rounded(self.outside),
             "foreground_share_first": _rounded(self.foreground_first),
             "frames": self.frames,
+            "person_held_share": _rounded(self.person_held_share),
+            "person_held_per_camera": (
+                None if self.person_held is None else rounded(self.person_held)
+            ),
             "thresholds": {
                 "unexplained": self.thresholds.unexplained,
                 "outside": self.thresholds.outside,
                 "worst_outside": self.thresholds.worst_outside,
+                "person_held": self.thresholds.person_held,
             },
         }
 
@@ -212,9 +242,14 @@ def _rounded(value: float) -> float | None:
 
 
 def fit_check(
-    shares: np.ndarray, names: tuple[str, ...], thresholds: FitThresholds = THRESHOLDS
+    shares: np.ndarray,
+    names: tuple[str, ...],
+    thresholds: FitThresholds = THRESHOLDS,
+    person_held: np.ndarray | None = None,
 ) -> FitCheck:
-    """The run's :class:`FitCheck` from the per-frame shares (T, C, 3) of :class:`FitMeter`."""
+    """The run's :class:`FitCheck` from the per-frame shares (T, C, 3) of :class:`FitMeter`
+    and, for silhouettes learned outside a person segmenter's masks, the background's
+    ``person_held`` (C,)."""
     shares = np.asarray(shares, np.float64)
 
     def median(values: np.ndarray) -> np.ndarray:  # (T, C) -> (C,), NaN where none
@@ -233,6 +268,7 @@ def fit_check(
         foreground_first=_mean(first.reshape(-1)),
         frames=int(shares.shape[0]),
         thresholds=thresholds,
+        person_held=None if person_held is None else np.asarray(person_held, np.float64),
     )
 
 
@@ -271,6 +307,21 @@ def poor_fit_message(check: FitCheck, background: str | None) -> str:
             "record background plates (background/CAM.png, or a short clip of the empty scene "
             "background/CAM.mp4: docs/sequences.md), or start= at a frame where the person is "
             "seen alone and whole"
+        )
+    elif check.person_lost:
+        measured = (
+            f"the silhouettes of the learning frames hold {check.person_held_share:.0%} of the "
+            f"person the segmenter finds there (mean of the cameras; threshold "
+            f"{t.person_held:.0%}); {measured}"
+        )
+        cause = (
+            "the background learned outside the person segmenter's masks keeps part of a "
+            "person who stays in place (their still limbs over the filled-in background are "
+            "taken for background or shadow), so the silhouettes lack them"
+        )
+        fix = (
+            f"use {segmenter}, or record background plates (background/CAM.png, or a short "
+            "clip of the empty scene background/CAM.mp4: docs/sequences.md)"
         )
     elif background is not None and background.endswith("+segmenter"):
         cause = (

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import logging
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -45,7 +46,7 @@ from torchhmc.pipeline.filter_config import (
     filter_options,
     time_power,
 )
-from torchhmc.pipeline.fit_check import FitMeter
+from torchhmc.pipeline.fit_check import THRESHOLDS, FitMeter
 from torchhmc.pipeline.passes import more_passes
 from torchhmc.pipeline.settings import TrackerSettings
 from torchhmc.pipeline.smoothing import smooth_clouds
@@ -59,6 +60,8 @@ from torchhmc.pipeline.tracking import (
 )
 from torchhmc.resources import config_file
 from torchhmc.sequence.loader import Frame, SequenceFolder
+
+log = logging.getLogger("torchhmc")
 
 
 @dataclass
@@ -211,6 +214,7 @@ def build_tracker(settings: TrackerSettings, seq: SequenceFolder) -> Tracker:
         observe_raw, seq, device=device, source=observe_source, layers=layers
     )
     background_source = _background_source(observer, observe_raw, observe_source, seq)
+    _warn_person_lost(observer, seq)
     # One fit of the truth for the first pose and the search diagnostic; stored when the
     # tracker tracks, so that a run refused below leaves the sequence folder as it was.
     fits = TruthFits(deferred=True)
@@ -259,6 +263,28 @@ def build_tracker(settings: TrackerSettings, seq: SequenceFolder) -> Tracker:
         background_source,
         parse_smoothing(settings.smooth, settings.origin),
     )
+
+
+def _warn_person_lost(observer: Observer, seq: SequenceFolder) -> None:
+    """One warning before the tracking when a background learned outside the person
+    segmenter's masks holds too little of the person it found (the fit check will call
+    the run poor: :attr:`torchhmc.pipeline.fit_check.FitThresholds.person_held`), so a
+    user can stop it at once."""
+    held = getattr(observer.background, "person_held", None)
+    if held is None or not np.isfinite(held).any():
+        return
+    share = float(np.nanmean(held))
+    if share < THRESHOLDS.person_held:
+        log.warning(
+            "%s: observe: the silhouettes of the learning frames hold %.0f%% of the person "
+            "the segmenter finds (threshold %.0f%%): the background learned around a person "
+            "who stays in place keeps part of them, and the run will be marked poor; fix: "
+            "observe.segmentation=person (docs/observe.md), or record background plates "
+            "(docs/sequences.md)",
+            seq.path,
+            100 * share,
+            100 * THRESHOLDS.person_held,
+        )
 
 
 def _background_source(
