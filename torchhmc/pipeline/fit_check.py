@@ -66,6 +66,17 @@ class FitThresholds:
     worst_outside: float = 1.0
     person_held: float = 0.0
 
+    def loses_person(self, held_share: float) -> bool:
+        """A person-held share (:func:`person_held_share`) below ``person_held``; NaN
+        (none measured) is not."""
+        return bool(np.isfinite(held_share) and held_share < self.person_held)
+
+
+def person_held_share(person_held: np.ndarray | None) -> float:
+    """The mean over cameras of a background's ``person_held`` (C,), the cameras that
+    measured one (NaN without any)."""
+    return float("nan") if person_held is None else _mean(np.asarray(person_held, np.float64))
+
 
 #: Set by the rules written before the tuning runs (docs/tracking.md, "Fit check";
 #: person_held: docs/benchmarks.md, "The person the silhouettes hold").
@@ -165,13 +176,12 @@ class FitCheck:
     @property
     def person_held_share(self) -> float:
         """The mean over cameras of :attr:`person_held` (NaN without it)."""
-        return float("nan") if self.person_held is None else _mean(self.person_held)
+        return person_held_share(self.person_held)
 
     @property
     def person_lost(self) -> bool:
         """The silhouettes hold too little of the person the segmenter found."""
-        held = self.person_held_share
-        return bool(np.isfinite(held) and held < self.thresholds.person_held)
+        return self.thresholds.loses_person(self.person_held_share)
 
     @property
     def unexplained_share(self) -> float:

@@ -46,7 +46,7 @@ from torchhmc.pipeline.filter_config import (
     filter_options,
     time_power,
 )
-from torchhmc.pipeline.fit_check import THRESHOLDS, FitMeter
+from torchhmc.pipeline.fit_check import THRESHOLDS, FitMeter, person_held_share
 from torchhmc.pipeline.passes import more_passes
 from torchhmc.pipeline.settings import TrackerSettings
 from torchhmc.pipeline.smoothing import smooth_clouds
@@ -270,11 +270,8 @@ def _warn_person_lost(observer: Observer, seq: SequenceFolder) -> None:
     segmenter's masks holds too little of the person it found (the fit check will call
     the run poor: :attr:`torchhmc.pipeline.fit_check.FitThresholds.person_held`), so a
     user can stop it at once."""
-    held = getattr(observer.background, "person_held", None)
-    if held is None or not np.isfinite(held).any():
-        return
-    share = float(np.nanmean(held))
-    if share < THRESHOLDS.person_held:
+    share = person_held_share(getattr(observer.background, "person_held", None))
+    if THRESHOLDS.loses_person(share):
         log.warning(
             "%s: observe: the silhouettes of the learning frames hold %.0f%% of the person "
             "the segmenter finds (threshold %.0f%%): the background learned around a person "
