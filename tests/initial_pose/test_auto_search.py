@@ -329,3 +329,45 @@ def test_hull_of_the_real_bodytrack_frame_stands_where_parsec_puts_the_person(
     torso = np.array(numbers[3:6]) / 1000.0
     assert math.dist(hull.centre[:2], torso[:2]) < 0.05
     assert 1.5 < hull.crown_z < 2.0  # a standing adult
+
+
+def test_an_unsure_front_back_choice_is_said(
+    monkeypatch: pytest.MonkeyPatch, caplog: pytest.LogCaptureFixture
+) -> None:
+    """One warning where the face's votes part the two headings by SURE_FACE_VOTES or
+    fewer (a tie included), none where they part them by more or where a walk decides."""
+    from types import SimpleNamespace
+
+    from torchhmc.initial_pose import auto_search
+
+    spec = BodyModel.load("cones22").spec
+    h = spec.root_heading_dof
+    right, wrong = torch.zeros(len(spec.dof_names)), torch.zeros(len(spec.dof_names))
+    wrong[h] = math.pi
+    margin = {"votes": 0.0}
+
+    def votes(model, pose: torch.Tensor, obs: int, rig) -> float:  # on the first frame only
+        return margin["votes"] if abs(float(pose[h])) < 1.0 and obs == 0 else 0.0
+
+    monkeypatch.setattr(auto_search, "face_votes", votes)
+    likelihood = SimpleNamespace(model=None, rig=None)
+
+    def follow(start: torch.Tensor, frame: int, layers: int, widen: float):
+        return start[0], 0.0
+
+    def unsure(parted_by: float, walked: list[tuple[float, float]]) -> bool:
+        margin["votes"] = parted_by
+        caplog.clear()
+        with caplog.at_level(logging.WARNING, logger="torchhmc"):
+            auto_search._choose_heading(
+                [(right, 0.0), (wrong, 0.0)], likelihood, [None] * 5, [0, 1, 2, 3, 4], spec,
+                SMALL, follow, walked,
+            )  # fmt: skip
+        said = [r for r in caplog.records if "front/back choice is unsure" in r.getMessage()]
+        return len(said) == 1
+
+    sure = auto_search.SURE_FACE_VOTES
+    still = [(0.0, 0.0)]
+    assert unsure(sure, still) and unsure(0, still) and unsure(-sure, still)
+    assert not unsure(sure + 1, still) and not unsure(-sure - 1, still)
+    assert not unsure(0, [(0.0, 0.0), (0.0, 1.0)])  # a walk of 1 m decides

@@ -106,6 +106,11 @@ SCALE_RANGE = (0.75, 1.25)
 #: A hull centre that travels this far over the first second, metres, is a walk: the
 #: person faces the way they go.
 WALK_M = 0.3
+#: A front/back choice the face's votes make by this many votes or fewer (or a tie, left
+#: to the likelihood) is unsure, and said: on twenty tuning recordings of people who
+#: stay in place (docs/benchmarks.md, "An unsure front/back choice, said") every body
+#: tracked turned round was chosen by a margin of 7 or less, and so were three right ones.
+SURE_FACE_VOTES = 7
 #: Seconds at the start the body's height is measured over, and how many frames.
 SIZE_SECONDS = 1.0
 SIZE_FRAMES = 5
@@ -521,7 +526,8 @@ def _choose_heading(
     (:func:`face_votes`, summed over the first ``knobs.face_frames`` observations with
     each heading's pose followed to them: one frame's blob can come and go with a small
     move of the head); else the summed log-likelihood of each followed over the first
-    frames (a knee bends one way only)."""
+    frames (a knee bends one way only). A choice not made by a walk whose face votes
+    differ by :data:`SURE_FACE_VOTES` or fewer is logged as unsure (one warning)."""
     h = subject.root_heading_dof
     voting = min(knobs.face_frames, len(observations))
     votes, totals = [], []
@@ -539,7 +545,8 @@ def _choose_heading(
     # People walk forwards: a hull that travels far enough over the first second
     # tells the heading best (the face is a few pixels across at 5 m).
     travel = np.subtract(walked[-1], walked[0]) if len(walked) > 1 else np.zeros(2)
-    if float(np.hypot(*travel)) >= WALK_M:
+    walk = float(np.hypot(*travel)) >= WALK_M
+    if walk:
         # At heading 0 the body faces +y: heading theta faces (-sin theta, cos theta).
         along = [
             float(-math.sin(float(c[0][h])) * travel[0] + math.cos(float(c[0][h])) * travel[1])
@@ -550,6 +557,15 @@ def _choose_heading(
         choice, why = int(np.argmax(votes)), "the face's skin"
     else:
         choice, why = int(np.argmax(totals)), "the first frames' likelihood"
+    if not walk and abs(votes[0] - votes[1]) <= SURE_FACE_VOTES:
+        log.warning(
+            "init=auto: the front/back choice is unsure (face votes %+.0f / %+.0f, decided by "
+            "%s): silhouettes look alike from the front and the back, so the body may be "
+            "tracked turned round; check the overlay, and if it faces the wrong way give "
+            "init=file init_file=PATH (or start= at a frame where a camera sees the face)",
+            *votes,
+            why,
+        )
     log.info(
         "init=auto: heading %.0f or %.0f deg: face votes %+.0f / %+.0f, log-likelihood %.1f "
         "/ %.1f over %d frames; %.0f chosen by %s",
