@@ -35,7 +35,7 @@ auto_init:                    # init=auto's search for the first pose (docs/trac
   face_frames: 5              # of the first second's 5 observations, how many the face's skin blobs vote on the heading in (an integer >= 1)
 start: 0                      # first frame
 frames: null                  # how many frames (null: to the end)
-smooth: none                  # offline smoothing: none, ffbs (every frame given all of them), lag:N (given N frames more) or passes:K (K tracking passes, backwards and forwards in turn, smoothed over all their clouds); reported beside the filtered estimate (docs/tracking.md)
+smooth: none                  # offline smoothing: none, ffbs (every frame given all of them), lag:N (given N frames more), passes:K (K tracking passes, backwards and forwards in turn, smoothed over all their clouds) or fit[:S[:W]] (the estimate fitted to the silhouettes by S gradient steps, temporal weight W); reported beside the filtered estimate (docs/tracking.md)
 search_diagnostic: true       # with ground truth: score the truth's pose against the estimate (docs/tracking.md)
 fit_check: true               # measure the estimate against the silhouettes; a poor fit exits 2, the run kept (docs/tracking.md, "Fit check"); false: not measured
 overlay: true                 # overlay videos of the estimate (H.264, one per camera and a mosaic)

@@ -1,7 +1,7 @@
 """Offline smoothing against the filtered estimate: per clip, paired, one tracking per clip.
 
     python scripts/bench_smoothing.py SEQ_DIR [SEQ_DIR ...] [--budget 1000] [--runs 3] \
-        [--smooth ffbs lag:5 passes:2] [--inflation 0.5 1 2] [--frames N] [--seed 0] \
+        [--smooth ffbs lag:5 passes:2 fit fit:30:1] [--inflation 0.5 1 2] [--frames N] [--seed 0] \
         [--draws 2000] [--save DIR]
 
 Each sequence is tracked once as ``torchhmc-track`` would (the default tracker unless
@@ -9,7 +9,8 @@ Each sequence is tracked once as ``torchhmc-track`` would (the default tracker u
 ``--smooth`` then smooths the same clouds, so the smoothed and the filtered estimates
 are paired run by run and frame by frame. One ``passes:K`` among them tracks the
 frames K - 1 more times (backwards first, torchhmc.pipeline.passes) after that same
-forward run, at the transition's own std (``--inflation`` is for the others).
+forward run, at the transition's own std (``--inflation`` is for the others); a
+``fit`` fits the same forward run's filtered estimate (torchhmc.pipeline.fit_pass).
 One JSON line per (sequence, method): filtered and smoothed mean joint error (mm),
 their paired difference with a 95 % interval from a circular block bootstrap over
 frames (blocks of one second; the runs' mean error per frame, the same resampled frames
@@ -76,7 +77,11 @@ def main() -> None:
             overrides, "script", budget=args.budget, runs=args.runs, start=0, device="cpu"
         )
         tracker = build_tracker(settings, seq)
-        tracker.smoothing = passes[0] if passes else methods[0]  # the loop keeps the clouds
+        # the loop keeps the clouds where a method smooths them (fit reads the estimate)
+        clouds = [m for m in methods if m.keeps_clouds]
+        tracker.smoothing = passes[0] if passes else (clouds[0] if clouds else methods[0])
+        if tracker.smoothing.method == "fit":
+            tracker.smoothing = parse_smoothing("ffbs")  # clouds kept for the saved file
         began = time.perf_counter()
 
         def progress(
@@ -103,10 +108,18 @@ def main() -> None:
             "cloud_particles": result.clouds[0].numpy(),
             "cloud_log_weights": result.clouds[1].numpy(),
         }
-        runs_of = [(m, c) for m in methods if m.method != "passes" for c in args.inflation]
+        runs_of = [
+            (m, c)
+            for m in methods
+            if m.keeps_clouds and m.method != "passes"
+            for c in args.inflation
+        ]
+        runs_of += [(m, 1.0) for m in methods if m.method == "fit"]
         for method, inflation in [*runs_of, *((m, 1.0) for m in passes)]:
             if method.method == "passes":
                 smoothed = result.smoothed  # tracked again by the tracker itself
+            elif method.method == "fit":
+                smoothed = tracker.fit_smoothed(seq, result.poses, method, 0)
             else:
                 smoothed = smooth_clouds(
                     *result.clouds,

@@ -12,6 +12,7 @@ from app_runner import run_app
 from test_track import sequence  # noqa: F401  (the module's rendered walk)
 
 from torchhmc.errors import InputError
+from torchhmc.filters.smoothing import parse_smoothing
 from torchhmc.observe.observation import Observation
 from torchhmc.pipeline import TrackerSettings, build_tracker
 from torchhmc.sequence.loader import Frame, open_sequence
@@ -64,7 +65,7 @@ def test_smooth_adds_the_smoothed_estimate_beside_the_filtered_one(
     np.testing.assert_allclose(trc_joints, run0[..., [1, 2, 0]] * 1e3, atol=1e-2)
 
 
-@pytest.mark.parametrize("method", ["ffbs", "passes:2"])
+@pytest.mark.parametrize("method", ["ffbs", "passes:2", "fit:5"])
 def test_smoothing_leaves_the_filtered_estimate_as_it_was(
     sequence: Path,  # noqa: F811
     tmp_path: Path,
@@ -79,7 +80,7 @@ def test_smoothing_leaves_the_filtered_estimate_as_it_was(
     b = json.loads((smoothed / "metrics.json").read_text())
     assert a["mean_joint_error_mm"] == b["mean_joint_error_mm"] and a["smooth"] == "none"
     assert "smoothed_mean_joint_error_mm" not in a
-    assert b["smooth"] == method and b["smoothed_mean_joint_error_mm"] > 0
+    assert b["smooth"] == str(parse_smoothing(method)) and b["smoothed_mean_joint_error_mm"] > 0
     # passes:K counts what its later passes spent; the smoothers of one pass spend nothing
     assert ("smoothing_likelihood_calls_per_frame" in b) == method.startswith("passes")
     joints = np.load(plain / "estimates.npz")["joints"]
@@ -87,7 +88,7 @@ def test_smoothing_leaves_the_filtered_estimate_as_it_was(
     assert not (plain / "export" / "smoothed").exists()
 
 
-@pytest.mark.parametrize("value", ["lag:0", "fixed", "lag:x"])
+@pytest.mark.parametrize("value", ["lag:0", "fixed", "lag:x", "fit:0", "fit:5:-1"])
 def test_a_bad_smooth_value_is_one_line_and_writes_nothing(
     sequence: Path,  # noqa: F811
     tmp_path: Path,
@@ -157,3 +158,19 @@ def test_a_stop_during_the_passes_keeps_the_filtered_run(sequence: Path) -> None
 
     result = tracker.track(seq, stop=4, diagnose=False, should_stop=should_stop)
     assert result.joints.shape[1] == 4 and result.smoothed is None
+
+
+def test_a_stop_during_the_fit_keeps_the_filtered_run(sequence: Path) -> None:  # noqa: F811
+    """smooth=fit: a stop asked after the forward frames (before the fit, then after its
+    chunk) leaves ``smoothed`` None and the filtered frames as they were."""
+    seq = open_sequence(sequence)
+    tracker = build_tracker(TrackerSettings(budget=60, runs=1, smooth="fit:2"), seq)
+    asked = {"n": 0}
+
+    def should_stop() -> bool:  # 4 forward frames, once before the fit, once after its chunk
+        asked["n"] += 1
+        return asked["n"] > 5
+
+    result = tracker.track(seq, stop=4, diagnose=False, should_stop=should_stop)
+    assert result.joints.shape[1] == 4 and result.smoothed is None and asked["n"] == 6
+    assert result.clouds is None  # fit keeps no clouds

@@ -221,6 +221,9 @@ def test_the_smoothers_walk_follows_the_written_rule() -> None:
         (None, "none"),
         ("passes:2", "passes:2"),
         ("Passes:3", "passes:3"),
+        ("fit", "fit:30:0"),
+        ("fit:10", "fit:10:0"),
+        ("FIT:12:0.5", "fit:12:0.5"),
     ],
 )
 def test_smooth_values_are_read(value: object, want: str) -> None:
@@ -229,7 +232,10 @@ def test_smooth_values_are_read(value: object, want: str) -> None:
 
 @pytest.mark.parametrize(
     "value",
-    ["lag:0", "lag:", "lag:2.5", "fixed", "ffbs ", 3, True, "lag:-1", "passes:1", "passes:two"],
+    [
+        *("lag:0", "lag:", "lag:2.5", "fixed", "ffbs ", 3, True, "lag:-1", "passes:1"),
+        *("passes:two", "fit:0", "fit:", "fit:x", "fit:5:-1", "fit:5:nan", "fit:5:1:2"),
+    ],
 )
 def test_bad_smooth_values_are_one_line_errors(value: object) -> None:
     if value == "ffbs ":  # surrounding blanks are forgiven
@@ -239,7 +245,7 @@ def test_bad_smooth_values_are_one_line_errors(value: object) -> None:
         parse_smoothing(value, "track")
     message = str(caught.value)
     assert message.startswith("track: smooth: got") and "lag:N" in message and "\n" not in message
-    assert "passes:K" in message
+    assert "passes:K" in message and "fit[:S[:W]]" in message
 
 
 def test_the_fast_backward_sum_is_the_exact_one(toy: dict, monkeypatch: pytest.MonkeyPatch) -> None:

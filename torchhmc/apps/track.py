@@ -119,12 +119,13 @@ def track_into(
         total=stop - start, desc=f"track {seq.path.name}", unit="frame", disable=not run.progress
     )
     missing = MissingImages(seq.rig.names)
-    # smooth=passes:K tracks the frames again (backwards first): a bar of its own
+    # smooth=passes:K tracks the frames again (backwards first), smooth=fit fits them in
+    # chunks: a bar of its own, at the frames done
     passes_bar: tqdm | None = None
 
     def on_pass_frame(done: int, total: int) -> None:
         nonlocal passes_bar
-        if done == 1:
+        if passes_bar is None:
             bar.close()  # the forward run is over
             passes_bar = tqdm(
                 total=total,
@@ -132,8 +133,7 @@ def track_into(
                 unit="frame",
                 disable=not run.progress,
             )
-        assert passes_bar is not None
-        passes_bar.update()
+        passes_bar.update(done - passes_bar.n)
 
     def on_frame(frame: Frame, obs: Observation, record: FrameRecord) -> None:
         missing.add(frame)
@@ -280,7 +280,8 @@ def _report(
     """The run's last words: exit 130 when a stop came (the run kept, complete or partial),
     exit 2 for a poor fit (the run kept and marked), else one line with the figures."""
     if stopped and len(frames) == asked:
-        # a stop during smooth=passes:K's later passes drops them, not the tracked frames
+        # a stop during smooth=passes:K's later passes or smooth=fit's fit drops them, not the
+        # tracked frames
         unsmoothed = metrics.get("smooth", "none") != "none" and "smoothing_seconds" not in metrics
         print(
             f"interrupted ({stopped.name}) after the last frame: the run is complete in {out}"

@@ -57,7 +57,11 @@ from torchhmc.errors import InputError
 from torchhmc.filters.base import ParticleFilter
 from torchhmc.filters.state import normalise_log_weights
 
-SmoothingMethod = Literal["none", "ffbs", "lag", "passes"]
+SmoothingMethod = Literal["none", "ffbs", "lag", "passes", "fit"]
+
+#: ``fit``'s defaults: Adam steps per frame, and the temporal term's weight.
+FIT_STEPS = 30
+FIT_TEMPORAL = 0.0
 
 #: Elements of the (rows, N, D) temporary the density builds at most at once.
 CHUNK_ELEMENTS = 4_000_000
@@ -68,29 +72,45 @@ class Smoothing:
     """What offline smoothing to do: ``none``, ``ffbs`` (every frame given all of
     them), ``lag`` (frame t given frames up to t + ``lag``, lag >= 1) or ``passes``
     (``passes`` >= 2 tracking passes, forwards and backwards in turn, and every frame
-    given all of them over the union of their clouds: torchhmc.pipeline.passes)."""
+    given all of them over the union of their clouds: torchhmc.pipeline.passes) or
+    ``fit`` (the filtered estimate fitted to the silhouettes by ``steps`` gradient
+    steps, with a temporal term of weight ``temporal``: torchhmc.pipeline.fit_pass)."""
 
     method: SmoothingMethod = "none"
     lag: int = 0
     passes: int = 1
+    steps: int = FIT_STEPS
+    temporal: float = FIT_TEMPORAL
 
     @property
     def enabled(self) -> bool:
         return self.method != "none"
 
+    @property
+    def keeps_clouds(self) -> bool:
+        """Whether the method smooths the forward run's clouds (``fit`` reads the
+        estimate and the frames instead)."""
+        return self.method not in ("none", "fit")
+
     def __str__(self) -> str:
+        if self.method == "fit":
+            return f"fit:{self.steps}:{self.temporal:g}"
         if self.method == "lag":
             return f"lag:{self.lag}"
         return f"passes:{self.passes}" if self.method == "passes" else self.method
 
 
 def parse_smoothing(value: object, source: str | None = None, key: str = "smooth") -> Smoothing:
-    """A :class:`Smoothing` from ``none``, ``ffbs``, ``lag:N`` (N an integer >= 1) or
-    ``passes:K`` (K an integer >= 2), or a Smoothing itself; anything else is an
-    InputError naming ``source`` and ``key``."""
+    """A :class:`Smoothing` from ``none``, ``ffbs``, ``lag:N`` (N an integer >= 1),
+    ``passes:K`` (K an integer >= 2) or ``fit`` (``fit:S``, ``fit:S:W``: S steps, an
+    integer >= 1, and the temporal weight W >= 0), or a Smoothing itself; anything
+    else is an InputError naming ``source`` and ``key``."""
     if isinstance(value, Smoothing):
         return value
-    expected = "expected none, ffbs, lag:N (N an integer >= 1) or passes:K (K an integer >= 2)"
+    expected = (
+        "expected none, ffbs, lag:N (N an integer >= 1), passes:K (K an integer >= 2) or "
+        "fit[:S[:W]] (S steps >= 1, W a temporal weight >= 0)"
+    )
     if value is None or value is False:
         return Smoothing()
     if not isinstance(value, str):
@@ -106,7 +126,25 @@ def parse_smoothing(value: object, source: str | None = None, key: str = "smooth
         digits = text[7:].strip()
         if digits.isdigit() and int(digits) >= 2:
             return Smoothing("passes", passes=int(digits))
+    if text == "fit" or text.startswith("fit:"):
+        fit = _fit_smoothing(text.split(":")[1:])
+        if fit is not None:
+            return fit
     raise InputError(source, key, f"got {value!r}, {expected}")
+
+
+def _fit_smoothing(parts: list[str]) -> Smoothing | None:
+    """``fit``'s Smoothing from the parts after ``fit:`` (steps, weight), None if bad."""
+    if len(parts) > 2 or (parts and not parts[0].strip().isdigit()):
+        return None
+    steps = int(parts[0]) if parts else FIT_STEPS
+    try:
+        weight = float(parts[1]) if len(parts) == 2 else FIT_TEMPORAL
+    except ValueError:
+        return None
+    if steps < 1 or not math.isfinite(weight) or weight < 0:
+        return None
+    return Smoothing("fit", steps=steps, temporal=weight)
 
 
 @dataclass(frozen=True)
@@ -315,6 +353,8 @@ def smooth_log_weights(
     frames = particles.shape[0]
     filtered = log_weights.double()
     out = filtered.clone()
+    if smoothing.method == "fit":
+        raise ValueError("fit smooths no clouds: torchhmc.pipeline.fit_pass fits the estimate")
     if not smoothing.enabled or frames < 2:
         return out
     pairs = _FramePairs(particles, filtered, transition)

@@ -213,7 +213,6 @@ class Observer:
         self._grey: bool | None = None if colour else True
         self._noted = False
         self._generator = torch.Generator()
-        self._strata = np.arange(self.num_samples + 1, dtype=np.int64)
         self.layers = self.provides if layers is None else frozenset({"silhouette", *layers})
         for name in sorted(self.layers - self.provides):
             how = LAYERS.get(name, f"expected one of {list(LAYERS)}")
@@ -303,31 +302,41 @@ class Observer:
     def _sample(self, silhouette: np.ndarray, index: int) -> tuple[np.ndarray, np.ndarray]:
         """Samples (C, M, 2) float32 and their validity (C, M) bool from masks (C, H, W) bool."""
         c = silhouette.shape[0]
-        m = self.num_samples
         # torch's CPU generator keeps only 32 bits of a seed: mix (seed, index) into 32 well.
         mixed = np.random.SeedSequence([self.seed, int(index) & 0xFFFFFFFF]).generate_state(1)
         self._generator.manual_seed(int(mixed[0]))
-        jitter = torch.rand((c, m), generator=self._generator, dtype=torch.float64).numpy()
-        samples = np.zeros((c, m, 2), np.float32)
-        valid = np.zeros((c, m), bool)
-        for cam in range(c):
-            # findNonZero gives (x, y) in raster order, ~10x faster than a 2-D np.nonzero.
-            found = cv2.findNonZero(silhouette[cam].view(np.uint8))
-            if found is None:
-                continue
-            points = found.reshape(-1, 2)  # (x, y) rows; OpenCV versions differ in the middle axis
-            n = len(points)
-            if n >= m:
-                # One pixel from each of M equal runs of the raster-ordered
-                # silhouette: the whole figure is covered and no pixel repeats.
-                bounds = self._strata * n // m
-                pick = bounds[:-1] + (jitter[cam] * np.diff(bounds)).astype(np.int64)
-                samples[cam] = points[pick]
-                valid[cam] = True
-            else:
-                samples[cam, :n] = points
-                valid[cam, :n] = True
-        return samples, valid
+        jitter = torch.rand((c, self.num_samples), generator=self._generator, dtype=torch.float64)
+        return spread_samples(silhouette, self.num_samples, jitter.numpy())
+
+
+def spread_samples(
+    silhouette: np.ndarray, m: int, jitter: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """M pixels (C, M, 2) float32 (x, y) of each camera's silhouette and their validity
+    (C, M) bool, from masks (C, H, W) bool: one pixel from each of M equal runs of the
+    raster-ordered silhouette, at ``jitter`` (C, M) in [0, 1) along its run, so the whole
+    figure is covered and no pixel repeats; every pixel (the rest invalid) where a
+    silhouette has fewer than M."""
+    c = silhouette.shape[0]
+    strata = np.arange(m + 1, dtype=np.int64)
+    samples = np.zeros((c, m, 2), np.float32)
+    valid = np.zeros((c, m), bool)
+    for cam in range(c):
+        # findNonZero gives (x, y) in raster order, ~10x faster than a 2-D np.nonzero.
+        found = cv2.findNonZero(np.ascontiguousarray(silhouette[cam]).view(np.uint8))
+        if found is None:
+            continue
+        points = found.reshape(-1, 2)  # (x, y) rows; OpenCV versions differ in the middle axis
+        n = len(points)
+        if n >= m:
+            bounds = strata * n // m
+            pick = bounds[:-1] + (jitter[cam] * np.diff(bounds)).astype(np.int64)
+            samples[cam] = points[pick]
+            valid[cam] = True
+        else:
+            samples[cam, :n] = points
+            valid[cam, :n] = True
+    return samples, valid
 
 
 def reduction(rig: Rig, max_pixels: int) -> int:

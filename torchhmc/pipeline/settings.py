@@ -55,7 +55,8 @@ class TrackerSettings:
     device: ``cpu``, ``cuda`` or ``cuda:N``; compile: the likelihood's
     kernel through torch.compile (its ``torch-compile`` backend, whatever
     ``cues.backend`` says); smooth: the offline smoother over the stored clouds,
-    ``none``, ``ffbs``, ``lag:N`` or ``passes:K`` (K tracking passes; a string or a
+    ``none``, ``ffbs``, ``lag:N``, ``passes:K`` (K tracking passes) or ``fit[:S[:W]]``
+    (the estimate fitted to the silhouettes by S gradient steps; a string or a
     :class:`torchhmc.filters.smoothing.Smoothing`; docs/tracking.md). ``sources``
     names where a group given as a mapping came from (an app passes the file
     Hydra read), and ``origin`` the settings themselves, for error messages.

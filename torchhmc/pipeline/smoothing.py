@@ -32,12 +32,14 @@ from torchhmc.sequence.format import GroundTruth
 class SmoothedTrack:
     """The smoothed estimate of a run.
 
-    method: ``ffbs``, ``lag:L`` or ``passes:K``; poses: (R, T, D) radians and metres; joints:
-    (R, T, J, 3) metres (the evaluation joints); error_mm: (R, T) mean joint error
-    per run and frame with ground truth; seconds: wall time of the backward pass (with
-    ``passes:K``, the later passes' tracking too); std: (D,) the transition's per-frame
-    std it used (radians, metres); likelihood_calls_per_frame: per run, what the later
-    passes of ``passes:K`` spent (0 for the smoothers of one pass's clouds).
+    method: ``ffbs``, ``lag:L``, ``passes:K`` or ``fit:S:W``; poses: (R, T, D)
+    radians and metres; joints: (R, T, J, 3) metres (the evaluation joints);
+    error_mm: (R, T) mean joint error per run and frame with ground truth; seconds:
+    wall time of the backward pass (with ``passes:K``, the later passes' tracking too;
+    with ``fit``, the fit); std: (D,) the transition's per-frame std it used (radians,
+    metres; ``fit``: the walk's, which scales its temporal term);
+    likelihood_calls_per_frame: per run, what the later passes of ``passes:K`` spent
+    (0 for the others).
     """
 
     method: str
@@ -71,8 +73,6 @@ def smooth_clouds(
     ``inflation`` multiplies the transition's std (1 in the tracker). ``passes:K``
     reads the points' ``log_likelihood`` (T, R, N) instead of ``log_weights`` (None:
     the clouds are the union of the passes', torchhmc.pipeline.passes)."""
-    from torchhmc.pipeline.tracking import joint_error_mm  # tracking imports this module
-
     began = time.perf_counter()
     transition = _on_cpu(filter_transition(particle_filter, inflation))
     with torch.inference_mode():
@@ -84,16 +84,33 @@ def smooth_clouds(
         log_w = smooth_log_weights(particles, log_weights, transition, smoothing)
         poses = weighted_mean(particles.double(), log_w).to(particles.dtype)  # (T, R, D)
         poses = poses.transpose(0, 1).contiguous()  # (R, T, D)
-        seconds = time.perf_counter() - began
-        joints = model.joints(poses.to(model.device)).cpu().numpy()  # (R, T, J, 3)
+    seconds = time.perf_counter() - began
+    return smoothed_track(
+        smoothing, poses.numpy(), model, seconds, transition.std.cpu().numpy(), truth, frames
+    )
+
+
+def smoothed_track(
+    smoothing: Smoothing,
+    poses: np.ndarray,
+    model: BodyModel,
+    seconds: float,
+    std: np.ndarray,
+    truth: GroundTruth | None = None,
+    frames: np.ndarray | None = None,
+) -> SmoothedTrack:
+    """The :class:`SmoothedTrack` of smoothed poses (R, T, D): their joints, and with
+    ``truth`` and the video ``frames`` (T,) their joint error."""
+    from torchhmc.pipeline.tracking import joint_error_mm  # tracking imports this module
+
+    with torch.inference_mode():
+        joints = model.joints(torch.as_tensor(poses).to(model.lower)).cpu().numpy()
     error = None
     if truth is not None and frames is not None:
         error = joint_error_mm(
             joints, truth.joints[frames], model.spec.evaluation_joint_names, truth.names
         )
-    return SmoothedTrack(
-        str(smoothing), poses.numpy(), joints, error, seconds, transition.std.cpu().numpy()
-    )
+    return SmoothedTrack(str(smoothing), poses, joints, error, seconds, std)
 
 
 def _on_cpu(transition: Transition) -> Transition:

@@ -28,7 +28,7 @@ from torchhmc.errors import InputError
 from torchhmc.filters.base import ParticleFilter
 from torchhmc.filters.dynamics import RandomWalk
 from torchhmc.filters.registry import make_filter
-from torchhmc.filters.smoothing import Smoothing, parse_smoothing
+from torchhmc.filters.smoothing import Smoothing, filter_transition, parse_smoothing
 from torchhmc.initial_pose.auto_search import AUTO_INIT_LAYERS
 from torchhmc.initial_pose.choice import initial_pose, resolve_init
 from torchhmc.initial_pose.truth_fit import TruthFits
@@ -47,9 +47,10 @@ from torchhmc.pipeline.filter_config import (
     time_power,
 )
 from torchhmc.pipeline.fit_check import THRESHOLDS, FitMeter, person_held_share
+from torchhmc.pipeline.fit_pass import FitParts, fit_estimate
 from torchhmc.pipeline.passes import more_passes
 from torchhmc.pipeline.settings import TrackerSettings
-from torchhmc.pipeline.smoothing import smooth_clouds
+from torchhmc.pipeline.smoothing import SmoothedTrack, smooth_clouds, smoothed_track
 from torchhmc.pipeline.tracking import (
     LONG_FRAME_S,
     FrameRecord,
@@ -59,6 +60,7 @@ from torchhmc.pipeline.tracking import (
     track,
 )
 from torchhmc.resources import config_file
+from torchhmc.sequence.format import GroundTruth
 from torchhmc.sequence.loader import Frame, SequenceFolder
 
 log = logging.getLogger("torchhmc")
@@ -117,7 +119,9 @@ class Tracker:
         with the tracker's ``smoothing``, the result's ``smoothed`` holds the smoothed
         estimate (and ``clouds`` the forward run's clouds); ``passes:K`` tracks the frames
         K - 1 more times first (torchhmc.pipeline.passes; ``on_pass_frame(done, total)``
-        after each of their frames; a stop there leaves ``smoothed`` None)."""
+        after each of their frames; a stop there leaves ``smoothed`` None); ``fit`` fits the
+        filtered estimate afterwards (:meth:`fit_smoothed`; ``on_pass_frame`` after each
+        chunk of frames, a stop there leaves ``smoothed`` None)."""
         runs = self.runs if runs is None else runs
         if runs != self.runs:
             raise InputError(
@@ -143,15 +147,22 @@ class Tracker:
             truth_poses=reference,
             long_frame_s=long_frame_s,
             fit_meter=FitMeter(self.model, self.likelihood.rig) if fit_check else None,
-            keep_clouds=self.smoothing.enabled,
+            keep_clouds=self.smoothing.keeps_clouds,
         )
         result = track(seq, loop, LoopHooks(on_frame, should_stop, on_start))
-        if not self.smoothing.enabled or result.clouds is None:
+        if not self.smoothing.enabled or result.poses.shape[1] == 0:
             return result
-        truth = seq.ground_truth
+        if self.smoothing.method == "fit":
+            if should_stop is not None and should_stop():
+                return result  # stopped: the frames done stand, not fitted
+            result.smoothed = self.fit_smoothed(
+                seq, result.poses, self.smoothing, start, on_pass_frame, should_stop
+            )
+            return result
+        if result.clouds is None:
+            return result
         frames = start + np.arange(result.joints.shape[1])
-        if truth is not None and frames.max() >= len(truth.joints):
-            truth = None
+        truth = _truth_of(seq, frames)
         smooth = functools.partial(
             smooth_clouds,
             particle_filter=self.particle_filter,
@@ -176,6 +187,36 @@ class Tracker:
                 likelihood_calls_per_frame=passes.likelihood_calls_per_frame,
             )
         return result
+
+    def fit_smoothed(
+        self,
+        seq: SequenceFolder,
+        poses: np.ndarray,
+        smoothing: Smoothing,
+        start: int | None = None,
+        on_frames: Callable[[int, int], None] | None = None,
+        should_stop: Callable[[], bool] | None = None,
+    ) -> SmoothedTrack | None:
+        """``smooth=fit`` (torchhmc.pipeline.fit_pass) of a filtered estimate ``poses``
+        (R, T, D) of ``seq``'s frames from ``start`` (default: the built one); with
+        ground truth, its joint error; None where ``should_stop`` stopped it."""
+        start = self.start if start is None else start
+        parts = FitParts(self.model, self.likelihood, self.particle_filter, self.observer, start)
+        fitted = fit_estimate(seq, poses, smoothing, parts, on_frames, should_stop)
+        if fitted is None:
+            return None
+        frames = start + np.arange(poses.shape[1])
+        std = filter_transition(self.particle_filter).std.cpu().numpy()
+        truth = _truth_of(seq, frames)
+        return smoothed_track(
+            smoothing, fitted.poses, self.model, fitted.seconds, std, truth, frames
+        )
+
+
+def _truth_of(seq: SequenceFolder, frames: np.ndarray) -> GroundTruth | None:
+    """The sequence's ground truth where it covers the video ``frames`` (T,), else None."""
+    truth = seq.ground_truth
+    return None if truth is None or frames.max() >= len(truth.joints) else truth
 
 
 def body_spec(value: object, source: str | None = None) -> BodySpec:

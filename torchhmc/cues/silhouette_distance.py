@@ -1,0 +1,120 @@
+"""A smooth silhouette cost, in pixels, that a gradient can climb down.
+
+The likelihood's cues count sample points inside masks (cues/counts.py): a step
+function of the pose, whose gradient is zero almost everywhere. This cost measures
+the same two disagreements by distances instead, so it falls smoothly as the model
+moves onto the silhouette:
+
+- **outside**: the mean, over the model's visible interior sample points, of the
+  distance (pixels) from the point to the silhouette (0 inside it): the Euclidean
+  distance transform of the background (OpenCV), read bilinearly;
+- **unexplained**: the mean, over the silhouette's foreground points (a fixed number
+  per camera, spread evenly over the silhouette in raster order), of the distance to
+  the nearest visible model point: a limb the model left out pulls the model there.
+
+Per camera the sum of the two, averaged over the cameras that see some foreground.
+Used by the offline fit of the filtered estimate (``smooth=fit``,
+torchhmc.pipeline.fit_pass); the filters' likelihood stays the cues' counts.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+from torchhmc.body.geometry import project_cones
+from torchhmc.body.model import BodyModel
+from torchhmc.camera.rig import Rig
+from torchhmc.observe.observation import spread_samples
+
+#: Foreground points per camera for the unexplained term.
+FOREGROUND_POINTS = 300
+#: Added to the distance of a hidden model point, so that no foreground point takes it
+#: as its nearest (pixels).
+HIDDEN_PX = 1.0e4
+
+
+@dataclass(frozen=True)
+class SilhouetteTargets:
+    """What the cost compares a frame's poses with, for B frames and C cameras.
+
+    distance: (B, C, H, W) float32, pixels from each pixel to the nearest silhouette
+    pixel (0 on it); points: (B, C, M, 2) float32 foreground pixels (x, y); valid: (B,
+    C, M) bool (False for padding); seen: (B, C) bool, cameras with any foreground.
+    """
+
+    distance: torch.Tensor
+    points: torch.Tensor
+    valid: torch.Tensor
+    seen: torch.Tensor
+
+    @classmethod
+    def from_silhouettes(
+        cls, silhouettes: np.ndarray, points: int = FOREGROUND_POINTS
+    ) -> SilhouetteTargets:
+        """Targets from silhouettes (B, C, H, W) bool."""
+        b, c, h, w = silhouettes.shape
+        distance = np.zeros((b, c, h, w), np.float32)
+        drawn = np.zeros((b, c, points, 2), np.float32)
+        valid = np.zeros((b, c, points), bool)
+        half = np.full((c, points), 0.5)  # the middle of each stratum: the same every time
+        for i in range(b):  # a loop over frames, off the filters' hot path
+            drawn[i], valid[i] = spread_samples(silhouettes[i], points, half)
+            for cam in range(c):
+                if silhouettes[i, cam].any():
+                    background = (~silhouettes[i, cam]).astype(np.uint8)
+                    distance[i, cam] = cv2.distanceTransform(
+                        background, cv2.DIST_L2, cv2.DIST_MASK_PRECISE
+                    )
+        return cls(
+            torch.from_numpy(distance),
+            torch.from_numpy(drawn),
+            torch.from_numpy(valid),
+            torch.from_numpy(silhouettes.reshape(b, c, -1).any(-1)),
+        )
+
+
+def silhouette_distance(
+    model: BodyModel,
+    rig: Rig,
+    poses: torch.Tensor,
+    targets: SilhouetteTargets,
+    pattern: torch.Tensor,
+) -> torch.Tensor:
+    """The cost (module docstring) of poses (R, B, D) (radians, metres) against the
+    targets of B frames: (R, B) pixels, differentiable in the poses. ``pattern``: (K, 2)
+    the interior sample pattern (body.geometry.stratified_pattern). A frame with no
+    camera seeing foreground costs 0."""
+    r, b = poses.shape[:2]
+    kin = model.forward(poses)
+    cones = project_cones(model, kin, rig, pattern, placement="image")
+    pixels = cones.sample_pixels.flatten(-3, -2)  # (R, B, C, P, 2)
+    hidden = ~cones.visible.flatten(-2)  # (R, B, C, P)
+    visible = (~hidden).to(pixels.dtype)
+    c, h, w = targets.distance.shape[1:]
+    p = pixels.shape[-2]
+    # outside: the distance map read bilinearly at every point (beyond the image: its
+    # edge); the runs ride in the grid's rows, so no map is copied per run
+    grid = torch.stack((pixels[..., 0] / (w - 1), pixels[..., 1] / (h - 1)), -1) * 2 - 1
+    grid = grid.permute(1, 2, 0, 3, 4).reshape(b * c, r, p, 2)
+    maps = targets.distance.to(pixels).reshape(b * c, 1, h, w)
+    read = F.grid_sample(maps, grid, align_corners=True, padding_mode="border")
+    read = read.reshape(b, c, r, p).permute(2, 0, 1, 3)  # (R, B, C, P)
+    outside = (read * visible).sum(-1) / visible.sum(-1).clamp(min=1)  # (R, B, C)
+    # unexplained: each foreground point to its nearest visible model point, found
+    # without a gradient (the minimum's gradient is its argument's) and then measured
+    points = targets.points.to(pixels)  # (B, C, M, 2)
+    penalty = hidden.to(pixels.dtype) * HIDDEN_PX  # (R, B, C, P)
+    with torch.no_grad():
+        gaps = torch.cdist(points.expand(r, b, c, -1, 2), pixels) + penalty.unsqueeze(-2)
+        nearest_index = gaps.argmin(-1)  # (R, B, C, M)
+    chosen = pixels.gather(-2, nearest_index.unsqueeze(-1).expand(-1, -1, -1, -1, 2))
+    nearest = torch.linalg.vector_norm(points - chosen, dim=-1) + penalty.gather(-1, nearest_index)
+    valid = targets.valid.to(pixels)
+    unexplained = (nearest * valid).sum(-1) / valid.sum(-1).clamp(min=1)  # (R, B, C)
+    seen = targets.seen.to(pixels)
+    return ((outside + unexplained) * seen).sum(-1) / seen.sum(-1).clamp(min=1)

@@ -1,0 +1,160 @@
+"""The ``smooth=fit`` pass: the filtered estimate fitted to the silhouettes by gradient.
+
+After the forward run, the frames are read and observed again in chunks, and every
+run's filtered pose of every frame is moved by ``steps`` Adam steps down the smooth
+silhouette cost (torchhmc.cues.silhouette_distance: pixels) plus, with a temporal
+weight, ``weight * mean_d ((x_{t+1} - 2 x_t + x_{t-1})_d / s_d)^2``, the second
+difference of the poses over the filter's per-frame walk std ``s`` (DOFs it moves),
+which keeps the fitted trajectory from jittering where the silhouettes say little.
+The joint limits hold after every step. Why: the clouds of the forward run hold no
+better poses than their mean (docs/benchmarks.md, "Offline smoothing"), while the
+silhouettes, measured smoothly, still point the way; a gradient reaches poses no
+particle visited.
+
+Cost: no likelihood call; per step one forward and backward pass of the cost over a
+chunk of frames and every run (the torch path: any device). Memory: a chunk holds
+its frames' distance maps (C H W float32 each) and the (R, B, C, M, P) distances of
+the unexplained term.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from torchhmc.body.model import BodyModel
+from torchhmc.cues.likelihood import Likelihood
+from torchhmc.cues.silhouette_distance import SilhouetteTargets, silhouette_distance
+from torchhmc.filters.base import ParticleFilter
+from torchhmc.filters.smoothing import Smoothing, filter_transition
+from torchhmc.observe.observation import Observer
+from torchhmc.sequence.loader import SequenceFolder
+
+#: Frames fitted at once (their distance maps and distances in memory together).
+CHUNK = 25
+#: Adam's step size, radians and metres alike.
+LEARNING_RATE = 0.01
+
+
+@dataclass(frozen=True)
+class FitParts:
+    """The tracker's parts the fit reads: the body ``model``, the ``likelihood`` (its
+    rig and sample pattern), the ``particle_filter`` (its walk scales the temporal
+    term), the ``observer`` that observes the frames again, and the ``start`` frame."""
+
+    model: BodyModel
+    likelihood: Likelihood
+    particle_filter: ParticleFilter
+    observer: Observer
+    start: int = 0
+
+
+@dataclass(frozen=True)
+class FittedPoses:
+    """poses: (R, T, D) the fitted estimate, radians and metres; cost_before, cost_after:
+    (R, T) the silhouette cost (pixels) of the filtered and the fitted poses; seconds:
+    wall time of the pass (reading and observing the frames again included)."""
+
+    poses: np.ndarray
+    cost_before: np.ndarray
+    cost_after: np.ndarray
+    seconds: float
+
+
+def fit_estimate(
+    sequence: SequenceFolder,
+    poses: np.ndarray,
+    smoothing: Smoothing,
+    parts: FitParts,
+    on_frames: Callable[[int, int], None] | None = None,
+    should_stop: Callable[[], bool] | None = None,
+) -> FittedPoses | None:
+    """Fit ``poses`` (R, T, D), the filtered estimate of frames [parts.start,
+    parts.start + T), to those frames' silhouettes (module docstring); ``smoothing``
+    gives the steps and the temporal weight. ``on_frames(done, total)`` after every
+    chunk; ``should_stop`` asked after every chunk: True drops the fit (None is
+    returned)."""
+    began = time.perf_counter()
+    model = parts.model
+    like = model.lower
+    walk = filter_transition(parts.particle_filter).std.to(like)
+    moving = (walk > 0) & (model.upper > model.lower)
+    scale = torch.where(moving, walk, torch.ones_like(walk))
+    estimate = torch.as_tensor(poses, dtype=like.dtype, device=like.device)
+    runs, frames = estimate.shape[:2]
+    fitted = estimate.clone()
+    before = torch.zeros(runs, frames, dtype=torch.float64)
+    after = torch.zeros(runs, frames, dtype=torch.float64)
+    masks = parts.observer.segmentation == "given"
+    first = parts.start
+    chunk: list[np.ndarray] = []
+    begin = 0
+    for frame in sequence.frames(first, first + frames, masks=masks):
+        chunk.append(parts.observer.observe(frame).silhouette.cpu().numpy())
+        if len(chunk) == CHUNK or frame.index == first + frames - 1:
+            targets = SilhouetteTargets.from_silhouettes(np.stack(chunk))
+            targets = _on(targets, like.device)
+            span = slice(begin, begin + len(chunk))
+            # the two fitted frames before the chunk hold its first second difference
+            context = fitted[:, max(0, begin - 2) : begin]
+            x, cost0, cost1 = _fit_chunk(
+                parts, estimate[:, span], context, targets, smoothing, scale, moving
+            )
+            fitted[:, span], before[:, span], after[:, span] = x, cost0, cost1
+            begin += len(chunk)
+            chunk = []
+            if on_frames is not None:
+                on_frames(begin, frames)
+            if should_stop is not None and should_stop():
+                return None
+    return FittedPoses(
+        fitted.cpu().numpy(), before.numpy(), after.numpy(), time.perf_counter() - began
+    )
+
+
+def _on(targets: SilhouetteTargets, device: torch.device) -> SilhouetteTargets:
+    return SilhouetteTargets(*(t.to(device) for t in vars(targets).values()))
+
+
+def _fit_chunk(
+    parts: FitParts,
+    start: torch.Tensor,
+    context: torch.Tensor,
+    targets: SilhouetteTargets,
+    smoothing: Smoothing,
+    scale: torch.Tensor,
+    moving: torch.Tensor,
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """The chunk's poses start (R, B, D) fitted: (fitted (R, B, D), cost before (R, B),
+    cost after (R, B)); ``context`` (R, <= 2, D) the fitted frames just before it."""
+    model, rig, pattern = parts.model, parts.likelihood.rig, parts.likelihood.pattern
+    lower, upper = model.lower, model.upper
+
+    def cost(x: torch.Tensor) -> torch.Tensor:
+        return silhouette_distance(model, rig, x, targets, pattern)
+
+    with torch.no_grad():
+        cost_before = cost(start).double().cpu()
+    x = start.clone().requires_grad_(True)
+    optimiser = torch.optim.Adam([x], lr=LEARNING_RATE)
+    for _ in range(smoothing.steps):
+        optimiser.zero_grad()
+        # a sum over frames and runs: each frame's step is the one it would take alone
+        total = cost(x).sum()
+        if smoothing.temporal > 0:
+            path = torch.cat((context, x), dim=1)
+            if path.shape[1] >= 3:
+                second = (path[:, 2:] - 2 * path[:, 1:-1] + path[:, :-2]) / scale
+                total = total + smoothing.temporal * second[..., moving].pow(2).mean(-1).sum()
+        total.backward()
+        optimiser.step()
+        with torch.no_grad():
+            x.copy_(torch.minimum(torch.maximum(x, lower), upper))
+    fitted = x.detach()
+    with torch.no_grad():
+        cost_after = cost(fitted).double().cpu()
+    return fitted, cost_before, cost_after
