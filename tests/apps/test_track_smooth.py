@@ -83,6 +83,12 @@ def test_smoothing_leaves_the_filtered_estimate_as_it_was(
     assert b["smooth"] == str(parse_smoothing(method)) and b["smoothed_mean_joint_error_mm"] > 0
     # passes:K counts what its later passes spent; the smoothers of one pass spend nothing
     assert ("smoothing_likelihood_calls_per_frame" in b) == method.startswith("passes")
+    if method.startswith("fit"):  # the fit's own measure: its cost falls in every run
+        costs = b["fit_silhouette_px_per_run"]
+        assert len(costs["fitted"]) == 2
+        assert all(f < u for f, u in zip(costs["fitted"], costs["filtered"], strict=True))
+    else:
+        assert "fit_silhouette_px_per_run" not in b
     joints = np.load(plain / "estimates.npz")["joints"]
     assert np.array_equal(np.load(smoothed / "estimates.npz")["joints"], joints)
     assert not (plain / "export" / "smoothed").exists()

@@ -6,13 +6,16 @@ the same two disagreements by distances instead, so it falls smoothly as the mod
 moves onto the silhouette:
 
 - **outside**: the mean, over the model's visible interior sample points, of the
-  distance (pixels) from the point to the silhouette (0 inside it): the Euclidean
-  distance transform of the background (OpenCV), read bilinearly;
+  distance (pixels) from the point to the silhouette (0 inside it): the exact
+  Euclidean distance transform of the background (OpenCV's precise mask), read
+  bilinearly; beyond the image, its edge's value;
 - **unexplained**: the mean, over the silhouette's foreground points (a fixed number
   per camera, spread evenly over the silhouette in raster order), of the distance to
   the nearest visible model point: a limb the model left out pulls the model there.
 
 Per camera the sum of the two, averaged over the cameras that see some foreground.
+Cameras of different sizes sit at the top-left of one canvas, as the observer lays
+them out: the canvas beyond a smaller image reads as background at its distance.
 Used by the offline fit of the filtered estimate (``smooth=fit``,
 torchhmc.pipeline.fit_pass); the filters' likelihood stays the cues' counts.
 """

@@ -329,10 +329,13 @@ def _run_metrics(
         if smoothed.error_mm is not None:
             metrics["smoothed_mean_joint_error_mm"] = round(float(smoothed.error_mm.mean()), 2)
             metrics["smoothed_mean_joint_error_mm_per_run"] = np.round(
-                smoothed.error_mm.mean(axis=1), 2
+                smoothed.error_mm.mean(axis=1, dtype=np.float64), 2
             ).tolist()
         metrics["smoothing_seconds"] = round(smoothed.seconds, 3)
         metrics["smoothing_ms_per_frame"] = round(1e3 * smoothed.seconds / len(frames), 3)
+        if smoothed.silhouette_px is not None:  # fit: its cost, filtered and fitted
+            filtered_px, fitted_px = np.round(smoothed.silhouette_px, 2).T.tolist()
+            metrics["fit_silhouette_px_per_run"] = {"filtered": filtered_px, "fitted": fitted_px}
         if smoothed.likelihood_calls_per_frame:  # passes:K tracks the frames again
             metrics["smoothing_likelihood_calls_per_frame"] = round(
                 smoothed.likelihood_calls_per_frame, 1

@@ -39,7 +39,9 @@ class SmoothedTrack:
     with ``fit``, the fit); std: (D,) the transition's per-frame std it used (radians,
     metres; ``fit``: the walk's, which scales its temporal term);
     likelihood_calls_per_frame: per run, what the later passes of ``passes:K`` spent
-    (0 for the others).
+    (0 for the others); silhouette_px: with ``fit``, (R, 2) each run's mean silhouette
+    cost (pixels, torchhmc.cues.silhouette_distance) of the filtered and of the fitted
+    poses, the fit's own measure of what it gained where there is no ground truth.
     """
 
     method: str
@@ -49,6 +51,7 @@ class SmoothedTrack:
     seconds: float
     std: np.ndarray
     likelihood_calls_per_frame: float = 0.0
+    silhouette_px: np.ndarray | None = None
 
     @property
     def mean_joint_error_mm(self) -> float | None:
