@@ -77,11 +77,8 @@ def main() -> None:
             overrides, "script", budget=args.budget, runs=args.runs, start=0, device="cpu"
         )
         tracker = build_tracker(settings, seq)
-        # the loop keeps the clouds where a method smooths them (fit reads the estimate)
-        clouds = [m for m in methods if m.keeps_clouds]
-        tracker.smoothing = passes[0] if passes else (clouds[0] if clouds else methods[0])
-        if tracker.smoothing.method == "fit":
-            tracker.smoothing = parse_smoothing("ffbs")  # clouds kept for the saved file
+        # the loop keeps the clouds (the smoothers below and the saved file read them)
+        tracker.smoothing = passes[0] if passes else parse_smoothing("ffbs")
         began = time.perf_counter()
 
         def progress(
@@ -94,8 +91,8 @@ def main() -> None:
         result = tracker.track(
             seq, args.runs, args.seed, 0, args.frames, on_frame=progress, diagnose=False
         )
-        track_s = time.perf_counter() - began  # with passes:K, the later passes too
-        forward_s = track_s - (result.smoothed.seconds if passes and result.smoothed else 0.0)
+        track_s = time.perf_counter() - began  # the tracker's own smoothing pass too
+        forward_s = track_s - (result.smoothed.seconds if result.smoothed else 0.0)
         assert result.error_mm is not None and result.clouds is not None
         filtered = result.error_mm  # (R, T)
         frames = np.arange(filtered.shape[1])

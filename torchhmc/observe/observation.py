@@ -219,6 +219,12 @@ class Observer:
             raise InputError(source, "observe", f"cannot make the layer {name!r} ({how})")
 
     @property
+    def reads_masks(self) -> bool:
+        """Whether :meth:`observe` reads the frames' own masks (``segmentation: given``),
+        so a reader decodes them (SequenceFolder.frames' ``masks``) only then."""
+        return self.segmentation == "given"
+
+    @property
     def provides(self) -> frozenset[str]:
         """The layers this observer can make (:func:`makeable_layers`)."""
         return makeable_layers(self.edges is not None)

@@ -80,16 +80,16 @@ def fit_estimate(
     returned)."""
     began = time.perf_counter()
     model = parts.model
-    like = model.lower
-    walk = filter_transition(parts.particle_filter).std.to(like)
+    template = model.lower  # (D,): the dtype and device of the poses
+    walk = filter_transition(parts.particle_filter).std.to(template)
     moving = (walk > 0) & (model.upper > model.lower)
     scale = torch.where(moving, walk, torch.ones_like(walk))
-    estimate = torch.as_tensor(poses, dtype=like.dtype, device=like.device)
+    estimate = torch.as_tensor(poses, dtype=template.dtype, device=template.device)
     runs, frames = estimate.shape[:2]
     fitted = estimate.clone()
     before = torch.zeros(runs, frames, dtype=torch.float64)
     after = torch.zeros(runs, frames, dtype=torch.float64)
-    masks = parts.observer.segmentation == "given"
+    masks = parts.observer.reads_masks
     first = parts.start
     chunk: list[np.ndarray] = []
     begin = 0
@@ -97,7 +97,7 @@ def fit_estimate(
         chunk.append(parts.observer.observe(frame).silhouette.cpu().numpy())
         if len(chunk) == CHUNK or frame.index == first + frames - 1:
             targets = SilhouetteTargets.from_silhouettes(np.stack(chunk))
-            targets = _on(targets, like.device)
+            targets = _on(targets, template.device)
             span = slice(begin, begin + len(chunk))
             # the two fitted frames before the chunk hold its first second difference
             context = fitted[:, max(0, begin - 2) : begin]

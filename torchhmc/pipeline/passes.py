@@ -66,7 +66,7 @@ def more_passes(
     frames, runs, n = forward.shape[:3]
     first, stop = loop.start, loop.start + frames
     std = loop.particle_filter.dynamics.std
-    masks = loop.observer.segmentation == "given"
+    masks = loop.observer.reads_masks
     supports, scores = [forward], [torch.empty(frames, runs, n, dtype=torch.float64)]
     last, last_log_w = forward, forward_log_w
     calls, done, total = 0, 0, (passes - 1) * frames

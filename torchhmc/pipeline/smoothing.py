@@ -101,9 +101,11 @@ def smoothed_track(
     std: np.ndarray,
     truth: GroundTruth | None = None,
     frames: np.ndarray | None = None,
+    silhouette_px: np.ndarray | None = None,
 ) -> SmoothedTrack:
     """The :class:`SmoothedTrack` of smoothed poses (R, T, D): their joints, and with
-    ``truth`` and the video ``frames`` (T,) their joint error."""
+    ``truth`` and the video ``frames`` (T,) their joint error; ``silhouette_px`` (R, 2)
+    as :class:`SmoothedTrack` has it."""
     from torchhmc.pipeline.tracking import joint_error_mm  # tracking imports this module
 
     with torch.inference_mode():
@@ -113,7 +115,9 @@ def smoothed_track(
         error = joint_error_mm(
             joints, truth.joints[frames], model.spec.evaluation_joint_names, truth.names
         )
-    return SmoothedTrack(str(smoothing), poses, joints, error, seconds, std)
+    return SmoothedTrack(
+        str(smoothing), poses, joints, error, seconds, std, silhouette_px=silhouette_px
+    )
 
 
 def _on_cpu(transition: Transition) -> Transition:

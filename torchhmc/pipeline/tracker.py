@@ -208,11 +208,10 @@ class Tracker:
         frames = start + np.arange(poses.shape[1])
         std = filter_transition(self.particle_filter).std.cpu().numpy()
         truth = _truth_of(seq, frames)
-        track = smoothed_track(
-            smoothing, fitted.poses, self.model, fitted.seconds, std, truth, frames
+        costs = np.stack((fitted.cost_before.mean(1), fitted.cost_after.mean(1)), -1)  # (R, 2)
+        return smoothed_track(
+            smoothing, fitted.poses, self.model, fitted.seconds, std, truth, frames, costs
         )
-        costs = np.stack((fitted.cost_before.mean(1), fitted.cost_after.mean(1)), -1)
-        return dataclasses.replace(track, silhouette_px=costs)
 
 
 def _truth_of(seq: SequenceFolder, frames: np.ndarray) -> GroundTruth | None:

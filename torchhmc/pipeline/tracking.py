@@ -208,7 +208,7 @@ def track(
     began = time.perf_counter()
     run = _Run(state, generators, began, began)
     # the shipped masks only where the observer reads them (segmentation: given)
-    masks = loop.observer.segmentation == "given"
+    masks = loop.observer.reads_masks
     for frame in sequence.frames(loop.start, loop.stop, masks=masks):
         if not _track_frame(loop, hooks, run, frame):
             break
