@@ -109,6 +109,9 @@ def test_verdict_and_message() -> None:
     every_frame = poor_fit_message(check, "segmenter")  # observe.segmentation=person
     assert "masks of each frame" in every_frame and "background plates" in every_frame
     assert "absorbed" not in every_frame
+    assert "fit_move=10" in every_frame.split("fix:")[1]  # the search may have missed it
+    assert "fit_move" not in poor_fit_message(check, "segmenter", fit_move=10)
+    assert "fit_move" not in clip  # a background that absorbs the person: not the search
     # one camera off while the mean over cameras passes: poor, that camera named
     one_off = good.copy()
     one_off[:, 1, 2] = 0.6  # camera b: 60% of the model off its silhouette; mean 0.27
@@ -176,7 +179,9 @@ def test_the_tracker_reads_the_backgrounds_hold_on_the_person(
     def tracker(held: np.ndarray | None) -> SimpleNamespace:
         background = SimpleNamespace(person_held=held)
         return SimpleNamespace(
-            observer=SimpleNamespace(background=background), background_source="clip+segmenter"
+            observer=SimpleNamespace(background=background),
+            background_source="clip+segmenter",
+            fit_move=0,
         )
 
     with caplog.at_level(logging.WARNING, logger="torchhmc"):

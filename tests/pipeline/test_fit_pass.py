@@ -4,6 +4,7 @@ gradient fit pulling perturbed poses back onto a rendered person."""
 
 from __future__ import annotations
 
+import cv2
 import numpy as np
 import pytest
 import torch
@@ -44,6 +45,30 @@ def test_the_distance_maps_are_exact_and_the_points_lie_on_the_silhouette() -> N
         assert len({tuple(p) for p in pts}) == len(pts)  # no pixel twice
     assert targets.seen.tolist() == [[True, True], [True, False]]
     assert not targets.valid[1, 1].any()
+
+
+def test_the_same_silhouettes_give_the_same_maps_to_the_bit() -> None:
+    """OpenCV's precise distance transform varies in its last bits from call to call with
+    one thread (5.1: by the memory each call gets); the targets do not, so the fit move
+    gives the same run for the same seed."""
+    mask = np.zeros((1, 1, 240, 320), bool)
+    mask[0, 0, 50:150, 100:130] = True
+    mask[0, 0, 25:60, 200:210] = True
+    threads = cv2.getNumThreads()
+    cv2.setNumThreads(1)
+    try:
+        maps = set()
+        for _ in range(12):
+            np.random.default_rng(0).random((500, 500))  # other memory between the calls
+            maps.add(SilhouetteTargets.from_silhouettes(mask).distance.numpy().tobytes())
+    finally:
+        cv2.setNumThreads(threads)
+    assert len(maps) == 1
+    np.testing.assert_allclose(
+        SilhouetteTargets.from_silhouettes(mask[:, :, ::4, ::4].copy()).distance[0, 0].numpy(),
+        _brute_distance(mask[0, 0, ::4, ::4]),
+        atol=1e-4,
+    )
 
 
 @pytest.fixture(scope="module")

@@ -46,6 +46,7 @@ TRACKER_OPTIONS = (
     "device",
     "compile",
     "smooth",
+    "fit_move",
 )
 
 

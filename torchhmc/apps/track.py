@@ -210,6 +210,7 @@ def _run_record(
         "seed": run.seed,
         "device": str(torch.device(settings.device)),
         "smooth": str(tracker.smoothing),
+        "fit_move": tracker.fit_move,
         "partial": partial,
         "missing_images": missing.counts,
     }
@@ -257,7 +258,7 @@ def _fit_verdict(
     )
     poor = None
     if fit is not None and fit.poor:
-        poor = poor_fit_message(fit, tracker.background_source)
+        poor = poor_fit_message(fit, tracker.background_source, tracker.fit_move)
         log.warning("%s: %s", seq.path, poor)
     elif fit is not None:
         log.info(

@@ -7,8 +7,8 @@ moves onto the silhouette:
 
 - **outside**: the mean, over the model's visible interior sample points, of the
   distance (pixels) from the point to the silhouette (0 inside it): the exact
-  Euclidean distance transform of the background (OpenCV's precise mask), read
-  bilinearly; beyond the image, its edge's value;
+  Euclidean distance transform of the background (OpenCV's precise mask, made
+  reproducible to the bit), read bilinearly; beyond the image, its edge's value;
 - **unexplained**: the mean, over the silhouette's foreground points (a fixed number
   per camera, spread evenly over the silhouette in raster order), of the distance to
   the nearest visible model point: a limb the model left out pulls the model there.
@@ -70,15 +70,23 @@ class SilhouetteTargets:
             for cam in range(c):
                 if silhouettes[i, cam].any():
                     background = (~silhouettes[i, cam]).astype(np.uint8)
-                    distance[i, cam] = cv2.distanceTransform(
-                        background, cv2.DIST_L2, cv2.DIST_MASK_PRECISE
-                    )
+                    exact = cv2.distanceTransform(background, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
+                    # OpenCV's last bits vary from call to call (5.1: up to 6e-5 px far from
+                    # the silhouette, by the memory the call gets); an exact distance is the
+                    # root of a whole number, which rounding the square recovers, so the
+                    # same silhouettes give the same map (the fit move feeds it back into
+                    # the filter, where one flipped comparison parts two runs of one seed)
+                    distance[i, cam] = np.sqrt(np.rint(np.square(exact, dtype=np.float64)))
         return cls(
             torch.from_numpy(distance),
             torch.from_numpy(drawn),
             torch.from_numpy(valid),
             torch.from_numpy(silhouettes.reshape(b, c, -1).any(-1)),
         )
+
+    def to(self, device: torch.device | str) -> SilhouetteTargets:
+        """The same targets on ``device``."""
+        return SilhouetteTargets(*(t.to(device) for t in vars(self).values()))
 
 
 def silhouette_distance(

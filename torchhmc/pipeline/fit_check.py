@@ -282,13 +282,15 @@ def fit_check(
     )
 
 
-def poor_fit_message(check: FitCheck, background: str | None) -> str:
+def poor_fit_message(check: FitCheck, background: str | None, fit_move: int = 0) -> str:
     """One line: what the check measured, the likely cause and the fix.
 
     background: where the silhouettes' background came from: "plates", the frames of
     the recording it was learned from ("clip", "start", with "+segmenter" where it was
     learned outside a person segmenter's masks), "segmenter" (no background: the person
-    segmenter's mask of every frame), or None (the sequence's own masks).
+    segmenter's mask of every frame), or None (the sequence's own masks). fit_move: the
+    run's steps of the fit move (torchhmc.pipeline.fit_move); where it was off and the
+    silhouettes are the segmenter's, the move is named for a pose the search missed.
     """
     u, o, t = check.unexplained_share, check.outside_share, check.thresholds
     # no foreground in any measured frame: nothing to explain (the silhouettes are empty)
@@ -318,6 +320,11 @@ def poor_fit_message(check: FitCheck, background: str | None) -> str:
             "background/CAM.mp4: docs/sequences.md), or start= at a frame where the person is "
             "seen alone and whole"
         )
+        if fit_move == 0:  # the silhouettes are the person's: the search may be at fault
+            fix = (
+                "fit_move=10 (every frame's estimate pulled onto the silhouettes, for a pose "
+                f"the search did not find: docs/tracking.md), {fix}"
+            )
     elif check.person_lost:
         measured = (
             f"the silhouettes of the learning frames hold {check.person_held_share:.0%} of the "

@@ -97,14 +97,20 @@ def fit_estimate(
         chunk.append(parts.observer.observe(frame).silhouette.cpu().numpy())
         if len(chunk) == CHUNK or frame.index == first + frames - 1:
             targets = SilhouetteTargets.from_silhouettes(np.stack(chunk))
-            targets = _on(targets, template.device)
+            targets = targets.to(template.device)
             span = slice(begin, begin + len(chunk))
             # the two fitted frames before the chunk hold its first second difference
             context = fitted[:, max(0, begin - 2) : begin]
-            x, cost0, cost1 = _fit_chunk(
-                parts, estimate[:, span], context, targets, smoothing, scale, moving
+            descent = descend(
+                parts.model,
+                parts.likelihood,
+                estimate[:, span],
+                targets,
+                smoothing.steps,
+                Temporal(smoothing.temporal, context, scale, moving),
             )
-            fitted[:, span], before[:, span], after[:, span] = x, cost0, cost1
+            fitted[:, span] = descent.poses
+            before[:, span], after[:, span] = descent.cost_before, descent.cost_after
             begin += len(chunk)
             chunk = []
             if on_frames is not None:
@@ -116,45 +122,78 @@ def fit_estimate(
     )
 
 
-def _on(targets: SilhouetteTargets, device: torch.device) -> SilhouetteTargets:
-    return SilhouetteTargets(*(t.to(device) for t in vars(targets).values()))
+@dataclass(frozen=True)
+class Temporal:
+    """The fit's temporal term: ``weight`` times the mean over the ``moving`` DOFs (D,)
+    bool of the squared second difference of the poses over ``scale`` (D,) (the
+    filter's walk std); ``context`` (R, <= 2, D) the fitted frames just before the
+    poses fitted."""
+
+    weight: float
+    context: torch.Tensor
+    scale: torch.Tensor
+    moving: torch.Tensor
 
 
-def _fit_chunk(
-    parts: FitParts,
+@dataclass(frozen=True)
+class Descent:
+    """poses (R, B, D) after the steps; cost_before, cost_after (R, B) float64 CPU, the
+    silhouette cost (pixels) of the start and of the poses (None where not measured)."""
+
+    poses: torch.Tensor
+    cost_before: torch.Tensor | None
+    cost_after: torch.Tensor | None
+
+
+def descend(
+    model: BodyModel,
+    likelihood: Likelihood,
     start: torch.Tensor,
-    context: torch.Tensor,
     targets: SilhouetteTargets,
-    smoothing: Smoothing,
-    scale: torch.Tensor,
-    moving: torch.Tensor,
-) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-    """The chunk's poses start (R, B, D) fitted: (fitted (R, B, D), cost before (R, B),
-    cost after (R, B)); ``context`` (R, <= 2, D) the fitted frames just before it."""
-    model, rig, pattern = parts.model, parts.likelihood.rig, parts.likelihood.pattern
+    steps: int,
+    temporal: Temporal | None = None,
+    measure: bool = True,
+) -> Descent:
+    """Poses ``start`` (R, B, D) of B frames moved by ``steps`` Adam steps of
+    :data:`LEARNING_RATE` down their frames' silhouette cost against ``targets`` (the
+    rig and sample pattern: ``likelihood``'s), plus ``temporal`` where given with a
+    weight > 0; the joint limits hold after every step. ``measure``: the cost before and
+    after, one more forward pass each. Gradients on, whatever the caller's mode."""
     lower, upper = model.lower, model.upper
+    rig, pattern = likelihood.rig, likelihood.pattern
 
     def cost(x: torch.Tensor) -> torch.Tensor:
         return silhouette_distance(model, rig, x, targets, pattern)
 
-    with torch.no_grad():
-        cost_before = cost(start).double().cpu()
-    x = start.clone().requires_grad_(True)
-    optimiser = torch.optim.Adam([x], lr=LEARNING_RATE)
-    for _ in range(smoothing.steps):
-        optimiser.zero_grad()
-        # a sum over frames and runs: each frame's step is the one it would take alone
-        total = cost(x).sum()
-        if smoothing.temporal > 0:
-            path = torch.cat((context, x), dim=1)
-            if path.shape[1] >= 3:
-                second = (path[:, 2:] - 2 * path[:, 1:-1] + path[:, :-2]) / scale
-                total = total + smoothing.temporal * second[..., moving].pow(2).mean(-1).sum()
-        total.backward()
-        optimiser.step()
-        with torch.no_grad():
-            x.copy_(torch.minimum(torch.maximum(x, lower), upper))
-    fitted = x.detach()
-    with torch.no_grad():
-        cost_after = cost(fitted).double().cpu()
-    return fitted, cost_before, cost_after
+    with torch.inference_mode(False), torch.enable_grad():
+        # tensors made in inference mode cannot be saved for backward: normal copies
+        start = start.clone()
+        targets = SilhouetteTargets(
+            *(t.clone() if t.is_inference() else t for t in vars(targets).values())
+        )
+        cost_before = None
+        if measure:
+            with torch.no_grad():
+                cost_before = cost(start).double().cpu()
+        x = start.clone().requires_grad_(True)
+        optimiser = torch.optim.Adam([x], lr=LEARNING_RATE)
+        for _ in range(steps):
+            optimiser.zero_grad()
+            # a sum over frames and runs: each frame's step is the one it would take alone
+            total = cost(x).sum()
+            if temporal is not None and temporal.weight > 0:
+                path = torch.cat((temporal.context, x), dim=1)
+                if path.shape[1] >= 3:
+                    second = (path[:, 2:] - 2 * path[:, 1:-1] + path[:, :-2]) / temporal.scale
+                    moved = second[..., temporal.moving].pow(2).mean(-1).sum()
+                    total = total + temporal.weight * moved
+            total.backward()
+            optimiser.step()
+            with torch.no_grad():
+                x.copy_(torch.minimum(torch.maximum(x, lower), upper))
+        fitted = x.detach()
+        cost_after = None
+        if measure:
+            with torch.no_grad():
+                cost_after = cost(fitted).double().cpu()
+    return Descent(fitted, cost_before, cost_after)

@@ -318,6 +318,8 @@ def _run_metrics(
         "warmup_seconds": round(result.warmup_seconds, 3),
         **settings,
     }
+    if result.moved is not None:  # fit_move: the share of frames whose cloud it moved
+        metrics["fit_move_share_per_run"] = np.round(result.moved.mean(axis=1), 3).tolist()
     if result.error_mm is not None:
         metrics["mean_joint_error_mm"] = round(float(result.error_mm.mean()), 2)
         metrics["mean_joint_error_mm_per_run"] = np.round(result.error_mm.mean(axis=1), 2).tolist()

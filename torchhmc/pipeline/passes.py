@@ -25,6 +25,7 @@ import torch
 
 from torchhmc.filters.rng import seeded_generators
 from torchhmc.filters.state import Diagnostics, FilterState
+from torchhmc.pipeline.fit_move import fit_move
 from torchhmc.pipeline.tracking import LoopSettings
 from torchhmc.sequence.loader import SequenceFolder
 
@@ -102,6 +103,15 @@ def more_passes(
                     score[t] = scores[-1][t]
                 else:
                     state = loop.particle_filter.step(state, prepared, generators)
+                    if loop.fit_move > 0:  # every pass tracks as the forward run did
+                        state, _ = fit_move(
+                            loop.model,
+                            loop.likelihood,
+                            loop.fit_move,
+                            state,
+                            observation.silhouette,
+                            prepared,
+                        )
                     calls += state.diagnostics.likelihood_calls
                     score[t] = loop.likelihood(state.particles, prepared).double().cpu()
                     calls += n

@@ -57,7 +57,10 @@ class TrackerSettings:
     ``cues.backend`` says); smooth: the offline smoother over the stored clouds,
     ``none``, ``ffbs``, ``lag:N``, ``passes:K`` (K tracking passes) or ``fit[:S[:W]]``
     (the estimate fitted to the silhouettes by S gradient steps; a string or a
-    :class:`torchhmc.filters.smoothing.Smoothing`; docs/tracking.md). ``sources``
+    :class:`torchhmc.filters.smoothing.Smoothing`; docs/tracking.md); fit_move: after
+    every frame's filter step, this many gradient steps of the estimate down the
+    frame's silhouette cost, the cloud following where the cues agree (0: off;
+    torchhmc.pipeline.fit_move). ``sources``
     names where a group given as a mapping came from (an app passes the file
     Hydra read), and ``origin`` the settings themselves, for error messages.
     """
@@ -80,6 +83,7 @@ class TrackerSettings:
     device: str = "cpu"  # checked in __post_init__ against the visible GPUs
     compile: bool = checked(boolean(), False)
     smooth: Any = "none"  # read by parse_smoothing in __post_init__
+    fit_move: int = checked(integer(minimum=0), 0)
     sources: Mapping[str, str] = field(default_factory=dict)
     origin: str = "settings"
 

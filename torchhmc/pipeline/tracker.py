@@ -80,7 +80,8 @@ class Tracker:
     outside a person segmenter's masks); "segmenter" for the person segmenter's mask of
     every frame (no background); None for the sequence's own masks;
     smoothing: the offline smoother run over the clouds once the frames are tracked
-    (the result's ``smoothed``; torchhmc.pipeline.smoothing).
+    (the result's ``smoothed``; torchhmc.pipeline.smoothing); fit_move: the steps of
+    the fit move after every frame's filter step (torchhmc.pipeline.fit_move; 0: off).
     """
 
     model: BodyModel
@@ -94,6 +95,7 @@ class Tracker:
     fits: TruthFits = dataclasses.field(default_factory=TruthFits)
     background_source: str | None = None
     smoothing: Smoothing = dataclasses.field(default_factory=Smoothing)
+    fit_move: int = 0
 
     def track(
         self,
@@ -148,6 +150,7 @@ class Tracker:
             long_frame_s=long_frame_s,
             fit_meter=FitMeter(self.model, self.likelihood.rig) if fit_check else None,
             keep_clouds=self.smoothing.keeps_clouds,
+            fit_move=self.fit_move,
         )
         result = track(seq, loop, LoopHooks(on_frame, should_stop, on_start))
         if not self.smoothing.enabled or result.poses.shape[1] == 0:
@@ -304,6 +307,7 @@ def build_tracker(settings: TrackerSettings, seq: SequenceFolder) -> Tracker:
         fits,
         background_source,
         parse_smoothing(settings.smooth, settings.origin),
+        settings.fit_move,
     )
 
 

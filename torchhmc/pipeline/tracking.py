@@ -28,6 +28,7 @@ from torchhmc.filters.state import FilterState
 from torchhmc.initial_pose.truth_fit import TruthFits
 from torchhmc.observe.observation import Observation, Observer
 from torchhmc.pipeline.fit_check import FitMeter
+from torchhmc.pipeline.fit_move import fit_move
 from torchhmc.pipeline.search import SearchDiagnostic, search_diagnostic
 from torchhmc.pipeline.smoothing import SmoothedTrack
 from torchhmc.sequence.format import GroundTruth
@@ -40,7 +41,8 @@ LONG_FRAME_S = 2.0
 @dataclass
 class FrameRecord:
     """One frame of tracking: MMSE poses (R, D), joints (R, J, 3) metres,
-    ESS per stage (R, stages), likelihood evaluations per run, seconds spent."""
+    ESS per stage (R, stages), likelihood evaluations per run, seconds spent; moved:
+    (R,) bool the runs whose cloud the fit move shifted (None without it)."""
 
     index: int
     poses: torch.Tensor
@@ -51,6 +53,7 @@ class FrameRecord:
     exponents: torch.Tensor | None = None
     estimate_log_l: torch.Tensor | None = None
     truth_log_l: float | None = None
+    moved: torch.Tensor | None = None
 
 
 @dataclass
@@ -74,7 +77,8 @@ class TrackResult:
     model outside it: torchhmc.pipeline.fit_check), when a fit meter was given. clouds: with
     ``keep_clouds``, every frame's final particles (T, R, N, D) and log-weights
     (T, R, N), CPU float32; smoothed: the smoothed estimate, when one was asked for
-    (torchhmc.pipeline.smoothing).
+    (torchhmc.pipeline.smoothing); moved: (R, T) bool, the frames whose cloud the fit
+    move shifted, with ``LoopSettings.fit_move`` (torchhmc.pipeline.fit_move).
     """
 
     poses: np.ndarray
@@ -93,6 +97,7 @@ class TrackResult:
     fit_shares: np.ndarray | None = None
     clouds: tuple[torch.Tensor, torch.Tensor] | None = None
     smoothed: SmoothedTrack | None = None
+    moved: np.ndarray | None = None
 
     @property
     def fps(self) -> float:
@@ -132,6 +137,9 @@ class LoopSettings:
     every ``fit_meter.every``-th frame (outside the frame's time;
     TrackResult.fit_shares). keep_clouds: keep every frame's final cloud (CPU,
     float32) in the result, for an offline smoother (torchhmc.pipeline.smoothing).
+    fit_move: after every frame's step, the runs' estimates take this many steps down
+    the frame's silhouette cost and their clouds follow where the cues agree
+    (torchhmc.pipeline.fit_move; in the frame's time and likelihood calls); 0: off.
     """
 
     model: BodyModel
@@ -148,6 +156,7 @@ class LoopSettings:
     long_frame_s: float = LONG_FRAME_S
     fit_meter: FitMeter | None = None
     keep_clouds: bool = False
+    fit_move: int = 0
 
 
 @dataclass(frozen=True)
@@ -236,6 +245,11 @@ def _track_frame(loop: LoopSettings, hooks: LoopHooks, run: _Run, frame: Frame) 
         prepared = loop.likelihood.prepare(obs)
         if not _step(loop, hooks, run, prepared):
             return False  # this frame is dropped; the frames done are the result
+        moved = None
+        if loop.fit_move > 0:
+            run.state, moved = fit_move(
+                loop.model, loop.likelihood, loop.fit_move, run.state, obs.silhouette, prepared
+            )
         poses = run.state.mmse()  # (R, D)
         joints = loop.model.joints(poses)  # (R, J, 3)
         if loop.keep_clouds:
@@ -244,7 +258,7 @@ def _track_frame(loop: LoopSettings, hooks: LoopHooks, run: _Run, frame: Frame) 
             )
     seconds = time.perf_counter() - run.clock
     scores = _truth_scores(loop, frame.index, poses, prepared)
-    record = _record(run.state, frame.index, poses, joints, seconds, scores)
+    record = _record(run.state, frame.index, poses, joints, seconds, scores, moved)
     if loop.fit_meter is not None and len(run.records) % loop.fit_meter.every == 0:
         run.shares.append(loop.fit_meter(record.poses[0], obs))
     run.clock = time.perf_counter()
@@ -303,9 +317,11 @@ def _record(
     joints: torch.Tensor,
     seconds: float,
     scores: tuple[torch.Tensor | None, float | None],
+    moved: torch.Tensor | None = None,
 ) -> FrameRecord:
     """Video frame ``index``'s record: the MMSE poses (R, D) and joints (R, J, 3), the
-    filter ``state``'s diagnostics, the frame's ``seconds`` and :func:`_truth_scores`."""
+    filter ``state``'s diagnostics, the frame's ``seconds``, :func:`_truth_scores` and
+    the fit move's ``moved`` (R,) runs."""
     diagnostics = state.diagnostics
     exponents = getattr(diagnostics, "exponents", None)
     return FrameRecord(
@@ -317,6 +333,7 @@ def _record(
         seconds,
         None if exponents is None or exponents.numel() == 0 else exponents.cpu(),
         *scores,
+        None if moved is None else moved.cpu(),
     )
 
 
@@ -340,6 +357,7 @@ def _result(
             joints, truth.joints[frames], model.spec.evaluation_joint_names, truth.names
         )
     exps = [r.exponents for r in records]
+    moves = [r.moved for r in records]
     return TrackResult(
         poses=np.stack([r.poses.numpy() for r in records], axis=1),
         joints=joints,
@@ -361,6 +379,7 @@ def _result(
             if clouds is not None
             else None
         ),
+        moved=None if any(m is None for m in moves) else np.stack([m.numpy() for m in moves], 1),
     )
 
 

@@ -1,0 +1,62 @@
+"""The fit as a move inside the filter (``fit_move=S``, issue 22's gradient move).
+
+After each frame's filter step, each run's filtered estimate x (its cloud's weighted
+mean) takes S Adam steps down that frame's silhouette cost (the offline fit's descent,
+torchhmc.pipeline.fit_pass.descend, one frame) to x'. The cues' full log-likelihood
+then scores x and x' (two poses per run, counted in the frame's likelihood calls):
+where l(x') >= l(x), every particle of the run moves by x' - x (joint limits applied),
+so that the estimate is x' and the next frame searches around it; elsewhere the cloud
+stays as the filter left it. The weights are kept: the move shifts the cloud, it does
+not weigh it again.
+
+Why the cues' check: the silhouette cost alone can pull a limb onto another limb's
+pixels, and a mistake kept by the next frame's particles stays (rule G,
+docs/benchmarks.md: moved unchecked, a walk at 15 fps lost its legs in two runs of
+three); the cues (edges, skin blobs and the silhouette's own counts) reject most such
+moves. Cost: S forward and backward passes of the cost for the R runs together, per
+frame, plus the two scored poses; no Python loop over runs or particles.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import torch
+
+from torchhmc.body.model import BodyModel
+from torchhmc.cues.likelihood import Likelihood, PreparedObservation
+from torchhmc.cues.silhouette_distance import SilhouetteTargets
+from torchhmc.filters.state import FilterState
+from torchhmc.pipeline.fit_pass import descend
+
+#: Poses the cues score per run and frame for the check (the estimate and its fit).
+CHECK_CALLS = 2
+
+
+def fit_move(
+    model: BodyModel,
+    likelihood: Likelihood,
+    steps: int,
+    state: FilterState,
+    silhouettes: torch.Tensor,
+    prepared: PreparedObservation,
+) -> tuple[FilterState, torch.Tensor]:
+    """The move (module docstring) of ``state`` (R runs of N particles) on one frame's
+    ``silhouettes`` (C, H, W) bool, ``prepared`` its observation for the cues: (the
+    moved state, its likelihood calls raised by :data:`CHECK_CALLS`; moved (R,) bool,
+    the runs whose cloud moved)."""
+    targets = SilhouetteTargets.from_silhouettes(silhouettes.cpu().numpy()[None])
+    estimate = state.mmse()  # (R, D)
+    descent = descend(
+        model, likelihood, estimate[:, None], targets.to(estimate.device), steps, measure=False
+    )
+    fitted = descent.poses[:, 0].to(estimate)
+    both = torch.stack((estimate, fitted), dim=1)  # (R, 2, D)
+    scores = likelihood(both, prepared)  # (R, 2)
+    moved = scores[:, 1] >= scores[:, 0]
+    shift = torch.where(moved[:, None], fitted - estimate, torch.zeros_like(fitted))
+    shifted = state.particles + shift[:, None]
+    particles = torch.minimum(torch.maximum(shifted, model.lower), model.upper)
+    calls = state.diagnostics.likelihood_calls + CHECK_CALLS
+    diagnostics = dataclasses.replace(state.diagnostics, likelihood_calls=calls)
+    return dataclasses.replace(state, particles=particles, diagnostics=diagnostics), moved
