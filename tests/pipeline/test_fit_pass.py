@@ -11,7 +11,11 @@ import torch
 from scenes import rendered_scene
 
 from torchhmc.body.geometry import project_cones
-from torchhmc.cues.silhouette_distance import SilhouetteTargets, silhouette_distance
+from torchhmc.cues.silhouette_distance import (
+    SilhouetteTargets,
+    sample_visibility,
+    silhouette_distance,
+)
 from torchhmc.filters.smoothing import filter_transition, parse_smoothing
 from torchhmc.pipeline import TrackerSettings, build_tracker
 from torchhmc.pipeline.fit_pass import FitParts, fit_estimate
@@ -122,6 +126,28 @@ def test_the_cost_is_the_hand_computed_one(walk: tuple[SequenceFolder, Tracker])
                 per_camera.append(outside + nearest.mean())
             assert got[r, b] == pytest.approx(np.mean(per_camera), rel=1e-3, abs=1e-2)
     assert (got[1] > got[0]).all()  # the truth's pose explains its silhouettes best
+
+
+def test_a_kept_visibility_is_the_poses_own_at_their_pose(
+    walk: tuple[SequenceFolder, Tracker],
+) -> None:
+    """The cost with the visibility found at the poses (the fit move's, kept over its
+    steps) is the cost with the hidden part removal of every call, at those poses; at
+    other poses it reads the kept one: points hidden there count as hidden."""
+    seq, tracker = walk
+    frames = list(seq.frames(0, 2))
+    sil = np.stack([tracker.observer.observe(f).silhouette.cpu().numpy() for f in frames])
+    targets = SilhouetteTargets.from_silhouettes(sil)
+    truth = _truth(seq, tracker)[:2]
+    poses = torch.stack((truth, truth + 0.05 * torch.randn(truth.shape)))  # (2, 2, D)
+    model, rig, pattern = tracker.model, tracker.likelihood.rig, tracker.likelihood.pattern
+    kept = sample_visibility(model, rig, poses, pattern)
+    assert kept.shape[:3] == (2, 2, sil.shape[1]) and kept.any() and not kept.all()
+    own = silhouette_distance(model, rig, poses, targets, pattern)
+    torch.testing.assert_close(silhouette_distance(model, rig, poses, targets, pattern, kept), own)
+    none_seen = torch.zeros_like(kept)
+    blind = silhouette_distance(model, rig, poses, targets, pattern, none_seen)
+    assert (blind > own + 100).all()  # every model point hidden: nothing explains the silhouette
 
 
 def _joint_gap_mm(tracker: Tracker, a: torch.Tensor, b: torch.Tensor) -> float:

@@ -95,16 +95,20 @@ def silhouette_distance(
     poses: torch.Tensor,
     targets: SilhouetteTargets,
     pattern: torch.Tensor,
+    visible: torch.Tensor | None = None,
 ) -> torch.Tensor:
     """The cost (module docstring) of poses (R, B, D) (radians, metres) against the
     targets of B frames: (R, B) pixels, differentiable in the poses. ``pattern``: (K, 2)
     the interior sample pattern (body.geometry.stratified_pattern). A frame with no
-    camera seeing foreground costs 0."""
+    camera seeing foreground costs 0. ``visible``: (R, B, C, S, K) bool, the points'
+    visibility found once (:func:`sample_visibility`) and kept, in place of the hidden
+    part removal of every call (the points in front of the cameras among them)."""
     r, b = poses.shape[:2]
     kin = model.forward(poses)
-    cones = project_cones(model, kin, rig, pattern, placement="image")
+    cones = project_cones(model, kin, rig, pattern, placement="image", hidden_parts=visible is None)
+    seen = cones.visible if visible is None else cones.visible & visible
     pixels = cones.sample_pixels.flatten(-3, -2)  # (R, B, C, P, 2)
-    hidden = ~cones.visible.flatten(-2)  # (R, B, C, P)
+    hidden = ~seen.flatten(-2)  # (R, B, C, P)
     visible = (~hidden).to(pixels.dtype)
     c, h, w = targets.distance.shape[1:]
     p = pixels.shape[-2]
@@ -127,5 +131,16 @@ def silhouette_distance(
     nearest = torch.linalg.vector_norm(points - chosen, dim=-1) + penalty.gather(-1, nearest_index)
     valid = targets.valid.to(pixels)
     unexplained = (nearest * valid).sum(-1) / valid.sum(-1).clamp(min=1)  # (R, B, C)
-    seen = targets.seen.to(pixels)
-    return ((outside + unexplained) * seen).sum(-1) / seen.sum(-1).clamp(min=1)
+    cameras = targets.seen.to(pixels)
+    return ((outside + unexplained) * cameras).sum(-1) / cameras.sum(-1).clamp(min=1)
+
+
+def sample_visibility(
+    model: BodyModel, rig: Rig, poses: torch.Tensor, pattern: torch.Tensor
+) -> torch.Tensor:
+    """(R, B, C, S, K) bool: which sample points of poses (R, B, D) are seen (in front of
+    the camera, hidden by no other cone), for :func:`silhouette_distance`'s ``visible``.
+    No gradient (a visibility is a step of the pose)."""
+    with torch.no_grad():
+        kin = model.forward(poses)
+        return project_cones(model, kin, rig, pattern, placement="image").visible

@@ -14,7 +14,9 @@ pixels, and a mistake kept by the next frame's particles stays (rule G,
 docs/benchmarks.md: moved unchecked, a walk at 15 fps lost its legs in two runs of
 three); the cues (edges, skin blobs and the silhouette's own counts) reject most such
 moves. Cost: S forward and backward passes of the cost for the R runs together, per
-frame, plus the two scored poses; no Python loop over runs or particles.
+frame, plus the two scored poses; the sample points' visibility is found once, at the
+estimate, and kept over the S steps (rule V, docs/benchmarks.md: 1.3 times faster and
+no less accurate); no Python loop over runs or particles.
 """
 
 from __future__ import annotations
@@ -48,7 +50,13 @@ def fit_move(
     targets = SilhouetteTargets.from_silhouettes(silhouettes.cpu().numpy()[None])
     estimate = state.mmse()  # (R, D)
     descent = descend(
-        model, likelihood, estimate[:, None], targets.to(estimate.device), steps, measure=False
+        model,
+        likelihood,
+        estimate[:, None],
+        targets.to(estimate.device),
+        steps,
+        measure=False,
+        fixed_visibility=True,
     )
     fitted = descent.poses[:, 0].to(estimate)
     both = torch.stack((estimate, fitted), dim=1)  # (R, 2, D)
