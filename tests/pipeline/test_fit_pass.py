@@ -99,13 +99,21 @@ def _bilinear(image: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
     return top * (1 - fy) + bottom * fy
 
 
-def test_the_cost_is_the_hand_computed_one(walk: tuple[SequenceFolder, Tracker]) -> None:
-    seq, tracker = walk
+def _two_frames(
+    seq: SequenceFolder, tracker: Tracker
+) -> tuple[np.ndarray, SilhouetteTargets, torch.Tensor]:
+    """The first two frames' silhouettes (2, C, H, W), their targets, and two runs of
+    poses (2, 2, D): the truth's and the truth moved by 0.05 on every DOF."""
     frames = list(seq.frames(0, 2))
     sil = np.stack([tracker.observer.observe(f).silhouette.cpu().numpy() for f in frames])
-    targets = SilhouetteTargets.from_silhouettes(sil)
     truth = _truth(seq, tracker)[:2]
-    poses = torch.stack((truth, truth + 0.05 * torch.randn(truth.shape)))  # (2, 2, D)
+    poses = torch.stack((truth, truth + 0.05 * torch.randn(truth.shape)))
+    return sil, SilhouetteTargets.from_silhouettes(sil), poses
+
+
+def test_the_cost_is_the_hand_computed_one(walk: tuple[SequenceFolder, Tracker]) -> None:
+    seq, tracker = walk
+    sil, targets, poses = _two_frames(seq, tracker)
     model, rig, pattern = tracker.model, tracker.likelihood.rig, tracker.likelihood.pattern
     got = silhouette_distance(model, rig, poses, targets, pattern).numpy()
     cones = project_cones(model, model.forward(poses), rig, pattern, placement="image")
@@ -135,11 +143,7 @@ def test_a_kept_visibility_is_the_poses_own_at_their_pose(
     steps) is the cost with the hidden part removal of every call, at those poses; at
     other poses it reads the kept one: points hidden there count as hidden."""
     seq, tracker = walk
-    frames = list(seq.frames(0, 2))
-    sil = np.stack([tracker.observer.observe(f).silhouette.cpu().numpy() for f in frames])
-    targets = SilhouetteTargets.from_silhouettes(sil)
-    truth = _truth(seq, tracker)[:2]
-    poses = torch.stack((truth, truth + 0.05 * torch.randn(truth.shape)))  # (2, 2, D)
+    sil, targets, poses = _two_frames(seq, tracker)
     model, rig, pattern = tracker.model, tracker.likelihood.rig, tracker.likelihood.pattern
     kept = sample_visibility(model, rig, poses, pattern)
     assert kept.shape[:3] == (2, 2, sil.shape[1]) and kept.any() and not kept.all()
