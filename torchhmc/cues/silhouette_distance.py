@@ -65,7 +65,9 @@ class SilhouetteTargets:
         drawn = np.zeros((b, c, points, 2), np.float32)
         valid = np.zeros((b, c, points), bool)
         half = np.full((c, points), 0.5)  # the middle of each stratum: the same every time
-        for i in range(b):  # a loop over frames, off the filters' hot path
+        # one OpenCV call per image (it has no batched transform): B C calls, B = 1 in
+        # the fit move's frame (torchhmc.pipeline.fit_move), 3-4 cameras
+        for i in range(b):
             drawn[i], valid[i] = spread_samples(silhouettes[i], points, half)
             for cam in range(c):
                 if silhouettes[i, cam].any():

@@ -11,6 +11,9 @@ better poses than their mean (docs/benchmarks.md, "Offline smoothing"), while th
 silhouettes, measured smoothly, still point the way; a gradient reaches poses no
 particle visited.
 
+The descent itself (:func:`descend`) also serves the fit move inside the loop
+(torchhmc.pipeline.fit_move), one frame at a time.
+
 Cost: no likelihood call; per step one forward and backward pass of the cost over a
 chunk of frames and every run (the torch path: any device). Memory: a chunk holds
 its frames' distance maps (C H W float32 each) and the (R, B, C, M, P) distances of
