@@ -47,6 +47,7 @@ TRACKER_OPTIONS = (
     "compile",
     "smooth",
     "fit_move",
+    "fit_move_every",
 )
 
 

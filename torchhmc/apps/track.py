@@ -211,6 +211,7 @@ def _run_record(
         "device": str(torch.device(settings.device)),
         "smooth": str(tracker.smoothing),
         "fit_move": tracker.fit_move,
+        "fit_move_every": tracker.fit_move_every,
         "partial": partial,
         "missing_images": missing.counts,
     }

@@ -8,7 +8,11 @@ moves onto the silhouette:
 - **outside**: the mean, over the model's visible interior sample points, of the
   distance (pixels) from the point to the silhouette (0 inside it): the exact
   Euclidean distance transform of the background (OpenCV's precise mask, made
-  reproducible to the bit), read bilinearly; beyond the image, its edge's value;
+  reproducible to the bit), read bilinearly; beyond the image, its edge's value.
+  With a ``margin`` (the fit move's), each map covers only a window of the image
+  holding its silhouette and ``margin`` pixels around it, where it is still exact
+  (every foreground pixel is inside); beyond the window it reads the window's edge
+  (a point that far off gets its pull from the unexplained term);
 - **unexplained**: the mean, over the silhouette's foreground points (a fixed number
   per camera, spread evenly over the silhouette in raster order), of the distance to
   the nearest visible model point: a limb the model left out pulls the model there.
@@ -45,23 +49,32 @@ HIDDEN_PX = 1.0e4
 class SilhouetteTargets:
     """What the cost compares a frame's poses with, for B frames and C cameras.
 
-    distance: (B, C, H, W) float32, pixels from each pixel to the nearest silhouette
-    pixel (0 on it); points: (B, C, M, 2) float32 foreground pixels (x, y); valid: (B,
-    C, M) bool (False for padding); seen: (B, C) bool, cameras with any foreground.
+    distance: (B, C, h, w) float32, pixels from each pixel of a map to the nearest
+    silhouette pixel (0 on it); origin: (B, C, 2) float32, the image pixel (x, y) of each
+    map's top-left (0 where a map is the whole image); points: (B, C, M, 2) float32
+    foreground pixels (x, y); valid: (B, C, M) bool (False for padding); seen: (B, C)
+    bool, cameras with any foreground.
     """
 
     distance: torch.Tensor
+    origin: torch.Tensor
     points: torch.Tensor
     valid: torch.Tensor
     seen: torch.Tensor
 
     @classmethod
     def from_silhouettes(
-        cls, silhouettes: np.ndarray, points: int = FOREGROUND_POINTS
+        cls, silhouettes: np.ndarray, points: int = FOREGROUND_POINTS, margin: int | None = None
     ) -> SilhouetteTargets:
-        """Targets from silhouettes (B, C, H, W) bool."""
+        """Targets from silhouettes (B, C, H, W) bool; ``margin`` (pixels): maps over a
+        window around the silhouettes (module docstring), one size for all, else (None)
+        over the whole images."""
         b, c, h, w = silhouettes.shape
-        distance = np.zeros((b, c, h, w), np.float32)
+        seen = silhouettes.reshape(b, c, -1).any(-1)
+        origin, (map_h, map_w) = np.zeros((b, c, 2), np.int64), (h, w)
+        if margin is not None and seen.any():
+            origin, (map_h, map_w) = _windows(silhouettes, seen, margin)
+        distance = np.zeros((b, c, map_h, map_w), np.float32)
         drawn = np.zeros((b, c, points, 2), np.float32)
         valid = np.zeros((b, c, points), bool)
         half = np.full((c, points), 0.5)  # the middle of each stratum: the same every time
@@ -69,26 +82,55 @@ class SilhouetteTargets:
         # the fit move's frame (torchhmc.pipeline.fit_move), 3-4 cameras
         for i in range(b):
             drawn[i], valid[i] = spread_samples(silhouettes[i], points, half)
-            for cam in range(c):
-                if silhouettes[i, cam].any():
-                    background = (~silhouettes[i, cam]).astype(np.uint8)
-                    exact = cv2.distanceTransform(background, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
-                    # OpenCV's last bits vary from call to call (5.1: up to 6e-5 px far from
-                    # the silhouette, by the memory the call gets); an exact distance is the
-                    # root of a whole number, which rounding the square recovers, so the
-                    # same silhouettes give the same map (the fit move feeds it back into
-                    # the filter, where one flipped comparison parts two runs of one seed)
-                    distance[i, cam] = np.sqrt(np.rint(np.square(exact, dtype=np.float64)))
+            for cam in np.flatnonzero(seen[i]):
+                x0, y0 = origin[i, cam]
+                window = silhouettes[i, cam, y0 : y0 + map_h, x0 : x0 + map_w]
+                background = (~window).astype(np.uint8)
+                exact = cv2.distanceTransform(background, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
+                # OpenCV's last bits vary from call to call (5.1: up to 6e-5 px far from
+                # the silhouette, by the memory the call gets); an exact distance is the
+                # root of a whole number, which rounding the square recovers, so the same
+                # silhouettes give the same map (the fit move feeds it back into the
+                # filter, where one flipped comparison parts two runs of one seed). In
+                # float32: the square's error stays below 0.2 up to 800 px, and the root of
+                # a whole number rounds as float64's does.
+                distance[i, cam] = np.sqrt(np.rint(np.square(exact)))
         return cls(
             torch.from_numpy(distance),
+            torch.from_numpy(origin.astype(np.float32)),
             torch.from_numpy(drawn),
             torch.from_numpy(valid),
-            torch.from_numpy(silhouettes.reshape(b, c, -1).any(-1)),
+            torch.from_numpy(seen),
         )
 
     def to(self, device: torch.device | str) -> SilhouetteTargets:
         """The same targets on ``device``."""
         return SilhouetteTargets(*(t.to(device) for t in vars(self).values()))
+
+
+def _windows(
+    silhouettes: np.ndarray, seen: np.ndarray, margin: int
+) -> tuple[np.ndarray, tuple[int, int]]:
+    """The maps' windows for silhouettes (B, C, H, W) bool with foreground where
+    ``seen`` (B, C): each image's silhouette box grown by ``margin`` pixels, all made
+    the size (h, w) of the largest (within the image), each placed over its own box
+    (inside the image): origins (B, C, 2) int (x, y) and (h, w)."""
+    b, c, h, w = silhouettes.shape
+    rows, cols = silhouettes.any(-1), silhouettes.any(-2)  # (B, C, H), (B, C, W)
+
+    def span(hit: np.ndarray, size: int) -> tuple[np.ndarray, np.ndarray]:
+        first = hit.argmax(-1)
+        last = size - 1 - hit[..., ::-1].argmax(-1)
+        return np.maximum(first - margin, 0), np.minimum(last + margin + 1, size)
+
+    (top, bottom), (left, right) = span(rows, h), span(cols, w)
+    map_h = int(np.max(np.where(seen, bottom - top, 0)))
+    map_w = int(np.max(np.where(seen, right - left, 0)))
+    # a box smaller than the window: the window centred on it, then moved into the image
+    y0 = np.clip((top + bottom - map_h) // 2, 0, h - map_h)
+    x0 = np.clip((left + right - map_w) // 2, 0, w - map_w)
+    origin = np.where(seen[..., None], np.stack((x0, y0), -1), 0)
+    return origin, (map_h, map_w)
 
 
 def silhouette_distance(
@@ -114,9 +156,10 @@ def silhouette_distance(
     visible = (~hidden).to(pixels.dtype)
     c, h, w = targets.distance.shape[1:]
     p = pixels.shape[-2]
-    # outside: the distance map read bilinearly at every point (beyond the image: its
+    # outside: the distance map read bilinearly at every point (beyond the map: its
     # edge); the runs ride in the grid's rows, so no map is copied per run
-    grid = torch.stack((pixels[..., 0] / (w - 1), pixels[..., 1] / (h - 1)), -1) * 2 - 1
+    local = pixels - targets.origin.to(pixels)[:, :, None]  # the maps' own pixels
+    grid = torch.stack((local[..., 0] / (w - 1), local[..., 1] / (h - 1)), -1) * 2 - 1
     grid = grid.permute(1, 2, 0, 3, 4).reshape(b * c, r, p, 2)
     maps = targets.distance.to(pixels).reshape(b * c, 1, h, w)
     read = F.grid_sample(maps, grid, align_corners=True, padding_mode="border")

@@ -33,6 +33,10 @@ from torchhmc.pipeline.fit_pass import descend
 
 #: Poses the cues score per run and frame for the check (the estimate and its fit).
 CHECK_CALLS = 2
+#: The distance maps' window around each silhouette (pixels; cues/silhouette_distance):
+#: a third of the image's transform, and the same cost wherever the model's points lie
+#: within this of the silhouette's box.
+WINDOW_MARGIN_PX = 64
 
 
 def fit_move(
@@ -47,7 +51,9 @@ def fit_move(
     ``silhouettes`` (C, H, W) bool, ``prepared`` its observation for the cues: (the
     moved state, its likelihood calls raised by :data:`CHECK_CALLS`; moved (R,) bool,
     the runs whose cloud moved)."""
-    targets = SilhouetteTargets.from_silhouettes(silhouettes.cpu().numpy()[None])
+    targets = SilhouetteTargets.from_silhouettes(
+        silhouettes.cpu().numpy()[None], margin=WINDOW_MARGIN_PX
+    )
     estimate = state.mmse()  # (R, D)
     descent = descend(
         model,

@@ -152,6 +152,34 @@ class Descent:
     cost_after: torch.Tensor | None
 
 
+class Adam:
+    """Adam (Kingma and Ba 2015) of one tensor, the update of torch.optim.Adam on CPU (its
+    single-tensor path, bit for bit: tests/pipeline/test_fit_pass.py) with its default
+    betas and eps and :data:`LEARNING_RATE`. Why not torch.optim.Adam itself: making
+    one imports torch._dynamo (1.7 s of start-up, once), and its step is a few times
+    the arithmetic's own time for the fit move's 22 numbers a run."""
+
+    BETAS = (0.9, 0.999)
+    EPS = 1e-8
+
+    def __init__(self, like: torch.Tensor, lr: float = LEARNING_RATE) -> None:
+        self.lr = lr
+        self.steps = 0
+        with torch.no_grad():
+            self.mean = torch.zeros_like(like)  # the gradient's running mean
+            self.square = torch.zeros_like(like)  # and its square's
+
+    def step(self, x: torch.Tensor, gradient: torch.Tensor) -> None:
+        """One update of ``x`` in place by ``gradient`` (x's shape; no gradient kept)."""
+        beta1, beta2 = self.BETAS
+        self.steps += 1
+        self.mean.lerp_(gradient, 1 - beta1)
+        self.square.mul_(beta2).addcmul_(gradient, gradient, value=1 - beta2)
+        step_size = self.lr / (1 - beta1**self.steps)
+        root = (1 - beta2**self.steps) ** 0.5
+        x.addcdiv_(self.mean, (self.square.sqrt() / root).add_(self.EPS), value=-step_size)
+
+
 def descend(
     model: BodyModel,
     likelihood: Likelihood,
@@ -190,9 +218,8 @@ def descend(
             with torch.no_grad():
                 cost_before = cost(start).double().cpu()
         x = start.clone().requires_grad_(True)
-        optimiser = torch.optim.Adam([x], lr=LEARNING_RATE)
+        adam = Adam(x)
         for _ in range(steps):
-            optimiser.zero_grad()
             # a sum over frames and runs: each frame's step is the one it would take alone
             total = cost(x).sum()
             if temporal is not None and temporal.weight > 0:
@@ -201,9 +228,9 @@ def descend(
                     second = (path[:, 2:] - 2 * path[:, 1:-1] + path[:, :-2]) / temporal.scale
                     moved = second[..., temporal.moving].pow(2).mean(-1).sum()
                     total = total + temporal.weight * moved
-            total.backward()
-            optimiser.step()
+            (gradient,) = torch.autograd.grad(total, x)
             with torch.no_grad():
+                adam.step(x, gradient)
                 x.copy_(torch.minimum(torch.maximum(x, lower), upper))
         fitted = x.detach()
         cost_after = None

@@ -103,7 +103,7 @@ def more_passes(
                     score[t] = scores[-1][t]
                 else:
                     state = loop.particle_filter.step(state, prepared, generators)
-                    if loop.fit_move > 0:  # every pass tracks as the forward run did
+                    if loop.moves(t):  # every pass tracks as the forward run did
                         state, _ = fit_move(
                             loop.model,
                             loop.likelihood,

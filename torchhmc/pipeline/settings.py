@@ -60,7 +60,8 @@ class TrackerSettings:
     :class:`torchhmc.filters.smoothing.Smoothing`; docs/tracking.md); fit_move: after
     every frame's filter step, this many gradient steps of the estimate down the
     frame's silhouette cost, the cloud following where the cues agree (0: off;
-    torchhmc.pipeline.fit_move). ``sources``
+    torchhmc.pipeline.fit_move); fit_move_every: the move on every this-many-th frame
+    only (1: every frame), the first frame moved. ``sources``
     names where a group given as a mapping came from (an app passes the file
     Hydra read), and ``origin`` the settings themselves, for error messages.
     """
@@ -84,6 +85,7 @@ class TrackerSettings:
     compile: bool = checked(boolean(), False)
     smooth: Any = "none"  # read by parse_smoothing in __post_init__
     fit_move: int = checked(integer(minimum=0), 0)
+    fit_move_every: int = checked(integer(minimum=1), 1)
     sources: Mapping[str, str] = field(default_factory=dict)
     origin: str = "settings"
 

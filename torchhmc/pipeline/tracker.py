@@ -81,7 +81,8 @@ class Tracker:
     every frame (no background); None for the sequence's own masks;
     smoothing: the offline smoother run over the clouds once the frames are tracked
     (the result's ``smoothed``; torchhmc.pipeline.smoothing); fit_move: the steps of
-    the fit move after every frame's filter step (torchhmc.pipeline.fit_move; 0: off).
+    the fit move after a frame's filter step (torchhmc.pipeline.fit_move; 0: off), on
+    every ``fit_move_every``-th frame.
     """
 
     model: BodyModel
@@ -96,6 +97,7 @@ class Tracker:
     background_source: str | None = None
     smoothing: Smoothing = dataclasses.field(default_factory=Smoothing)
     fit_move: int = 0
+    fit_move_every: int = 1
 
     def track(
         self,
@@ -151,6 +153,7 @@ class Tracker:
             fit_meter=FitMeter(self.model, self.likelihood.rig) if fit_check else None,
             keep_clouds=self.smoothing.keeps_clouds,
             fit_move=self.fit_move,
+            fit_move_every=self.fit_move_every,
         )
         result = track(seq, loop, LoopHooks(on_frame, should_stop, on_start))
         if not self.smoothing.enabled or result.poses.shape[1] == 0:
@@ -308,6 +311,7 @@ def build_tracker(settings: TrackerSettings, seq: SequenceFolder) -> Tracker:
         background_source,
         parse_smoothing(settings.smooth, settings.origin),
         settings.fit_move,
+        settings.fit_move_every,
     )
 
 

@@ -137,9 +137,10 @@ class LoopSettings:
     every ``fit_meter.every``-th frame (outside the frame's time;
     TrackResult.fit_shares). keep_clouds: keep every frame's final cloud (CPU,
     float32) in the result, for an offline smoother (torchhmc.pipeline.smoothing).
-    fit_move: after every frame's step, the runs' estimates take this many steps down
+    fit_move: after a frame's step, the runs' estimates take this many steps down
     the frame's silhouette cost and their clouds follow where the cues agree
     (torchhmc.pipeline.fit_move; in the frame's time and likelihood calls); 0: off.
+    fit_move_every: the move after every this-many-th frame's step (:meth:`moves`).
     """
 
     model: BodyModel
@@ -157,6 +158,12 @@ class LoopSettings:
     fit_meter: FitMeter | None = None
     keep_clouds: bool = False
     fit_move: int = 0
+    fit_move_every: int = 1
+
+    def moves(self, position: int) -> bool:
+        """Whether the fit move follows the step of the ``position``-th frame tracked
+        (0 the first): the 0th, the fit_move_every-th, twice that... where it is on."""
+        return self.fit_move > 0 and position % self.fit_move_every == 0
 
 
 @dataclass(frozen=True)
@@ -247,6 +254,8 @@ def _track_frame(loop: LoopSettings, hooks: LoopHooks, run: _Run, frame: Frame) 
             return False  # this frame is dropped; the frames done are the result
         moved = None
         if loop.fit_move > 0:
+            moved = torch.zeros(run.state.particles.shape[0], dtype=torch.bool)
+        if loop.moves(len(run.records)):
             run.state, moved = fit_move(
                 loop.model, loop.likelihood, loop.fit_move, run.state, obs.silhouette, prepared
             )
