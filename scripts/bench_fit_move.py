@@ -4,10 +4,10 @@ alternating, in one sitting.
 Usage (from the repository root):
 
     python scripts/bench_fit_move.py [--data default] [--budget 1000] [--runs 1]
-        [--frames 100] [--steps 10] [--pairs 3]
+        [--frames 100] [--steps 10] [--every 1] [--pairs 3]
 
 Each pair is two fresh ``torchhmc-track`` processes (outputs off: scripts/track_runs.py),
-``fit_move=0`` then ``fit_move=STEPS``, the order swapped every other pair; from each
+``fit_move=0`` then ``fit_move=STEPS fit_move_every=EVERY``, the order swapped every other pair; from each
 run's metrics.json, the loop's seconds per frame (``loop_seconds``: decoding, observing,
 filtering and the move) and the error with ground truth. Prints one JSON line per pair
 and a summary: the per-pair ratio (with / without) and its median. Run it alone on the
@@ -35,6 +35,7 @@ def main() -> None:
     parser.add_argument("--runs", type=int, default=1)
     parser.add_argument("--frames", type=int, default=100)
     parser.add_argument("--steps", type=int, default=10)
+    parser.add_argument("--every", type=int, default=1)
     parser.add_argument("--pairs", type=int, default=3)
     args = parser.parse_args()
     ratios = []
@@ -51,6 +52,7 @@ def main() -> None:
                     f"budget={args.budget}",
                     f"runs={args.runs}",
                     f"fit_move={steps}",
+                    f"fit_move_every={args.every}",
                     "fit_check=false",
                 )
             without, with_move = got[0], got[args.steps]
@@ -79,6 +81,7 @@ def main() -> None:
         "runs": args.runs,
         "frames": args.frames,
         "steps": args.steps,
+        "every": args.every,
         "median_ratio": round(statistics.median(ratios), 3),
         "machine": f"{platform.machine()}, {platform.node()}",
     }

@@ -39,25 +39,26 @@ def test_fit_move_reports_its_share_and_counts_its_checks(
 ) -> None:
     still, moving = (_metrics(sequence, tmp_path / f"move{steps}", steps) for steps in (0, 3))
     assert still["fit_move"] == 0 and "fit_move_share_per_run" not in still
-    assert moving["fit_move"] == 3
+    assert moving["fit_move"] == 3 and moving["fit_move_every"] == 1
     shares = moving["fit_move_share_per_run"]
     assert len(shares) == 2 and all(0 <= s <= 1 for s in shares) and max(shares) > 0
     calls = still["likelihood_calls_per_frame"] + CHECK_CALLS
     assert moving["likelihood_calls_per_frame"] == calls
 
 
-@pytest.mark.parametrize("value", ["-1", "abc", "2.5"])
+@pytest.mark.parametrize(
+    "option",
+    ["fit_move=-1", "fit_move=abc", "fit_move=2.5", "fit_move_every=0", "fit_move_every=x"],
+)
 def test_a_bad_fit_move_is_one_line_and_writes_nothing(
     sequence: Path,  # noqa: F811
     tmp_path: Path,
-    value: str,
+    option: str,
 ) -> None:
     out = tmp_path / "run"
-    done = run_app(
-        "torchhmc.apps.track", f"data={sequence}", *RUN, f"out={out}", f"fit_move={value}"
-    )
+    done = run_app("torchhmc.apps.track", f"data={sequence}", *RUN, f"out={out}", option)
     assert done.returncode == 2, done.stderr
-    assert "fit_move" in done.stderr and "Traceback" not in done.stderr
+    assert option.split("=")[0] in done.stderr and "Traceback" not in done.stderr
     assert len(done.stderr.strip().splitlines()) == 1, done.stderr
     assert not out.exists()
 
@@ -67,18 +68,30 @@ def test_tracker_settings_check_fit_move() -> None:
     with pytest.raises(InputError) as caught:
         TrackerSettings(fit_move=-2)
     assert caught.value.source == "settings" and caught.value.field == "fit_move"
+    assert TrackerSettings(fit_move_every=5).fit_move_every == 5
+    with pytest.raises(InputError) as caught:
+        TrackerSettings(fit_move_every=0)
+    assert caught.value.field == "fit_move_every"
 
 
+@pytest.mark.parametrize(("every", "moved"), [(1, 3), (2, 2)])
 def test_the_later_passes_of_smooth_passes_move_as_the_forward_run(
     sequence: Path,  # noqa: F811
     tmp_path: Path,
+    every: int,
+    moved: int,
 ) -> None:
     """smooth=passes:2's backward pass steps every frame but its first (4 frames: 3),
-    each with the move's two checked poses when fit_move is on."""
+    each with the move's two checked poses when fit_move is on: every one, or with
+    fit_move_every=2 the frames the forward run moved (0 and 2)."""
     calls = {
-        steps: _metrics(sequence, tmp_path / f"passes{steps}", steps, "smooth=passes:2")[
-            "smoothing_likelihood_calls_per_frame"
-        ]
+        steps: _metrics(
+            sequence,
+            tmp_path / f"passes{steps}",
+            steps,
+            "smooth=passes:2",
+            f"fit_move_every={every}",
+        )["smoothing_likelihood_calls_per_frame"]
         for steps in (0, 3)
     }
-    assert calls[3] - calls[0] == pytest.approx(CHECK_CALLS * 3 / 4, abs=0.06)
+    assert calls[3] - calls[0] == pytest.approx(CHECK_CALLS * moved / 4, abs=0.06)

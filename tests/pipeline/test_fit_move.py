@@ -27,8 +27,10 @@ def walk(tmp_path_factory: pytest.TempPathFactory) -> SequenceFolder:
     return open_sequence(scene.path)
 
 
-def _tracker(seq: SequenceFolder, steps: int) -> Tracker:
-    return build_tracker(TrackerSettings(budget=60, runs=2, fit_move=steps), seq)
+def _tracker(seq: SequenceFolder, steps: int, every: int = 1) -> Tracker:
+    return build_tracker(
+        TrackerSettings(budget=60, runs=2, fit_move=steps, fit_move_every=every), seq
+    )
 
 
 def _joint_gap_mm(tracker: Tracker, a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
@@ -133,3 +135,17 @@ def test_the_loop_records_the_move_and_counts_its_checks(walk: SequenceFolder) -
         )[:, 0]
 
     assert (cost(b[first]) < cost(a[first])).all()
+
+
+def test_the_move_follows_every_kth_frame_only(walk: SequenceFolder) -> None:
+    """fit_move_every=2: the 0th, 2nd and 4th frames moved (their checks counted), the
+    others not; the first frame is the every-frame move's."""
+    every_frame, every_other = _tracker(walk, 3), _tracker(walk, 3, every=2)
+    still = _tracker(walk, 0).track(walk, 2, seed=3, stop=5, diagnose=False)
+    each = every_frame.track(walk, 2, seed=3, stop=5, diagnose=False)
+    other = every_other.track(walk, 2, seed=3, stop=5, diagnose=False)
+    assert other.moved is not None and each.moved is not None
+    assert not other.moved[:, 1::2].any() and other.moved[:, 0].any()
+    np.testing.assert_array_equal(other.calls[1::2], still.calls[1::2])  # (T,)
+    np.testing.assert_array_equal(other.calls[::2], still.calls[::2] + CHECK_CALLS)
+    np.testing.assert_array_equal(other.poses[:, 0], each.poses[:, 0])

@@ -18,7 +18,7 @@ from torchhmc.cues.silhouette_distance import (
 )
 from torchhmc.filters.smoothing import filter_transition, parse_smoothing
 from torchhmc.pipeline import TrackerSettings, build_tracker
-from torchhmc.pipeline.fit_pass import FitParts, fit_estimate
+from torchhmc.pipeline.fit_pass import Adam, FitParts, fit_estimate
 from torchhmc.pipeline.tracker import Tracker
 from torchhmc.sequence.loader import SequenceFolder, open_sequence
 
@@ -73,6 +73,49 @@ def test_the_same_silhouettes_give_the_same_maps_to_the_bit() -> None:
         _brute_distance(mask[0, 0, ::4, ::4]),
         atol=1e-4,
     )
+
+
+def test_windowed_maps_are_the_whole_maps_there() -> None:
+    """With a margin, each camera's map covers its silhouette's box grown by the margin
+    (one size for all, inside the image: by an edge the window moves in), and holds there
+    the whole image's exact distances; a camera with no foreground is not seen."""
+    masks = np.zeros((2, 3, 60, 80), bool)
+    masks[0, 0, 20:30, 30:36] = True  # in the middle
+    masks[0, 1, 0:12, 70:80] = True  # in a corner: the window moves into the image
+    masks[1, 0, 40:58, 2:5] = True
+    masks[1, 0, 45:47, 20:22] = True  # two blobs: one box
+    whole = SilhouetteTargets.from_silhouettes(masks, points=40)
+    windowed = SilhouetteTargets.from_silhouettes(masks, points=40, margin=6)
+    h, w = windowed.distance.shape[-2:]
+    assert (h, w) == (18 + 6 + 2, 6 + 20 + 2)  # camera (1, 0)'s box grown by 6, to the image
+    for b, c in ((0, 0), (0, 1), (1, 0)):
+        x0, y0 = windowed.origin[b, c].int().tolist()
+        assert 0 <= x0 <= 80 - w and 0 <= y0 <= 60 - h
+        ys, xs = np.nonzero(masks[b, c])
+        assert x0 <= xs.min() - min(6, xs.min()) and xs.max() + min(6, 79 - xs.max()) < x0 + w
+        assert y0 <= ys.min() - min(6, ys.min()) and ys.max() + min(6, 59 - ys.max()) < y0 + h
+        window = whole.distance[b, c, y0 : y0 + h, x0 : x0 + w]
+        assert torch.equal(windowed.distance[b, c], window)
+    assert windowed.origin[0, 1].tolist() == [80 - w, 0]
+    assert windowed.seen.tolist() == [[True, True, False], [True, False, False]]
+    for name in ("points", "valid", "seen"):
+        assert torch.equal(getattr(windowed, name), getattr(whole, name))
+
+
+def test_adam_written_out_is_torch_adam_to_the_bit() -> None:
+    """The descent's Adam against torch.optim.Adam (the oracle) over gradients of many
+    scales, in float32 and float64."""
+    gen = torch.Generator().manual_seed(0)
+    for dtype in (torch.float32, torch.float64):
+        mine = torch.randn((3, 2, 22), generator=gen, dtype=dtype)
+        theirs = mine.clone().requires_grad_(True)
+        oracle, adam = torch.optim.Adam([theirs], lr=0.01), Adam(mine)
+        for k in range(30):
+            gradient = torch.randn(mine.shape, generator=gen, dtype=dtype) * 10.0 ** (k % 5 - 2)
+            theirs.grad = gradient.clone()
+            oracle.step()
+            adam.step(mine, gradient)
+            assert torch.equal(mine, theirs.detach()), (dtype, k)
 
 
 @pytest.fixture(scope="module")
@@ -149,6 +192,12 @@ def test_a_kept_visibility_is_the_poses_own_at_their_pose(
     assert kept.shape[:3] == (2, 2, sil.shape[1]) and kept.any() and not kept.all()
     own = silhouette_distance(model, rig, poses, targets, pattern)
     torch.testing.assert_close(silhouette_distance(model, rig, poses, targets, pattern, kept), own)
+    # the maps over windows around the silhouettes: the same cost (the points lie within)
+    windowed = SilhouetteTargets.from_silhouettes(sil, margin=64)
+    assert windowed.distance.shape[-2:] != targets.distance.shape[-2:]
+    torch.testing.assert_close(
+        silhouette_distance(model, rig, poses, windowed, pattern, kept), own, rtol=1e-5, atol=1e-4
+    )
     none_seen = torch.zeros_like(kept)
     blind = silhouette_distance(model, rig, poses, targets, pattern, none_seen)
     assert (blind > own + 100).all()  # every model point hidden: nothing explains the silhouette
