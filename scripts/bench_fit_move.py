@@ -7,10 +7,11 @@ Usage (from the repository root):
         [--frames 100] [--steps 10] [--every 1] [--pairs 3]
 
 Each pair is two fresh ``torchhmc-track`` processes (outputs off: scripts/track_runs.py),
-``fit_move=0`` then ``fit_move=STEPS fit_move_every=EVERY``, the order swapped every other pair; from each
-run's metrics.json, the loop's seconds per frame (``loop_seconds``: decoding, observing,
-filtering and the move) and the error with ground truth. Prints one JSON line per pair
-and a summary: the per-pair ratio (with / without) and its median. Run it alone on the
+``fit_move=0`` then ``fit_move=STEPS fit_move_every=EVERY``, the order swapped every
+other pair; from each run's metrics.json, the loop's seconds per frame
+(``loop_seconds``: decoding, observing, filtering and the move) and the error with
+ground truth. Prints one JSON line per pair and a summary: the per-pair ratio (with /
+without) and its median. Run it alone on the
 machine; figures in docs/benchmarks.md ("The fit as a move inside the filter").
 """
 

@@ -115,7 +115,7 @@ def _windows(
     ``seen`` (B, C): each image's silhouette box grown by ``margin`` pixels, all made
     the size (h, w) of the largest (within the image), each placed over its own box
     (inside the image): origins (B, C, 2) int (x, y) and (h, w)."""
-    b, c, h, w = silhouettes.shape
+    h, w = silhouettes.shape[-2:]
     rows, cols = silhouettes.any(-1), silhouettes.any(-2)  # (B, C, H), (B, C, W)
 
     def span(hit: np.ndarray, size: int) -> tuple[np.ndarray, np.ndarray]:
@@ -147,13 +147,23 @@ def silhouette_distance(
     camera seeing foreground costs 0. ``visible``: (R, B, C, S, K) bool, the points'
     visibility found once (:func:`sample_visibility`) and kept, in place of the hidden
     part removal of every call (the points in front of the cameras among them)."""
-    r, b = poses.shape[:2]
     kin = model.forward(poses)
     cones = project_cones(model, kin, rig, pattern, placement="image", hidden_parts=visible is None)
     seen = cones.visible if visible is None else cones.visible & visible
-    pixels = cones.sample_pixels.flatten(-3, -2)  # (R, B, C, P, 2)
-    hidden = ~seen.flatten(-2)  # (R, B, C, P)
-    visible = (~hidden).to(pixels.dtype)
+    return pixel_cost(cones.sample_pixels.flatten(-3, -2), seen.flatten(-2), targets)
+
+
+def pixel_cost(
+    pixels: torch.Tensor, seen: torch.Tensor, targets: SilhouetteTargets
+) -> torch.Tensor:
+    """The cost (module docstring) of model sample points at ``pixels`` (R, B, C, P, 2)
+    (x, y), ``seen`` (R, B, C, P) bool where visible, against the targets of B frames:
+    (R, B) pixels, differentiable in the pixels (:func:`silhouette_distance` projects
+    the poses; the linearised fit move, torchhmc.pipeline.linear_descent, moves the
+    pixels by its Jacobian)."""
+    r, b = pixels.shape[:2]
+    hidden = ~seen  # (R, B, C, P)
+    visible = seen.to(pixels.dtype)
     c, h, w = targets.distance.shape[1:]
     p = pixels.shape[-2]
     # outside: the distance map read bilinearly at every point (beyond the map: its

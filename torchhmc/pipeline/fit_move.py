@@ -29,7 +29,7 @@ from torchhmc.body.model import BodyModel
 from torchhmc.cues.likelihood import Likelihood, PreparedObservation
 from torchhmc.cues.silhouette_distance import SilhouetteTargets
 from torchhmc.filters.state import FilterState
-from torchhmc.pipeline.fit_pass import descend
+from torchhmc.pipeline.linear_descent import descend_linearised, linearise
 
 #: Poses the cues score per run and frame for the check (the estimate and its fit).
 CHECK_CALLS = 2
@@ -55,16 +55,10 @@ def fit_move(
         silhouettes.cpu().numpy()[None], margin=WINDOW_MARGIN_PX
     )
     estimate = state.mmse()  # (R, D)
-    descent = descend(
-        model,
-        likelihood,
-        estimate[:, None],
-        targets.to(estimate.device),
-        steps,
-        measure=False,
-        fixed_visibility=True,
-    )
-    fitted = descent.poses[:, 0].to(estimate)
+    linear = linearise(model, likelihood.rig, likelihood.pattern, estimate)
+    fitted = descend_linearised(
+        linear, targets.to(estimate.device), model.lower, model.upper, steps
+    ).to(estimate)
     both = torch.stack((estimate, fitted), dim=1)  # (R, 2, D)
     scores = likelihood(both, prepared)  # (R, 2)
     moved = scores[:, 1] >= scores[:, 0]
