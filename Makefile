@@ -29,9 +29,10 @@ demo: $(STAMP)
 TEST_WORKERS ?= $(shell $(PYTHON) -c "import os; n = len(os.sched_getaffinity(0)) if hasattr(os, 'sched_getaffinity') else os.cpu_count() or 1; print(min(4, n))")
 # The numba kernel's two versions (float32, float64 poses) are compiled first, at the same
 # time, into numba's disk cache (about a minute on a fresh clone, a few seconds once
-# cached): else every worker compiles both itself, a minute each.
+# cached), then the fit move's steps (10 s): else every worker compiles them itself.
 test: $(STAMP)
 	OMP_NUM_THREADS=1 $(PY) -m torchhmc.cues.counts_numba float32 float64
+	OMP_NUM_THREADS=1 $(PY) -m torchhmc.pipeline.linear_descent_numba
 	OMP_NUM_THREADS=1 $(PY) -m pytest -q -n $(TEST_WORKERS) --dist loadfile
 
 # The slow tests run with the optional person segmenter (docs/observe.md: the LiteRT

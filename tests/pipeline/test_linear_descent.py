@@ -125,12 +125,15 @@ def test_the_backends_take_the_same_steps(
     model = tracker.model
     linear = _linear(tracker, poses)
     moving = model.upper > model.lower
-    one = {b: descend_linearised(linear, targets, model.lower, model.upper, 1, b) for b in BACKENDS}
-    steps = {b: one[b] - poses for b in BACKENDS}
+
+    def descent(steps: int, backend: str) -> torch.Tensor:
+        return descend_linearised(linear, targets, model.lower, model.upper, steps, backend)
+
+    steps = {b: descent(1, b) - poses for b in BACKENDS}
     free = moving & (steps["torch"].abs() > 0.9 * LEARNING_RATE)  # not stopped by a limit
     assert free.sum() > 20
     torch.testing.assert_close(steps["numba"][free], steps["torch"][free], rtol=0, atol=1e-5)
-    ten = {b: descend_linearised(linear, targets, model.lower, model.upper, 10, b) for b in BACKENDS}
+    ten = {b: descent(10, b) for b in BACKENDS}
     assert _joint_gap_mm(tracker, ten["numba"], ten["torch"]) < BACKEND_GAP_MM
 
 

@@ -15,11 +15,12 @@ the exact torch step.
 from __future__ import annotations
 
 import math
+import sys
 
 import numpy as np
 import torch
 
-from torchhmc.cues.counts_numba import _jit
+from torchhmc.cues.counts_numba import _jit, numba
 from torchhmc.cues.silhouette_distance import SilhouetteTargets
 from torchhmc.pipeline.fit_pass import Adam
 from torchhmc.pipeline.linear_descent import Linearised
@@ -34,26 +35,51 @@ def linear_steps(
     lr: float,
 ) -> torch.Tensor:
     """(R, D) float, the poses after the steps (linear_descent.descend_linearised)."""
-    beta1, beta2 = Adam.BETAS
-    x = _steps(
-        linear.start.double().numpy(),
-        linear.pixels.double().numpy(),
-        linear.jacobian.double().numpy(),
-        linear.seen.numpy(),
-        targets.distance[0].double().numpy(),
-        targets.origin[0].double().numpy(),
-        targets.points[0].double().numpy(),
-        targets.valid[0].numpy(),
-        targets.seen[0].numpy(),
-        lower.double().numpy(),
-        upper.double().numpy(),
-        steps,
-        lr,
-        beta1,
-        beta2,
-        Adam.EPS,
+    arrays = (
+        linear.start.double(),
+        linear.pixels.double(),
+        linear.jacobian.double(),
+        linear.seen,
+        targets.distance[0].double(),
+        targets.origin[0].double(),
+        targets.points[0].double(),
+        targets.valid[0],
+        targets.seen[0],
+        lower.double(),
+        upper.double(),
     )
-    return torch.from_numpy(x).to(linear.start.dtype)
+    # C-contiguous arrays, so that one compiled version (compile_ahead's) serves every call
+    x = _steps(*(np.ascontiguousarray(a.cpu().numpy()) for a in arrays), steps, lr, *_ADAM)
+    return torch.from_numpy(x).to(linear.start)
+
+
+#: Adam's constants as the kernel takes them: beta1, beta2, eps.
+_ADAM = (*Adam.BETAS, Adam.EPS)
+
+
+def compile_ahead() -> None:
+    """Compile the kernel into numba's disk cache now (a few seconds once; a load from
+    the cache after): the tracker calls it when it is made with the fit move, so the
+    first frame does not wait for the compiler."""
+    if numba is None:
+        return
+    f8 = np.zeros
+    _steps(
+        f8((1, 1)),
+        f8((1, 1, 1, 2)),
+        f8((1, 1, 1, 2, 1)),
+        np.ones((1, 1, 1), bool),
+        f8((1, 2, 2)),
+        f8((1, 2)),
+        f8((1, 1, 2)),
+        np.ones((1, 1), bool),
+        np.ones(1, bool),
+        f8(1),
+        f8(1),
+        1,
+        0.01,
+        *_ADAM,
+    )
 
 
 @_jit()
@@ -79,7 +105,6 @@ def _steps(
     maps (C, h, w); origin (C, 2); points (C, M, 2); valid (C, M); cameras (C,) seen."""
     runs, dofs = start.shape
     n_cams, n_points = pixels.shape[1], pixels.shape[2]
-    h, w = maps.shape[1], maps.shape[2]
     n_seen = 0
     for c in range(n_cams):
         if cameras[c]:
@@ -93,59 +118,21 @@ def _steps(
         square = np.zeros(dofs)
         for step in range(1, steps + 1):
             for c in range(n_cams):
-                for p in range(n_points):
-                    for k in range(2):
-                        value = pixels[r, c, p, k]
-                        for d in range(dofs):
-                            value += jacobian[r, c, p, k, d] * (x[d] - start[r, d])
-                        moved[c, p, k] = value
-                        slope[c, p, k] = 0.0
-            for c in range(n_cams):
-                if not cameras[c]:
-                    continue
-                n_visible = 0
-                for p in range(n_points):
-                    if seen[r, c, p]:
-                        n_visible += 1
-                share = 1.0 / max(n_visible, 1) / max(n_seen, 1)
-                for p in range(n_points):  # outside: the map's slope under the point
-                    if not seen[r, c, p]:
-                        continue
-                    ix, gx = _clamped(moved[c, p, 0] - origin[c, 0], w)
-                    iy, gy = _clamped(moved[c, p, 1] - origin[c, 1], h)
-                    x0, y0 = min(int(ix), w - 1), min(int(iy), h - 1)  # ix, iy >= 0
-                    x1, y1 = min(x0 + 1, w - 1), min(y0 + 1, h - 1)
-                    tx, ty = ix - x0, iy - y0
-                    v00, v01 = maps[c, y0, x0], maps[c, y0, x1]
-                    v10, v11 = maps[c, y1, x0], maps[c, y1, x1]
-                    slope[c, p, 0] += share * gx * ((v01 - v00) * (1 - ty) + (v11 - v10) * ty)
-                    slope[c, p, 1] += share * gy * ((v10 - v00) * (1 - tx) + (v11 - v01) * tx)
-                n_valid = 0
-                for m in range(points.shape[1]):
-                    if valid[c, m]:
-                        n_valid += 1
-                share = 1.0 / max(n_valid, 1) / max(n_seen, 1)
-                # unexplained: each foreground point pulled by its nearest model point. A
-                # hidden point is hidden_px farther: it is the nearest only where the
-                # camera sees no point (the image is far smaller), so the search is by
-                # squares among the visible points, or among all where none is visible
-                for m in range(points.shape[1]):
-                    if not valid[c, m]:
-                        continue
-                    best, best_square = 0, np.inf
-                    for p in range(n_points):
-                        if seen[r, c, p] or n_visible == 0:
-                            dx = points[c, m, 0] - moved[c, p, 0]
-                            dy = points[c, m, 1] - moved[c, p, 1]
-                            gap = dx * dx + dy * dy
-                            if gap < best_square:
-                                best, best_square = p, gap
-                    dx = points[c, m, 0] - moved[c, best, 0]
-                    dy = points[c, m, 1] - moved[c, best, 1]
-                    length = math.hypot(dx, dy)
-                    if length > 0:
-                        slope[c, best, 0] -= share * dx / length
-                        slope[c, best, 1] -= share * dy / length
+                _camera_slope(
+                    (r, c, n_seen),
+                    x,
+                    start,
+                    pixels,
+                    jacobian,
+                    seen,
+                    maps,
+                    origin,
+                    points,
+                    valid,
+                    cameras,
+                    moved,
+                    slope,
+                )
             gradient = np.zeros(dofs)  # J's transpose times the pixels' gradient
             for c in range(n_cams):
                 for p in range(n_points):
@@ -166,6 +153,82 @@ def _steps(
 
 
 @_jit()
+def _camera_slope(
+    at: tuple[int, int, int],
+    x: np.ndarray,
+    start: np.ndarray,
+    pixels: np.ndarray,
+    jacobian: np.ndarray,
+    seen: np.ndarray,
+    maps: np.ndarray,
+    origin: np.ndarray,
+    points: np.ndarray,
+    valid: np.ndarray,
+    cameras: np.ndarray,
+    moved: np.ndarray,
+    slope: np.ndarray,
+) -> None:
+    """Camera c's moved pixels of run r into ``moved[c]`` (P, 2) and the cost's gradient
+    in them into ``slope[c]`` (P, 2) (module docstring); ``at``: (r, c, the number of
+    cameras that see foreground)."""
+    r, c, n_seen = at
+    n_points, dofs = pixels.shape[2], x.shape[0]
+    h, w = maps.shape[1], maps.shape[2]
+    for p in range(n_points):
+        for k in range(2):
+            value = pixels[r, c, p, k]
+            for d in range(dofs):
+                value += jacobian[r, c, p, k, d] * (x[d] - start[r, d])
+            moved[c, p, k] = value
+            slope[c, p, k] = 0.0
+    if not cameras[c]:
+        return
+    n_visible = 0
+    for p in range(n_points):
+        if seen[r, c, p]:
+            n_visible += 1
+    share = 1.0 / max(n_visible, 1) / max(n_seen, 1)
+    for p in range(n_points):  # outside: the map's slope under the point
+        if not seen[r, c, p]:
+            continue
+        ix, gx = _clamped(moved[c, p, 0] - origin[c, 0], w)
+        iy, gy = _clamped(moved[c, p, 1] - origin[c, 1], h)
+        x0, y0 = min(int(ix), w - 1), min(int(iy), h - 1)  # ix, iy >= 0
+        x1, y1 = min(x0 + 1, w - 1), min(y0 + 1, h - 1)
+        tx, ty = ix - x0, iy - y0
+        v00, v01 = maps[c, y0, x0], maps[c, y0, x1]
+        v10, v11 = maps[c, y1, x0], maps[c, y1, x1]
+        slope[c, p, 0] += share * gx * ((v01 - v00) * (1 - ty) + (v11 - v10) * ty)
+        slope[c, p, 1] += share * gy * ((v10 - v00) * (1 - tx) + (v11 - v01) * tx)
+    n_valid = 0
+    for m in range(points.shape[1]):
+        if valid[c, m]:
+            n_valid += 1
+    share = 1.0 / max(n_valid, 1) / max(n_seen, 1)
+    # unexplained: each foreground point pulled by its nearest model point. A hidden
+    # point is HIDDEN_PX farther: it is the nearest only where the camera sees no point
+    # (the image is far smaller), so the search is by squares among the visible
+    # points, or among all where none is visible
+    for m in range(points.shape[1]):
+        if not valid[c, m]:
+            continue
+        best, best_square = 0, np.inf
+        for p in range(n_points):
+            if seen[r, c, p] or n_visible == 0:
+                dx = points[c, m, 0] - moved[c, p, 0]
+                dy = points[c, m, 1] - moved[c, p, 1]
+                gap = dx * dx + dy * dy
+                if gap < best_square:
+                    best, best_square = p, gap
+        dx = points[c, m, 0] - moved[c, best, 0]
+        dy = points[c, m, 1] - moved[c, best, 1]
+        length = math.hypot(dx, dy)
+        if length > 0:
+            slope[c, best, 0] -= share * dx / length
+            slope[c, best, 1] -= share * dy / length
+
+
+@_jit()
 def _clamped(coordinate: float, size: int) -> tuple[float, float]:
     """grid_sample's border rule (align_corners): the coordinate clamped to [0, size - 1]
     and its slope, 0 where clamped (at the edge included, as torch has it)."""
@@ -174,3 +237,8 @@ def _clamped(coordinate: float, size: int) -> tuple[float, float]:
     if coordinate >= size - 1:
         return float(size - 1), 0.0
     return coordinate, 1.0
+
+
+if __name__ == "__main__":  # python -m torchhmc.pipeline.linear_descent_numba: compile ahead
+    compile_ahead()
+    sys.exit(0)

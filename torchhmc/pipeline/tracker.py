@@ -48,6 +48,7 @@ from torchhmc.pipeline.filter_config import (
 )
 from torchhmc.pipeline.fit_check import THRESHOLDS, FitMeter, person_held_share
 from torchhmc.pipeline.fit_pass import FitParts, fit_estimate
+from torchhmc.pipeline.linear_descent import step_backend
 from torchhmc.pipeline.passes import more_passes
 from torchhmc.pipeline.settings import TrackerSettings
 from torchhmc.pipeline.smoothing import SmoothedTrack, smooth_clouds, smoothed_track
@@ -298,6 +299,10 @@ def build_tracker(settings: TrackerSettings, seq: SequenceFolder) -> Tracker:
     particle_filter = _particle_filter(
         filter_raw, filter_source, options, settings, model, dynamics, likelihood, fps
     )
+    if settings.fit_move > 0 and step_backend("auto", model.lower) == "numba":
+        from torchhmc.pipeline.linear_descent_numba import compile_ahead
+
+        compile_ahead()  # the move's compiled steps, before the first frame's clock
     return Tracker(
         model,
         likelihood,
