@@ -96,13 +96,14 @@ def test_the_linear_cost_at_the_start_is_the_cost(
 def test_the_linear_steps_follow_the_exact_descent(
     frame: tuple[Tracker, SilhouetteTargets, torch.Tensor], backend: str
 ) -> None:
-    """Each backend's 10 steps lower the silhouette cost as the exact descent does (to a
-    few hundredths of a pixel) and land within a few millimetres of its poses."""
+    """Each backend's 10 steps lower the silhouette cost as the exact descent does (the
+    projection and visibility found at every step: to a few hundredths of a pixel) and
+    land within a few millimetres of its poses."""
     tracker, targets, poses = frame
     model, rig, pattern = tracker.model, tracker.likelihood.rig, tracker.likelihood.pattern
     linear = _linear(tracker, poses)
     got = descend_linearised(linear, targets, model.lower, model.upper, 10, backend)
-    exact = descend(model, tracker.likelihood, poses[:, None], targets, 10, fixed_visibility=True)
+    exact = descend(model, tracker.likelihood, poses[:, None], targets, 10)
 
     def cost(x: torch.Tensor) -> torch.Tensor:
         return silhouette_distance(model, rig, x[:, None], targets, pattern)[:, 0]

@@ -1,22 +1,26 @@
 """The fit as a move inside the filter (``fit_move=S``, issue 22's gradient move).
 
-After each frame's filter step, each run's filtered estimate x (its cloud's weighted
-mean) takes S Adam steps down that frame's silhouette cost (the offline fit's descent,
-torchhmc.pipeline.fit_pass.descend, one frame) to x'. The cues' full log-likelihood
-then scores x and x' (two poses per run, counted in the frame's likelihood calls):
-where l(x') >= l(x), every particle of the run moves by x' - x (joint limits applied),
-so that the estimate is x' and the next frame searches around it; elsewhere the cloud
-stays as the filter left it. The weights are kept: the move shifts the cloud, it does
-not weigh it again.
+After a frame's filter step, each run's filtered estimate x (its cloud's weighted mean)
+takes S Adam steps down that frame's silhouette cost to x': the projection linearised
+at x (torchhmc.pipeline.linear_descent: the sample pixels and their Jacobian found
+once, the steps compiled), the points' visibility found at x and kept. The cues' full
+log-likelihood then scores x and x' (two poses per run, counted in the frame's
+likelihood calls): where l(x') >= l(x), every particle of the run moves by x' - x
+(joint limits applied), so that the estimate is x' and the next frame searches around
+it; elsewhere the cloud stays as the filter left it. The weights are kept: the move
+shifts the cloud, it does not weigh it again. ``fit_move_every=K`` moves after every
+K-th frame only (torchhmc.pipeline.tracking.LoopSettings.moves).
 
 Why the cues' check: the silhouette cost alone can pull a limb onto another limb's
 pixels, and a mistake kept by the next frame's particles stays (rule G,
 docs/benchmarks.md: moved unchecked, a walk at 15 fps lost its legs in two runs of
 three); the cues (edges, skin blobs and the silhouette's own counts) reject most such
-moves. Cost: S forward and backward passes of the cost for the R runs together, per
-frame, plus the two scored poses; the sample points' visibility is found once, at the
-estimate, and kept over the S steps (rule V, docs/benchmarks.md: 1.3 times faster and
-no less accurate); no Python loop over runs or particles.
+moves, and the check also catches a step the linear model got wrong, since it scores
+the pose itself. Cost per frame, for the R runs together: the distance maps over
+windows around the silhouettes (cues/silhouette_distance), one batched projection of
+2 D + 1 poses a run, the S compiled steps and the two scored poses; about 1.7 times
+the loop's time for one run at budget 1000 (rule X, docs/benchmarks.md; the exact
+descent of rules G-V, 4.8 times). No Python loop over runs or particles.
 """
 
 from __future__ import annotations

@@ -11,8 +11,9 @@ better poses than their mean (docs/benchmarks.md, "Offline smoothing"), while th
 silhouettes, measured smoothly, still point the way; a gradient reaches poses no
 particle visited.
 
-The descent itself (:func:`descend`) also serves the fit move inside the loop
-(torchhmc.pipeline.fit_move), one frame at a time.
+The fit move inside the loop (torchhmc.pipeline.fit_move) takes the same steps on a
+linearised projection (torchhmc.pipeline.linear_descent), with :class:`Adam`; this
+exact descent is its tests' oracle.
 
 Cost: no likelihood call; per step one forward and backward pass of the cost over a
 chunk of frames and every run (the torch path: any device). Memory: a chunk holds
@@ -33,7 +34,6 @@ from torchhmc.body.model import BodyModel
 from torchhmc.cues.likelihood import Likelihood
 from torchhmc.cues.silhouette_distance import (
     SilhouetteTargets,
-    sample_visibility,
     silhouette_distance,
 )
 from torchhmc.filters.base import ParticleFilter
@@ -188,22 +188,17 @@ def descend(
     steps: int,
     temporal: Temporal | None = None,
     measure: bool = True,
-    fixed_visibility: bool = False,
 ) -> Descent:
     """Poses ``start`` (R, B, D) of B frames moved by ``steps`` Adam steps of
     :data:`LEARNING_RATE` down their frames' silhouette cost against ``targets`` (the
     rig and sample pattern: ``likelihood``'s), plus ``temporal`` where given with a
     weight > 0; the joint limits hold after every step. ``measure``: the cost before and
-    after, one more forward pass each. ``fixed_visibility``: the sample points'
-    visibility found once, at the start, and kept over the steps (a few short steps
-    seldom change it; the hidden part removal is most of a step's time). Gradients on,
-    whatever the caller's mode."""
+    after, one more forward pass each. Gradients on, whatever the caller's mode."""
     lower, upper = model.lower, model.upper
     rig, pattern = likelihood.rig, likelihood.pattern
-    visible: torch.Tensor | None = None
 
     def cost(x: torch.Tensor) -> torch.Tensor:
-        return silhouette_distance(model, rig, x, targets, pattern, visible)
+        return silhouette_distance(model, rig, x, targets, pattern)
 
     with torch.inference_mode(False), torch.enable_grad():
         # tensors made in inference mode cannot be saved for backward: normal copies
@@ -211,8 +206,6 @@ def descend(
         targets = SilhouetteTargets(
             *(t.clone() if t.is_inference() else t for t in vars(targets).values())
         )
-        if fixed_visibility:
-            visible = sample_visibility(model, rig, start, pattern)
         cost_before = None
         if measure:
             with torch.no_grad():
