@@ -209,24 +209,34 @@ def _camera_slope(
     # point is HIDDEN_PX farther: it is the nearest only where the camera sees no point
     # (the image is far smaller), so the search is by squares among the visible
     # points, or among all where none is visible
+    candidates = np.empty(n_points, np.int64)  # the visible points, in order
+    n_candidates = 0
+    for p in range(n_points):
+        if seen[r, c, p] or n_visible == 0:
+            candidates[n_candidates] = p
+            n_candidates += 1
+    cx, cy = np.empty(n_candidates), np.empty(n_candidates)
+    for q in range(n_candidates):
+        cx[q], cy[q] = moved[c, candidates[q], 0], moved[c, candidates[q], 1]
+    squares = np.empty(n_candidates)
     for m in range(points.shape[1]):
         if not valid[c, m]:
             continue
-        best, best_square = 0, np.inf
-        for p in range(n_points):
-            if seen[r, c, p] or n_visible == 0:
-                dx = points[c, m, 0] - moved[c, p, 0]
-                dy = points[c, m, 1] - moved[c, p, 1]
-                gap = dx * dx + dy * dy
-                if gap < best_square:
-                    best, best_square = p, gap
-        dx = points[c, m, 0] - moved[c, best, 0]
-        dy = points[c, m, 1] - moved[c, best, 1]
+        fx, fy = points[c, m, 0], points[c, m, 1]
+        least = np.inf
+        for q in range(n_candidates):  # loops the compiler vectorises: squares, minimum
+            squares[q] = (fx - cx[q]) ** 2 + (fy - cy[q]) ** 2
+        for q in range(n_candidates):
+            least = min(least, squares[q])
+        first = 0  # the first of equals, as torch's argmin
+        while first < n_candidates - 1 and squares[first] != least:
+            first += 1
+        best = candidates[first]
+        dx, dy = fx - moved[c, best, 0], fy - moved[c, best, 1]
         length = math.hypot(dx, dy)
         if length > 0:
             slope[c, best, 0] -= share * dx / length
             slope[c, best, 1] -= share * dy / length
-
 
 @_jit()
 def _clamped(coordinate: float, size: int) -> tuple[float, float]:
