@@ -16,7 +16,7 @@ from torchhmc.cues.likelihood import Likelihood, PreparedObservation
 from torchhmc.cues.silhouette_distance import SilhouetteTargets, silhouette_distance
 from torchhmc.filters.state import Diagnostics, FilterState
 from torchhmc.pipeline import TrackerSettings, build_tracker
-from torchhmc.pipeline.fit_move import CHECK_CALLS, fit_move
+from torchhmc.pipeline.fit_move import CHECK_CALLS, fit_move, move_targets
 from torchhmc.pipeline.tracker import Tracker
 from torchhmc.sequence.loader import SequenceFolder, open_sequence
 
@@ -81,7 +81,7 @@ def test_the_cloud_follows_its_fit_where_the_cues_agree(walk: SequenceFolder) ->
     silhouettes, prepared = _frame(walk, tracker)
     state = _cloud(tracker, truth)
     moved_state, moved = fit_move(
-        tracker.model, tracker.likelihood, 10, state, silhouettes, prepared
+        tracker.model, tracker.likelihood, 10, state, move_targets(silhouettes), prepared
     )
     assert moved.all()  # the cues agree on this clean frame: both runs move
     shift = moved_state.particles - state.particles  # (R, N, D)
@@ -104,7 +104,8 @@ def test_the_cues_decide_whether_the_cloud_moves(walk: SequenceFolder, fit_wins:
     silhouettes, prepared = _frame(walk, tracker)
     state = _cloud(tracker, truth)
     scores = _Scores(tracker.likelihood, fit_wins)
-    got, moved = fit_move(tracker.model, scores, 3, state, silhouettes, prepared)  # type: ignore[arg-type]
+    targets = move_targets(silhouettes)
+    got, moved = fit_move(tracker.model, scores, 3, state, targets, prepared)  # type: ignore[arg-type]
     assert moved.tolist() == [fit_wins, fit_wins]
     unchanged = torch.equal(got.particles, state.particles)
     assert unchanged != fit_wins

@@ -18,9 +18,10 @@ three); the cues (edges, skin blobs and the silhouette's own counts) reject most
 moves, and the check also catches a step the linear model got wrong, since it scores
 the pose itself. Cost per frame, for the R runs together: the distance maps over
 windows around the silhouettes (cues/silhouette_distance), one batched projection of
-2 D + 1 poses a run, the S compiled steps and the two scored poses; about 1.7 times
-the loop's time for one run at budget 1000 (rule X, docs/benchmarks.md; the exact
-descent of rules G-V, 4.8 times). No Python loop over runs or particles.
+2 D + 1 poses a run, the S compiled steps and the two scored poses; the loop makes the
+maps (:func:`move_targets`) while the filter steps. About 1.4 times the loop's time
+for one run at budget 1000 (rule X, docs/benchmarks.md; the exact descent of rules
+G-V, 4.8 times). No Python loop over runs or particles.
 """
 
 from __future__ import annotations
@@ -43,21 +44,28 @@ CHECK_CALLS = 2
 WINDOW_MARGIN_PX = 64
 
 
+def move_targets(silhouettes: torch.Tensor) -> SilhouetteTargets:
+    """The move's targets (CPU) of one frame's ``silhouettes`` (C, H, W) bool: the
+    distance maps over windows of :data:`WINDOW_MARGIN_PX`. OpenCV's transforms, which
+    let other threads run: the loop makes them beside the filter's step
+    (torchhmc.pipeline.tracking)."""
+    return SilhouetteTargets.from_silhouettes(
+        silhouettes.cpu().numpy()[None], margin=WINDOW_MARGIN_PX
+    )
+
+
 def fit_move(
     model: BodyModel,
     likelihood: Likelihood,
     steps: int,
     state: FilterState,
-    silhouettes: torch.Tensor,
+    targets: SilhouetteTargets,
     prepared: PreparedObservation,
 ) -> tuple[FilterState, torch.Tensor]:
     """The move (module docstring) of ``state`` (R runs of N particles) on one frame's
-    ``silhouettes`` (C, H, W) bool, ``prepared`` its observation for the cues: (the
+    ``targets`` (:func:`move_targets`), ``prepared`` its observation for the cues: (the
     moved state, its likelihood calls raised by :data:`CHECK_CALLS`; moved (R,) bool,
     the runs whose cloud moved)."""
-    targets = SilhouetteTargets.from_silhouettes(
-        silhouettes.cpu().numpy()[None], margin=WINDOW_MARGIN_PX
-    )
     estimate = state.mmse()  # (R, D)
     linear = linearise(model, likelihood.rig, likelihood.pattern, estimate)
     fitted = descend_linearised(

@@ -238,6 +238,7 @@ def _camera_slope(
             slope[c, best, 0] -= share * dx / length
             slope[c, best, 1] -= share * dy / length
 
+
 @_jit()
 def _clamped(coordinate: float, size: int) -> tuple[float, float]:
     """grid_sample's border rule (align_corners): the coordinate clamped to [0, size - 1]

@@ -25,7 +25,7 @@ import torch
 
 from torchhmc.filters.rng import seeded_generators
 from torchhmc.filters.state import Diagnostics, FilterState
-from torchhmc.pipeline.fit_move import fit_move
+from torchhmc.pipeline.fit_move import fit_move, move_targets
 from torchhmc.pipeline.tracking import LoopSettings
 from torchhmc.sequence.loader import SequenceFolder
 
@@ -109,7 +109,7 @@ def more_passes(
                             loop.likelihood,
                             loop.fit_move,
                             state,
-                            observation.silhouette,
+                            move_targets(observation.silhouette),
                             prepared,
                         )
                     calls += state.diagnostics.likelihood_calls

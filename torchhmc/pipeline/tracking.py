@@ -13,6 +13,7 @@ from __future__ import annotations
 import dataclasses
 import time
 from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -28,7 +29,7 @@ from torchhmc.filters.state import FilterState
 from torchhmc.initial_pose.truth_fit import TruthFits
 from torchhmc.observe.observation import Observation, Observer
 from torchhmc.pipeline.fit_check import FitMeter
-from torchhmc.pipeline.fit_move import fit_move
+from torchhmc.pipeline.fit_move import fit_move, move_targets
 from torchhmc.pipeline.search import SearchDiagnostic, search_diagnostic
 from torchhmc.pipeline.smoothing import SmoothedTrack
 from torchhmc.sequence.format import GroundTruth
@@ -36,6 +37,10 @@ from torchhmc.sequence.loader import Frame, SequenceFolder
 
 #: Seconds a frame runs before a stop request drops it (a normal frame is finished).
 LONG_FRAME_S = 2.0
+#: One thread, made on the first use, that makes the fit move's distance maps while the
+#: filter steps (OpenCV's transform lets the filter's threads run; its own pool's size
+#: is the process's: torchhmc.threads).
+_MOVE_MAPS = ThreadPoolExecutor(max_workers=1, thread_name_prefix="torchhmc-move-maps")
 
 
 @dataclass
@@ -248,6 +253,9 @@ def _track_frame(loop: LoopSettings, hooks: LoopHooks, run: _Run, frame: Frame) 
     the hooks; whether the loop goes on (False: a stop, the frame kept unless it was
     interrupted)."""
     obs = loop.observer.observe(frame)
+    moving = loop.moves(len(run.records))
+    # the move's distance maps (OpenCV, which lets the filter's threads run) beside the step
+    targets = _MOVE_MAPS.submit(move_targets, obs.silhouette) if moving else None
     with torch.inference_mode():
         prepared = loop.likelihood.prepare(obs)
         if not _step(loop, hooks, run, prepared):
@@ -255,9 +263,9 @@ def _track_frame(loop: LoopSettings, hooks: LoopHooks, run: _Run, frame: Frame) 
         moved = None
         if loop.fit_move > 0:
             moved = torch.zeros(run.state.particles.shape[0], dtype=torch.bool)
-        if loop.moves(len(run.records)):
+        if targets is not None:
             run.state, moved = fit_move(
-                loop.model, loop.likelihood, loop.fit_move, run.state, obs.silhouette, prepared
+                loop.model, loop.likelihood, loop.fit_move, run.state, targets.result(), prepared
             )
         poses = run.state.mmse()  # (R, D)
         joints = loop.model.joints(poses)  # (R, J, 3)
