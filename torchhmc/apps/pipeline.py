@@ -48,6 +48,7 @@ TRACKER_OPTIONS = (
     "smooth",
     "fit_move",
     "fit_move_every",
+    "fit_move_holds",
 )
 
 
