@@ -38,7 +38,6 @@ frames: null                  # how many frames (null: to the end)
 smooth: none                  # offline smoothing: none, ffbs (every frame given all of them), lag:N (given N frames more), passes:K (K tracking passes, backwards and forwards in turn, smoothed over all their clouds) or fit[:S[:W]] (the estimate fitted to the silhouettes by S gradient steps, temporal weight W); reported beside the filtered estimate (docs/tracking.md)
 fit_move: 0                   # after every frame's filter step, the estimate takes this many gradient steps down the frame's silhouette cost and its cloud follows where the cues agree (0: off; 10 measured: docs/tracking.md, "The fit move"); about 1.4x the loop's time, for offline runs
 fit_move_every: 1             # the fit move on every this-many-th frame only (1: every frame; the move's cost divided by it)
-fit_move_holds: none          # what the fit move keeps at the estimate over its steps: none, root_translation or root (docs/tracking.md, "The fit move")
 search_diagnostic: true       # with ground truth: score the truth's pose against the estimate (docs/tracking.md)
 fit_check: true               # measure the estimate against the silhouettes; a poor fit exits 2, the run kept (docs/tracking.md, "Fit check"); false: not measured
 overlay: true                 # overlay videos of the estimate (H.264, one per camera and a mosaic)

@@ -43,7 +43,7 @@ LIBRARY_ONLY = {
 #: Fields of TrackerSettings that conf/evaluate.yaml leaves out: the study scores the
 #: filtered estimates, never a smoothed one, of the filters at equal budget, with no
 #: move beyond their own (fit_move: two more likelihood calls a frame; docs/study.md).
-STUDY_LEAVES_OUT = {"smooth", "fit_move", "fit_move_every", "fit_move_holds"}
+STUDY_LEAVES_OUT = {"smooth", "fit_move", "fit_move_every"}
 #: Keys of the cue files that no file needs: the edge cue (weight 0, off, by default)
 #: appears only in the files that turn it on (all_edges.yaml).
 OPTIONAL_CUE_KEYS = {"edge", "edge_points"}

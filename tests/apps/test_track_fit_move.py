@@ -40,7 +40,6 @@ def test_fit_move_reports_its_share_and_counts_its_checks(
     still, moving = (_metrics(sequence, tmp_path / f"move{steps}", steps) for steps in (0, 3))
     assert still["fit_move"] == 0 and "fit_move_share_per_run" not in still
     assert moving["fit_move"] == 3 and moving["fit_move_every"] == 1
-    assert moving["fit_move_holds"] == "none"
     shares = moving["fit_move_share_per_run"]
     assert len(shares) == 2 and all(0 <= s <= 1 for s in shares) and max(shares) > 0
     calls = still["likelihood_calls_per_frame"] + CHECK_CALLS
@@ -49,14 +48,7 @@ def test_fit_move_reports_its_share_and_counts_its_checks(
 
 @pytest.mark.parametrize(
     "option",
-    [
-        "fit_move=-1",
-        "fit_move=abc",
-        "fit_move=2.5",
-        "fit_move_every=0",
-        "fit_move_every=x",
-        "fit_move_holds=arms",
-    ],
+    ["fit_move=-1", "fit_move=abc", "fit_move=2.5", "fit_move_every=0", "fit_move_every=x"],
 )
 def test_a_bad_fit_move_is_one_line_and_writes_nothing(
     sequence: Path,  # noqa: F811

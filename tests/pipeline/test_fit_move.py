@@ -16,7 +16,7 @@ from torchhmc.cues.likelihood import Likelihood, PreparedObservation
 from torchhmc.cues.silhouette_distance import SilhouetteTargets, silhouette_distance
 from torchhmc.filters.state import Diagnostics, FilterState
 from torchhmc.pipeline import TrackerSettings, build_tracker
-from torchhmc.pipeline.fit_move import CHECK_CALLS, fit_move, held_dofs, move_targets
+from torchhmc.pipeline.fit_move import CHECK_CALLS, fit_move, move_targets
 from torchhmc.pipeline.tracker import Tracker
 from torchhmc.sequence.loader import SequenceFolder, open_sequence
 
@@ -150,34 +150,3 @@ def test_the_move_follows_every_kth_frame_only(walk: SequenceFolder) -> None:
     np.testing.assert_array_equal(other.calls[1::2], still.calls[1::2])  # (T,)
     np.testing.assert_array_equal(other.calls[::2], still.calls[::2] + CHECK_CALLS)
     np.testing.assert_array_equal(other.poses[:, 0], each.poses[:, 0])
-
-
-@pytest.mark.parametrize("holds", ["root_translation", "root"])
-def test_a_held_root_stays_where_the_filter_put_it(walk: SequenceFolder, holds: str) -> None:
-    """fit_move_holds: the held DOFs (the root's translation, or all of the root's) do not
-    move with the fit, the others do; "none" holds nothing."""
-    tracker = _tracker(walk, 10)
-    spec = tracker.model.spec
-    held = held_dofs(spec, holds)
-    assert held is not None and held_dofs(spec, "none") is None
-    root = (
-        set(spec.root_segment.translation) if holds == "root_translation" else set(spec.root_dofs)
-    )
-    assert set(torch.nonzero(held).flatten().tolist()) == root
-    truth = torch.from_numpy(tracker.fits.poses(walk, tracker.model.spec)[0]).float()
-    silhouettes, prepared = _frame(walk, tracker)
-    state = _cloud(tracker, truth)
-    scores = _Scores(tracker.likelihood, fit_wins=True)  # the cloud moves: see the shift
-    got, moved = fit_move(
-        tracker.model,
-        scores,
-        10,
-        state,
-        move_targets(silhouettes),
-        prepared,
-        held,  # type: ignore[arg-type]
-    )
-    assert moved.all()
-    shift = got.particles - state.particles
-    assert torch.equal(shift[..., held], torch.zeros_like(shift[..., held]))
-    assert shift[..., ~held].abs().amax() > 1e-3

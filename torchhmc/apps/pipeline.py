@@ -48,7 +48,6 @@ TRACKER_OPTIONS = (
     "smooth",
     "fit_move",
     "fit_move_every",
-    "fit_move_holds",
 )
 
 

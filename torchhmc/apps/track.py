@@ -212,7 +212,6 @@ def _run_record(
         "smooth": str(tracker.smoothing),
         "fit_move": tracker.fit_move,
         "fit_move_every": tracker.fit_move_every,
-        "fit_move_holds": tracker.fit_move_holds,
         "partial": partial,
         "missing_images": missing.counts,
     }

@@ -31,7 +31,6 @@ import dataclasses
 import torch
 
 from torchhmc.body.model import BodyModel
-from torchhmc.body.spec import BodySpec
 from torchhmc.cues.likelihood import Likelihood, PreparedObservation
 from torchhmc.cues.silhouette_distance import SilhouetteTargets
 from torchhmc.filters.state import FilterState
@@ -39,10 +38,6 @@ from torchhmc.pipeline.linear_descent import descend_linearised, linearise
 
 #: Poses the cues score per run and frame for the check (the estimate and its fit).
 CHECK_CALLS = 2
-#: What the move may hold at the estimate over its steps (``fit_move_holds``): nothing,
-#: the root's translation, or the root's translation and rotation (rule Z,
-#: docs/benchmarks.md).
-HOLDS = ("none", "root_translation", "root")
 #: The distance maps' window around each silhouette (pixels; cues/silhouette_distance):
 #: a third of the image's transform, and the same cost wherever the model's points lie
 #: within this of the silhouette's box.
@@ -66,21 +61,16 @@ def fit_move(
     state: FilterState,
     targets: SilhouetteTargets,
     prepared: PreparedObservation,
-    held: torch.Tensor | None = None,
 ) -> tuple[FilterState, torch.Tensor]:
     """The move (module docstring) of ``state`` (R runs of N particles) on one frame's
-    ``targets`` (:func:`move_targets`), ``prepared`` its observation for the cues, the
-    DOFs ``held`` (D,) bool kept at the estimate's (:func:`held_dofs`): (the moved state,
-    its likelihood calls raised by :data:`CHECK_CALLS`; moved (R,) bool, the runs whose
-    cloud moved)."""
+    ``targets`` (:func:`move_targets`), ``prepared`` its observation for the cues: (the
+    moved state, its likelihood calls raised by :data:`CHECK_CALLS`; moved (R,) bool,
+    the runs whose cloud moved)."""
     estimate = state.mmse()  # (R, D)
     linear = linearise(model, likelihood.rig, likelihood.pattern, estimate)
-    lower, upper = model.lower, model.upper
-    if held is not None:  # a held DOF's limits are the estimate's value
-        lower, upper = torch.where(held, estimate, lower), torch.where(held, estimate, upper)
-    fitted = descend_linearised(linear, targets.to(estimate.device), lower, upper, steps).to(
-        estimate
-    )
+    fitted = descend_linearised(
+        linear, targets.to(estimate.device), model.lower, model.upper, steps
+    ).to(estimate)
     both = torch.stack((estimate, fitted), dim=1)  # (R, 2, D)
     scores = likelihood(both, prepared)  # (R, 2)
     moved = scores[:, 1] >= scores[:, 0]
@@ -90,16 +80,3 @@ def fit_move(
     calls = state.diagnostics.likelihood_calls + CHECK_CALLS
     diagnostics = dataclasses.replace(state.diagnostics, likelihood_calls=calls)
     return dataclasses.replace(state, particles=particles, diagnostics=diagnostics), moved
-
-
-def held_dofs(
-    spec: BodySpec, holds: str, device: torch.device | str = "cpu"
-) -> torch.Tensor | None:
-    """(D,) bool, the DOFs of ``spec`` the move holds by ``holds`` (:data:`HOLDS`), None
-    for "none"."""
-    if holds == "none":
-        return None
-    root = spec.root_segment.translation if holds == "root_translation" else spec.root_dofs
-    held = torch.zeros(len(spec.dofs), dtype=torch.bool, device=device)
-    held[list(root)] = True
-    return held

@@ -45,8 +45,8 @@ def linear_steps(
         targets.points[0].double(),
         targets.valid[0],
         targets.seen[0],
-        lower.double().expand_as(linear.start),
-        upper.double().expand_as(linear.start),
+        lower.double(),
+        upper.double(),
     )
     # C-contiguous arrays, so that one compiled version (compile_ahead's) serves every call
     x = _steps(*(np.ascontiguousarray(a.cpu().numpy()) for a in arrays), steps, lr, *_ADAM)
@@ -74,8 +74,8 @@ def compile_ahead() -> None:
         f8((1, 1, 2)),
         np.ones((1, 1), bool),
         np.ones(1, bool),
-        f8((1, 1)),
-        f8((1, 1)),
+        f8(1),
+        f8(1),
         1,
         0.01,
         *_ADAM,
@@ -102,8 +102,7 @@ def _steps(
     eps: float,
 ) -> np.ndarray:
     """start (R, D); pixels (R, C, P, 2); jacobian (R, C, P, 2, D); seen (R, C, P);
-    maps (C, h, w); origin (C, 2); points (C, M, 2); valid (C, M); cameras (C,) seen;
-    lower, upper (R, D)."""
+    maps (C, h, w); origin (C, 2); points (C, M, 2); valid (C, M); cameras (C,) seen."""
     runs, dofs = start.shape
     n_cams, n_points = pixels.shape[1], pixels.shape[2]
     n_seen = 0
@@ -148,7 +147,7 @@ def _steps(
                 mean[d] += (gradient[d] - mean[d]) * (1 - beta1)
                 square[d] = square[d] * beta2 + (1 - beta2) * gradient[d] * gradient[d]
                 x[d] -= lr / bias1 * mean[d] / (math.sqrt(square[d]) / root2 + eps)
-                x[d] = min(max(x[d], lower[r, d]), upper[r, d])
+                x[d] = min(max(x[d], lower[d]), upper[d])
         out[r] = x
     return out
 

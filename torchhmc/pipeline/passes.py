@@ -111,7 +111,6 @@ def more_passes(
                             state,
                             move_targets(observation.silhouette),
                             prepared,
-                            loop.fit_move_held,
                         )
                     calls += state.diagnostics.likelihood_calls
                     score[t] = loop.likelihood(state.particles, prepared).double().cpu()

@@ -32,7 +32,6 @@ from torchhmc.field_checks import (
 from torchhmc.filters.smoothing import parse_smoothing
 from torchhmc.initial_pose.auto_search import SearchKnobs
 from torchhmc.initial_pose.choice import INIT_MODES
-from torchhmc.pipeline.fit_move import HOLDS
 from torchhmc.threads import THREADS
 
 #: A config group's value: a shipped name, a user's YAML file, or its mapping.
@@ -62,8 +61,7 @@ class TrackerSettings:
     every frame's filter step, this many gradient steps of the estimate down the
     frame's silhouette cost, the cloud following where the cues agree (0: off;
     torchhmc.pipeline.fit_move); fit_move_every: the move on every this-many-th frame
-    only (1: every frame), the first frame moved; fit_move_holds: what the move keeps
-    at the estimate, "none", "root_translation" or "root". ``sources``
+    only (1: every frame), the first frame moved. ``sources``
     names where a group given as a mapping came from (an app passes the file
     Hydra read), and ``origin`` the settings themselves, for error messages.
     """
@@ -88,7 +86,6 @@ class TrackerSettings:
     smooth: Any = "none"  # read by parse_smoothing in __post_init__
     fit_move: int = checked(integer(minimum=0), 0)
     fit_move_every: int = checked(integer(minimum=1), 1)
-    fit_move_holds: str = checked(one_of(HOLDS), "none")
     sources: Mapping[str, str] = field(default_factory=dict)
     origin: str = "settings"
 

@@ -47,7 +47,6 @@ from torchhmc.pipeline.filter_config import (
     time_power,
 )
 from torchhmc.pipeline.fit_check import THRESHOLDS, FitMeter, person_held_share
-from torchhmc.pipeline.fit_move import held_dofs
 from torchhmc.pipeline.fit_pass import FitParts, fit_estimate
 from torchhmc.pipeline.linear_descent import step_backend
 from torchhmc.pipeline.passes import more_passes
@@ -84,8 +83,7 @@ class Tracker:
     smoothing: the offline smoother run over the clouds once the frames are tracked
     (the result's ``smoothed``; torchhmc.pipeline.smoothing); fit_move: the steps of
     the fit move after a frame's filter step (torchhmc.pipeline.fit_move; 0: off), on
-    every ``fit_move_every``-th frame, holding ``fit_move_holds``
-    (torchhmc.pipeline.fit_move.HOLDS).
+    every ``fit_move_every``-th frame.
     """
 
     model: BodyModel
@@ -101,7 +99,6 @@ class Tracker:
     smoothing: Smoothing = dataclasses.field(default_factory=Smoothing)
     fit_move: int = 0
     fit_move_every: int = 1
-    fit_move_holds: str = "none"
 
     def track(
         self,
@@ -158,7 +155,6 @@ class Tracker:
             keep_clouds=self.smoothing.keeps_clouds,
             fit_move=self.fit_move,
             fit_move_every=self.fit_move_every,
-            fit_move_held=held_dofs(self.model.spec, self.fit_move_holds, self.model.device),
         )
         result = track(seq, loop, LoopHooks(on_frame, should_stop, on_start))
         if not self.smoothing.enabled or result.poses.shape[1] == 0:
@@ -321,7 +317,6 @@ def build_tracker(settings: TrackerSettings, seq: SequenceFolder) -> Tracker:
         parse_smoothing(settings.smooth, settings.origin),
         settings.fit_move,
         settings.fit_move_every,
-        settings.fit_move_holds,
     )
 
 

@@ -146,7 +146,6 @@ class LoopSettings:
     the frame's silhouette cost and their clouds follow where the cues agree
     (torchhmc.pipeline.fit_move; in the frame's time and likelihood calls); 0: off.
     fit_move_every: the move after every this-many-th frame's step (:meth:`moves`).
-    fit_move_held: (D,) bool, the DOFs the move keeps at the estimate (None: none).
     """
 
     model: BodyModel
@@ -165,7 +164,6 @@ class LoopSettings:
     keep_clouds: bool = False
     fit_move: int = 0
     fit_move_every: int = 1
-    fit_move_held: torch.Tensor | None = None
 
     def moves(self, position: int) -> bool:
         """Whether the fit move follows the step of the ``position``-th frame tracked
@@ -267,13 +265,7 @@ def _track_frame(loop: LoopSettings, hooks: LoopHooks, run: _Run, frame: Frame) 
             moved = torch.zeros(run.state.particles.shape[0], dtype=torch.bool)
         if targets is not None:
             run.state, moved = fit_move(
-                loop.model,
-                loop.likelihood,
-                loop.fit_move,
-                run.state,
-                targets.result(),
-                prepared,
-                loop.fit_move_held,
+                loop.model, loop.likelihood, loop.fit_move, run.state, targets.result(), prepared
             )
         poses = run.state.mmse()  # (R, D)
         joints = loop.model.joints(poses)  # (R, J, 3)
