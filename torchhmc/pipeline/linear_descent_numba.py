@@ -35,21 +35,23 @@ def linear_steps(
     lr: float,
 ) -> torch.Tensor:
     """(R, D) float, the poses after the steps (linear_descent.descend_linearised)."""
-    arrays = (
-        linear.start.double(),
-        linear.pixels.double(),
-        linear.jacobian.double(),
-        linear.seen,
+
+    # C-contiguous arrays, so that one compiled version (compile_ahead's) serves every call
+    def plain(*tensors: torch.Tensor) -> tuple[np.ndarray, ...]:
+        return tuple(np.ascontiguousarray(t.cpu().numpy()) for t in tensors)
+
+    run = plain(
+        linear.start.double(), linear.pixels.double(), linear.jacobian.double(), linear.seen
+    )
+    frame = plain(
         targets.distance[0].double(),
         targets.origin[0].double(),
         targets.points[0].double(),
         targets.valid[0],
         targets.seen[0],
-        lower.double(),
-        upper.double(),
     )
-    # C-contiguous arrays, so that one compiled version (compile_ahead's) serves every call
-    x = _steps(*(np.ascontiguousarray(a.cpu().numpy()) for a in arrays), steps, lr, *_ADAM)
+    limits = plain(lower.double(), upper.double())
+    x = _steps(run, frame, limits, steps, lr, *_ADAM)
     return torch.from_numpy(x).to(linear.start)
 
 
@@ -63,46 +65,30 @@ def compile_ahead() -> None:
     first frame does not wait for the compiler."""
     if numba is None:
         return
-    f8 = np.zeros
-    _steps(
-        f8((1, 1)),
-        f8((1, 1, 1, 2)),
-        f8((1, 1, 1, 2, 1)),
-        np.ones((1, 1, 1), bool),
-        f8((1, 2, 2)),
-        f8((1, 2)),
-        f8((1, 1, 2)),
-        np.ones((1, 1), bool),
-        np.ones(1, bool),
-        f8(1),
-        f8(1),
-        1,
-        0.01,
-        *_ADAM,
-    )
+    f8, yes = np.zeros, np.ones
+    run = (f8((1, 1)), f8((1, 1, 1, 2)), f8((1, 1, 1, 2, 1)), yes((1, 1, 1), bool))
+    frame = (f8((1, 2, 2)), f8((1, 2)), f8((1, 1, 2)), yes((1, 1), bool), yes(1, bool))
+    _steps(run, frame, (f8(1), f8(1)), 1, 0.01, *_ADAM)
 
 
 @_jit()
 def _steps(
-    start: np.ndarray,
-    pixels: np.ndarray,
-    jacobian: np.ndarray,
-    seen: np.ndarray,
-    maps: np.ndarray,
-    origin: np.ndarray,
-    points: np.ndarray,
-    valid: np.ndarray,
-    cameras: np.ndarray,
-    lower: np.ndarray,
-    upper: np.ndarray,
+    run: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray],
+    frame: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray],
+    limits: tuple[np.ndarray, np.ndarray],
     steps: int,
     lr: float,
     beta1: float,
     beta2: float,
     eps: float,
 ) -> np.ndarray:
-    """start (R, D); pixels (R, C, P, 2); jacobian (R, C, P, 2, D); seen (R, C, P);
-    maps (C, h, w); origin (C, 2); points (C, M, 2); valid (C, M); cameras (C,) seen."""
+    """(R, D) the poses after the steps. run: the linearised projection, start (R, D),
+    pixels (R, C, P, 2), jacobian (R, C, P, 2, D), seen (R, C, P); frame: the targets,
+    maps (C, h, w), origin (C, 2), points (C, M, 2), valid (C, M), cameras (C,) seen;
+    limits: lower, upper (D,)."""
+    start, pixels, jacobian = run[0], run[1], run[2]
+    cameras = frame[4]
+    lower, upper = limits
     runs, dofs = start.shape
     n_cams, n_points = pixels.shape[1], pixels.shape[2]
     n_seen = 0
@@ -118,21 +104,7 @@ def _steps(
         square = np.zeros(dofs)
         for step in range(1, steps + 1):
             for c in range(n_cams):
-                _camera_slope(
-                    (r, c, n_seen),
-                    x,
-                    start,
-                    pixels,
-                    jacobian,
-                    seen,
-                    maps,
-                    origin,
-                    points,
-                    valid,
-                    cameras,
-                    moved,
-                    slope,
-                )
+                _camera_slope((r, c, n_seen), x, run, frame, moved, slope)
             gradient = np.zeros(dofs)  # J's transpose times the pixels' gradient
             for c in range(n_cams):
                 for p in range(n_points):
@@ -156,15 +128,8 @@ def _steps(
 def _camera_slope(
     at: tuple[int, int, int],
     x: np.ndarray,
-    start: np.ndarray,
-    pixels: np.ndarray,
-    jacobian: np.ndarray,
-    seen: np.ndarray,
-    maps: np.ndarray,
-    origin: np.ndarray,
-    points: np.ndarray,
-    valid: np.ndarray,
-    cameras: np.ndarray,
+    run: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray],
+    frame: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray],
     moved: np.ndarray,
     slope: np.ndarray,
 ) -> None:
@@ -172,6 +137,8 @@ def _camera_slope(
     in them into ``slope[c]`` (P, 2) (module docstring); ``at``: (r, c, the number of
     cameras that see foreground)."""
     r, c, n_seen = at
+    start, pixels, jacobian, seen = run
+    maps, origin, points, valid, cameras = frame
     n_points, dofs = pixels.shape[2], x.shape[0]
     h, w = maps.shape[1], maps.shape[2]
     for p in range(n_points):
