@@ -27,9 +27,9 @@ from torchhmc.pipeline.tracker import Tracker
 from torchhmc.sequence.loader import SequenceFolder, open_sequence
 
 BACKENDS = ("torch", "numba")
-#: Joint gaps allowed after 10 steps (a move of about 130 mm here): the linear model
-#: against the exact descent, and one backend against the other.
-EXACT_GAP_MM, BACKEND_GAP_MM = 15.0, 8.0
+#: The joint gap allowed after 10 steps (a move of about 130 mm here) between the linear
+#: model and the exact descent.
+EXACT_GAP_MM = 15.0
 
 
 @pytest.fixture(scope="module")
@@ -121,7 +121,7 @@ def test_the_backends_take_the_same_steps(
 ) -> None:
     """The one parity test of the steps' backends: Adam's first step is the learning
     rate against the gradient's sign, so one step compares the gradients' signs DOF by
-    DOF; ten steps land on the same poses to float tolerance."""
+    DOF; ten steps in float64 land on the same poses."""
     tracker, targets, poses = frame
     model = tracker.model
     linear = _linear(tracker, poses)
@@ -134,8 +134,12 @@ def test_the_backends_take_the_same_steps(
     free = moving & (steps["torch"].abs() > 0.9 * LEARNING_RATE)  # not stopped by a limit
     assert free.sum() > 20
     torch.testing.assert_close(steps["numba"][free], steps["torch"][free], rtol=0, atol=1e-5)
-    ten = {b: descent(10, b) for b in BACKENDS}
-    assert _joint_gap_mm(tracker, ten["numba"], ten["torch"]) < BACKEND_GAP_MM
+    # ten steps in float64 on both (the kernel's own precision): the same poses, where
+    # float32's rounding would let Adam's sign-like steps wander a flat DOF apart
+    wide = Linearised(*(t.double() if t.is_floating_point() else t for t in vars(linear).values()))
+    lower, upper = model.lower.double(), model.upper.double()
+    ten = {b: descend_linearised(wide, targets, lower, upper, 10, b) for b in BACKENDS}
+    torch.testing.assert_close(ten["numba"], ten["torch"], rtol=0, atol=1e-6)
 
 
 @pytest.mark.parametrize("backend", BACKENDS)
