@@ -15,8 +15,10 @@ the projection is close to linear.
 
 Two backends of the steps, one rule: ``numba`` (one compiled loop,
 linear_descent_numba.py) where the poses are on the CPU and numba is installed, else
-``torch`` (the tensor code, any device). The same steps to float tolerance
-(tests/pipeline/test_linear_descent.py).
+``torch`` (the tensor code, any device). The same steps: in float64 to 1e-6, and the
+first step's signs DOF by DOF in float32 (tests/pipeline/test_linear_descent.py; over
+10 float32 steps Adam's sign-like updates let a DOF with a flat gradient wander a few
+millimetres apart).
 """
 
 from __future__ import annotations
