@@ -13,6 +13,7 @@ from scenes import rendered_scene
 from torchhmc.body.geometry import project_cones
 from torchhmc.cues.silhouette_distance import (
     SilhouetteTargets,
+    pixel_cost,
     sample_visibility,
     silhouette_distance,
 )
@@ -182,24 +183,25 @@ def test_the_cost_is_the_hand_computed_one(walk: tuple[SequenceFolder, Tracker])
 def test_a_kept_visibility_is_the_poses_own_at_their_pose(
     walk: tuple[SequenceFolder, Tracker],
 ) -> None:
-    """The cost with the visibility found at the poses (the fit move's, kept over its
-    steps) is the cost with the hidden part removal of every call, at those poses; at
-    other poses it reads the kept one: points hidden there count as hidden."""
+    """The cost of the points' pixels with the visibility found at the poses (the fit
+    move's, kept over its steps) is the cost with the hidden part removal, at those
+    poses; points the kept visibility hides count as hidden."""
     seq, tracker = walk
     sil, targets, poses = _two_frames(seq, tracker)
     model, rig, pattern = tracker.model, tracker.likelihood.rig, tracker.likelihood.pattern
     kept = sample_visibility(model, rig, poses, pattern)
     assert kept.shape[:3] == (2, 2, sil.shape[1]) and kept.any() and not kept.all()
     own = silhouette_distance(model, rig, poses, targets, pattern)
-    torch.testing.assert_close(silhouette_distance(model, rig, poses, targets, pattern, kept), own)
+    cones = project_cones(
+        model, model.forward(poses), rig, pattern, placement="image", hidden_parts=False
+    )
+    pixels, seen = cones.sample_pixels.flatten(-3, -2), kept.flatten(-2)
+    torch.testing.assert_close(pixel_cost(pixels, seen, targets), own)
     # the maps over windows around the silhouettes: the same cost (the points lie within)
     windowed = SilhouetteTargets.from_silhouettes(sil, margin=64)
     assert windowed.distance.shape[-2:] != targets.distance.shape[-2:]
-    torch.testing.assert_close(
-        silhouette_distance(model, rig, poses, windowed, pattern, kept), own, rtol=1e-5, atol=1e-4
-    )
-    none_seen = torch.zeros_like(kept)
-    blind = silhouette_distance(model, rig, poses, targets, pattern, none_seen)
+    torch.testing.assert_close(pixel_cost(pixels, seen, windowed), own, rtol=1e-5, atol=1e-4)
+    blind = pixel_cost(pixels, torch.zeros_like(seen), targets)
     assert (blind > own + 100).all()  # every model point hidden: nothing explains the silhouette
 
 

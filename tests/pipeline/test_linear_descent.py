@@ -86,8 +86,7 @@ def test_the_linear_cost_at_the_start_is_the_cost(
     tracker, targets, poses = frame
     linear = _linear(tracker, poses)
     model, rig, pattern = tracker.model, tracker.likelihood.rig, tracker.likelihood.pattern
-    kept = linear.seen.reshape(2, 1, *linear.seen.shape[1:2], -1, pattern.shape[0])
-    exact = silhouette_distance(model, rig, poses[:, None], targets, pattern, kept)
+    exact = silhouette_distance(model, rig, poses[:, None], targets, pattern)
     linear_cost = pixel_cost(linear.pixels[:, None], linear.seen[:, None], targets)
     torch.testing.assert_close(linear_cost, exact)
 

@@ -107,6 +107,13 @@ class SilhouetteTargets:
         """The same targets on ``device``."""
         return SilhouetteTargets(*(t.to(device) for t in vars(self).values()))
 
+    def for_autograd(self) -> SilhouetteTargets:
+        """The same targets, normal copies of any made in inference mode (autograd cannot
+        save those for backward)."""
+        return SilhouetteTargets(
+            *(t.clone() if t.is_inference() else t for t in vars(self).values())
+        )
+
 
 def _windows(
     silhouettes: np.ndarray, seen: np.ndarray, margin: int
@@ -139,18 +146,13 @@ def silhouette_distance(
     poses: torch.Tensor,
     targets: SilhouetteTargets,
     pattern: torch.Tensor,
-    visible: torch.Tensor | None = None,
 ) -> torch.Tensor:
     """The cost (module docstring) of poses (R, B, D) (radians, metres) against the
     targets of B frames: (R, B) pixels, differentiable in the poses. ``pattern``: (K, 2)
     the interior sample pattern (body.geometry.stratified_pattern). A frame with no
-    camera seeing foreground costs 0. ``visible``: (R, B, C, S, K) bool, the points'
-    visibility found once (:func:`sample_visibility`) and kept, in place of the hidden
-    part removal of every call (the points in front of the cameras among them)."""
-    kin = model.forward(poses)
-    cones = project_cones(model, kin, rig, pattern, placement="image", hidden_parts=visible is None)
-    seen = cones.visible if visible is None else cones.visible & visible
-    return pixel_cost(cones.sample_pixels.flatten(-3, -2), seen.flatten(-2), targets)
+    camera seeing foreground costs 0."""
+    cones = project_cones(model, model.forward(poses), rig, pattern, placement="image")
+    return pixel_cost(cones.sample_pixels.flatten(-3, -2), cones.visible.flatten(-2), targets)
 
 
 def pixel_cost(
@@ -194,8 +196,8 @@ def sample_visibility(
     model: BodyModel, rig: Rig, poses: torch.Tensor, pattern: torch.Tensor
 ) -> torch.Tensor:
     """(R, B, C, S, K) bool: which sample points of poses (R, B, D) are seen (in front of
-    the camera, hidden by no other cone), for :func:`silhouette_distance`'s ``visible``.
-    No gradient (a visibility is a step of the pose)."""
+    the camera, hidden by no other cone), found once and kept by the linearised fit move
+    (:func:`pixel_cost`'s ``seen``). No gradient (a visibility is a step of the pose)."""
     with torch.no_grad():
         kin = model.forward(poses)
         return project_cones(model, kin, rig, pattern, placement="image").visible

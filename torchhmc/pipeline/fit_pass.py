@@ -203,9 +203,7 @@ def descend(
     with torch.inference_mode(False), torch.enable_grad():
         # tensors made in inference mode cannot be saved for backward: normal copies
         start = start.clone()
-        targets = SilhouetteTargets(
-            *(t.clone() if t.is_inference() else t for t in vars(targets).values())
-        )
+        targets = targets.for_autograd()
         cost_before = None
         if measure:
             with torch.no_grad():

@@ -5,7 +5,7 @@ step: about 300 small torch operations for 22 numbers a run, 4-5 ms a step on on
 core, nearly all of it overhead. Here the body is projected once per frame: at the
 estimates x0 (R, D), the sample pixels p0 and their Jacobian J in the DOFs by central
 differences (:data:`DIFFERENCE`; the 2 D + 1 poses of every run in one batched
-projection), the points' visibility found at x0 and kept (as the exact move keeps it).
+projection), the points' visibility found at x0 and kept over the steps.
 Then S Adam steps (fit_pass.Adam, fit_pass.LEARNING_RATE) go down the same silhouette
 cost (cues.silhouette_distance.pixel_cost) of the pixels p0 + J (x - x0), the joint
 limits after every step. Why it is safe: the move's check (torchhmc.pipeline.fit_move)
@@ -30,6 +30,7 @@ import torch
 from torchhmc.body.geometry import project_cones
 from torchhmc.body.model import BodyModel
 from torchhmc.camera.rig import Rig
+from torchhmc.cues.counts_numba import numba  # None where numba is not installed
 from torchhmc.cues.silhouette_distance import SilhouetteTargets, pixel_cost, sample_visibility
 from torchhmc.pipeline.fit_pass import LEARNING_RATE, Adam
 
@@ -77,7 +78,7 @@ def step_backend(name: str, poses: torch.Tensor) -> str:
     takes numba on the CPU where it is installed, else torch; a named one must serve."""
     if name not in STEP_BACKENDS:
         raise ValueError(f"step backend {name!r}: expected one of {list(STEP_BACKENDS)}")
-    numba_serves = poses.device.type == "cpu" and _numba_installed()
+    numba_serves = poses.device.type == "cpu" and numba is not None
     if name == "numba" and not numba_serves:
         raise ValueError("step backend 'numba' needs the poses on the CPU and numba installed")
     if name == "auto":
@@ -103,7 +104,7 @@ def descend_linearised(
     with torch.inference_mode(False), torch.enable_grad():
         # tensors made in inference mode cannot be saved for backward: normal copies
         start, pixels, jacobian, seen = (t.clone() for t in vars(linear).values())
-        targets = SilhouetteTargets(*(t.clone() for t in vars(targets).values()))
+        targets = targets.for_autograd()
         x = start.clone().requires_grad_(True)
         adam = Adam(x)
         for _ in range(steps):
@@ -114,11 +115,3 @@ def descend_linearised(
                 adam.step(x, gradient)
                 x.copy_(torch.minimum(torch.maximum(x, lower), upper))
         return x.detach()
-
-
-def _numba_installed() -> bool:
-    try:
-        import numba  # noqa: F401
-    except ImportError:
-        return False
-    return True
